@@ -1,0 +1,322 @@
+"""2D frame finite elements (bar + Euler-Bernoulli bending) and their assembly.
+
+Element matrices are small pure functions of (E, A, I, rho, L, c, s); assembly
+is separate and vectorised.  Units are SI throughout: m, m^2, m^4, Pa, kg/m^3,
+kg, N/m, N m/rad.  DOFs per node: ``ux``, ``uy``, ``rz``.
+
+The model never stores results: ``Frame2D.assemble()`` and
+``Frame2D.parametric()`` return new objects.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+
+from .errors import InputError
+
+DOF_NAMES = ("ux", "uy", "rz")
+ELEMENT_PARAMETER_TYPES = ("I", "A", "E", "rho")
+PARAMETER_WORDS = {
+    "I": "bending stiffness EI",
+    "A": "cross-section area A (axial stiffness EA and mass)",
+    "E": "Young's modulus E (axial and bending stiffness)",
+    "rho": "density rho (mass)",
+}
+
+
+# --------------------------------------------------------------------------
+# Element matrices, local axes: [u1, v1, th1, u2, v2, th2]
+# --------------------------------------------------------------------------
+def bar_stiffness_local(EA, L):
+    """Axial part of the frame element stiffness, local axes (6x6)."""
+    k = np.zeros((6, 6))
+    k[np.ix_([0, 3], [0, 3])] = EA / L * np.array([[1.0, -1.0], [-1.0, 1.0]])
+    return k
+
+
+def bending_stiffness_local(EI, L):
+    """Euler-Bernoulli bending part of the frame element stiffness (6x6)."""
+    k = np.zeros((6, 6))
+    b = EI / L**3 * np.array([
+        [12.0, 6 * L, -12.0, 6 * L],
+        [6 * L, 4 * L**2, -6 * L, 2 * L**2],
+        [-12.0, -6 * L, 12.0, -6 * L],
+        [6 * L, 2 * L**2, -6 * L, 4 * L**2],
+    ])
+    k[np.ix_([1, 2, 4, 5], [1, 2, 4, 5])] = b
+    return k
+
+
+def consistent_mass_local(rhoA, L):
+    """Consistent mass matrix of the frame element, local axes (6x6)."""
+    m = np.zeros((6, 6))
+    m[np.ix_([0, 3], [0, 3])] = rhoA * L / 6 * np.array([[2.0, 1.0], [1.0, 2.0]])
+    m[np.ix_([1, 2, 4, 5], [1, 2, 4, 5])] = rhoA * L / 420 * np.array([
+        [156.0, 22 * L, 54.0, -13 * L],
+        [22 * L, 4 * L**2, 13 * L, -3 * L**2],
+        [54.0, 13 * L, 156.0, -22 * L],
+        [-13 * L, -3 * L**2, -22 * L, 4 * L**2],
+    ])
+    return m
+
+
+def lumped_mass_local(rhoA, L, rotary=True):
+    """Lumped mass: rhoAL/2 per translation; rotary rhoAL^3/78 (HRZ-style) or 0."""
+    d = np.zeros(6)
+    d[[0, 1, 3, 4]] = rhoA * L / 2
+    if rotary:
+        d[[2, 5]] = rhoA * L**3 / 78
+    return np.diag(d)
+
+
+def rotation(c, s):
+    """Local-to-global transformation T (6x6): u_local = T u_global."""
+    r = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+    t = np.zeros((6, 6))
+    t[:3, :3] = r
+    t[3:, 3:] = r
+    return t
+
+
+def frame_element_parts(E, A, I, rho, L, c, s, mass="lumped", rotary=True):
+    """Global-axes element matrices split into the parts parameters act on.
+
+    Returns ``(k_axial, k_bending, m)``; the element stiffness is their sum of
+    the first two.  ``A`` scales ``k_axial`` and ``m``; ``I`` scales
+    ``k_bending``; ``E`` both stiffness parts; ``rho`` the mass.
+    """
+    t = rotation(c, s)
+    ka = t.T @ bar_stiffness_local(E * A, L) @ t
+    kb = t.T @ bending_stiffness_local(E * I, L) @ t
+    if mass == "consistent":
+        m = t.T @ consistent_mass_local(rho * A, L) @ t
+    else:
+        m = lumped_mass_local(rho * A, L, rotary)  # invariant under rotation
+    return ka, kb, m
+
+
+# --------------------------------------------------------------------------
+# The model
+# --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Element:
+    id: int
+    nodes: tuple
+    E: float
+    A: float
+    I: float
+    rho: float
+
+
+@dataclass(frozen=True)
+class Frame2D:
+    """A plane frame: nodes, elements, supports, point masses and springs.
+
+    ``nodes`` maps node id -> (x, y); ``supports`` maps node id -> tuple of
+    fixed DOF names; ``point_masses`` maps node id -> kg (translational);
+    ``springs`` is a tuple of (node, dof, k) to ground; ``hinges`` (node,
+    element, k_rot) are not supported here.  ``mass`` is ``"lumped"`` or
+    ``"consistent"``; ``rotary_inertia`` selects rhoAL^3/78 (True) or zero
+    rotary inertia (False) for lumped mass.
+    """
+
+    nodes: dict
+    elements: tuple
+    supports: dict = field(default_factory=dict)
+    point_masses: dict = field(default_factory=dict)
+    springs: tuple = ()
+    mass: str = "lumped"
+    rotary_inertia: bool = True
+    name: str = "frame"
+    source: str = "model"  # used in error messages (a file name or "model")
+
+    def __post_init__(self):
+        self.validate()
+
+    # ---------------------------------------------------------------- build
+    @classmethod
+    def beam(cls, length, n_elements, E, A, I, rho, clamp=0, mass="lumped",
+             rotary_inertia=True, name="beam"):
+        """Straight beam along x, nodes 0..n, element k joins nodes k-1 and k."""
+        if n_elements < 1:
+            raise InputError(f"beam: n_elements must be >= 1, got {n_elements}")
+        nodes = {i: (length * i / n_elements, 0.0) for i in range(n_elements + 1)}
+        elements = tuple(Element(k, (k - 1, k), E, A, I, rho) for k in range(1, n_elements + 1))
+        supports = {} if clamp is None else {clamp: DOF_NAMES}
+        return cls(nodes=nodes, elements=elements, supports=supports, mass=mass,
+                   rotary_inertia=rotary_inertia, name=name)
+
+    def with_factors(self, factors):
+        """A copy with element properties multiplied: ``{(8, "I"): 2.0}``."""
+        by_id = {e.id: e for e in self.elements}
+        new = dict(by_id)
+        for key, f in factors.items():
+            eid, typ = key
+            if eid not in by_id:
+                raise InputError(f"{self.source}: with_factors: unknown element {eid}")
+            if typ not in ELEMENT_PARAMETER_TYPES:
+                raise InputError(f"{self.source}: unknown parameter type {typ!r} for element {eid}; "
+                                 f"choose from {', '.join(ELEMENT_PARAMETER_TYPES)}")
+            e = new[eid]
+            new[eid] = dataclasses.replace(e, **{typ: getattr(e, typ) * float(f)})
+        return dataclasses.replace(self, elements=tuple(new[e.id] for e in self.elements))
+
+    def with_point_masses(self, masses):
+        pm = dict(self.point_masses)
+        for n, m in masses.items():
+            pm[n] = pm.get(n, 0.0) + float(m)
+        return dataclasses.replace(self, point_masses=pm)
+
+    def with_springs(self, springs):
+        return dataclasses.replace(self, springs=tuple(self.springs) + tuple(springs))
+
+    def with_supports(self, supports):
+        return dataclasses.replace(self, supports=dict(supports))
+
+    # ------------------------------------------------------------- validate
+    def validate(self):
+        src = self.source
+        if self.mass not in ("lumped", "consistent"):
+            raise InputError(f"{src}: mass must be 'lumped' or 'consistent', got {self.mass!r}")
+        for nid, xy in self.nodes.items():
+            if len(xy) != 2 or not all(math.isfinite(float(v)) for v in xy):
+                raise InputError(f"{src}: node {nid}: coordinates must be two finite numbers, got {xy!r}")
+        seen = set()
+        for e in self.elements:
+            if e.id in seen:
+                raise InputError(f"{src}: duplicate element id {e.id}")
+            seen.add(e.id)
+            if len(e.nodes) != 2:
+                raise InputError(f"{src}: element {e.id}: needs exactly 2 nodes, got {e.nodes!r}")
+            for n in e.nodes:
+                if n not in self.nodes:
+                    raise InputError(f"{src}: element {e.id}: unknown node {n}")
+            if e.nodes[0] == e.nodes[1]:
+                raise InputError(f"{src}: element {e.id}: both ends are node {e.nodes[0]}")
+            for name in ("E", "A", "I", "rho"):
+                v = getattr(e, name)
+                if not (isinstance(v, (int, float, np.floating)) and math.isfinite(v) and v > 0):
+                    raise InputError(f"{src}: element {e.id}: {name} must be a finite positive number, got {v!r}")
+            (x1, y1), (x2, y2) = self.nodes[e.nodes[0]], self.nodes[e.nodes[1]]
+            if math.hypot(x2 - x1, y2 - y1) <= 0:
+                raise InputError(f"{src}: element {e.id}: zero length (nodes {e.nodes[0]} and {e.nodes[1]} coincide)")
+        for nid, dofs in self.supports.items():
+            if nid not in self.nodes:
+                raise InputError(f"{src}: support: unknown node {nid}")
+            for d in dofs:
+                if d not in DOF_NAMES:
+                    raise InputError(f"{src}: support at node {nid}: unknown dof {d!r}; choose from ux, uy, rz")
+        for nid, m in self.point_masses.items():
+            if nid not in self.nodes:
+                raise InputError(f"{src}: point mass: unknown node {nid}")
+            if not (math.isfinite(m) and m >= 0):
+                raise InputError(f"{src}: point mass at node {nid}: must be finite and >= 0, got {m!r}")
+        for (nid, d, k) in self.springs:
+            if nid not in self.nodes:
+                raise InputError(f"{src}: spring: unknown node {nid}")
+            if d not in DOF_NAMES:
+                raise InputError(f"{src}: spring at node {nid}: unknown dof {d!r}; choose from ux, uy, rz")
+            if not (math.isfinite(k) and k > 0):
+                raise InputError(f"{src}: spring at node {nid} {d}: k must be finite and > 0, got {k!r}")
+
+    # ----------------------------------------------------------------- dofs
+    def dof_map(self):
+        """(free_index, labels): free_index[(node, dof)] -> row in K; labels list."""
+        labels = []
+        for nid in self.nodes:
+            fixed = set(self.supports.get(nid, ()))
+            for d in DOF_NAMES:
+                if d not in fixed:
+                    labels.append((nid, d))
+        return {lab: i for i, lab in enumerate(labels)}, labels
+
+    def element_geometry(self):
+        """Arrays (L, c, s) per element, in element order."""
+        xy = np.array([[*self.nodes[e.nodes[0]], *self.nodes[e.nodes[1]]] for e in self.elements], float)
+        dx, dy = xy[:, 2] - xy[:, 0], xy[:, 3] - xy[:, 1]
+        L = np.hypot(dx, dy)
+        return L, dx / L, dy / L
+
+    def element_dofs(self, index):
+        """(n_elements, 6) free-DOF indices, -1 where the DOF is fixed."""
+        out = np.full((len(self.elements), 6), -1, dtype=np.int64)
+        for k, e in enumerate(self.elements):
+            for a, n in enumerate(e.nodes):
+                for b, d in enumerate(DOF_NAMES):
+                    out[k, 3 * a + b] = index.get((n, d), -1)
+        return out
+
+    # ------------------------------------------------------------ matrices
+    def element_parts(self):
+        """Stacked global element matrices: (k_axial, k_bending, m), each (n_el, 6, 6)."""
+        L, c, s = self.element_geometry()
+        ka = np.empty((len(L), 6, 6))
+        kb = np.empty_like(ka)
+        m = np.empty_like(ka)
+        for k, e in enumerate(self.elements):
+            ka[k], kb[k], m[k] = frame_element_parts(e.E, e.A, e.I, e.rho, L[k], c[k], s[k],
+                                                     self.mass, self.rotary_inertia)
+        return ka, kb, m
+
+    def parametric(self, parameters=None):
+        """The affine parametric model K(p) = K0 + sum p_j dK_j, M(p) likewise.
+
+        ``parameters``: iterable of (element_id, type) with type in I, A, E,
+        rho; default every element's I and A (the paper's choice).
+        """
+        from .parametric import ParametricModel, Parameter, ZoneSet, coo_from_blocks
+
+        index, labels = self.dof_map()
+        if not labels:
+            raise InputError(f"{self.source}: every DOF is fixed: nothing can vibrate")
+        n = len(labels)
+        edofs = self.element_dofs(index)
+        ka, kb, me = self.element_parts()
+        K = coo_from_blocks(edofs, ka + kb, n)
+        M = coo_from_blocks(edofs, me, n)
+        extra_k = []
+        for nid, d, kval in self.springs:
+            i = index.get((nid, d))
+            if i is None:
+                raise InputError(f"{self.source}: spring at node {nid} {d}: that DOF is fixed by a support")
+            extra_k.append((i, kval))
+        pm_rows = []
+        for nid, mval in self.point_masses.items():
+            for d in ("ux", "uy"):
+                i = index.get((nid, d))
+                if i is not None:
+                    pm_rows.append((i, mval))
+        if extra_k:
+            K = K + sp.csc_matrix(([v for _, v in extra_k], ([i for i, _ in extra_k], [i for i, _ in extra_k])), shape=(n, n))
+        if pm_rows:
+            M = M + sp.csc_matrix(([v for _, v in pm_rows], ([i for i, _ in pm_rows], [i for i, _ in pm_rows])), shape=(n, n))
+
+        eid_pos = {e.id: k for k, e in enumerate(self.elements)}
+        if parameters is None:
+            parameters = [(e.id, t) for e in self.elements for t in ("I", "A")]
+        params = []
+        for item in parameters:
+            eid, typ = item
+            if eid not in eid_pos:
+                raise InputError(f"{self.source}: parameter: unknown element {eid}")
+            if typ not in ELEMENT_PARAMETER_TYPES:
+                raise InputError(f"{self.source}: unknown parameter type {typ!r} for element {eid}; "
+                                 f"choose from {', '.join(ELEMENT_PARAMETER_TYPES)}")
+            k = eid_pos[eid]
+            zero = np.zeros((6, 6))
+            dk = {"I": kb[k], "A": ka[k], "E": ka[k] + kb[k], "rho": zero}[typ]
+            dm = {"I": zero, "A": me[k], "E": zero, "rho": me[k]}[typ]
+            params.append(Parameter(key=(eid, typ), zone=eid, dofs=edofs[k], dK=dk, dM=dm,
+                                    text=f"element {eid}: {PARAMETER_WORDS[typ]}"))
+        zones = ZoneSet.from_blocks([e.id for e in self.elements], edofs, ka + kb, n)
+        if extra_k:
+            zones = zones.with_extra("springs", sp.csc_matrix(
+                ([v for _, v in extra_k], ([i for i, _ in extra_k], [i for i, _ in extra_k])), shape=(n, n)))
+        coords = np.array([self.nodes[nid] for nid, _ in labels], float)
+        return ParametricModel(K0=K.tocsc(), M0=M.tocsc(), parameters=tuple(params), zones=zones,
+                               dof_labels=tuple(labels), name=self.name, source=self.source,
+                               dof_coords=coords, frame=self)

@@ -1,0 +1,167 @@
+"""Localization stage: the CRE admissible pairs and the error map.
+
+For each measured mode (lam_i, Pi u_i) we find (u_i, v_i) minimizing (eq. 12)
+
+    E_i^2 = ||u - v||_K^2 + r/(1-r) ||Pi u - Pi u_meas||_{K_r}^2
+    subject to  K v = lam_i M u                                    (eq. 13)
+
+with K_r the Guyan reduction of K on the measured DOFs (paper's remark after
+eq. 13; computed as (Pi K^-1 Pi^T)^-1, which is the same matrix).  With
+w = u - v and the multiplier of the constraint equal to w, stationarity gives
+the symmetric KKT system
+
+    [ c Pi^T K_r Pi    K - lam M ] [u]   [ c Pi^T K_r Pi u_meas ]
+    [ K - lam M          -K      ] [w] = [          0           ]
+
+(c = r/(1-r)); eliminating w gives eq. 15.  It is solved sparsely: never with
+a dense inverse of K.  Global and local errors are eqs. 10-11 and eta^q(s).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from .errors import InputError, SolverError
+
+DIRECT_LIMIT = 20000  # DOFs below which the KKT system is factorized directly
+
+
+def check_r(r):
+    if not (isinstance(r, (int, float, np.floating)) and 0.0 < float(r) < 1.0):
+        raise InputError(f"confidence r must be strictly between 0 and 1, got {r!r}")
+    return float(r)
+
+
+@dataclass(frozen=True)
+class Localization:
+    """Result of the localization stage at parameter vector ``p``.
+
+    ``U``, ``V``: (n_dofs, n_modes) admissible fields; ``um``: the measured
+    shapes as used (normalised to unit K_r-norm); ``eps_modes`` eps_i;
+    ``eps`` the global eps^q (eq. 10); ``zone_eps`` eps^q(s) and
+    ``zone_eta`` eta^q(s) per zone; ``E2`` the modified error (eq. 12) per
+    mode, measurement term included.
+    """
+
+    p: np.ndarray
+    r: float
+    U: np.ndarray
+    V: np.ndarray
+    um: np.ndarray
+    G: np.ndarray
+    sensor_idx: np.ndarray
+    eps_modes: np.ndarray
+    eps: float
+    zone_eps: np.ndarray
+    zone_eta: np.ndarray
+    zone_names: tuple
+    E2: np.ndarray
+    seconds: float
+
+    @property
+    def objective(self):
+        return float(self.E2.sum())
+
+    def ranking(self):
+        """Zone positions sorted by decreasing eps^q(s)."""
+        return np.argsort(-self.zone_eps, kind="stable")
+
+
+def guyan_stiffness(lu, n, idx):
+    """K_r on the measured DOFs, as (Pi K^-1 Pi^T)^-1 (one solve per sensor)."""
+    rhs = np.zeros((n, len(idx)))
+    rhs[idx, np.arange(len(idx))] = 1.0
+    X = lu.solve(rhs)
+    F = X[idx, :]
+    F = 0.5 * (F + F.T)
+    G = np.linalg.inv(F)
+    return 0.5 * (G + G.T)
+
+
+def normalise_shapes(shapes, G):
+    """Scale the measured shapes to equal K_r-norm (sign kept), largest component 1."""
+    nrm = np.sqrt(np.einsum("ij,ik,kj->j", shapes, G, shapes))
+    out = shapes / nrm
+    return out / np.abs(out).max()  # one common factor: components O(1) for the NLP
+
+
+def solve_pairs(K, M, lam, idx, G, um, c, method="auto", lu=None):
+    """Admissible pairs for every mode: returns (U, W) with W = U - V."""
+    n = K.shape[0]
+    q = len(lam)
+    if method == "auto":
+        method = "direct" if n <= DIRECT_LIMIT else "pcg"
+    if method == "pcg":
+        from .krylov import solve_pairs_pcg
+        return solve_pairs_pcg(K, M, lam, idx, G, um, c, lu=lu)
+    m = len(idx)
+    Pt = sp.csc_matrix((np.ones(m), (idx, np.arange(m))), shape=(n, m))
+    A11 = (Pt @ sp.csc_matrix(c * G) @ Pt.T).tocsc()
+    U = np.empty((n, q))
+    W = np.empty((n, q))
+    for i in range(q):
+        Z = (K - lam[i] * M).tocsc()
+        kkt = sp.bmat([[A11, Z], [Z, -K]], format="csc")
+        kkt.sort_indices()
+        rhs = np.zeros(2 * n)
+        rhs[idx] = c * (G @ um[:, i])
+        try:
+            sol = spla.splu(kkt, permc_spec="MMD_AT_PLUS_A").solve(rhs)
+        except RuntimeError as exc:
+            raise SolverError(f"CRE localization: KKT system of mode {i + 1} is singular ({exc})") from None
+        if not np.all(np.isfinite(sol)):
+            raise SolverError(f"CRE localization: KKT solve of mode {i + 1} gave non-finite values")
+        U[:, i], W[:, i] = sol[:n], sol[n:]
+    return U, W
+
+
+def localize(pm, test, r=0.1, p=None, sensor_idx=None, method="auto", G=None):
+    """The localization stage (eqs. 10-16) for model ``pm`` at parameters ``p``."""
+    import time
+
+    t0 = time.perf_counter()
+    r = check_r(r)
+    c = r / (1 - r)
+    p = np.zeros(pm.n_params) if p is None else np.asarray(p, float)
+    idx = pm.sensor_index(test.sensors, test.source) if sensor_idx is None else sensor_idx
+    K, M = pm.K(p), pm.M(p)
+    lu = pm.factor_K(p)
+    n = pm.n_dofs
+    if G is None:
+        G = guyan_stiffness(lu, n, idx)
+    um = normalise_shapes(test.shapes, G)
+    U, W = solve_pairs(K, M, test.lam, idx, G, um, c, method=method, lu=lu)
+    V = U - W
+    eu = np.einsum("ij,ij->j", U, K @ U)
+    ev = np.einsum("ij,ij->j", V, K @ V)
+    ew = np.einsum("ij,ij->j", W, K @ W)
+    denom = 0.5 * (eu + ev)
+    eps_modes = np.sqrt(np.maximum(ew, 0) / denom)
+    res = U[idx, :] - um
+    E2 = ew + c * np.einsum("ij,ik,kj->j", res, G, res)
+    zw = pm.zone_energies(W, p)
+    zu = pm.zone_energies(U, p)
+    zv = pm.zone_energies(V, p)
+    zone_eps = np.sqrt(np.maximum(zw, 0) / denom[None, :]).__pow__(2).sum(axis=1) ** 0.5
+    with np.errstate(invalid="ignore", divide="ignore"):
+        loc = np.where(zu + zv > 0, np.maximum(zw, 0) / (0.5 * (zu + zv)), 0.0)
+    zone_eta = np.sqrt(loc.sum(axis=1))
+    return Localization(p=p, r=r, U=U, V=V, um=um, G=G, sensor_idx=idx, eps_modes=eps_modes,
+                        eps=float(math.sqrt(np.sum(eps_modes**2))), zone_eps=zone_eps, zone_eta=zone_eta,
+                        zone_names=tuple(pm.zones.names), E2=E2, seconds=time.perf_counter() - t0)
+
+
+def objective_at(pm, test, p, r, idx, G, method="auto"):
+    """Sum of E_i^2 (eq. 12) at parameters p, with the stage's fixed K_r = G."""
+    c = r / (1 - r)
+    K, M = pm.K(p), pm.M(p)
+    um = normalise_shapes(test.shapes, G)
+    U, W = solve_pairs(K, M, test.lam, idx, G, um, c, method=method,
+                       lu=pm.factor_K(p) if pm.n_dofs > DIRECT_LIMIT else None)
+    ew = np.einsum("ij,ij->j", W, K @ W)
+    res = U[idx, :] - um
+    return float(np.sum(ew + c * np.einsum("ij,ik,kj->j", res, G, res)))

@@ -1,0 +1,374 @@
+"""The affine parametric model every formulation works on.
+
+    K(p) = K0 + sum_j p_j dK_j,     M(p) = M0 + sum_j p_j dM_j
+
+with p_j the relative change of parameter j (its factor is 1 + p_j).  The
+contributions come either from our own frame elements (``Frame2D.parametric``)
+or from any FE code as named sparse substructure matrices
+(``ParametricModel.from_matrices``).  Error maps are computed per *zone*: a
+zone is an element or a substructure, with its own stiffness matrix K_s.
+
+Everything is stored as COO triplets with a parameter (or zone) index, so that
+quadratic forms for all parameters at once are one ``np.bincount``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from .errors import InputError, SolverError
+
+DENSE_LIMIT = 1500  # below this many DOFs eigenproblems are solved densely
+
+
+def coo_from_blocks(dofs, blocks, n):
+    """Assemble stacked element blocks (n_el, k, k) with dof indices (-1 = fixed)."""
+    rows, cols, vals = _block_triplets(dofs, blocks)
+    return sp.csc_matrix((vals, (rows, cols)), shape=(n, n))
+
+
+def _block_triplets(dofs, blocks, owner=None):
+    k = dofs.shape[1]
+    r = np.repeat(dofs, k, axis=1).reshape(-1)
+    c = np.tile(dofs, (1, k)).reshape(-1)
+    v = blocks.reshape(-1)
+    keep = (r >= 0) & (c >= 0) & (v != 0)
+    if owner is None:
+        return r[keep], c[keep], v[keep]
+    o = np.repeat(np.asarray(owner), k * k)
+    return r[keep], c[keep], v[keep], o[keep]
+
+
+@dataclass(frozen=True)
+class Triplets:
+    """COO triplets with an owner index (parameter or zone) per entry."""
+
+    rows: np.ndarray
+    cols: np.ndarray
+    vals: np.ndarray
+    owner: np.ndarray
+    n_owners: int
+
+    @staticmethod
+    def concat(parts, n_owners):
+        if not parts:
+            z = np.zeros(0, dtype=np.int64)
+            return Triplets(z, z, np.zeros(0), z, n_owners)
+        return Triplets(*(np.concatenate([p[i] for p in parts]) for i in range(4)), n_owners)
+
+    def quad(self, X, Y=None, weights=None):
+        """(n_owners, n_cols): x_i^T A_o y_i for every owner o and column i."""
+        X = np.asarray(X)
+        one = X.ndim == 1
+        X = X.reshape(X.shape[0], -1)
+        Y = X if Y is None else np.asarray(Y).reshape(X.shape[0], -1)
+        v = self.vals if weights is None else self.vals * weights[self.owner]
+        out = np.empty((self.n_owners, X.shape[1]))
+        for i in range(X.shape[1]):
+            out[:, i] = np.bincount(self.owner, weights=v * X[self.rows, i] * Y[self.cols, i],
+                                    minlength=self.n_owners)
+        return out[:, 0] if one else out
+
+    def matrix(self, n, weights=None, select=None):
+        v = self.vals if weights is None else self.vals * weights[self.owner]
+        r, c = self.rows, self.cols
+        if select is not None:
+            mask = np.isin(self.owner, select)
+            r, c, v = r[mask], c[mask], v[mask]
+        return sp.csc_matrix((v, (r, c)), shape=(n, n))
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One updatable quantity: factor (1 + p) on dK, dM.
+
+    ``key`` identifies it, e.g. ``(8, "I")`` or ``("K_Conc3",)``; ``zone`` is
+    the zone (element/substructure) it belongs to; ``text`` names it in words.
+    Either dense local blocks (``dofs``, ``dK``, ``dM``) or sparse matrices
+    (``dK_sparse``, ``dM_sparse``) are given.
+    """
+
+    key: tuple
+    zone: object
+    text: str
+    dofs: np.ndarray | None = None
+    dK: np.ndarray | None = None
+    dM: np.ndarray | None = None
+    dK_sparse: sp.spmatrix | None = None
+    dM_sparse: sp.spmatrix | None = None
+
+    def triplets(self, which):
+        if self.dofs is not None:
+            blk = self.dK if which == "K" else self.dM
+            return _block_triplets(self.dofs[None, :], blk[None, :, :])
+        mat = self.dK_sparse if which == "K" else self.dM_sparse
+        if mat is None:
+            z = np.zeros(0, dtype=np.int64)
+            return z, z, np.zeros(0)
+        c = sp.coo_matrix(mat)
+        keep = c.data != 0
+        return c.row[keep].astype(np.int64), c.col[keep].astype(np.int64), c.data[keep]
+
+    def describe(self):
+        if len(self.key) == 2 and self.key[1] in ("I", "A", "E", "rho"):
+            return {"element": self.key[0], "type": self.key[1]}
+        return {"name": str(self.key[0]), "type": "factor"}
+
+
+class ZoneSet:
+    """Zones of the error map: stiffness triplets per zone, plus names."""
+
+    def __init__(self, names, trip):
+        self.names = list(names)
+        self.trip = trip
+
+    @classmethod
+    def from_blocks(cls, names, dofs, blocks, n):
+        r, c, v, o = _block_triplets(dofs, blocks, owner=np.arange(len(names)))
+        return cls(names, Triplets(r, c, v, o, len(names)))
+
+    @classmethod
+    def from_matrices(cls, named):
+        parts = []
+        for k, (_, mat) in enumerate(named):
+            c = sp.coo_matrix(mat)
+            keep = c.data != 0
+            parts.append((c.row[keep].astype(np.int64), c.col[keep].astype(np.int64), c.data[keep],
+                          np.full(keep.sum(), k, dtype=np.int64)))
+        return cls([nm for nm, _ in named], Triplets.concat(parts, len(named)))
+
+    def with_extra(self, name, mat):
+        c = sp.coo_matrix(mat)
+        k = len(self.names)
+        t = self.trip
+        trip = Triplets(np.concatenate([t.rows, c.row]), np.concatenate([t.cols, c.col]),
+                        np.concatenate([t.vals, c.data]),
+                        np.concatenate([t.owner, np.full(c.nnz, k, dtype=np.int64)]), k + 1)
+        return ZoneSet(self.names + [name], trip)
+
+
+@dataclass(frozen=True)
+class Modes:
+    """Eigen-solution of a model: ``lam`` (rad/s)^2, ``freq`` Hz, ``phi`` (n_dofs, n_modes), M-normalised."""
+
+    lam: np.ndarray
+    phi: np.ndarray
+
+    @property
+    def freq(self):
+        return np.sqrt(np.maximum(self.lam, 0.0)) / (2 * math.pi)
+
+
+@dataclass(frozen=True)
+class ParametricModel:
+    K0: sp.csc_matrix
+    M0: sp.csc_matrix
+    parameters: tuple
+    zones: ZoneSet
+    dof_labels: tuple
+    name: str = "model"
+    source: str = "model"
+    dof_coords: np.ndarray | None = None
+    frame: object = None
+    _cache: dict = field(default_factory=dict, compare=False, repr=False)
+
+    # ---------------------------------------------------------- building
+    @classmethod
+    def from_matrices(cls, K0, M0, stiffness_parts, dof_labels=None, mass_parts=(), name="model",
+                      source="model", zones=None):
+        """Parametric form from any FE code.
+
+        ``K0``, ``M0``: nominal sparse matrices on the free DOFs.
+        ``stiffness_parts``: list of (name, dK_j) whose factors are updated.
+        ``mass_parts``: list of (name, dM_j) (their parameters act on mass).
+        ``zones``: list of (name, K_s) for the error map; default the stiffness parts.
+        """
+        K0 = sp.csc_matrix(K0, dtype=float)
+        M0 = sp.csc_matrix(M0, dtype=float)
+        n = K0.shape[0]
+        if K0.shape != (n, n) or M0.shape != (n, n):
+            raise InputError(f"{source}: K0 {K0.shape} and M0 {M0.shape} must be square and the same size")
+        for what, mat in (("K0", K0), ("M0", M0)):
+            if not np.all(np.isfinite(mat.data)):
+                raise InputError(f"{source}: {what} contains NaN or inf")
+        params = []
+        for nm, dk in stiffness_parts:
+            dk = sp.csc_matrix(dk, dtype=float)
+            if dk.shape != (n, n):
+                raise InputError(f"{source}: stiffness part {nm!r} has shape {dk.shape}, expected {(n, n)}")
+            params.append(Parameter(key=(nm,), zone=nm, text=f"substructure {nm}: stiffness", dK_sparse=dk))
+        for nm, dm in mass_parts:
+            dm = sp.csc_matrix(dm, dtype=float)
+            if dm.shape != (n, n):
+                raise InputError(f"{source}: mass part {nm!r} has shape {dm.shape}, expected {(n, n)}")
+            params.append(Parameter(key=(nm + ":mass",), zone=nm, text=f"substructure {nm}: mass", dM_sparse=dm))
+        zone_list = zones if zones is not None else list(stiffness_parts)
+        zs = ZoneSet.from_matrices(zone_list)
+        if dof_labels is None:
+            dof_labels = tuple((i, "dof") for i in range(n))
+        return cls(K0=K0, M0=M0, parameters=tuple(params), zones=zs, dof_labels=tuple(dof_labels),
+                   name=name, source=source)
+
+    # ---------------------------------------------------------- sizes
+    @property
+    def n_dofs(self):
+        return self.K0.shape[0]
+
+    @property
+    def n_params(self):
+        return len(self.parameters)
+
+    def param_index(self, key):
+        idx = self._cache.get("pidx")
+        if idx is None:
+            idx = {p.key: j for j, p in enumerate(self.parameters)}
+            self._cache["pidx"] = idx
+        if key not in idx:
+            raise InputError(f"{self.source}: {key!r} is not a candidate parameter of this model")
+        return idx[key]
+
+    def triplets(self, which):
+        t = self._cache.get(which)
+        if t is None:
+            parts = []
+            for j, p in enumerate(self.parameters):
+                r, c, v = p.triplets(which)
+                parts.append((r, c, v, np.full(len(v), j, dtype=np.int64)))
+            t = Triplets.concat(parts, self.n_params)
+            self._cache[which] = t
+        return t
+
+    def param_zones(self):
+        """Zone index of every parameter (-1 if its zone is not in the map)."""
+        pz = self._cache.get("pzone")
+        if pz is None:
+            zidx = {nm: k for k, nm in enumerate(self.zones.names)}
+            pz = np.array([zidx.get(p.zone, -1) for p in self.parameters], dtype=np.int64)
+            self._cache["pzone"] = pz
+        return pz
+
+    # ---------------------------------------------------------- matrices
+    def _p(self, p):
+        if p is None:
+            return np.zeros(self.n_params)
+        p = np.asarray(p, float)
+        if p.shape != (self.n_params,):
+            raise InputError(f"parameter vector has shape {p.shape}, expected ({self.n_params},)")
+        return p
+
+    def K(self, p=None):
+        p = self._p(p)
+        if not np.any(p):
+            return self.K0
+        return (self.K0 + self.triplets("K").matrix(self.n_dofs, weights=p)).tocsc()
+
+    def M(self, p=None):
+        p = self._p(p)
+        if not np.any(p):
+            return self.M0
+        return (self.M0 + self.triplets("M").matrix(self.n_dofs, weights=p)).tocsc()
+
+    def zone_energies(self, X, p=None, Y=None):
+        """(n_zones, n_cols): x^T K_s(p) y for every zone s."""
+        p = self._p(p)
+        e = self.zones.trip.quad(X, Y)
+        if np.any(p):
+            pz = self.param_zones()
+            q = self.triplets("K").quad(X, Y, weights=p)  # (n_params, q)
+            ok = pz >= 0
+            one = q.ndim == 1
+            q2 = q.reshape(self.n_params, -1)
+            e2 = e.reshape(len(self.zones.names), -1)
+            np.add.at(e2, pz[ok], q2[ok])
+            e = e2[:, 0] if one else e2
+        return e
+
+    # ---------------------------------------------------------- sensors
+    def sensor_index(self, sensors, source="test data"):
+        index = {lab: i for i, lab in enumerate(self.dof_labels)}
+        known_nodes = {n for n, _ in self.dof_labels}
+        frame = self.frame
+        out = []
+        for k, s in enumerate(sensors):
+            s = tuple(s)
+            if s in index:
+                out.append(index[s])
+                continue
+            node, dof = s
+            if frame is not None and node in frame.nodes and dof in frame.supports.get(node, ()):
+                raise InputError(f"{source}: sensor {k + 1} (node {node}, {dof}) is on a DOF fixed by a support")
+            if node not in known_nodes and (frame is None or node not in frame.nodes):
+                raise InputError(f"{source}: sensor {k + 1}: node {node} is not in the model")
+            raise InputError(f"{source}: sensor {k + 1}: node {node} has no free DOF {dof!r}")
+        if len(set(out)) != len(out):
+            raise InputError(f"{source}: the same DOF is listed twice among the sensors")
+        return np.array(out, dtype=np.int64)
+
+    # ---------------------------------------------------------- eigen
+    def modes(self, n_modes, p=None):
+        """Lowest ``n_modes`` modes of K(p) x = lam M(p) x (M may be singular)."""
+        K, M = self.K(p), self.M(p)
+        n = self.n_dofs
+        n_mass = int(np.count_nonzero(abs(M).sum(axis=0)))
+        if n_modes > n_mass:
+            raise InputError(f"{self.source}: asked for {n_modes} modes but the model has only "
+                             f"{n_mass} DOFs with mass")
+        if n <= DENSE_LIMIT:
+            Kd, Md = K.toarray(), M.toarray()
+            try:
+                # M x = mu K x with K positive definite; lam = 1/mu.  Works for singular M.
+                c = sla.cholesky(Kd, lower=True)
+            except sla.LinAlgError:
+                raise InputError(f"{self.source}: the stiffness matrix is singular: the structure is a "
+                                 f"mechanism (add supports or check connectivity)") from None
+            dk = np.diag(Kd)
+            if np.min(np.abs(np.diag(c))) ** 2 < 1e-12 * dk.max():
+                raise InputError(f"{self.source}: the stiffness matrix is singular: the structure is a "
+                                 f"mechanism (add supports or check connectivity)")
+            mu, y = sla.eigh(Md, Kd, subset_by_index=[n - n_modes, n - 1], driver="gvx")
+            mu, y = mu[::-1], y[:, ::-1]
+            lam = 1.0 / mu
+        else:
+            lu = self.factor_K(p)
+            op = spla.LinearOperator((n, n), matvec=lambda x: lu.solve(np.asarray(M @ x).ravel()))
+            try:
+                mu, y = spla.eigsh(op, k=n_modes, M=None, which="LM", tol=1e-10,
+                                   ncv=min(n, max(2 * n_modes + 1, 20)))
+            except spla.ArpackError as exc:
+                raise SolverError(f"{self.source}: eigen-solution failed: {exc}") from None
+            order = np.argsort(-mu)
+            mu, y = mu[order], y[:, order]
+            lam = 1.0 / mu
+        # M-normalise and fix the sign (largest component positive)
+        mnorm = np.sqrt(np.einsum("ij,ij->j", y, M @ y))
+        y = y / mnorm
+        big = np.argmax(np.abs(y), axis=0)
+        y = y * np.sign(y[big, np.arange(y.shape[1])])
+        return Modes(lam=lam, phi=y)
+
+    def factor_K(self, p=None):
+        """Sparse LU of K(p) (symmetric ordering); raises InputError for a mechanism."""
+        key = ("luK", None if p is None else np.asarray(p).tobytes())
+        lu = self._cache.get(key)
+        if lu is None:
+            K = self.K(p)
+            K.sort_indices()
+            try:
+                lu = spla.splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                               options={"SymmetricMode": True})
+            except RuntimeError:
+                raise InputError(f"{self.source}: the stiffness matrix is singular: the structure is a "
+                                 f"mechanism (add supports or check connectivity)") from None
+            d = np.abs(lu.U.diagonal())
+            if d.min() < 1e-13 * d.max():
+                raise InputError(f"{self.source}: the stiffness matrix is singular: the structure is a "
+                                 f"mechanism (add supports or check connectivity)")
+            for old in [k for k in self._cache if isinstance(k, tuple)][:-2]:
+                del self._cache[old]  # keep the last few factorizations only
+            self._cache[key] = lu
+        return lu

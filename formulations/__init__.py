@@ -1,0 +1,1 @@
+"""NLP formulations of the CRE updating problem, one module each."""

@@ -1,0 +1,223 @@
+"""Joint CRE correction NLP (Ladeveze, Nedjar & Reynier 1994, "Correction Process").
+
+Decision variables: u_i, v_i for every measured mode i and the selected
+parameters p.  With K(p) = K_base + sum_j p_j dK_j and M(p) likewise:
+
+    minimize    sum_i ||u_i - v_i||^2_{K(p)} + r/(1-r) ||Pi u_i - Pi u_meas,i||^2_{K_r}     (eq. 12, summed)
+    subject to  K(p) v_i = lam_i M(p) u_i                     for every i               (eq. 13, "equilibrium")
+                u_i^T M(p) u_j = 0                             for i < j                 ("orthogonality")
+                p_lo <= p <= p_hi                              (K(p), M(p) stay positive definite)
+
+The paper eliminates u, v (eq. 15) and runs a conjugate gradient on p; here the
+whole problem is one NLP solved by IPOPT (exact Hessian, MUMPS).  K(p) is
+built through a nonzero map on the union pattern of |K_base| and every |dK_j|
+(never from a numeric sum, where couplings could cancel).  Equilibrium rows are
+scaled by 1/diag(K_base); the objective by its value at the warm start.
+Measured data (lam, Pi u_meas, K_r, r) enter as NLP parameters.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+import scipy.sparse as sp
+
+from cre_nlp.errors import SolverError
+
+NAME = "cre_joint"
+
+IPOPT_DEFAULTS = {
+    "linear_solver": "mumps",
+    "tol": 1e-9,
+    "acceptable_tol": 1e-6,
+    "max_iter": 500,
+    "print_level": 0,
+    "sb": "yes",
+    "mu_strategy": "monotone",
+}
+
+
+@dataclass(frozen=True)
+class SolverStats:
+    status: str
+    success: bool
+    iterations: int
+    seconds: float
+    build_seconds: float
+    objective: float
+
+    def to_dict(self):
+        return {"status": self.status, "success": self.success, "iterations": self.iterations,
+                "seconds": round(self.seconds, 4), "build_seconds": round(self.build_seconds, 4),
+                "objective": self.objective}
+
+
+@dataclass(frozen=True)
+class JointSolution:
+    p_active: np.ndarray
+    U: np.ndarray
+    V: np.ndarray
+    stats: SolverStats
+    equilibrium_residual: float  # max_i ||K v_i - lam_i M u_i|| / ||K v_i||
+    orthogonality_residual: float  # max_{i<j} |u_i^T M u_j| / sqrt(m_ii m_jj)
+
+
+def _keys(mat):
+    c = sp.coo_matrix(mat)
+    return c.col.astype(np.int64) * mat.shape[0] + c.row.astype(np.int64), c.data
+
+
+def _nonzero_map(base, parts):
+    """Union pattern (casadi Sparsity), base nonzeros, and B (nnz x n_parts)."""
+    n = base.shape[0]
+    kb, vb = _keys(base)
+    all_keys = [kb] + [_keys(d)[0] for d in parts]
+    union = np.unique(np.concatenate(all_keys))
+    base_nz = np.zeros(len(union))
+    np.add.at(base_nz, np.searchsorted(union, kb), vb)
+    rows, cols, vals = [], [], []
+    for j, d in enumerate(parts):
+        k, v = _keys(d)
+        rows.append(np.searchsorted(union, k))
+        cols.append(np.full(len(k), j))
+        vals.append(v)
+    B = sp.csc_matrix((np.concatenate(vals) if vals else [],
+                       (np.concatenate(rows) if rows else [], np.concatenate(cols) if cols else [])),
+                      shape=(len(union), len(parts)))
+    col = union // n
+    row = union % n
+    indptr = np.searchsorted(col, np.arange(n + 1))
+    spars = ca.Sparsity(n, n, indptr.astype(np.int64).tolist(), row.astype(np.int64).tolist())
+    return spars, base_nz, B
+
+
+def _dm_sparse(B):
+    B = sp.csc_matrix(B)
+    B.sort_indices()
+    s = ca.Sparsity(B.shape[0], B.shape[1], B.indptr.astype(np.int64).tolist(), B.indices.astype(np.int64).tolist())
+    return ca.DM(s, B.data)
+
+
+class JointNLP:
+    """The joint CRE NLP for one model, one test and one set of free parameters.
+
+    Build once; ``solve`` may be called again (new warm start, bounds, r or
+    stage matrices K_r) without rebuilding.
+    """
+
+    def __init__(self, pm, test, active, p_fixed, sensor_idx, ipopt_options=None, orthogonality=True):
+        t0 = time.perf_counter()
+        self.pm = pm
+        self.active = np.asarray(active, dtype=int)
+        self.idx = np.asarray(sensor_idx)
+        n, q, m = pm.n_dofs, test.n_modes, len(sensor_idx)
+        self.n, self.q, self.m = n, q, m
+        self.lam = np.asarray(test.lam, float)
+        p_base = np.asarray(p_fixed, float).copy()
+        p_base[self.active] = 0.0
+        self.p_base = p_base
+        Kb, Mb = pm.K(p_base), pm.M(p_base)
+        dK = [pm.triplets("K").matrix(n, select=[j]) for j in self.active]
+        dM = [pm.triplets("M").matrix(n, select=[j]) for j in self.active]
+        mass_free = [j for j, d in enumerate(dM) if d.nnz]
+
+        p = ca.SX.sym("p", len(self.active))
+        U = ca.SX.sym("U", n, q)
+        V = ca.SX.sym("V", n, q)
+        # NLP parameters: c = r/(1-r), measured shapes (m x q), K_r (m x m), objective scale
+        c = ca.SX.sym("c")
+        um = ca.SX.sym("um", m, q)
+        G = ca.SX.sym("G", m, m)
+        jscale = ca.SX.sym("jscale")
+        ospar = ca.SX.sym("oscale", max(q * (q - 1) // 2, 1))
+
+        sK, kb_nz, BK = _nonzero_map(Kb, dK)
+        Kp = ca.SX(sK, ca.DM(kb_nz) + ca.mtimes(_dm_sparse(BK), p))
+        if mass_free:
+            sM, mb_nz, BM = _nonzero_map(Mb, dM)
+            Mp = ca.SX(sM, ca.DM(mb_nz) + ca.mtimes(_dm_sparse(BM), p))
+        else:
+            Mb = sp.csc_matrix(Mb)
+            Mb.sort_indices()
+            Mp = _dm_sparse(Mb)
+
+        W = U - V
+        KW = ca.mtimes(Kp, W)
+        cre = ca.sum1(ca.sum2(W * KW))
+        R = U[self.idx.tolist(), :] - um
+        meas = ca.sum1(ca.sum2(R * ca.mtimes(G, R)))
+        J = (cre + c * meas) / jscale
+
+        dK_diag = np.asarray(Kb.diagonal()).ravel()
+        dK_diag = np.where(dK_diag > 0, dK_diag, 1.0)
+        rs = ca.DM(1.0 / dK_diag)
+        MU = ca.mtimes(Mp, U)
+        eq = (ca.mtimes(Kp, V) - ca.mtimes(MU, ca.diag(ca.DM(self.lam)))) * ca.repmat(rs, 1, q)
+        g = [ca.vec(eq)]
+        self.n_orth = 0
+        if orthogonality and q > 1:
+            orth = []
+            for i in range(q):
+                for j in range(i + 1, q):
+                    orth.append(ca.dot(U[:, i], MU[:, j]))
+            self.n_orth = len(orth)
+            g.append(ca.vertcat(*orth) * ospar)
+        x = ca.vertcat(ca.vec(U), ca.vec(V), p)
+        par = ca.vertcat(c, ca.vec(um), ca.vec(G), jscale, ospar)
+        opts = {"ipopt": {**IPOPT_DEFAULTS, **(ipopt_options or {})}, "print_time": False,
+                "error_on_fail": False}
+        self.solver = ca.nlpsol("cre_joint", "ipopt", {"x": x, "f": J, "g": ca.vertcat(*g), "p": par}, opts)
+        self.n_g = int(ca.vertcat(*g).numel())
+        self.Kb, self.Mb, self.dK, self.dM = Kb, Mb, dK, dM
+        self.build_seconds = time.perf_counter() - t0
+
+    def matrices(self, p_active):
+        K = self.Kb + sum((pj * d for pj, d in zip(p_active, self.dK)), sp.csc_matrix(self.Kb.shape))
+        M = self.Mb + sum((pj * d for pj, d in zip(p_active, self.dM)), sp.csc_matrix(self.Mb.shape))
+        return sp.csc_matrix(K), sp.csc_matrix(M)
+
+    def solve(self, p0, U0, V0, um, G, r, lb=-0.95, ub=9.0):
+        n, q = self.n, self.q
+        c = r / (1 - r)
+        K0, M0 = self.matrices(p0)
+        W0 = U0 - V0
+        res0 = U0[self.idx, :] - um
+        j0 = float(np.einsum("ij,ij->", W0, K0 @ W0) + c * np.einsum("ij,ik,kj->", res0, G, res0))
+        jscale = max(j0, 1e-300)
+        MU = M0 @ U0
+        mu = np.einsum("ij,ij->j", U0, MU)
+        osc = [1.0 / np.sqrt(mu[i] * mu[j]) for i in range(q) for j in range(i + 1, q)] or [1.0]
+        par = np.concatenate([[c], um.T.reshape(-1), G.T.reshape(-1), [jscale], osc])
+        x0 = np.concatenate([U0.T.reshape(-1), V0.T.reshape(-1), p0])
+        na = len(self.active)
+        lbx = np.concatenate([np.full(2 * n * q, -np.inf), np.broadcast_to(lb, na)])
+        ubx = np.concatenate([np.full(2 * n * q, np.inf), np.broadcast_to(ub, na)])
+        t0 = time.perf_counter()
+        sol = self.solver(x0=x0, p=par, lbx=lbx, ubx=ubx, lbg=0, ubg=0)
+        wall = time.perf_counter() - t0
+        st = self.solver.stats()
+        status = str(st.get("return_status", "unknown"))
+        xs = np.asarray(sol["x"]).ravel()
+        U = xs[: n * q].reshape(q, n).T
+        V = xs[n * q: 2 * n * q].reshape(q, n).T
+        pa = xs[2 * n * q:]
+        ok = bool(st.get("success", False)) or status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+        stats = SolverStats(status=status, success=ok, iterations=int(st.get("iter_count", -1)),
+                            seconds=float(st.get("t_wall_total", wall)), build_seconds=self.build_seconds,
+                            objective=float(sol["f"]) * jscale)
+        if not np.all(np.isfinite(xs)):
+            raise SolverError("joint CRE NLP returned non-finite values", status)
+        K, M = self.matrices(pa)
+        KV = K @ V
+        rres = KV - (M @ U) * self.lam[None, :]
+        eqr = float(np.max(np.linalg.norm(rres, axis=0) / np.maximum(np.linalg.norm(KV, axis=0), 1e-300)))
+        MU = M @ U
+        mm = np.einsum("ij,ij->j", U, MU)
+        orth = 0.0
+        for i in range(q):
+            for j in range(i + 1, q):
+                orth = max(orth, abs(U[:, i] @ MU[:, j]) / np.sqrt(mm[i] * mm[j]))
+        return JointSolution(p_active=pa, U=U, V=V, stats=stats, equilibrium_residual=eqr,
+                             orthogonality_residual=orth)
