@@ -28,6 +28,7 @@ import scipy.sparse.linalg as spla
 from .errors import InputError, SolverError
 
 DIRECT_LIMIT = 20000  # DOFs below which the KKT system is factorized directly
+DENSE_LIMIT = 400  # DOFs below which the KKT systems of all modes are solved densely, batched
 
 
 def check_r(r):
@@ -82,6 +83,31 @@ def guyan_stiffness(lu, n, idx):
     return 0.5 * (G + G.T)
 
 
+def measurement_norm(lu, n, idx, test, weighting="auto"):
+    """The norm on the measured DOFs: K_r (Guyan, the paper's choice) or, when
+    the test states shape standard deviations (``weighting="auto"``/``"std"``),
+    diag(1/sigma_k^2) with sigma_k the rms over modes of sensor k's relative std,
+    scaled so that the measured shapes have the same total norm as with K_r
+    (which keeps the meaning of r)."""
+    Kr = guyan_stiffness(lu, n, idx)
+    if weighting not in ("auto", "guyan", "std"):
+        raise InputError(f"weighting must be 'auto', 'guyan' or 'std', got {weighting!r}")
+    if weighting == "guyan" or (weighting == "auto" and test.shape_std is None):
+        return Kr
+    if test.shape_std is None:
+        raise InputError(f"{test.source}: weighting 'std' needs shape_std in the test data")
+    rel = test.shape_std / np.linalg.norm(test.shapes, axis=0)[None, :]
+    sig = np.sqrt(np.mean(rel**2, axis=1))
+    pos = sig[sig > 0]
+    if pos.size == 0:
+        return Kr
+    sig = np.where(sig > 0, sig, pos.min())  # an exact sensor gets the best stated accuracy
+    G = np.diag(1.0 / sig**2)
+    u = test.shapes / np.linalg.norm(test.shapes, axis=0)[None, :]
+    scale = np.einsum("ij,ik,kj->", u, Kr, u) / np.einsum("ij,ik,kj->", u, G, u)
+    return G * scale
+
+
 def normalise_shapes(shapes, G):
     """Scale the measured shapes to equal K_r-norm (sign kept), largest component 1."""
     nrm = np.sqrt(np.einsum("ij,ik,kj->j", shapes, G, shapes))
@@ -94,7 +120,9 @@ def solve_pairs(K, M, lam, idx, G, um, c, method="auto", lu=None):
     n = K.shape[0]
     q = len(lam)
     if method == "auto":
-        method = "direct" if n <= DIRECT_LIMIT else "pcg"
+        method = "dense" if n <= DENSE_LIMIT else "direct" if n <= DIRECT_LIMIT else "pcg"
+    if method == "dense":
+        return _solve_pairs_dense(K, M, lam, idx, G, um, c)
     if method == "pcg":
         from .krylov import solve_pairs_pcg
         return solve_pairs_pcg(K, M, lam, idx, G, um, c, lu=lu)
@@ -119,8 +147,42 @@ def solve_pairs(K, M, lam, idx, G, um, c, method="auto", lu=None):
     return U, W
 
 
-def localize(pm, test, r=0.1, p=None, sensor_idx=None, method="auto", G=None):
-    """The localization stage (eqs. 10-16) for model ``pm`` at parameters ``p``."""
+def _dense(a):
+    return a.toarray() if hasattr(a, "toarray") else np.asarray(a)
+
+
+def _solve_pairs_dense(K, M, lam, idx, G, um, c):
+    """All modes' KKT systems at once, dense and batched (small models)."""
+    K, M = _dense(K), _dense(M)
+    n, q = K.shape[0], len(lam)
+    kkt = np.zeros((q, 2 * n, 2 * n))
+    Z = K[None, :, :] - lam[:, None, None] * M[None, :, :]
+    kkt[:, :n, n:] = Z
+    kkt[:, n:, :n] = Z
+    kkt[:, n:, n:] = -K
+    kkt[:, idx[:, None], idx[None, :]] += c * G
+    rhs = np.zeros((q, 2 * n))
+    rhs[:, idx] = c * (um.T @ G)
+    try:
+        sol = np.linalg.solve(kkt, rhs[:, :, None])[:, :, 0]
+    except np.linalg.LinAlgError:
+        raise SolverError("CRE localization: a KKT system is singular") from None
+    return sol[:, :n].T.copy(), sol[:, n:].T.copy()
+
+
+def objective_from(K, M, lam, idx, G, um, c, method="auto", lu=None):
+    """Sum of E_i^2 (eq. 12) for given matrices (measured shapes ``um`` already normalised)."""
+    U, W = solve_pairs(K, M, lam, idx, G, um, c, method=method, lu=lu)
+    ew = np.einsum("ij,ij->j", W, K @ W)
+    res = U[idx, :] - um
+    return float(np.sum(ew + c * np.einsum("ij,ik,kj->j", res, G, res)))
+
+
+def localize(pm, test, r=0.1, p=None, sensor_idx=None, method="auto", G=None, weighting="auto"):
+    """The localization stage (eqs. 10-16) for model ``pm`` at parameters ``p``.
+
+    ``G``: the norm on the measured DOFs (default from ``measurement_norm``).
+    """
     import time
 
     t0 = time.perf_counter()
@@ -132,7 +194,7 @@ def localize(pm, test, r=0.1, p=None, sensor_idx=None, method="auto", G=None):
     lu = pm.factor_K(p)
     n = pm.n_dofs
     if G is None:
-        G = guyan_stiffness(lu, n, idx)
+        G = measurement_norm(lu, n, idx, test, weighting)
     um = normalise_shapes(test.shapes, G)
     U, W = solve_pairs(K, M, test.lam, idx, G, um, c, method=method, lu=lu)
     V = U - W
@@ -157,11 +219,6 @@ def localize(pm, test, r=0.1, p=None, sensor_idx=None, method="auto", G=None):
 
 def objective_at(pm, test, p, r, idx, G, method="auto"):
     """Sum of E_i^2 (eq. 12) at parameters p, with the stage's fixed K_r = G."""
-    c = r / (1 - r)
-    K, M = pm.K(p), pm.M(p)
-    um = normalise_shapes(test.shapes, G)
-    U, W = solve_pairs(K, M, test.lam, idx, G, um, c, method=method,
-                       lu=pm.factor_K(p) if pm.n_dofs > DIRECT_LIMIT else None)
-    ew = np.einsum("ij,ij->j", W, K @ W)
-    res = U[idx, :] - um
-    return float(np.sum(ew + c * np.einsum("ij,ik,kj->j", res, G, res)))
+    big = pm.n_dofs > DIRECT_LIMIT
+    return objective_from(pm.K(p), pm.M(p), test.lam, idx, G, normalise_shapes(test.shapes, G), r / (1 - r),
+                          method=method, lu=pm.factor_K(p) if big else None)

@@ -178,14 +178,16 @@ class JointNLP:
         M = self.Mb + sum((pj * d for pj, d in zip(p_active, self.dM)), sp.csc_matrix(self.Mb.shape))
         return sp.csc_matrix(K), sp.csc_matrix(M)
 
-    def solve(self, p0, U0, V0, um, G, r, lb=-0.95, ub=9.0):
+    def solve(self, p0, U0, V0, um, G, r, lb=-0.95, ub=9.0, jscale=None):
+        """Solve from the warm start (p0, U0, V0); ``jscale`` divides the objective
+        (default: its value at the warm start)."""
         n, q = self.n, self.q
         c = r / (1 - r)
         K0, M0 = self.matrices(p0)
         W0 = U0 - V0
         res0 = U0[self.idx, :] - um
         j0 = float(np.einsum("ij,ij->", W0, K0 @ W0) + c * np.einsum("ij,ik,kj->", res0, G, res0))
-        jscale = max(j0, 1e-300)
+        jscale = max(j0 if jscale is None else jscale, 1e-300)
         MU = M0 @ U0
         mu = np.einsum("ij,ij->j", U0, MU)
         osc = [1.0 / np.sqrt(mu[i] * mu[j]) for i in range(q) for j in range(i + 1, q)] or [1.0]

@@ -1,0 +1,128 @@
+"""Command line: ``cre-nlp run CASE.py`` and ``cre-nlp update MODEL.json TEST.json``.
+
+Both print the readable report; ``--json OUT`` also writes the JSON report.
+Errors in the input are one line on stderr (exit status 2); a failed solve
+exits with status 3.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import os
+import sys
+import warnings
+
+from .errors import InputError, SolverError
+
+
+def load_case(path):
+    """Import a case script; it must define ``run(progress=None)`` returning an
+    UpdateResult, or the names ``model`` and ``test`` (and optionally ``strategy``)."""
+    if not os.path.isfile(path):
+        raise InputError(f"{path}: case script not found")
+    name = "cre_case_" + os.path.splitext(os.path.basename(path))[0]
+    spec = importlib.util.spec_from_file_location(name, path)
+    if spec is None or spec.loader is None:
+        raise InputError(f"{path}: not a Python script")
+    module = importlib.util.module_from_spec(spec)
+    try:
+        spec.loader.exec_module(module)
+    except (InputError, SolverError):
+        raise
+    except SyntaxError as exc:
+        raise InputError(f"{path}: line {exc.lineno}: syntax error: {exc.msg}") from None
+    return module
+
+
+def run_case(path, progress=None):
+    from .strategy import update
+
+    module = load_case(path)
+    if hasattr(module, "run"):
+        return module.run(progress=progress)
+    if hasattr(module, "model") and hasattr(module, "test"):
+        return update(module.model, module.test, getattr(module, "strategy", None), progress=progress)
+    raise InputError(f"{path}: a case script must define run(progress=None), or model and test")
+
+
+def _write_json(path, data):
+    try:
+        with open(path, "w", encoding="utf-8") as fh:
+            json.dump(data, fh, indent=2)
+    except OSError as exc:
+        raise InputError(f"{path}: cannot write the JSON report: {exc.strerror}") from None
+
+
+def _staged_from_args(args):
+    from .strategy import Staged
+
+    kw = {}
+    if args.r:
+        kw["r"] = tuple(args.r)
+    if args.max_stages is not None:
+        kw["max_stages"] = args.max_stages
+    return Staged(**kw)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(prog="cre-nlp", description="FE model updating from modal tests by the "
+                                     "error in constitutive relation (joint CasADi/IPOPT NLP).")
+    sub = parser.add_subparsers(dest="command", required=True)
+    p_run = sub.add_parser("run", help="run a case script (cases/*.py) and print the report")
+    p_run.add_argument("case")
+    p_upd = sub.add_parser("update", help="update a model (JSON) from test data (JSON)")
+    p_upd.add_argument("model")
+    p_upd.add_argument("test")
+    p_upd.add_argument("--r", type=float, nargs="+", help="confidence r per stage (default: see README)")
+    p_upd.add_argument("--max-stages", type=int, default=None)
+    p_upd.add_argument("--updated-model", metavar="OUT", help="write the updated model (same JSON format)")
+    for p in (p_run, p_upd):
+        p.add_argument("--json", metavar="OUT", help="write the JSON report here")
+        p.add_argument("--quiet", action="store_true", help="no progress lines")
+    args = parser.parse_args(argv)
+    progress = None if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            if args.command == "run":
+                result = run_case(args.case, progress)
+            else:
+                from . import io
+                from .strategy import update
+
+                frame, candidates = io.load_model(args.model)
+                test = io.load_test(args.test)
+                result = update(frame, test, _staged_from_args(args), candidates=candidates, progress=progress)
+                if args.updated_model:
+                    io.save_model(args.updated_model, updated_frame(frame, result), candidates)
+        if args.json:  # results first, so that nothing is lost if printing fails
+            _write_json(args.json, result.to_dict())
+        for w in caught:
+            print(f"warning: {w.message}", file=sys.stderr)
+        print(result.summary())
+        if args.json:
+            print(f"JSON report written to {args.json}")
+    except InputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except SolverError as exc:
+        print(f"solver error: {exc}", file=sys.stderr)
+        return 3
+    except BrokenPipeError:  # output piped into head & co.
+        sys.stderr.close()
+        return 0
+    return 0
+
+
+def updated_frame(frame, result):
+    """The Frame2D with the update's factors applied (element parameters only)."""
+    factors = {}
+    for _, key, fac in result.corrections():
+        if len(key) == 2:
+            factors[key] = factors.get(key, 1.0) * fac
+    return frame.with_factors(factors)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,549 @@
+"""Reading and writing models and test data as JSON files (SI units).
+
+Model file::
+
+    {"name": "...", "mass": "lumped" | "consistent",
+     "rotary_inertia": true,                         (optional, lumped mass only)
+     "nodes": [{"id": 0, "x": 0.0, "y": 0.0}, ...],
+     "materials": {"steel": {"E": 2e11, "rho": 7800}},
+     "sections": {"bar": {"A": 1e-4, "I": 8.33e-10}},
+     "elements": [{"id": 1, "nodes": [0, 1], "material": "steel", "section": "bar"}, ...],
+     "supports": [{"node": 0, "dofs": ["ux", "uy", "rz"]}],
+     "point_masses": [{"node": 5, "m": 0.1}],       (optional)
+     "springs": [{"node": 0, "dof": "rz", "k": 1e4}],  (optional)
+     "parameters": [{"element": 8, "type": "I"}, ...]  (optional)}
+
+Test file::
+
+    {"sensors": [{"node": 3, "dof": "uy"}, ...],
+     "modes": [{"frequency": 2.538, "shape": [...one value per sensor...],
+                "frequency_std": 0.05, "shape_std": [...]}, ...]}   (std optional)
+
+Every object may also hold a ``"comment"`` key, which is ignored.  Anything
+wrong in a file raises ``InputError`` with a one-line message naming the file,
+the item and the problem.  Floats are written with ``repr`` precision, so a
+saved model loads back exactly.
+"""
+from __future__ import annotations
+
+import json
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+from .fe import DOF_NAMES, ELEMENT_PARAMETER_TYPES, Element, Frame2D
+from .testdata import TestData
+
+__all__ = ["load_model", "save_model", "model_to_dict", "model_from_dict",
+           "load_test", "save_test", "test_to_dict", "test_from_dict"]
+
+_IGNORED_KEYS = ("comment",)
+
+
+# --------------------------------------------------------------------------
+# JSON reading with one-line errors
+# --------------------------------------------------------------------------
+class _Constant:
+    """A NaN/Infinity token met while parsing; remembers where it was."""
+
+    def __init__(self, token, line=None, col=None):
+        self.token, self.line, self.col = token, line, col
+
+    def where(self):
+        return "" if self.line is None else f" (line {self.line}, column {self.col})"
+
+    def __repr__(self):
+        return self.token
+
+
+# A JSON string, or a NaN / Infinity / -Infinity token outside strings.
+_TOKENS = re.compile(r'"(?:[^"\\]|\\.)*"|(-?Infinity|NaN)')
+
+
+def _constant_positions(text):
+    out = []
+    for m in _TOKENS.finditer(text):
+        if m.group(1):
+            line = text.count("\n", 0, m.start()) + 1
+            col = m.start() - (text.rfind("\n", 0, m.start()) + 1) + 1
+            out.append((line, col))
+    return out
+
+
+class _DuplicateKey(Exception):
+    pass
+
+
+def _no_duplicates(pairs):
+    out = {}
+    for k, v in pairs:
+        if k in out:
+            raise _DuplicateKey(k)
+        out[k] = v
+    return out
+
+
+def _read_json(path):
+    """(data, name): the parsed file and the file name used in messages."""
+    p = Path(path)
+    name = p.name or str(path)
+    try:
+        raw = p.read_bytes()
+    except FileNotFoundError:
+        raise InputError(f"{name}: file not found (looked for {path})") from None
+    except IsADirectoryError:
+        raise InputError(f"{name}: is a directory, not a file ({path})") from None
+    except OSError as exc:
+        raise InputError(f"{name}: cannot read the file: {exc.strerror or exc}") from None
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{name}: not UTF-8 text (byte {exc.start}); is this a JSON file?") from None
+    if not text.strip():
+        raise InputError(f"{name}: the file is empty")
+    positions = _constant_positions(text)
+    seen = []
+
+    def constant(token):
+        k = len(seen)
+        line, col = positions[k] if k < len(positions) else (None, None)
+        c = _Constant(token, line, col)
+        seen.append(c)
+        return c
+
+    try:
+        data = json.loads(text, parse_constant=constant, object_pairs_hook=_no_duplicates)
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{name}: not valid JSON: {exc.msg} (line {exc.lineno}, column {exc.colno})") from None
+    except _DuplicateKey as exc:
+        raise InputError(f"{name}: key {exc.args[0]!r} appears twice in the same JSON object") from None
+    except RecursionError:
+        raise InputError(f"{name}: not valid JSON: nested too deeply") from None
+    return data, name
+
+
+def _write_json(path, data):
+    text = json.dumps(data, indent=1, allow_nan=False)
+    Path(path).write_text(text + "\n", encoding="utf-8")
+    return path
+
+
+# --------------------------------------------------------------------------
+# Checking values
+# --------------------------------------------------------------------------
+def _describe(v):
+    if isinstance(v, _Constant):
+        return f"{v.token}{v.where()}"
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if v is None:
+        return "null"
+    if isinstance(v, str):
+        return repr(v) if len(v) <= 40 else repr(v[:37] + "...")
+    if isinstance(v, dict):
+        return "an object"
+    if isinstance(v, list):
+        return "a list"
+    return repr(v)
+
+
+class _Checker:
+    """Value checks whose errors read ``<file>: <item>: <problem>``."""
+
+    def __init__(self, name):
+        self.name = name
+
+    def fail(self, where, problem, sep=": "):
+        msg = f"{self.name}: {where}{sep}{problem}" if where else f"{self.name}: {problem}"
+        raise InputError(" ".join(msg.split()))  # one line whatever the input held
+
+    def bad(self, what, problem):
+        """``what`` names a value ("node 3: x"), ``problem`` continues the sentence ("must be ...")."""
+        self.fail(what, problem, sep=" ")
+
+    def obj(self, v, where, required=(), optional=(), any_keys=False):
+        if not isinstance(v, dict):
+            self.bad(where or "the top level", f"must be a JSON object {{...}}, got {_describe(v)}")
+        missing = [k for k in required if k not in v]
+        if missing:
+            self.fail(where, f"missing key{'s' if len(missing) > 1 else ''} "
+                             f"{', '.join(repr(k) for k in missing)}")
+        known = tuple(required) + tuple(optional)
+        for k in () if any_keys else v:
+            if k not in known and k not in _IGNORED_KEYS:
+                self.fail(where, f"unknown key {k!r}; known: {', '.join(known)}")
+        return v
+
+    def lst(self, v, where, nonempty=False):
+        if not isinstance(v, list):
+            self.bad(where, f"must be a JSON list [...], got {_describe(v)}")
+        if nonempty and not v:
+            self.bad(where, "is an empty list")
+        return v
+
+    def number(self, v, where, positive=False, nonnegative=False):
+        if isinstance(v, _Constant):
+            self.bad(where, f"is {v.token}{v.where()}; numbers must be finite")
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            self.bad(where, f"must be a number, got {_describe(v)}")
+        x = float(v)
+        if not math.isfinite(x):
+            self.bad(where, f"is too large to be a finite number (overflows to {x})")
+        if positive and not x > 0:
+            self.bad(where, f"must be a positive number, got {v!r}")
+        if nonnegative and not x >= 0:
+            self.bad(where, f"must be >= 0, got {v!r}")
+        return x
+
+    def integer(self, v, where):
+        if isinstance(v, bool) or not isinstance(v, int):
+            self.bad(where, f"must be an integer, got {_describe(v)}")
+        return v
+
+    def string(self, v, where):
+        if not isinstance(v, str):
+            self.bad(where, f"must be a string, got {_describe(v)}")
+        return v
+
+    def dof(self, v, where):
+        if not isinstance(v, str) or v not in DOF_NAMES:
+            self.fail(where, f"unknown dof {_describe(v)}; choose from {', '.join(DOF_NAMES)}")
+        return v
+
+    def numbers(self, v, where, n=None, what="values", count_text=None, nonnegative=False):
+        self.lst(v, where)
+        if n is not None and len(v) != n:
+            self.bad(where, f"has {len(v)} {what} but {count_text}")
+        return [self.number(x, f"{where} value {i + 1}", nonnegative=nonnegative) for i, x in enumerate(v)]
+
+
+def _known(names, limit=12):
+    names = [str(n) for n in names]
+    if not names:
+        return "(none)"
+    return ", ".join(names[:limit]) + (f", ... ({len(names)} in all)" if len(names) > limit else "")
+
+
+# --------------------------------------------------------------------------
+# Models
+# --------------------------------------------------------------------------
+_MODEL_REQUIRED = ("mass", "nodes", "materials", "sections", "elements", "supports")
+_MODEL_OPTIONAL = ("name", "rotary_inertia", "point_masses", "springs", "parameters")
+
+
+def load_model(path):
+    """Read a model file: ``(Frame2D, candidates)``.
+
+    ``candidates`` is the list of (element_id, type) from ``"parameters"``, or
+    None when the file has none (then the default, every element's I and A).
+    """
+    data, name = _read_json(path)
+    return model_from_dict(data, source=name, default_name=Path(path).stem)
+
+
+def model_from_dict(data, source="model", default_name="frame"):
+    """``(Frame2D, candidates)`` from the parsed JSON structure of a model file."""
+    ck = _Checker(source)
+    ck.obj(data, "", _MODEL_REQUIRED, _MODEL_OPTIONAL)
+
+    name = ck.string(data["name"], "name") if "name" in data else default_name
+    mass = data["mass"]
+    if mass not in ("lumped", "consistent"):
+        ck.bad("mass", f"must be \"lumped\" or \"consistent\", got {_describe(mass)}")
+    rotary = True
+    if "rotary_inertia" in data:
+        rotary = data["rotary_inertia"]
+        if not isinstance(rotary, bool):
+            ck.bad("rotary_inertia", f"must be true or false, got {_describe(rotary)}")
+        if mass == "consistent" and not rotary:
+            ck.fail("rotary_inertia", "false applies to lumped mass only; the consistent mass matrix "
+                                      "always has rotary inertia (remove the key or use \"mass\": \"lumped\")")
+
+    # nodes
+    nodes = {}
+    for k, item in enumerate(ck.lst(data["nodes"], "nodes", nonempty=True)):
+        where = f"nodes[{k}]"
+        ck.obj(item, where, ("id", "x", "y"))
+        nid = ck.integer(item["id"], f"{where}: id")
+        where = f"node {nid}"
+        if nid in nodes:
+            ck.fail("nodes", f"duplicate node id {nid}")
+        nodes[nid] = (ck.number(item["x"], f"{where}: x"), ck.number(item["y"], f"{where}: y"))
+
+    # materials and sections
+    def table(key, fields):
+        tab = data[key]
+        ck.obj(tab, key, any_keys=True)
+        if not [k for k in tab if k not in _IGNORED_KEYS]:
+            ck.bad(key, "is empty")
+        out = {}
+        what = key[:-1]
+        for nm, props in tab.items():
+            if nm in _IGNORED_KEYS:
+                continue
+            ck.obj(props, f"{what} {nm!r}", fields)
+            out[nm] = {f: ck.number(props[f], f"{what} {nm!r}: {f}", positive=True) for f in fields}
+        return out
+
+    materials = table("materials", ("E", "rho"))
+    sections = table("sections", ("A", "I"))
+
+    # elements
+    elements = []
+    seen = set()
+    for k, item in enumerate(ck.lst(data["elements"], "elements", nonempty=True)):
+        where = f"elements[{k}]"
+        ck.obj(item, where, ("id", "nodes", "material", "section"))
+        eid = ck.integer(item["id"], f"{where}: id")
+        where = f"element {eid}"
+        if eid in seen:
+            ck.fail("elements", f"duplicate element id {eid}")
+        seen.add(eid)
+        ends = ck.lst(item["nodes"], f"{where}: nodes")
+        if len(ends) != 2:
+            ck.bad(f"{where}: nodes", f"must list exactly 2 node ids, got {len(ends)}")
+        ends = tuple(ck.integer(n, f"{where}: nodes") for n in ends)
+        for n in ends:
+            if n not in nodes:
+                ck.fail(where, f"unknown node {n}; known: {_known(nodes)}")
+        if ends[0] == ends[1]:
+            ck.fail(where, f"both ends are node {ends[0]}")
+        mat, sec = item["material"], item["section"]
+        if not isinstance(mat, str) or mat not in materials:
+            ck.fail(where, f"unknown material {_describe(mat)}; known: {_known(materials)}")
+        if not isinstance(sec, str) or sec not in sections:
+            ck.fail(where, f"unknown section {_describe(sec)}; known: {_known(sections)}")
+        (x1, y1), (x2, y2) = nodes[ends[0]], nodes[ends[1]]
+        if math.hypot(x2 - x1, y2 - y1) <= 0:
+            ck.fail(where, f"zero length (nodes {ends[0]} and {ends[1]} are at the same place)")
+        m, s = materials[mat], sections[sec]
+        elements.append(Element(eid, ends, m["E"], s["A"], s["I"], m["rho"]))
+
+    # supports
+    supports = {}
+    for k, item in enumerate(ck.lst(data["supports"], "supports")):
+        where = f"supports[{k}]"
+        ck.obj(item, where, ("node", "dofs"))
+        nid = ck.integer(item["node"], f"{where}: node")
+        if nid not in nodes:
+            ck.fail(where, f"unknown node {nid}; known: {_known(nodes)}")
+        where = f"support at node {nid}"
+        if nid in supports:
+            ck.fail("supports", f"node {nid} is listed twice; give all its fixed dofs in one entry")
+        dofs = ck.lst(item["dofs"], f"{where}: dofs", nonempty=True)
+        dofs = tuple(ck.dof(d, where) for d in dofs)
+        if len(set(dofs)) != len(dofs):
+            ck.fail(where, f"a dof is listed twice in {list(dofs)}")
+        supports[nid] = dofs
+
+    # point masses (several on one node add up)
+    point_masses = {}
+    for k, item in enumerate(ck.lst(data.get("point_masses", []), "point_masses")):
+        where = f"point_masses[{k}]"
+        ck.obj(item, where, ("node", "m"))
+        nid = ck.integer(item["node"], f"{where}: node")
+        if nid not in nodes:
+            ck.fail(where, f"unknown node {nid}; known: {_known(nodes)}")
+        where = f"point mass at node {nid}"
+        point_masses[nid] = point_masses.get(nid, 0.0) + ck.number(item["m"], f"{where}: m", nonnegative=True)
+
+    # springs to ground
+    springs = []
+    for k, item in enumerate(ck.lst(data.get("springs", []), "springs")):
+        where = f"springs[{k}]"
+        ck.obj(item, where, ("node", "dof", "k"))
+        nid = ck.integer(item["node"], f"{where}: node")
+        if nid not in nodes:
+            ck.fail(where, f"unknown node {nid}; known: {_known(nodes)}")
+        where = f"spring at node {nid}"
+        d = ck.dof(item["dof"], where)
+        if d in supports.get(nid, ()):
+            ck.fail(f"{where} {d}", "that dof is fixed by a support")
+        springs.append((nid, d, ck.number(item["k"], f"{where} {d}: k", positive=True)))
+
+    # nodes on no element: their free dofs have no stiffness
+    connected = {n for e in elements for n in e.nodes}
+    sprung = {(n, d) for n, d, _ in springs}
+    for nid in nodes:
+        if nid not in connected:
+            loose = [d for d in DOF_NAMES if d not in supports.get(nid, ()) and (nid, d) not in sprung]
+            if loose:
+                ck.bad(f"node {nid}", f"is on no element and its {', '.join(loose)} "
+                                       f"{'is' if len(loose) == 1 else 'are'} neither supported nor on a "
+                                       f"spring, so the stiffness matrix would be singular")
+
+    # candidate parameters
+    candidates = None
+    if "parameters" in data:
+        candidates = _parse_parameters(ck, data["parameters"], seen)
+
+    frame = Frame2D(nodes=nodes, elements=tuple(elements), supports=supports, point_masses=point_masses,
+                    springs=tuple(springs), mass=mass, rotary_inertia=rotary, name=name, source=source)
+    return frame, candidates
+
+
+def _parse_parameters(ck, items, element_ids):
+    ck.lst(items, "parameters")
+    if not items:
+        ck.bad("parameters", "is an empty list; leave the key out to use the default "
+                              "(every element's I and A)")
+    out = []
+    for k, item in enumerate(items):
+        where = f"parameters[{k}]"
+        ck.obj(item, where, ("element", "type"))
+        eid = ck.integer(item["element"], f"{where}: element")
+        typ = item["type"]
+        if not isinstance(typ, str) or typ not in ELEMENT_PARAMETER_TYPES:
+            ck.fail(where, f"unknown parameter type {_describe(typ)} for element {eid}; "
+                           f"choose from {', '.join(ELEMENT_PARAMETER_TYPES)}")
+        if eid not in element_ids:
+            ck.fail(where, f"parameter {typ} on unknown element {eid}; known: {_known(sorted(element_ids))}")
+        if (eid, typ) in out:
+            ck.fail(where, f"parameter {typ} of element {eid} is listed twice")
+        out.append((eid, typ))
+    return out
+
+
+def _plain_int(v, what, source):
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)):
+        raise InputError(f"{source}: {what} {v!r}: only integer ids can be saved")
+    return int(v)
+
+
+def model_to_dict(frame, candidates=None):
+    """The JSON structure of a model file (see ``load_model``).
+
+    Materials and sections are deduplicated: elements with equal (E, rho)
+    share a material ``m1``, ``m2``, ... and equal (A, I) a section ``s1``, ...
+    """
+    src = frame.source
+    materials, sections = {}, {}
+    mat_of, sec_of = {}, {}
+    elements = []
+    for e in frame.elements:
+        mkey, skey = (float(e.E), float(e.rho)), (float(e.A), float(e.I))
+        if mkey not in mat_of:
+            mat_of[mkey] = f"m{len(mat_of) + 1}"
+            materials[mat_of[mkey]] = {"E": mkey[0], "rho": mkey[1]}
+        if skey not in sec_of:
+            sec_of[skey] = f"s{len(sec_of) + 1}"
+            sections[sec_of[skey]] = {"A": skey[0], "I": skey[1]}
+        elements.append({"id": _plain_int(e.id, "element id", src),
+                         "nodes": [_plain_int(n, "node id", src) for n in e.nodes],
+                         "material": mat_of[mkey], "section": sec_of[skey]})
+    out = {"name": str(frame.name), "mass": frame.mass}
+    if frame.mass == "lumped":
+        out["rotary_inertia"] = bool(frame.rotary_inertia)
+    out["nodes"] = [{"id": _plain_int(n, "node id", src), "x": float(x), "y": float(y)}
+                    for n, (x, y) in frame.nodes.items()]
+    out["materials"] = materials
+    out["sections"] = sections
+    out["elements"] = elements
+    out["supports"] = [{"node": _plain_int(n, "node id", src), "dofs": [str(d) for d in dofs]}
+                       for n, dofs in frame.supports.items() if len(dofs)]
+    if frame.point_masses:
+        out["point_masses"] = [{"node": _plain_int(n, "node id", src), "m": float(m)}
+                               for n, m in frame.point_masses.items()]
+    if frame.springs:
+        out["springs"] = [{"node": _plain_int(n, "node id", src), "dof": str(d), "k": float(k)}
+                          for n, d, k in frame.springs]
+    if candidates is not None:
+        ids = {e.id for e in frame.elements}
+        params = []
+        for eid, typ in candidates:
+            if eid not in ids:
+                raise InputError(f"{src}: parameter {typ} on unknown element {eid}")
+            if typ not in ELEMENT_PARAMETER_TYPES:
+                raise InputError(f"{src}: unknown parameter type {typ!r} for element {eid}; "
+                                 f"choose from {', '.join(ELEMENT_PARAMETER_TYPES)}")
+            params.append({"element": _plain_int(eid, "element id", src), "type": typ})
+        out["parameters"] = params
+    return out
+
+
+def save_model(path, frame, candidates=None):
+    """Write ``frame`` (and the candidate parameters, if given) to ``path``; returns ``path``."""
+    return _write_json(path, model_to_dict(frame, candidates))
+
+
+# --------------------------------------------------------------------------
+# Test data
+# --------------------------------------------------------------------------
+def load_test(path):
+    """Read a test file: ``TestData`` (frequencies in Hz, shapes per sensor)."""
+    data, name = _read_json(path)
+    return test_from_dict(data, source=name)
+
+
+def test_from_dict(data, source="test data"):
+    """``TestData`` from the parsed JSON structure of a test file."""
+    ck = _Checker(source)
+    ck.obj(data, "", ("sensors", "modes"))
+    sensors = []
+    first = {}
+    for k, item in enumerate(ck.lst(data["sensors"], "sensors", nonempty=True)):
+        where = f"sensor {k + 1}"
+        ck.obj(item, where, ("node", "dof"))
+        node = ck.integer(item["node"], f"{where}: node")
+        dof = ck.dof(item["dof"], f"{where} (node {node})")
+        if (node, dof) in first:
+            ck.fail(where, f"node {node} {dof} is listed twice (also sensor {first[(node, dof)] + 1})")
+        first[(node, dof)] = k
+        sensors.append((node, dof))
+    n = len(sensors)
+    count = f"there {'is' if n == 1 else 'are'} {n} sensor{'' if n == 1 else 's'}"
+
+    modes = ck.lst(data["modes"], "modes", nonempty=True)
+    freq, shapes, fstd, sstd = [], [], [], []
+    for k, item in enumerate(modes):
+        where = f"mode {k + 1}"
+        ck.obj(item, where, ("frequency", "shape"), ("frequency_std", "shape_std"))
+        f = ck.number(item["frequency"], f"{where}: frequency")
+        if not f > 0:
+            ck.bad(f"{where}: frequency", f"must be > 0 Hz, got {item['frequency']!r}")
+        freq.append(f)
+        shape = ck.numbers(item["shape"], f"{where}: shape", n, "values", count)
+        if not any(shape):
+            ck.bad(f"{where}: shape", "is all zeros")
+        shapes.append(shape)
+        fstd.append(ck.number(item["frequency_std"], f"{where}: frequency_std", nonnegative=True)
+                    if "frequency_std" in item else None)
+        sstd.append(ck.numbers(item["shape_std"], f"{where}: shape_std", n, "values", count, nonnegative=True)
+                    if "shape_std" in item else None)
+    for key, vals in (("frequency_std", fstd), ("shape_std", sstd)):
+        have = [v is not None for v in vals]
+        if any(have) and not all(have):
+            k = have.index(not have[0])
+            ck.bad(f"mode {k + 1}", f"{'has' if have[k] else 'has no'} {key} but mode 1 "
+                                     f"{'has' if have[0] else 'has none'}; give it for every mode or none")
+    return TestData(tuple(sensors), np.array(freq), np.array(shapes).T,
+                    np.array(fstd) if fstd[0] is not None else None,
+                    np.array(sstd).T if sstd[0] is not None else None, source=source)
+
+
+test_from_dict.__test__ = False  # not a pytest test
+
+
+def test_to_dict(test):
+    """The JSON structure of a test file (see ``load_test``)."""
+    modes = []
+    for i in range(test.n_modes):
+        m = {"frequency": float(test.freq[i]), "shape": [float(v) for v in test.shapes[:, i]]}
+        if test.freq_std is not None:
+            m["frequency_std"] = float(test.freq_std[i])
+        if test.shape_std is not None:
+            m["shape_std"] = [float(v) for v in test.shape_std[:, i]]
+        modes.append(m)
+    sensors = [{"node": _plain_int(n, "sensor node", test.source), "dof": str(d)} for n, d in test.sensors]
+    return {"sensors": sensors, "modes": modes}
+
+
+test_to_dict.__test__ = False
+
+
+def save_test(path, test):
+    """Write ``test`` (a ``TestData``) to ``path``; returns ``path``."""
+    return _write_json(path, test_to_dict(test))

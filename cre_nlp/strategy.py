@@ -1,0 +1,418 @@
+"""The updating strategy: localize -> select -> correct -> relocalize.
+
+Each stage (paper, "Updating Finite Element Models"):
+1. localization at the current parameters (eqs. 10-16) with the stage's r;
+2. selection: every candidate parameter is scored by the CRE it would remove
+   if it alone were freed (a 1-D minimization of the eliminated objective,
+   eq. 16 summed over modes); the best one(s) enter the NLP.  The raw map is
+   reported too, but it is fragile with 7 sensors and noisy shapes; the
+   removal score uses the map's information plus the frequencies;
+3. correction: the joint CasADi/IPOPT NLP over (u_i, v_i, p) with every
+   parameter selected so far free (formulations.cre_joint);
+4. stop when eps^q is below the data's accuracy (noise floor), when no
+   candidate removes a meaningful share of the error, or after max_stages.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+from .errors import InputError
+from .localize import (DENSE_LIMIT, DIRECT_LIMIT, check_r, localize, measurement_norm, normalise_shapes,
+                       objective_from)
+from .testdata import TestData, pair_modes, PairingWarning
+
+LOG_F_LO, LOG_F_HI = math.log(0.05), math.log(10.0)
+
+
+@dataclass(frozen=True)
+class Staged:
+    """Settings of the staged strategy.
+
+    ``r``: confidence per stage (the last value repeats); None picks 0.1
+    (the paper's value, with the Guyan norm) for data without stated
+    std, and 0.5 (the paper's "current value") with std weighting, where the
+    measurement norm already carries the noise level; ``max_stages``;
+    ``max_per_stage``: parameters added per stage; ``min_gain``: a candidate
+    must remove at least this share of the stage's objective; ``eps_tol``:
+    stop when eps^q is below it (None: use the noise floor from the test's
+    standard deviations, or 1e-6 for exact data); ``bounds``: factor bounds
+    (1 + p) of every parameter; ``screen``: how many candidates get the exact
+    1-D removal score (the others are ranked by the map and the gradient);
+    ``weighting``: the norm on measured DOFs, "auto" (shape std if the test
+    states it, else the Guyan stiffness), "guyan" or "std".
+    """
+
+    r: tuple | float | None = None
+    max_stages: int = 6
+    max_per_stage: int = 1
+    min_gain: float = 0.05
+    eps_tol: float | None = None
+    bounds: tuple = (0.05, 10.0)
+    screen: int = 80
+    noise_floor_draws: int = 8
+    seed: int = 0
+    weighting: str = "auto"
+
+    def __post_init__(self):
+        if self.r is None:
+            object.__setattr__(self, "r", None)
+        else:
+            r = (self.r,) if isinstance(self.r, (int, float)) else tuple(self.r)
+            self._check_r(r)
+            object.__setattr__(self, "r", r)
+        lo, hi = self.bounds
+        if not (0 < lo < 1 < hi):
+            raise InputError(f"Staged: factor bounds must satisfy 0 < low < 1 < high, got {self.bounds}")
+        if self.max_stages < 1 or self.max_per_stage < 1:
+            raise InputError("Staged: max_stages and max_per_stage must be >= 1")
+        if self.weighting not in ("auto", "guyan", "std"):
+            raise InputError(f"Staged: weighting must be 'auto', 'guyan' or 'std', got {self.weighting!r}")
+
+    @staticmethod
+    def _check_r(r):
+        if not r:
+            raise InputError("Staged: r needs at least one value")
+        for v in r:
+            check_r(v)
+
+    def resolved(self, test):
+        """These settings with r = None replaced by the default for ``test``."""
+        if self.r is not None:
+            return self
+        uses_std = self.weighting == "std" or (self.weighting == "auto" and test.shape_std is not None)
+        return dataclasses.replace(self, r=(0.5,) if uses_std else (0.1,))
+
+    def r_at(self, stage):
+        if self.r is None:
+            raise InputError("Staged.r is unresolved; call resolved(test) first")
+        return self.r[min(stage, len(self.r) - 1)]
+
+
+@dataclass(frozen=True)
+class Selection:
+    index: int
+    key: tuple
+    removal: float  # share of the stage objective removed when freed alone
+    factor_alone: float  # its best factor when freed alone
+    zone_rank: int  # rank (1 = worst) of its zone in the eps^q(s) map
+    zone_share: float  # eps^q(s)^2 / (eps^q)^2 of its zone
+    reason: str
+
+
+@dataclass(frozen=True)
+class Stage:
+    number: int
+    r: float
+    localization: object
+    scores: tuple  # Selection-like records of the screened candidates, best first
+    selected: tuple  # Selection records
+    active: tuple  # parameter indices free in this stage's NLP
+    p_before: np.ndarray
+    p_after: np.ndarray
+    solver: object  # SolverStats or None
+    equilibrium_residual: float
+    orthogonality_residual: float
+
+
+def _removal_1d(pm, test, p, j, r, idx, G, base):
+    """Best share of ``base`` removed by freeing p_j alone, and its factor.
+
+    The factor is searched on a log grid over the bounds, then refined.
+    """
+    c = r / (1 - r)
+    um = normalise_shapes(test.shapes, G)
+    small = pm.n_dofs <= DENSE_LIMIT
+    K, M = pm.K(p), pm.M(p)
+    dK = pm.triplets("K").matrix(pm.n_dofs, select=[j])
+    dM = pm.triplets("M").matrix(pm.n_dofs, select=[j])
+    if small:
+        K, M, dK, dM = K.toarray(), M.toarray(), dK.toarray(), dM.toarray()
+    f0 = 1.0 + p[j]
+
+    def obj(logf):
+        d = math.exp(logf) * f0 - f0
+        Kt, Mt = K + d * dK, M + d * dM
+        lu = None if small or pm.n_dofs <= DIRECT_LIMIT else _lu(Kt)
+        return objective_from(Kt, Mt, test.lam, idx, G, um, c, lu=lu)
+
+    grid = np.linspace(LOG_F_LO, LOG_F_HI, 9)
+    vals = [obj(x) for x in grid]
+    k = int(np.argmin(vals))
+    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
+    res = minimize_scalar(obj, bounds=(lo, hi), method="bounded", options={"xatol": 1e-5})
+    best, logf = (res.fun, res.x) if res.fun < vals[k] else (vals[k], grid[k])
+    if base > 0 and base < best:
+        best, logf = base, 0.0
+    return max(0.0, (base - best) / base) if base > 0 else 0.0, math.exp(logf) * f0
+
+
+def _lu(K):
+    import scipy.sparse.linalg as spla
+    K = K.tocsc()
+    K.sort_indices()
+    return spla.splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+
+
+def select_candidates(pm, test, L, p, active, settings, lam):
+    """Score candidates by the CRE removed if freed alone; best first."""
+    r, idx, G = L.r, L.sensor_idx, L.G
+    base = L.objective
+    zone_rank = np.empty(len(L.zone_names), dtype=int)
+    zone_rank[L.ranking()] = np.arange(1, len(L.zone_names) + 1)
+    eps2 = max(L.eps**2, 1e-300)
+    share = L.zone_eps**2 / eps2
+    pz = pm.param_zones()
+    cand = [j for j in range(pm.n_params) if j not in active]
+    if len(cand) > settings.screen:
+        # pre-rank by the map and by the first-order gain g_j^2 (cheap, all at once)
+        W = L.U - L.V
+        tk, tm = pm.triplets("K"), pm.triplets("M")
+        g = tk.quad(W, W) + 2 * tk.quad(W, L.V)
+        if tm.vals.size:
+            g = g - 2 * tm.quad(W, L.U) * lam[None, :]
+        g = np.abs(g.sum(axis=1))
+        by_g = sorted(cand, key=lambda j: -g[j])[: settings.screen // 2]
+        by_map = sorted(cand, key=lambda j: zone_rank[pz[j]] if pz[j] >= 0 else 10**9)[: settings.screen // 2]
+        cand = list(dict.fromkeys(by_g + by_map))
+    scores = []
+    for j in cand:
+        rem, fac = _removal_1d(pm, test, p, j, r, idx, G, base)
+        z = pz[j]
+        scores.append(Selection(index=j, key=pm.parameters[j].key, removal=rem, factor_alone=fac,
+                                zone_rank=int(zone_rank[z]) if z >= 0 else -1,
+                                zone_share=float(share[z]) if z >= 0 else 0.0, reason=""))
+    scores.sort(key=lambda s: -s.removal)
+    return scores
+
+
+def _reason(s, n_screened):
+    where = (f"its zone ranks {s.zone_rank} in the error map with {100 * s.zone_share:.1f}% of eps^2"
+             if s.zone_rank > 0 else "its zone is not in the error map")
+    return (f"freeing it alone removes {100 * s.removal:.1f}% of the stage's CRE (best factor {s.factor_alone:.3f}), "
+            f"best of {n_screened} candidates; {where}")
+
+
+@dataclass(frozen=True)
+class NoiseFloor:
+    """What the stated measurement noise alone produces on the (exact) model.
+
+    ``eps``: median eps^q over the draws; ``removal``: the largest share of
+    the CRE that the best single candidate removes from pure noise (the
+    threshold a real finding must beat); ``draws``.
+    """
+
+    eps: float
+    eps_draws: tuple
+    removal: float
+    removal_draws: tuple
+
+
+def noise_floor(pm, test, r, p, draws=8, seed=0, idx=None, G=None, settings=None, active=()):
+    """Monte Carlo null: the model's own modes (paired to the test) at the
+    sensors, perturbed with the test's frequency_std / shape_std, localized and
+    screened like real data.  None if the test states no standard deviations.
+    """
+    if test.freq_std is None and test.shape_std is None:
+        return None
+    idx = pm.sensor_index(test.sensors, test.source) if idx is None else idx
+    n_mass = int(np.count_nonzero(abs(pm.M0).sum(axis=0)))
+    modes = pm.modes(min(test.n_modes + 4, n_mass), p=p)
+    pr = pair_modes(test.shapes, modes.phi[idx, :], warn=False)
+    f_model = modes.freq[pr.fe]
+    s_model = modes.phi[np.ix_(idx, pr.fe)]
+    rel_f = np.zeros(test.n_modes) if test.freq_std is None else test.freq_std / test.freq
+    if test.shape_std is None:
+        sd = np.zeros_like(test.shapes)
+    else:  # the stated std in the model's shape units
+        sd = test.shape_std * (np.linalg.norm(s_model, axis=0) / np.linalg.norm(test.shapes, axis=0))[None, :]
+    rng = np.random.default_rng(seed)
+    eps, rem = [], []
+    for _ in range(draws):
+        f = f_model * (1 + rel_f * rng.standard_normal(test.n_modes))
+        s = s_model + sd * rng.standard_normal(s_model.shape)
+        t = TestData(test.sensors, f, s, freq_std=test.freq_std, shape_std=sd, source="noise-floor draw")
+        L = localize(pm, t, r=r, p=p, sensor_idx=idx, G=G)
+        eps.append(L.eps)
+        if settings is not None:
+            sc = select_candidates(pm, t, L, p, list(active), settings, t.lam)
+            rem.append(sc[0].removal if sc else 0.0)
+    return NoiseFloor(eps=float(np.median(eps)), eps_draws=tuple(eps),
+                      removal=float(max(rem)) if rem else float("nan"), removal_draws=tuple(rem))
+
+
+@dataclass(frozen=True)
+class UpdateResult:
+    model: object  # ParametricModel
+    test: TestData
+    settings: Staged
+    stages: tuple
+    p: np.ndarray
+    final: object  # Localization at the final parameters (last stage's r)
+    initial_modes: object
+    updated_modes: object
+    initial_pairing: object
+    updated_pairing: object
+    noise_floor: NoiseFloor | None
+    stop_reason: str
+    seconds: float
+
+    # ------------------------------------------------------------ numbers
+    @property
+    def global_error_initial(self):
+        return self.stages[0].localization.eps if self.stages else self.final.eps
+
+    @property
+    def global_error_final(self):
+        return self.final.eps
+
+    def frequencies(self):
+        f_init = self.initial_modes.freq[self.initial_pairing.fe]
+        f_upd = self.updated_modes.freq[self.updated_pairing.fe]
+        return self.test.freq, f_init, f_upd
+
+    def corrections(self):
+        """Parameters changed by the update: list of (index, key, factor)."""
+        out = []
+        for j in np.flatnonzero(self.p):
+            out.append((int(j), self.model.parameters[j].key, 1.0 + float(self.p[j])))
+        return out
+
+    def findings(self, threshold=0.01):
+        """Corrections larger than ``threshold`` (relative), in words."""
+        out = []
+        for j, key, fac in self.corrections():
+            if abs(fac - 1.0) < threshold:
+                continue
+            par = self.model.parameters[j]
+            out.append({**par.describe(), "factor": fac, "text": f"{par.text} is {fac:.2f} times the model's"})
+        return out
+
+    def summary(self):
+        from .report import summary_text
+        return summary_text(self)
+
+    def to_dict(self):
+        from .report import result_dict
+        return result_dict(self)
+
+
+def _as_parametric(model, candidates):
+    if hasattr(model, "parametric"):
+        return model.parametric(candidates)
+    if candidates is not None:
+        raise InputError("candidates can only be chosen for a Frame2D model; a ParametricModel has its own")
+    return model
+
+
+def update(model, test, strategy=None, candidates=None, progress=None, ipopt_options=None):
+    """Update ``model`` (Frame2D or ParametricModel) from ``test`` (TestData).
+
+    Returns an ``UpdateResult``; ``result.summary()`` is the readable report
+    and ``result.to_dict()`` the JSON report.  ``progress``: a callable
+    receiving one line per step (e.g. ``print``).
+    """
+    from formulations.cre_joint import JointNLP
+
+    t_start = time.perf_counter()
+    settings = strategy or Staged()
+    if not isinstance(settings, Staged):
+        raise InputError(f"strategy must be a Staged(...) object, got {type(settings).__name__}")
+    pm = _as_parametric(model, candidates)
+    if not isinstance(test, TestData):
+        raise InputError(f"test must be TestData, got {type(test).__name__}")
+    settings = settings.resolved(test)
+    say = progress or (lambda s: None)
+    idx = pm.sensor_index(test.sensors, test.source)
+    n_fe = min(max(test.n_modes + 4, 2 * test.n_modes), pm.n_dofs)
+    n_mass = int(np.count_nonzero(abs(pm.M0).sum(axis=0)))
+    n_fe = min(n_fe, n_mass)
+    if n_fe < test.n_modes:
+        raise InputError(f"{test.source}: {test.n_modes} measured modes but the model has only {n_mass} DOFs with mass")
+    initial_modes = pm.modes(n_fe)
+    initial_pairing = pair_modes(test.shapes, initial_modes.phi[idx, :])
+    lo, hi = settings.bounds
+    p = np.zeros(pm.n_params)
+    G = measurement_norm(pm.factor_K(p), pm.n_dofs, idx, test, settings.weighting)
+    floor = noise_floor(pm, test, settings.r_at(0), p, settings.noise_floor_draws, settings.seed, idx, G, settings)
+    if floor is not None:
+        say(f"noise floor ({settings.noise_floor_draws} draws of the stated noise on the nominal model): "
+            f"eps^q = {floor.eps:.3g}; the best single parameter removes up to {100 * floor.removal:.1f}% from noise alone")
+    # exact data: stop at round-off; noisy data: the removal test below decides
+    eps_tol = settings.eps_tol if settings.eps_tol is not None else 1e-6
+    active = []
+    stages = []
+    stop = f"reached max_stages = {settings.max_stages}"
+    nlp_cache = {}
+    for t in range(settings.max_stages):
+        r = settings.r_at(t)
+        L = localize(pm, test, r=r, p=p, sensor_idx=idx, weighting=settings.weighting)
+        say(f"stage {t + 1}: r = {r:g}, eps^q = {L.eps:.4g} (localization {L.seconds:.2f} s)")
+        if L.eps <= eps_tol:
+            stop = f"eps^q = {L.eps:.3g} is below the data's accuracy ({eps_tol:.3g})"
+            stages.append(Stage(t + 1, r, L, (), (), tuple(active), p.copy(), p.copy(), None, float("nan"), float("nan")))
+            break
+        scores = select_candidates(pm, test, L, p, active, settings, test.lam)
+        need = settings.min_gain if floor is None else max(settings.min_gain, floor.removal)
+        picked = []
+        for s in scores:
+            if len(picked) >= settings.max_per_stage or s.removal < need:
+                break
+            picked.append(Selection(**{**s.__dict__, "reason": _reason(s, len(scores))}))
+        if not picked:
+            best = scores[0] if scores else None
+            why = (f"{100 * settings.min_gain:.0f}%" if floor is None or need == settings.min_gain else
+                   f"{100 * need:.1f}%, what the best candidate removes from noise alone")
+            stop = ("nothing more can be explained: the best candidate "
+                    + (f"({pm.parameters[best.index].text}) removes {100 * best.removal:.1f}% "
+                       f"of the CRE (< {why})" if best else "set is empty"))
+            stages.append(Stage(t + 1, r, L, tuple(scores), (), tuple(active), p.copy(), p.copy(), None,
+                                float("nan"), float("nan")))
+            break
+        for s in picked:
+            say(f"  selected {pm.parameters[s.index].text}: {s.reason}")
+        active = active + [s.index for s in picked]
+        key = tuple(active)
+        if key not in nlp_cache:
+            nlp_cache[key] = JointNLP(pm, test, active, p, idx, ipopt_options=ipopt_options)
+        nlp = nlp_cache[key]
+        p_before = p.copy()
+        p0 = p[active]
+        for s in picked:  # start the newcomers at their 1-D optimum
+            p0[active.index(s.index)] = s.factor_alone - 1.0
+        # the warm start fields must match p0: relocalize if newcomers moved
+        L0 = localize(pm, test, r=r, p=_with(p, active, p0), sensor_idx=idx, G=L.G)
+        sol = nlp.solve(p0, L0.U, L0.V, L.um, L.G, r, lb=lo - 1.0, ub=hi - 1.0, jscale=L.objective)
+        say(f"  IPOPT: {sol.stats.status}, {sol.stats.iterations} iterations, {sol.stats.seconds:.2f} s; "
+            + ", ".join(f"{pm.parameters[j].key}: x{1 + v:.4f}" for j, v in zip(active, sol.p_active)))
+        if not sol.stats.success:
+            warnings.warn(f"stage {t + 1}: IPOPT did not converge ({sol.stats.status}); the stage's "
+                          f"parameters are kept from the 1-D screening", RuntimeWarning, stacklevel=2)
+            p = _with(p, active, p0)
+        else:
+            p = _with(p, active, sol.p_active)
+        stages.append(Stage(t + 1, r, L, tuple(scores), tuple(picked), tuple(active), p_before, p.copy(),
+                            sol.stats, sol.equilibrium_residual, sol.orthogonality_residual))
+    final = localize(pm, test, r=stages[-1].r if stages else settings.r_at(0), p=p, sensor_idx=idx,
+                     weighting=settings.weighting)
+    updated_modes = pm.modes(n_fe, p=p)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PairingWarning)
+        updated_pairing = pair_modes(test.shapes, updated_modes.phi[idx, :], warn=False)
+    say(f"final eps^q = {final.eps:.4g} ({stop})")
+    return UpdateResult(model=pm, test=test, settings=settings, stages=tuple(stages), p=p, final=final,
+                        initial_modes=initial_modes, updated_modes=updated_modes,
+                        initial_pairing=initial_pairing, updated_pairing=updated_pairing,
+                        noise_floor=floor, stop_reason=stop, seconds=time.perf_counter() - t_start)
+
+
+def _with(p, active, values):
+    out = p.copy()
+    out[list(active)] = values
+    return out
