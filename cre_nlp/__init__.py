@@ -6,4 +6,4 @@ from .fe import Element, Frame2D
 from .parametric import ParametricModel
 
 __version__ = "0.1.0"
-__all__ = ["CreError", "InputError", "SolverError", "Element", "Frame2D", "ParametricModel"]
+__all__ = ["CreError", "Element", "Frame2D", "InputError", "ParametricModel", "SolverError"]

@@ -180,10 +180,20 @@ class Frame2D:
     # ------------------------------------------------------------- validate
     def validate(self):
         src = self.source
+        if not self.elements:
+            raise InputError(f"{src}: the model has no elements")
+        for what, items in (("point mass", self.point_masses.values()), ("spring", [k for *_, k in self.springs])):
+            for v in items:
+                if not isinstance(v, (int, float, np.floating)) or isinstance(v, bool):
+                    raise InputError(f"{src}: {what}: value must be a number, got {v!r}")
+        for nid, dofs in self.supports.items():
+            if isinstance(dofs, str):
+                raise InputError(f"{src}: support at node {nid}: dofs must be a list such as ['ux', 'uy'], got {dofs!r}")
         if self.mass not in ("lumped", "consistent"):
             raise InputError(f"{src}: mass must be 'lumped' or 'consistent', got {self.mass!r}")
         for nid, xy in self.nodes.items():
-            if len(xy) != 2 or not all(math.isfinite(float(v)) for v in xy):
+            if (len(xy) != 2 or not all(isinstance(v, (int, float, np.floating)) and not isinstance(v, bool)
+                                        for v in xy) or not all(math.isfinite(float(v)) for v in xy)):
                 raise InputError(f"{src}: node {nid}: coordinates must be two finite numbers, got {xy!r}")
         seen = set()
         for e in self.elements:
@@ -268,7 +278,7 @@ class Frame2D:
         ``parameters``: iterable of (element_id, type) with type in I, A, E,
         rho; default every element's I and A (the paper's choice).
         """
-        from .parametric import ParametricModel, Parameter, ZoneSet, coo_from_blocks
+        from .parametric import Parameter, ParametricModel, ZoneSet, coo_from_blocks
 
         index, labels = self.dof_map()
         if not labels:
@@ -294,13 +304,19 @@ class Frame2D:
             K = K + sp.csc_matrix(([v for _, v in extra_k], ([i for i, _ in extra_k], [i for i, _ in extra_k])), shape=(n, n))
         if pm_rows:
             M = M + sp.csc_matrix(([v for _, v in pm_rows], ([i for i, _ in pm_rows], [i for i, _ in pm_rows])), shape=(n, n))
+        if not (np.all(np.isfinite(K.data)) and np.all(np.isfinite(M.data))):
+            raise InputError(f"{self.source}: the assembled K or M is not finite (overflow: check units and coordinates)")
 
         eid_pos = {e.id: k for k, e in enumerate(self.elements)}
         if parameters is None:
             parameters = [(e.id, t) for e in self.elements for t in ("I", "A")]
         params = []
+        seen = set()
         for item in parameters:
             eid, typ = item
+            if (eid, typ) in seen:
+                raise InputError(f"{self.source}: parameter ({eid}, {typ!r}) is listed twice")
+            seen.add((eid, typ))
             if eid not in eid_pos:
                 raise InputError(f"{self.source}: parameter: unknown element {eid}")
             if typ not in ELEMENT_PARAMETER_TYPES:

@@ -37,8 +37,16 @@ from .errors import InputError
 from .fe import DOF_NAMES, ELEMENT_PARAMETER_TYPES, Element, Frame2D
 from .testdata import TestData
 
-__all__ = ["load_model", "save_model", "model_to_dict", "model_from_dict",
-           "load_test", "save_test", "test_to_dict", "test_from_dict"]
+__all__ = [
+    "load_model",
+    "load_test",
+    "model_from_dict",
+    "model_to_dict",
+    "save_model",
+    "save_test",
+    "test_from_dict",
+    "test_to_dict",
+]
 
 _IGNORED_KEYS = ("comment",)
 

@@ -296,6 +296,8 @@ class ParametricModel:
         out = []
         for k, s in enumerate(sensors):
             s = tuple(s)
+            if len(s) != 2:
+                raise InputError(f"{source}: sensor {k + 1}: must be a (node, dof) pair, got {s!r}")
             if s in index:
                 out.append(index[s])
                 continue
@@ -312,6 +314,8 @@ class ParametricModel:
     # ---------------------------------------------------------- eigen
     def modes(self, n_modes, p=None):
         """Lowest ``n_modes`` modes of K(p) x = lam M(p) x (M may be singular)."""
+        if not isinstance(n_modes, (int, np.integer)) or n_modes < 1:
+            raise InputError(f"{self.source}: the number of modes must be a positive integer, got {n_modes!r}")
         K, M = self.K(p), self.M(p)
         n = self.n_dofs
         n_mass = int(np.count_nonzero(abs(M).sum(axis=0)))

@@ -36,7 +36,7 @@ def error_map_lines(L, top=10):
     big = share[order[0]] if len(order) else 1.0
     lines = [f"  {'rank':>4}  {'zone':<16} {'eps^q(s)':>10} {'share':>7} {'eta^q(s)':>9}  error share"]
     for k, z in enumerate(order, 1):
-        n = int(round(BAR * share[z] / big)) if big > 0 else 0
+        n = round(BAR * share[z] / big) if big > 0 else 0
         lines.append(f"  {k:>4}  {_zone_label(L.zone_names[z]):<16} {L.zone_eps[z]:>10.4g} "
                      f"{100 * share[z]:>6.1f}% {L.zone_eta[z]:>9.3g}  {'#' * n}")
     return lines

@@ -15,20 +15,16 @@ Each stage (paper, "Updating Finite Element Models"):
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 import warnings
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import minimize_scalar
 
 from .errors import InputError
-from .localize import (DENSE_LIMIT, DIRECT_LIMIT, check_r, localize, measurement_norm, normalise_shapes,
-                       objective_from)
-from .testdata import TestData, pair_modes, PairingWarning
-
-LOG_F_LO, LOG_F_HI = math.log(0.05), math.log(10.0)
+from .localize import check_r, localize, measurement_norm
+from .screening import Screener
+from .testdata import PairingWarning, TestData, pair_modes
 
 
 @dataclass(frozen=True)
@@ -40,9 +36,11 @@ class Staged:
     std, and 0.5 (the paper's "current value") with std weighting, where the
     measurement norm already carries the noise level; ``max_stages``;
     ``max_per_stage``: parameters added per stage; ``min_gain``: a candidate
-    must remove at least this share of the stage's objective; ``eps_tol``:
-    stop when eps^q is below it (None: use the noise floor from the test's
-    standard deviations, or 1e-6 for exact data); ``bounds``: factor bounds
+    must remove at least this share of the stage's objective (on noisy data,
+    also more than the best candidate removes from noise alone, see
+    ``noise_floor``); ``eps_tol``: stop when eps^q is below it (None: 1e-3
+    times the initial eps^q, i.e. 99.9999% of E^2 explained, the accuracy the
+    NLP tolerance supports); ``bounds``: factor bounds
     (1 + p) of every parameter; ``screen``: how many candidates get the exact
     1-D removal score (the others are ranked by the map and the gradient);
     ``weighting``: the norm on measured DOFs, "auto" (shape std if the test
@@ -121,49 +119,8 @@ class Stage:
     orthogonality_residual: float
 
 
-def _removal_1d(pm, test, p, j, r, idx, G, base):
-    """Best share of ``base`` removed by freeing p_j alone, and its factor.
-
-    The factor is searched on a log grid over the bounds, then refined.
-    """
-    c = r / (1 - r)
-    um = normalise_shapes(test.shapes, G)
-    small = pm.n_dofs <= DENSE_LIMIT
-    K, M = pm.K(p), pm.M(p)
-    dK = pm.triplets("K").matrix(pm.n_dofs, select=[j])
-    dM = pm.triplets("M").matrix(pm.n_dofs, select=[j])
-    if small:
-        K, M, dK, dM = K.toarray(), M.toarray(), dK.toarray(), dM.toarray()
-    f0 = 1.0 + p[j]
-
-    def obj(logf):
-        d = math.exp(logf) * f0 - f0
-        Kt, Mt = K + d * dK, M + d * dM
-        lu = None if small or pm.n_dofs <= DIRECT_LIMIT else _lu(Kt)
-        return objective_from(Kt, Mt, test.lam, idx, G, um, c, lu=lu)
-
-    grid = np.linspace(LOG_F_LO, LOG_F_HI, 9)
-    vals = [obj(x) for x in grid]
-    k = int(np.argmin(vals))
-    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
-    res = minimize_scalar(obj, bounds=(lo, hi), method="bounded", options={"xatol": 1e-5})
-    best, logf = (res.fun, res.x) if res.fun < vals[k] else (vals[k], grid[k])
-    if base > 0 and base < best:
-        best, logf = base, 0.0
-    return max(0.0, (base - best) / base) if base > 0 else 0.0, math.exp(logf) * f0
-
-
-def _lu(K):
-    import scipy.sparse.linalg as spla
-    K = K.tocsc()
-    K.sort_indices()
-    return spla.splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
-
-
 def select_candidates(pm, test, L, p, active, settings, lam):
     """Score candidates by the CRE removed if freed alone; best first."""
-    r, idx, G = L.r, L.sensor_idx, L.G
-    base = L.objective
     zone_rank = np.empty(len(L.zone_names), dtype=int)
     zone_rank[L.ranking()] = np.arange(1, len(L.zone_names) + 1)
     eps2 = max(L.eps**2, 1e-300)
@@ -181,9 +138,10 @@ def select_candidates(pm, test, L, p, active, settings, lam):
         by_g = sorted(cand, key=lambda j: -g[j])[: settings.screen // 2]
         by_map = sorted(cand, key=lambda j: zone_rank[pz[j]] if pz[j] >= 0 else 10**9)[: settings.screen // 2]
         cand = list(dict.fromkeys(by_g + by_map))
+    scr = Screener(pm, test, L, p)
     scores = []
     for j in cand:
-        rem, fac = _removal_1d(pm, test, p, j, r, idx, G, base)
+        rem, fac = scr.best(j, settings.bounds)
         z = pz[j]
         scores.append(Selection(index=j, key=pm.parameters[j].key, removal=rem, factor_alone=fac,
                                 zone_rank=int(zone_rank[z]) if z >= 0 else -1,
@@ -345,7 +303,7 @@ def update(model, test, strategy=None, candidates=None, progress=None, ipopt_opt
         say(f"noise floor ({settings.noise_floor_draws} draws of the stated noise on the nominal model): "
             f"eps^q = {floor.eps:.3g}; the best single parameter removes up to {100 * floor.removal:.1f}% from noise alone")
     # exact data: stop at round-off; noisy data: the removal test below decides
-    eps_tol = settings.eps_tol if settings.eps_tol is not None else 1e-6
+    eps_tol = settings.eps_tol
     active = []
     stages = []
     stop = f"reached max_stages = {settings.max_stages}"
@@ -354,6 +312,8 @@ def update(model, test, strategy=None, candidates=None, progress=None, ipopt_opt
         r = settings.r_at(t)
         L = localize(pm, test, r=r, p=p, sensor_idx=idx, weighting=settings.weighting)
         say(f"stage {t + 1}: r = {r:g}, eps^q = {L.eps:.4g} (localization {L.seconds:.2f} s)")
+        if eps_tol is None:
+            eps_tol = max(1e-3 * L.eps, 1e-12)
         if L.eps <= eps_tol:
             stop = f"eps^q = {L.eps:.3g} is below the data's accuracy ({eps_tol:.3g})"
             stages.append(Stage(t + 1, r, L, (), (), tuple(active), p.copy(), p.copy(), None, float("nan"), float("nan")))
@@ -397,6 +357,11 @@ def update(model, test, strategy=None, candidates=None, progress=None, ipopt_opt
             p = _with(p, active, p0)
         else:
             p = _with(p, active, sol.p_active)
+        # a parameter the NLP left unchanged explains nothing: free it no more
+        dropped = [j for j in active if abs(p[j]) < 1e-5]
+        if dropped:
+            p[dropped] = 0.0
+            active = [j for j in active if j not in dropped]
         stages.append(Stage(t + 1, r, L, tuple(scores), tuple(picked), tuple(active), p_before, p.copy(),
                             sol.stats, sol.equilibrium_residual, sol.orthogonality_residual))
     final = localize(pm, test, r=stages[-1].r if stages else settings.r_at(0), p=p, sensor_idx=idx,

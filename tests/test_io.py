@@ -6,8 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from cre_nlp import Frame2D, InputError
-from cre_nlp import io
+from cre_nlp import Frame2D, InputError, io
 from cre_nlp.testdata import TestData, simulate_test
 
 

@@ -1,0 +1,24 @@
+import pathlib
+import sys
+
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+from cre_nlp import Frame2D
+
+# The paper's Fig. 1 cantilever (Ladeveze, Nedjar & Reynier 1994)
+L_BEAM, N_EL, E, A, I, RHO = 1.80, 15, 2e11, 1e-4, 8.33e-10, 7800.0
+SENSORS = [(n, "uy") for n in (3, 5, 7, 9, 11, 13, 15)]
+
+
+@pytest.fixture
+def cantilever():
+    return Frame2D.beam(L_BEAM, N_EL, E, A, I, RHO, clamp=0)
+
+
+@pytest.fixture
+def sensors():
+    return list(SENSORS)
