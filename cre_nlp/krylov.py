@@ -49,6 +49,10 @@ from .errors import InputError, SolverError
 RATIO = 6.0
 #: cap on the dimension of the automatic deflation space
 MAX_DEFLATION = 240
+#: Ritz vectors are converged at this relative residual
+TOL_RITZ = 1e-6
+#: the deflation space keeps the Ritz vectors with Lam <= KEEP * RATIO * max(lam)
+KEEP = 1.5
 
 
 def factor_stiffness(K):
@@ -123,62 +127,69 @@ def _sym(a):
 
 
 def krylov_deflation(K, M, solve, lam_max, block, ratio=RATIO, max_dim=MAX_DEFLATION, seed=0,
-                     tol_ritz=1e-6):
-    """Block Lanczos (full reorthogonalization, K inner product) on N = K^-1 M.
+                     tol_ritz=TOL_RITZ, keep=KEEP):
+    """Low modes of (K, M) by block Lanczos on N = K^-1 M (K inner product, full
+    reorthogonalization), as a deflation space.
 
-    Grows the space block by block until every Ritz pair with Lam below
-    ratio * lam_max has converged (relative residual < ``tol_ritz``) and the
-    first unconverged Ritz value lies above ratio * lam_max, or ``max_dim``
-    is reached.  Returns (W, NW, H, ritz, reach) with H = W^T M W.
+    The Krylov space grows block by block until every Ritz pair with Lam
+    below ratio * lam_max has converged (relative residual ||N x - theta x||_K
+    / theta below ``tol_ritz``) and the first unconverged Ritz value lies
+    above ratio * lam_max, or ``max_dim`` is reached.  The space returned is
+    spanned by the Ritz vectors with Lam <= keep * ratio * lam_max (all of it
+    if keep is None): W K-orthonormal, W^T M W = diag(1/ritz), and NW = K^-1 M W
+    exactly (N is linear, so N (V S) = (N V) S).  Returns (W, NW, ritz, reach)
+    with ``reach`` the Lam_{m+1} estimate (first unconverged Ritz value).
     """
     n = K.shape[0]
     rng = np.random.default_rng(seed)
-    block = max(1, min(block, n))
-    V = _k_orthonormal(solve(M @ rng.standard_normal((n, block))), K)
-    blocks, nblocks = [V], []
-    H = np.zeros((0, 0))
-    ritz, reach = np.zeros(0), 0.0
+    max_dim = int(min(max_dim, n))
+    block = max(1, min(block, max_dim))
+    V = np.empty((n, max_dim))
+    NV = np.empty((n, max_dim))
+    H = np.zeros((max_dim, max_dim))
+    V0 = _k_orthonormal(solve(M @ rng.standard_normal((n, block))), K)
+    d0, d = 0, V0.shape[1]
+    V[:, :d] = V0
     target = ratio * lam_max
     while True:
-        Vj = blocks[-1]
+        Vj = V[:, d0:d]
         MVj = M @ Vj
         Y = solve(MVj)
-        nblocks.append(Y)
-        Wall = np.hstack(blocks) if len(blocks) > 1 else Vj
-        d0 = H.shape[0]
-        Hn = np.zeros((Wall.shape[1], Wall.shape[1]))
-        Hn[:d0, :d0] = H
-        col = Wall.T @ MVj
-        Hn[:, d0:] = col
-        Hn[d0:, :] = col.T
-        H = _sym(Hn)
-        # Rayleigh-Ritz of N on span(W): W^T K N W = W^T M W = H; with full
-        # reorthogonalization N W = W H + R E^T, R the part of N V_last outside W.
+        NV[:, d0:d] = Y
+        Vd = V[:, :d]
+        col = Vd.T @ MVj
+        H[:d, d0:d] = col
+        H[d0:d, :d] = col.T
+        # Rayleigh-Ritz of N on span(V): V^T K N V = V^T M V = H; with full
+        # reorthogonalization N V = V H + R E^T, R the part of N V_last outside V
         ynorm = np.sqrt(np.maximum(np.einsum("ij,ij->j", Y, K @ Y), 0.0))
-        R = Y.copy()
+        R = Y
         for _ in range(2):  # classical Gram-Schmidt, twice
-            R -= Wall @ (Wall.T @ (K @ R))
-        theta, S = np.linalg.eigh(H)
+            R = R - Vd @ (Vd.T @ (K @ R))
+        theta, S = np.linalg.eigh(_sym(H[:d, :d]))
         theta, S = theta[::-1], S[:, ::-1]  # largest theta = lowest Lam
-        RKR = _sym(R.T @ (K @ R))
-        SL = S[d0:, :]
-        rn = np.sqrt(np.maximum(np.einsum("ij,ik,kj->j", SL, RKR, SL), 0.0))
+        SL = S[d0:d, :]
+        rn = np.sqrt(np.maximum(np.einsum("ij,ik,kj->j", SL, _sym(R.T @ (K @ R)), SL), 0.0))
         ritz = np.where(theta > 0, 1.0 / np.maximum(theta, 1e-300), np.inf)
         conv = rn <= tol_ritz * np.abs(theta)
         first_bad = int(np.argmax(~conv)) if not conv.all() else len(conv)
         reach = ritz[first_bad] if first_bad < len(ritz) else np.inf
-        if reach > target or Wall.shape[1] + block > max_dim or Wall.shape[1] + block > n:
+        if reach > target or d + block > max_dim:
             break
         Vn = _k_orthonormal(R, K, ref=ynorm)
-        if Vn.shape[1] == 0:  # invariant subspace: W holds the whole range of N
+        if Vn.shape[1] == 0:  # invariant subspace: V spans the whole range of N
             reach = np.inf
             break
-        blocks.append(Vn)
-    return np.hstack(blocks), np.hstack(nblocks), H, ritz, reach
+        d0, d = d, d + Vn.shape[1]
+        V[:, d0:d] = Vn
+    if keep is None:
+        return V[:, :d], NV[:, :d], None, reach
+    k = max(1, int(np.count_nonzero(ritz <= keep * target)))  # ritz is ascending
+    return V[:, :d] @ S[:, :k], NV[:, :d] @ S[:, :k], ritz[:k], reach
 
 
 def solve_pairs_pcg(K, M, lam, idx, G, um, c, lu=None, tol=1e-10, maxiter=500, deflation=None,
-                    ratio=RATIO, block=None, info=None):
+                    ratio=RATIO, block=None, info=None, tol_ritz=TOL_RITZ, keep=KEEP):
     """Admissible pairs (U, W = U - V) of every mode by deflated PCG.
 
     Same inputs and outputs as ``localize.solve_pairs``.  ``lu``: a
@@ -207,8 +218,10 @@ def solve_pairs_pcg(K, M, lam, idx, G, um, c, lu=None, tol=1e-10, maxiter=500, d
     # ------------------------------------------------------------ deflation space
     if deflation is None:
         b = block if block is not None else max(q, 8)
-        Wd, NW, H, ritz, reach = krylov_deflation(K, M, solve, float(np.max(lam)), b, ratio=ratio)
-        D = Deflation(Wd, NW, K, M, idx, G, ritz=ritz, reach=reach, Gk=np.eye(Wd.shape[1]), Gm=H)
+        Wd, NW, ritz, reach = krylov_deflation(K, M, solve, float(np.max(lam)), b, ratio=ratio,
+                                               tol_ritz=tol_ritz, keep=keep)
+        D = Deflation(Wd, NW, K, M, idx, G, ritz=ritz, reach=reach, Gk=np.eye(Wd.shape[1]),
+                      Gm=None if ritz is None else np.diag(1.0 / ritz))
     elif isinstance(deflation, Deflation):
         D = deflation
     else:
@@ -251,10 +264,6 @@ def solve_pairs_pcg(K, M, lam, idx, G, um, c, lu=None, tol=1e-10, maxiter=500, d
 
     Bv = np.zeros((n, q))
     Bv[idx, :] = c * (G @ um)
-    # ||b||_{K^-1}; with K_r = G the Guyan stiffness, b^T K^-1 b = c^2 um^T G um exactly
-    bnorm = c * np.sqrt(np.maximum(np.einsum("ij,ik,kj->j", um, G, um), 0.0))
-    if np.any(bnorm == 0):
-        raise InputError("CRE localization (pcg): a measured shape is zero")
     iters = np.zeros(q, dtype=int)
 
     def cg(X, R, Z, cols):
@@ -272,7 +281,7 @@ def solve_pairs_pcg(K, M, lam, idx, G, um, c, lu=None, tol=1e-10, maxiter=500, d
         best = np.sqrt(np.maximum(rz, 0.0)) / bnorm[cols]
         Xbest = Xc.copy()
         stall = np.zeros(len(cols), dtype=int)
-        while len(cols) and iters[cols].max() < maxiter:
+        while len(cols):
             AP, _ = apply_A(Pc, lams)
             pap = np.einsum("ij,ij->j", Pc, AP)
             alpha = np.where(pap > 0, rz / np.where(pap > 0, pap, 1.0), 0.0)
@@ -286,7 +295,7 @@ def solve_pairs_pcg(K, M, lam, idx, G, um, c, lu=None, tol=1e-10, maxiter=500, d
             Xbest[:, better] = Xc[:, better]
             best = np.where(better, rel, best)
             stall = np.where(better, 0, stall + 1)
-            stop = (rel <= tol) | (rel > 1e3 * best) | (stall >= 5) | (pap <= 0) | (iters[cols] >= maxiter)
+            stop = (rel <= tol) | (rel > 10 * best) | (stall >= 3) | (pap <= 0) | (iters[cols] >= maxiter)
             if stop.any():
                 X[:, cols[stop]] = Xbest[:, stop]
                 keep = ~stop
@@ -298,7 +307,13 @@ def solve_pairs_pcg(K, M, lam, idx, G, um, c, lu=None, tol=1e-10, maxiter=500, d
             beta = rz_new / rz
             rz = rz_new
             Pc = Zc + Pc * beta - Wd @ coarse_solve(wta(Zc, lams), cols)
-        X[:, cols] = Xbest
+
+    def true_residual(cols):
+        """Recompute R, Z = K^-1 R, T = K^-1 Z U and the relative residual of columns ``cols``."""
+        AX, T[:, cols] = apply_A(X[:, cols], lam[cols])
+        R[:, cols] = Bv[:, cols] - AX
+        Z[:, cols] = solve(R[:, cols])
+        relres[cols] = np.sqrt(np.maximum(np.einsum("ij,ij->j", R[:, cols], Z[:, cols]), 0.0)) / bnorm[cols]
 
     # coarse initial guess x0 = W E^-1 W^T b (so W^T r0 = 0); A x0 and K^-1 Z x0 need no solve
     Y0 = coarse_solve(Wd.T @ Bv, range(q))
@@ -306,33 +321,45 @@ def solve_pairs_pcg(K, M, lam, idx, G, um, c, lu=None, tol=1e-10, maxiter=500, d
     T = X - (NW @ Y0) * lam
     R = Bv - (K @ T - (M @ T) * lam)
     R[idx, :] -= c * (G @ X[idx, :])
-    Z = solve(R)
+    ZB = solve(np.hstack([R, Bv]))
+    Z = ZB[:, :q]
+    bnorm = np.sqrt(np.maximum(np.einsum("ij,ij->j", Bv, ZB[:, q:]), 0.0))  # ||b||_{K^-1}
+    if np.any(bnorm == 0):
+        raise InputError("CRE localization (pcg): a measured shape is zero")
+    del ZB
     relres = np.sqrt(np.maximum(np.einsum("ij,ij->j", R, Z), 0.0)) / bnorm
     check = max(100 * tol, 1e-8)
     todo = np.flatnonzero(relres > tol)
-    for attempt in range(4):
+    for attempt in range(4):  # CG, then restarts from the true residual while they help
         if not len(todo):
             break
+        before = relres[todo].copy()
         cg(X, R, Z, todo)
-        # true residual of the columns CG changed; its solve also gives W = K^-1 Z U
-        lt = lam[todo]
-        AX, T[:, todo] = apply_A(X[:, todo], lt)
-        R[:, todo] = Bv[:, todo] - AX
-        Z[:, todo] = solve(R[:, todo])
-        relres[todo] = np.sqrt(np.maximum(np.einsum("ij,ij->j", R[:, todo], Z[:, todo]), 0.0)) / bnorm[todo]
-        todo = todo[(relres[todo] > check) & (iters[todo] < maxiter)]
+        true_residual(todo)  # its solve also gives W = K^-1 Z U
+        todo = todo[(relres[todo] > check) & (relres[todo] < 0.5 * before) & (iters[todo] < maxiter)]
+    # columns above the tolerance: accept them if they are at the rounding level, estimated
+    # as the difference between two ways of evaluating the residual (K^-1 Z u = u - lam K^-1 M u)
+    noise = np.zeros(q)
+    bad = np.flatnonzero(relres > check)
+    if len(bad):
+        lb = lam[bad]
+        T2 = X[:, bad] - solve(M @ X[:, bad]) * lb
+        D_ = T2 - T[:, bad]
+        DR = K @ D_ - (M @ D_) * lb  # = r_A - r_B
+        noise[bad] = np.sqrt(np.maximum(np.einsum("ij,ij->j", DR, solve(DR)), 0.0)) / bnorm[bad]
+        bad = bad[relres[bad] > 10 * noise[bad]]
     if info is not None:
         info.update({"iterations": iters.copy(), "deflation_dim": D.dim, "reach": D.reach,
                      "ritz": None if D.ritz is None else np.asarray(D.ritz).copy(),
-                     "relative_residual": relres.copy(), "seconds_deflation": t1 - t0,
-                     "seconds_cg": time.perf_counter() - t1})
-    bad = np.flatnonzero(relres > check)
+                     "relative_residual": relres.copy(), "rounding_level": noise,
+                     "seconds_deflation": t1 - t0, "seconds_cg": time.perf_counter() - t1})
     if len(bad):
         i = bad[0]
         raise SolverError(f"CRE localization (pcg): mode {i + 1} did not converge: relative residual "
                           f"||b - A u||_K^-1 / ||b||_K^-1 = {relres[i]:.2e} after {iters[i]} iterations "
-                          f"(tolerance {check:.0e}, maxiter {maxiter}, deflation space of dimension "
-                          f"{D.dim}); try a larger deflation space or method='direct'")
+                          f"(tolerance {check:.0e}, rounding level {noise[i]:.1e}, maxiter {maxiter}, "
+                          f"deflation space of dimension {D.dim}); try a larger deflation space or "
+                          f"method='direct'")
     if not (np.all(np.isfinite(X)) and np.all(np.isfinite(T))):
         raise SolverError("CRE localization (pcg): non-finite values in the solution")
     return X, T

@@ -101,6 +101,7 @@ class Parameter:
     dM: np.ndarray | None = None
     dK_sparse: sp.spmatrix | None = None
     dM_sparse: sp.spmatrix | None = None
+    bounds: tuple | None = None  # (low, high) factor bounds; None: the strategy's
 
     def triplets(self, which):
         if self.dofs is not None:
@@ -180,14 +181,19 @@ class ParametricModel:
     # ---------------------------------------------------------- building
     @classmethod
     def from_matrices(cls, K0, M0, stiffness_parts, dof_labels=None, mass_parts=(), name="model",
-                      source="model", zones=None):
+                      source="model", zones=None, bounds=None):
         """Parametric form from any FE code.
 
         ``K0``, ``M0``: nominal sparse matrices on the free DOFs.
         ``stiffness_parts``: list of (name, dK_j) whose factors are updated.
         ``mass_parts``: list of (name, dM_j) (their parameters act on mass).
         ``zones``: list of (name, K_s) for the error map; default the stiffness parts.
+        ``bounds``: optional {name: (low, high)} factor bounds per part.
         """
+        bounds = dict(bounds or {})
+        for nm, b in bounds.items():
+            if len(b) != 2 or not (0 <= b[0] < 1 < b[1]):
+                raise InputError(f"{source}: bounds of {nm!r} must be (low, high) factors with 0 <= low < 1 < high, got {b!r}")
         K0 = sp.csc_matrix(K0, dtype=float)
         M0 = sp.csc_matrix(M0, dtype=float)
         n = K0.shape[0]
@@ -201,12 +207,14 @@ class ParametricModel:
             dk = sp.csc_matrix(dk, dtype=float)
             if dk.shape != (n, n):
                 raise InputError(f"{source}: stiffness part {nm!r} has shape {dk.shape}, expected {(n, n)}")
-            params.append(Parameter(key=(nm,), zone=nm, text=f"substructure {nm}: stiffness", dK_sparse=dk))
+            params.append(Parameter(key=(nm,), zone=nm, text=f"substructure {nm}: stiffness", dK_sparse=dk,
+                                    bounds=bounds.get(nm)))
         for nm, dm in mass_parts:
             dm = sp.csc_matrix(dm, dtype=float)
             if dm.shape != (n, n):
                 raise InputError(f"{source}: mass part {nm!r} has shape {dm.shape}, expected {(n, n)}")
-            params.append(Parameter(key=(nm + ":mass",), zone=nm, text=f"substructure {nm}: mass", dM_sparse=dm))
+            params.append(Parameter(key=(nm + ":mass",), zone=nm, text=f"substructure {nm}: mass", dM_sparse=dm,
+                                    bounds=bounds.get(nm + ":mass")))
         zone_list = zones if zones is not None else list(stiffness_parts)
         zs = ZoneSet.from_matrices(zone_list)
         if dof_labels is None:
@@ -242,6 +250,10 @@ class ParametricModel:
             t = Triplets.concat(parts, self.n_params)
             self._cache[which] = t
         return t
+
+    def factor_bounds(self, default):
+        """(n_params, 2) factor bounds: each parameter's own, else ``default``."""
+        return np.array([p.bounds if p.bounds is not None else default for p in self.parameters], float)
 
     def param_zones(self):
         """Zone index of every parameter (-1 if its zone is not in the map)."""

@@ -67,6 +67,7 @@ class Screener:
         self.Gum = [L.G @ L.um[:, i] for i in range(test.n_modes)]
         self.base = np.array([self.c * self.Gum[i] @ (L.um[:, i] - L.U[self.idx, i]) for i in range(test.n_modes)])
         self.dense = n <= INVERSE_LIMIT
+        self._blocks = {}
         self.inv = []
         self.lu = []
         for i, lam in enumerate(test.lam):
@@ -77,38 +78,55 @@ class Screener:
                 A.sort_indices()
                 self.lu.append(spla.splu(A, permc_spec="MMD_AT_PLUS_A"))
 
-    def _columns(self, i, cols):
-        """A_i^-1[:, cols] restricted to what we need: rows cols and the sensor rows."""
+    def _columns(self, i, basis_cols, basis):
+        """A_i^-1 U for U = basis placed on ``basis_cols``: rows at those columns and at the sensors."""
         if self.dense:
-            X = self.inv[i][:, cols]
+            X = self.inv[i][:, basis_cols] @ basis
         else:
-            rhs = np.zeros((2 * self.n, len(cols)))
-            rhs[cols, np.arange(len(cols))] = 1.0
+            rhs = np.zeros((2 * self.n, basis.shape[1]))
+            rhs[basis_cols, :] = basis
             X = self.lu[i].solve(rhs)
-        return X[cols, :], X[self.idx, :]
+        return basis.T @ X[basis_cols, :], X[self.idx, :]
+
+    def _reduced(self, j):
+        """Parameter j's DOFs and an orthonormal basis R of range([dK dM]) (rank rho <= k)."""
+        cached = self._blocks.get(j)
+        if cached is None:
+            dofs, dk, dm = _local_blocks(self.pm, j)
+            parts = [a / np.abs(a).max() for a in (dk, dm) if np.abs(a).max() > 0]
+            u, sv, _ = np.linalg.svd(np.hstack(parts) if parts else np.zeros((len(dofs), 1)))
+            R = u[:, sv > 1e-10 * max(sv.max(), 1e-300)]
+            cached = (dofs, R, R.T @ dk @ R, R.T @ dm @ R)
+            self._blocks[j] = cached
+        return cached
 
     def objective(self, j, deltas):
-        """Sum over modes of E_i^2 when p_j is changed by each of ``deltas``."""
-        dofs, dk, dm = _local_blocks(self.pm, j)
-        k = len(dofs)
-        cols = np.concatenate([dofs, self.n + dofs])
+        """Sum over modes of E_i^2 when p_j is changed by each of ``deltas``.
+
+        With D~ Q = V diag(mu) V^-1 (eigen-decomposition, once per mode and
+        candidate), (I + d D~ Q)^-1 d D~ x~ = V diag(d / (1 + d mu)) V^-1 D~ x~,
+        so every trial d costs O(n_sensors * rho).
+        """
+        dofs, R, dkr, dmr = self._reduced(j)
+        n, rho = self.n, R.shape[1]
+        cols = np.concatenate([dofs, n + dofs])
+        basis = np.zeros((2 * len(dofs), 2 * rho))
+        basis[: len(dofs), :rho] = R
+        basis[len(dofs):, rho:] = R
         deltas = np.asarray(deltas, float)
         total = np.zeros(len(deltas))
-        eye = np.eye(2 * k)
+        zero = np.zeros((rho, rho))
         for i, lam in enumerate(self.test.lam):
-            Q, S = self._columns(i, cols)
-            dz = dk - lam * dm
-            D = np.block([[np.zeros((k, k)), dz], [dz, -dk]])
-            xe = self.x0[i][cols]
-            DQ = D @ Q
-            Dx = D @ xe
-            sysm = eye[None, :, :] + deltas[:, None, None] * DQ[None, :, :]
-            rhs = deltas[:, None] * Dx[None, :]
-            try:
-                y = np.linalg.solve(sysm, rhs[:, :, None])[:, :, 0]
-            except np.linalg.LinAlgError:
-                y = np.array([np.linalg.lstsq(a, b, rcond=None)[0] for a, b in zip(sysm, rhs)])
-            pu = self.L.U[self.idx, i][None, :] - y @ S.T
+            Q, S = self._columns(i, cols, basis)
+            dz = dkr - lam * dmr
+            D = np.block([[zero, dz], [dz, -dkr]])
+            xt = basis.T @ self.x0[i][cols]
+            mu, V = np.linalg.eig(D @ Q)
+            g = np.linalg.solve(V, D @ xt)
+            SV = S @ V
+            with np.errstate(divide="ignore", invalid="ignore"):
+                wts = deltas[:, None] / (1.0 + deltas[:, None] * mu[None, :])
+            pu = self.L.U[self.idx, i][None, :] - np.real((wts * g[None, :]) @ SV.T)
             total += self.c * ((self.L.um[:, i][None, :] - pu) @ self.Gum[i])
         return total
 

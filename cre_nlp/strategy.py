@@ -139,9 +139,10 @@ def select_candidates(pm, test, L, p, active, settings, lam):
         by_map = sorted(cand, key=lambda j: zone_rank[pz[j]] if pz[j] >= 0 else 10**9)[: settings.screen // 2]
         cand = list(dict.fromkeys(by_g + by_map))
     scr = Screener(pm, test, L, p)
+    fb = pm.factor_bounds(settings.bounds)
     scores = []
     for j in cand:
-        rem, fac = scr.best(j, settings.bounds)
+        rem, fac = scr.best(j, tuple(fb[j]))
         z = pz[j]
         scores.append(Selection(index=j, key=pm.parameters[j].key, removal=rem, factor_alone=fac,
                                 zone_rank=int(zone_rank[z]) if z >= 0 else -1,
@@ -295,7 +296,7 @@ def update(model, test, strategy=None, candidates=None, progress=None, ipopt_opt
         raise InputError(f"{test.source}: {test.n_modes} measured modes but the model has only {n_mass} DOFs with mass")
     initial_modes = pm.modes(n_fe)
     initial_pairing = pair_modes(test.shapes, initial_modes.phi[idx, :])
-    lo, hi = settings.bounds
+    fbounds = pm.factor_bounds(settings.bounds)
     p = np.zeros(pm.n_params)
     G = measurement_norm(pm.factor_K(p), pm.n_dofs, idx, test, settings.weighting)
     floor = noise_floor(pm, test, settings.r_at(0), p, settings.noise_floor_draws, settings.seed, idx, G, settings)
@@ -348,7 +349,8 @@ def update(model, test, strategy=None, candidates=None, progress=None, ipopt_opt
             p0[active.index(s.index)] = s.factor_alone - 1.0
         # the warm start fields must match p0: relocalize if newcomers moved
         L0 = localize(pm, test, r=r, p=_with(p, active, p0), sensor_idx=idx, G=L.G)
-        sol = nlp.solve(p0, L0.U, L0.V, L.um, L.G, r, lb=lo - 1.0, ub=hi - 1.0, jscale=L.objective)
+        sol = nlp.solve(p0, L0.U, L0.V, L.um, L.G, r, lb=fbounds[active, 0] - 1.0,
+                        ub=fbounds[active, 1] - 1.0, jscale=L.objective)
         say(f"  IPOPT: {sol.stats.status}, {sol.stats.iterations} iterations, {sol.stats.seconds:.2f} s; "
             + ", ".join(f"{pm.parameters[j].key}: x{1 + v:.4f}" for j, v in zip(active, sol.p_active)))
         if not sol.stats.success:

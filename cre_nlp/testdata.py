@@ -56,8 +56,8 @@ class TestData:
         if len(self.sensors) == 0:
             raise InputError(f"{src}: no sensors given")
         for k, s in enumerate(self.sensors):
-            if len(s) != 2 or s[1] not in ("ux", "uy", "rz", "dof"):
-                raise InputError(f"{src}: sensor {k + 1}: must be (node, dof) with dof one of ux, uy, rz; got {s!r}")
+            if len(s) != 2 or not isinstance(s[1], str):
+                raise InputError(f"{src}: sensor {k + 1}: must be a (node, dof name) pair, got {s!r}")
         if shapes.shape != (len(self.sensors), len(freq)):
             raise InputError(f"{src}: shapes have shape {shapes.shape}, expected (n_sensors, n_modes) = "
                              f"({len(self.sensors)}, {len(freq)})")
