@@ -124,6 +124,7 @@ def result_dict(res):
         "model": pm.name,
         "n_dofs": pm.n_dofs,
         "test": res.test.source,
+        "sensors": [{"node": n, "dof": d} for n, d in res.test.sensors],
         "global_error_initial": res.global_error_initial,
         "global_error_final": res.global_error_final,
         "noise_floor": None if res.noise_floor is None else res.noise_floor.eps,

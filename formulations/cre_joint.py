@@ -10,7 +10,7 @@ parameters p.  With K(p) = K_base + sum_j p_j dK_j and M(p) likewise:
 
 The paper eliminates u, v (eq. 15) and runs a conjugate gradient on p; here the
 whole problem is one NLP solved by IPOPT (exact Hessian, MUMPS).  K(p) is
-built through a nonzero map on the union pattern of |K_base| and every |dK_j|
+built (CasADi MX) through a nonzero map on the union pattern of |K_base| and every |dK_j|
 (never from a numeric sum, where couplings could cancel).  Equilibrium rows are
 scaled by 1/diag(K_base); the objective by its value at the warm start.
 Measured data (lam, Pi u_meas, K_r, r) enter as NLP parameters.
@@ -36,6 +36,8 @@ IPOPT_DEFAULTS = {
     "print_level": 0,
     "sb": "yes",
     "mu_strategy": "monotone",
+    # MUMPS ordering: QAMD. The default ("auto") was 10-100x slower on these KKT systems
+    "mumps_pivot_order": 6,
 }
 
 
@@ -123,55 +125,61 @@ class JointNLP:
         dM = [pm.triplets("M").matrix(n, select=[j]) for j in self.active]
         mass_free = [j for j, d in enumerate(dM) if d.nnz]
 
-        p = ca.SX.sym("p", len(self.active))
-        U = ca.SX.sym("U", n, q)
-        V = ca.SX.sym("V", n, q)
-        # NLP parameters: c = r/(1-r), measured shapes (m x q), K_r (m x m), objective scale
-        c = ca.SX.sym("c")
-        um = ca.SX.sym("um", m, q)
-        G = ca.SX.sym("G", m, m)
-        jscale = ca.SX.sym("jscale")
-        ospar = ca.SX.sym("oscale", max(q * (q - 1) // 2, 1))
+        na = len(self.active)
+        self.na = na
+        p = ca.MX.sym("p", na)
+        U = ca.MX.sym("U", n, q)
+        V = ca.MX.sym("V", n, q)
+        # NLP parameters: measured shapes (m x q), c K_r / jscale (m x m), 1/jscale
+        um = ca.MX.sym("um", m, q)
+        Gs = ca.MX.sym("Gs", m, m)
+        inv_j = ca.MX.sym("inv_jscale")
+        n_pairs = q * (q - 1) // 2
+        ospar = ca.MX.sym("oscale", max(n_pairs, 1))
 
         sK, kb_nz, BK = _nonzero_map(Kb, dK)
-        Kp = ca.SX(sK, ca.DM(kb_nz) + ca.mtimes(_dm_sparse(BK), p))
+        Kp = ca.MX(sK, ca.DM(kb_nz) + ca.mtimes(_dm_sparse(BK), p))
         if mass_free:
             sM, mb_nz, BM = _nonzero_map(Mb, dM)
-            Mp = ca.SX(sM, ca.DM(mb_nz) + ca.mtimes(_dm_sparse(BM), p))
+            Mp = ca.MX(sM, ca.DM(mb_nz) + ca.mtimes(_dm_sparse(BM), p))
         else:
-            Mb = sp.csc_matrix(Mb)
-            Mb.sort_indices()
             Mp = _dm_sparse(Mb)
 
         W = U - V
-        KW = ca.mtimes(Kp, W)
-        cre = ca.sum1(ca.sum2(W * KW))
+        cre = ca.sum1(ca.sum2(W * ca.mtimes(Kp, W)))
         R = U[self.idx.tolist(), :] - um
-        meas = ca.sum1(ca.sum2(R * ca.mtimes(G, R)))
-        J = (cre + c * meas) / jscale
+        meas = ca.sum1(ca.sum2(R * ca.mtimes(Gs, R)))
+        J = (cre * inv_j) + meas
 
-        dK_diag = np.asarray(Kb.diagonal()).ravel()
-        dK_diag = np.where(dK_diag > 0, dK_diag, 1.0)
-        rs = ca.DM(1.0 / dK_diag)
+        k_diag = np.asarray(Kb.diagonal()).ravel()
+        rs = ca.DM(1.0 / np.where(k_diag > 0, k_diag, 1.0))
         MU = ca.mtimes(Mp, U)
-        eq = (ca.mtimes(Kp, V) - ca.mtimes(MU, ca.diag(ca.DM(self.lam)))) * ca.repmat(rs, 1, q)
+        eq = (ca.mtimes(Kp, V) - ca.mtimes(MU, ca.DM(np.diag(self.lam)))) * ca.repmat(rs, 1, q)
         g = [ca.vec(eq)]
-        self.n_orth = 0
-        if orthogonality and q > 1:
-            orth = []
-            for i in range(q):
-                for j in range(i + 1, q):
-                    orth.append(ca.dot(U[:, i], MU[:, j]))
-            self.n_orth = len(orth)
-            g.append(ca.vertcat(*orth) * ospar)
+        self.n_orth = n_pairs if (orthogonality and q > 1) else 0
+        if self.n_orth:
+            # u_i^T M(p) u_j = 0, i < j, scaled by 1/sqrt(m_ii m_jj) at the warm start.  Its Hessian
+            # couples every pair of modes at every DOF: the KKT factorization grows like
+            # (q x separator)^3, which is what the MUMPS ordering option below is chosen for
+            g.append(ca.vertcat(*[ca.dot(U[:, i], MU[:, j]) for i in range(q) for j in range(i + 1, q)]) * ospar)
         x = ca.vertcat(ca.vec(U), ca.vec(V), p)
-        par = ca.vertcat(c, ca.vec(um), ca.vec(G), jscale, ospar)
+        par = ca.vertcat(ca.vec(um), ca.vec(Gs), inv_j, ospar)
         opts = {"ipopt": {**IPOPT_DEFAULTS, **(ipopt_options or {})}, "print_time": False,
                 "error_on_fail": False}
-        self.solver = ca.nlpsol("cre_joint", "ipopt", {"x": x, "f": J, "g": ca.vertcat(*g), "p": par}, opts)
-        self.n_g = int(ca.vertcat(*g).numel())
+        gg = ca.vertcat(*g)
+        self.solver = ca.nlpsol("cre_joint", "ipopt", {"x": x, "f": J, "g": gg, "p": par}, opts)
+        self.n_g = int(gg.numel())
         self.Kb, self.Mb, self.dK, self.dM = Kb, Mb, dK, dM
         self.build_seconds = time.perf_counter() - t0
+
+    def _orth_residual(self, x):
+        n, q, na = self.n, self.q, self.na
+        U = x[: n * q].reshape(q, n).T
+        _, M = self.matrices(x[2 * n * q: 2 * n * q + na])
+        MU = M @ U
+        d = np.sqrt(np.einsum("ij,ij->j", U, MU))
+        O = (U.T @ MU) / np.outer(d, d)
+        return float(np.max(np.abs(O - np.diag(np.diag(O))))) if q > 1 else 0.0
 
     def matrices(self, p_active):
         K = self.Kb + sum((pj * d for pj, d in zip(p_active, self.dK)), sp.csc_matrix(self.Kb.shape))
@@ -191,20 +199,21 @@ class JointNLP:
         MU = M0 @ U0
         mu = np.einsum("ij,ij->j", U0, MU)
         osc = [1.0 / np.sqrt(mu[i] * mu[j]) for i in range(q) for j in range(i + 1, q)] or [1.0]
-        par = np.concatenate([[c], um.T.reshape(-1), G.T.reshape(-1), [jscale], osc])
+        na = self.na
+        fixed = np.concatenate([um.T.reshape(-1), (c / jscale) * 0.5 * (G + G.T).T.reshape(-1), [1.0 / jscale], osc])
+        free = np.full(2 * n * q, np.inf)
+        lbx = np.concatenate([-free, np.broadcast_to(lb, na)])
+        ubx = np.concatenate([free, np.broadcast_to(ub, na)])
         x0 = np.concatenate([U0.T.reshape(-1), V0.T.reshape(-1), p0])
-        na = len(self.active)
-        lbx = np.concatenate([np.full(2 * n * q, -np.inf), np.broadcast_to(lb, na)])
-        ubx = np.concatenate([np.full(2 * n * q, np.inf), np.broadcast_to(ub, na)])
         t0 = time.perf_counter()
-        sol = self.solver(x0=x0, p=par, lbx=lbx, ubx=ubx, lbg=0, ubg=0)
-        wall = time.perf_counter() - t0
+        sol = self.solver(x0=x0, p=fixed, lbx=lbx, ubx=ubx, lbg=0, ubg=0)
         st = self.solver.stats()
+        wall = time.perf_counter() - t0
         status = str(st.get("return_status", "unknown"))
         xs = np.asarray(sol["x"]).ravel()
         U = xs[: n * q].reshape(q, n).T
         V = xs[n * q: 2 * n * q].reshape(q, n).T
-        pa = xs[2 * n * q:]
+        pa = xs[2 * n * q: 2 * n * q + na]
         ok = bool(st.get("success", False)) or status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
         stats = SolverStats(status=status, success=ok, iterations=int(st.get("iter_count", -1)),
                             seconds=float(st.get("t_wall_total", wall)), build_seconds=self.build_seconds,
@@ -215,11 +224,6 @@ class JointNLP:
         KV = K @ V
         rres = KV - (M @ U) * self.lam[None, :]
         eqr = float(np.max(np.linalg.norm(rres, axis=0) / np.maximum(np.linalg.norm(KV, axis=0), 1e-300)))
-        MU = M @ U
-        mm = np.einsum("ij,ij->j", U, MU)
-        orth = 0.0
-        for i in range(q):
-            for j in range(i + 1, q):
-                orth = max(orth, abs(U[:, i] @ MU[:, j]) / np.sqrt(mm[i] * mm[j]))
+        orth = self._orth_residual(xs)
         return JointSolution(p_active=pa, U=U, V=V, stats=stats, equilibrium_residual=eqr,
                              orthogonality_residual=orth)
