@@ -80,6 +80,7 @@ def main(argv=None):
     for p in (p_run, p_upd):
         p.add_argument("--json", metavar="OUT", help="write the JSON report here")
         p.add_argument("--quiet", action="store_true", help="no progress lines")
+        p.add_argument("--report", metavar="DIR", help="write a Markdown report with figures and the JSON report here")
     args = parser.parse_args(argv)
     progress = None if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
     try:
@@ -98,11 +99,16 @@ def main(argv=None):
                     io.save_model(args.updated_model, updated_frame(frame, result), candidates)
         if args.json:  # results first, so that nothing is lost if printing fails
             _write_json(args.json, result.to_dict())
+        if args.report:
+            from .figures import write_report
+            write_report(result, args.report)
         for w in caught:
             print(f"warning: {w.message}", file=sys.stderr)
         print(result.summary())
         if args.json:
             print(f"JSON report written to {args.json}")
+        if args.report:
+            print(f"Report written to {os.path.join(args.report, 'report.md')}")
     except InputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -262,14 +262,51 @@ class Frame2D:
 
     # ------------------------------------------------------------ matrices
     def element_parts(self):
-        """Stacked global element matrices: (k_axial, k_bending, m), each (n_el, 6, 6)."""
+        """Stacked global element matrices: (k_axial, k_bending, m), each (n_el, 6, 6).
+
+        Vectorised over elements: the same matrices as ``frame_element_parts``.
+        """
         L, c, s = self.element_geometry()
-        ka = np.empty((len(L), 6, 6))
-        kb = np.empty_like(ka)
-        m = np.empty_like(ka)
-        for k, e in enumerate(self.elements):
-            ka[k], kb[k], m[k] = frame_element_parts(e.E, e.A, e.I, e.rho, L[k], c[k], s[k],
-                                                     self.mass, self.rotary_inertia)
+        E = np.array([e.E for e in self.elements], float)
+        A = np.array([e.A for e in self.elements], float)
+        I = np.array([e.I for e in self.elements], float)
+        rho = np.array([e.rho for e in self.elements], float)
+        n = len(L)
+        T = np.zeros((n, 6, 6))
+        for o in (0, 3):
+            T[:, o, o] = T[:, o + 1, o + 1] = c
+            T[:, o, o + 1] = s
+            T[:, o + 1, o] = -s
+            T[:, o + 2, o + 2] = 1.0
+        ka = np.zeros((n, 6, 6))
+        ea = E * A / L
+        for (i, j), v in {(0, 0): 1, (0, 3): -1, (3, 0): -1, (3, 3): 1}.items():
+            ka[:, i, j] = v * ea
+        kb = np.zeros((n, 6, 6))
+        ei = E * I / L**3
+        bend = [[12, 6, -12, 6], [6, 4, -6, 2], [-12, -6, 12, -6], [6, 2, -6, 4]]
+        powers = [[0, 1, 0, 1], [1, 2, 1, 2], [0, 1, 0, 1], [1, 2, 1, 2]]  # powers of L
+        dofs = [1, 2, 4, 5]
+        for a_, i in enumerate(dofs):
+            for b_, j in enumerate(dofs):
+                kb[:, i, j] = bend[a_][b_] * ei * L ** powers[a_][b_]
+        rot = lambda k: np.einsum("eji,ejk,ekl->eil", T, k, T)  # noqa: E731  T^T k T
+        ka, kb = rot(ka), rot(kb)
+        m = np.zeros((n, 6, 6))
+        ral = rho * A * L
+        if self.mass == "consistent":
+            for (i, j), v in {(0, 0): 2, (0, 3): 1, (3, 0): 1, (3, 3): 2}.items():
+                m[:, i, j] = v * ral / 6
+            cm = [[156, 22, 54, -13], [22, 4, 13, -3], [54, 13, 156, -22], [-13, -3, -22, 4]]
+            for a_, i in enumerate(dofs):
+                for b_, j in enumerate(dofs):
+                    m[:, i, j] = cm[a_][b_] * ral / 420 * L ** powers[a_][b_]
+            m = rot(m)
+        else:  # lumped: invariant under rotation
+            for i in (0, 1, 3, 4):
+                m[:, i, i] = ral / 2
+            if self.rotary_inertia:
+                m[:, 2, 2] = m[:, 5, 5] = ral * L**2 / 78
         return ka, kb, m
 
     def parametric(self, parameters=None):

@@ -27,7 +27,7 @@ import scipy.sparse.linalg as spla
 
 from .errors import InputError, SolverError
 
-DIRECT_LIMIT = 20000  # DOFs below which the KKT system is factorized directly
+DIRECT_LIMIT = 2000  # DOFs below which the KKT system is factorized directly (PCG above: see krylov)
 DENSE_LIMIT = 400  # DOFs below which the KKT systems of all modes are solved densely, batched
 
 
@@ -62,6 +62,7 @@ class Localization:
     zone_names: tuple
     E2: np.ndarray
     seconds: float
+    weighting: str = "guyan"  # what G is: "guyan" (K_r of K(p)) or "std"
 
     @property
     def objective(self):
@@ -195,6 +196,7 @@ def localize(pm, test, r=0.1, p=None, sensor_idx=None, method="auto", G=None, we
     n = pm.n_dofs
     if G is None:
         G = measurement_norm(lu, n, idx, test, weighting)
+    used = "std" if (weighting == "std" or (weighting == "auto" and test.shape_std is not None)) else "guyan"
     um = normalise_shapes(test.shapes, G)
     U, W = solve_pairs(K, M, test.lam, idx, G, um, c, method=method, lu=lu)
     V = U - W
@@ -214,7 +216,7 @@ def localize(pm, test, r=0.1, p=None, sensor_idx=None, method="auto", G=None, we
     zone_eta = np.sqrt(loc.sum(axis=1))
     return Localization(p=p, r=r, U=U, V=V, um=um, G=G, sensor_idx=idx, eps_modes=eps_modes,
                         eps=float(math.sqrt(np.sum(eps_modes**2))), zone_eps=zone_eps, zone_eta=zone_eta,
-                        zone_names=tuple(pm.zones.names), E2=E2, seconds=time.perf_counter() - t0)
+                        zone_names=tuple(pm.zones.names), E2=E2, seconds=time.perf_counter() - t0, weighting=used)
 
 
 def objective_at(pm, test, p, r, idx, G, method="auto"):

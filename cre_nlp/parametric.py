@@ -351,15 +351,16 @@ class ParametricModel:
             lam = 1.0 / mu
         else:
             lu = self.factor_K(p)
-            op = spla.LinearOperator((n, n), matvec=lambda x: lu.solve(np.asarray(M @ x).ravel()))
+            # shift-invert about sigma = 0 with our own factorization of K: ARPACK's mode 3
+            # keeps the problem symmetric in the M inner product (M may be semi-definite)
+            opinv = spla.LinearOperator((n, n), matvec=lambda x: lu.solve(np.asarray(x, float).ravel()),
+                                        dtype=float)
             try:
-                mu, y = spla.eigsh(op, k=n_modes, M=None, which="LM", tol=1e-10,
-                                   ncv=min(n, max(2 * n_modes + 1, 20)))
+                lam, y = spla.eigsh(K, k=n_modes, M=M, sigma=0.0, which="LM", OPinv=opinv, tol=1e-12)
             except spla.ArpackError as exc:
                 raise SolverError(f"{self.source}: eigen-solution failed: {exc}") from None
-            order = np.argsort(-mu)
-            mu, y = mu[order], y[:, order]
-            lam = 1.0 / mu
+            order = np.argsort(lam)
+            lam, y = lam[order], y[:, order]
         # M-normalise and fix the sign (largest component positive)
         mnorm = np.sqrt(np.einsum("ij,ij->j", y, M @ y))
         y = y / mnorm

@@ -341,7 +341,8 @@ def update(model, test, strategy=None, candidates=None, progress=None, ipopt_opt
         active = active + [s.index for s in picked]
         key = tuple(active)
         if key not in nlp_cache:
-            nlp_cache[key] = JointNLP(pm, test, active, p, idx, ipopt_options=ipopt_options)
+            nlp_cache[key] = JointNLP(pm, test, active, p, idx, ipopt_options=ipopt_options,
+                                      measurement="guyan" if L.weighting == "guyan" else "matrix")
         nlp = nlp_cache[key]
         p_before = p.copy()
         p0 = p[active]
@@ -350,7 +351,8 @@ def update(model, test, strategy=None, candidates=None, progress=None, ipopt_opt
         # the warm start fields must match p0: relocalize if newcomers moved
         L0 = localize(pm, test, r=r, p=_with(p, active, p0), sensor_idx=idx, G=L.G)
         sol = nlp.solve(p0, L0.U, L0.V, L.um, L.G, r, lb=fbounds[active, 0] - 1.0,
-                        ub=fbounds[active, 1] - 1.0, jscale=L.objective)
+                        ub=fbounds[active, 1] - 1.0, jscale=L.objective,
+                        Kc=pm.K(p))
         say(f"  IPOPT: {sol.stats.status}, {sol.stats.iterations} iterations, {sol.stats.seconds:.2f} s; "
             + ", ".join(f"{pm.parameters[j].key}: x{1 + v:.4f}" for j, v in zip(active, sol.p_active)))
         if not sol.stats.success:

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
 from cre_nlp.errors import SolverError
 
@@ -72,7 +73,7 @@ def _keys(mat):
 
 
 def _nonzero_map(base, parts):
-    """Union pattern (casadi Sparsity), base nonzeros, and B (nnz x n_parts)."""
+    """Union pattern (casadi Sparsity), base nonzeros, B (nnz x n_parts), and the union's keys."""
     n = base.shape[0]
     kb, vb = _keys(base)
     all_keys = [kb] + [_keys(d)[0] for d in parts]
@@ -92,7 +93,7 @@ def _nonzero_map(base, parts):
     row = union % n
     indptr = np.searchsorted(col, np.arange(n + 1))
     spars = ca.Sparsity(n, n, indptr.astype(np.int64).tolist(), row.astype(np.int64).tolist())
-    return spars, base_nz, B
+    return spars, base_nz, B, union
 
 
 def _dm_sparse(B):
@@ -109,7 +110,12 @@ class JointNLP:
     stage matrices K_r) without rebuilding.
     """
 
-    def __init__(self, pm, test, active, p_fixed, sensor_idx, ipopt_options=None, orthogonality=True):
+    def __init__(self, pm, test, active, p_fixed, sensor_idx, ipopt_options=None, orthogonality=True,
+                 measurement="guyan"):
+        """``measurement``: "guyan" when the norm on the measured DOFs is the Guyan
+        reduction K_r of a stiffness K_c (then ||x||^2_{K_r} = min z^T K_c z over
+        z with Pi z = x, written with an auxiliary field z_i per mode so that the
+        KKT matrix stays sparse), or "matrix" for a given (ideally diagonal) G."""
         t0 = time.perf_counter()
         self.pm = pm
         self.active = np.asarray(active, dtype=int)
@@ -137,10 +143,10 @@ class JointNLP:
         n_pairs = q * (q - 1) // 2
         ospar = ca.MX.sym("oscale", max(n_pairs, 1))
 
-        sK, kb_nz, BK = _nonzero_map(Kb, dK)
+        sK, kb_nz, BK, self._kkeys = _nonzero_map(Kb, dK)
         Kp = ca.MX(sK, ca.DM(kb_nz) + ca.mtimes(_dm_sparse(BK), p))
         if mass_free:
-            sM, mb_nz, BM = _nonzero_map(Mb, dM)
+            sM, mb_nz, BM, _ = _nonzero_map(Mb, dM)
             Mp = ca.MX(sM, ca.DM(mb_nz) + ca.mtimes(_dm_sparse(BM), p))
         else:
             Mp = _dm_sparse(Mb)
@@ -148,22 +154,35 @@ class JointNLP:
         W = U - V
         cre = ca.sum1(ca.sum2(W * ca.mtimes(Kp, W)))
         R = U[self.idx.tolist(), :] - um
-        meas = ca.sum1(ca.sum2(R * ca.mtimes(Gs, R)))
+        if measurement not in ("guyan", "matrix"):
+            raise ValueError(f"measurement must be 'guyan' or 'matrix', got {measurement!r}")
+        self.measurement = measurement
+        zvars, zcons = [], []
+        if measurement == "guyan":
+            Z = ca.MX.sym("Z", n, q)
+            kc_nz = ca.MX.sym("Kc_nz", sK.nnz())
+            cz = ca.MX.sym("c_over_jscale")
+            meas = cz * ca.sum1(ca.sum2(Z * ca.mtimes(ca.MX(sK, kc_nz), Z)))
+            zvars, zcons = [ca.vec(Z)], [ca.vec(Z[self.idx.tolist(), :] - R)]
+            mpar = [kc_nz, cz]
+        else:
+            meas = ca.sum1(ca.sum2(R * ca.mtimes(Gs, R)))
+            mpar = [ca.vec(Gs)]
         J = (cre * inv_j) + meas
 
         k_diag = np.asarray(Kb.diagonal()).ravel()
         rs = ca.DM(1.0 / np.where(k_diag > 0, k_diag, 1.0))
         MU = ca.mtimes(Mp, U)
         eq = (ca.mtimes(Kp, V) - ca.mtimes(MU, ca.DM(np.diag(self.lam)))) * ca.repmat(rs, 1, q)
-        g = [ca.vec(eq)]
+        g = [ca.vec(eq), *zcons]
         self.n_orth = n_pairs if (orthogonality and q > 1) else 0
         if self.n_orth:
             # u_i^T M(p) u_j = 0, i < j, scaled by 1/sqrt(m_ii m_jj) at the warm start.  Its Hessian
             # couples every pair of modes at every DOF: the KKT factorization grows like
             # (q x separator)^3, which is what the MUMPS ordering option below is chosen for
             g.append(ca.vertcat(*[ca.dot(U[:, i], MU[:, j]) for i in range(q) for j in range(i + 1, q)]) * ospar)
-        x = ca.vertcat(ca.vec(U), ca.vec(V), p)
-        par = ca.vertcat(ca.vec(um), ca.vec(Gs), inv_j, ospar)
+        x = ca.vertcat(ca.vec(U), ca.vec(V), p, *zvars)
+        par = ca.vertcat(ca.vec(um), *mpar, inv_j, ospar)
         opts = {"ipopt": {**IPOPT_DEFAULTS, **(ipopt_options or {})}, "print_time": False,
                 "error_on_fail": False}
         gg = ca.vertcat(*g)
@@ -186,9 +205,10 @@ class JointNLP:
         M = self.Mb + sum((pj * d for pj, d in zip(p_active, self.dM)), sp.csc_matrix(self.Mb.shape))
         return sp.csc_matrix(K), sp.csc_matrix(M)
 
-    def solve(self, p0, U0, V0, um, G, r, lb=-0.95, ub=9.0, jscale=None):
+    def solve(self, p0, U0, V0, um, G, r, lb=-0.95, ub=9.0, jscale=None, Kc=None):
         """Solve from the warm start (p0, U0, V0); ``jscale`` divides the objective
-        (default: its value at the warm start)."""
+        (default: its value at the warm start).  With measurement="guyan", ``Kc``
+        is the stiffness whose Guyan reduction is ``G`` (default K(p0))."""
         n, q = self.n, self.q
         c = r / (1 - r)
         K0, M0 = self.matrices(p0)
@@ -200,11 +220,30 @@ class JointNLP:
         mu = np.einsum("ij,ij->j", U0, MU)
         osc = [1.0 / np.sqrt(mu[i] * mu[j]) for i in range(q) for j in range(i + 1, q)] or [1.0]
         na = self.na
-        fixed = np.concatenate([um.T.reshape(-1), (c / jscale) * 0.5 * (G + G.T).T.reshape(-1), [1.0 / jscale], osc])
+        if self.measurement == "guyan":
+            Kc = K0 if Kc is None else sp.csc_matrix(Kc)
+            keys, vals = _keys(Kc)
+            pos = np.searchsorted(self._kkeys, keys)
+            if np.any(pos >= len(self._kkeys)) or np.any(self._kkeys[np.minimum(pos, len(self._kkeys) - 1)] != keys):
+                raise ValueError("Kc has nonzeros outside the NLP's stiffness pattern")
+            kc_nz = np.zeros(len(self._kkeys))
+            np.add.at(kc_nz, pos, vals)
+            mpar = [kc_nz, [c / jscale]]
+            # warm start of z: the minimal-energy extension of each residual
+            rhs = np.zeros((n, q))
+            rhs[self.idx, :] = G @ res0
+            Kc.sort_indices()
+            Z0 = spla.splu(Kc.tocsc(), permc_spec="MMD_AT_PLUS_A").solve(rhs)
+            z0 = [Z0.T.reshape(-1)]
+        else:
+            mpar = [(c / jscale) * 0.5 * (G + G.T).T.reshape(-1)]
+            z0 = []
+        fixed = np.concatenate([um.T.reshape(-1), *mpar, [1.0 / jscale], osc])
         free = np.full(2 * n * q, np.inf)
-        lbx = np.concatenate([-free, np.broadcast_to(lb, na)])
-        ubx = np.concatenate([free, np.broadcast_to(ub, na)])
-        x0 = np.concatenate([U0.T.reshape(-1), V0.T.reshape(-1), p0])
+        fz = np.full(sum(len(z) for z in z0), np.inf)
+        lbx = np.concatenate([-free, np.broadcast_to(lb, na), -fz])
+        ubx = np.concatenate([free, np.broadcast_to(ub, na), fz])
+        x0 = np.concatenate([U0.T.reshape(-1), V0.T.reshape(-1), p0, *z0])
         t0 = time.perf_counter()
         sol = self.solver(x0=x0, p=fixed, lbx=lbx, ubx=ubx, lbg=0, ubg=0)
         st = self.solver.stats()
