@@ -111,7 +111,7 @@ class JointNLP:
     """
 
     def __init__(self, pm, test, active, p_fixed, sensor_idx, ipopt_options=None, orthogonality=True,
-                 measurement="guyan"):
+                 measurement="guyan", symbolic="MX"):
         """``measurement``: "guyan" when the norm on the measured DOFs is the Guyan
         reduction K_r of a stiffness K_c (then ||x||^2_{K_r} = min z^T K_c z over
         z with Pi z = x, written with an auxiliary field z_i per mode so that the
@@ -133,21 +133,22 @@ class JointNLP:
 
         na = len(self.active)
         self.na = na
-        p = ca.MX.sym("p", na)
-        U = ca.MX.sym("U", n, q)
-        V = ca.MX.sym("V", n, q)
+        X = {"MX": ca.MX, "SX": ca.SX}[symbolic]
+        p = X.sym("p", na)
+        U = X.sym("U", n, q)
+        V = X.sym("V", n, q)
         # NLP parameters: measured shapes (m x q), c K_r / jscale (m x m), 1/jscale
-        um = ca.MX.sym("um", m, q)
-        Gs = ca.MX.sym("Gs", m, m)
-        inv_j = ca.MX.sym("inv_jscale")
+        um = X.sym("um", m, q)
+        Gs = X.sym("Gs", m, m)
+        inv_j = X.sym("inv_jscale")
         n_pairs = q * (q - 1) // 2
-        ospar = ca.MX.sym("oscale", max(n_pairs, 1))
+        ospar = X.sym("oscale", max(n_pairs, 1))
 
         sK, kb_nz, BK, self._kkeys = _nonzero_map(Kb, dK)
-        Kp = ca.MX(sK, ca.DM(kb_nz) + ca.mtimes(_dm_sparse(BK), p))
+        Kp = X(sK, ca.DM(kb_nz) + ca.mtimes(_dm_sparse(BK), p))
         if mass_free:
             sM, mb_nz, BM, _ = _nonzero_map(Mb, dM)
-            Mp = ca.MX(sM, ca.DM(mb_nz) + ca.mtimes(_dm_sparse(BM), p))
+            Mp = X(sM, ca.DM(mb_nz) + ca.mtimes(_dm_sparse(BM), p))
         else:
             Mp = _dm_sparse(Mb)
 
@@ -159,10 +160,10 @@ class JointNLP:
         self.measurement = measurement
         zvars, zcons = [], []
         if measurement == "guyan":
-            Z = ca.MX.sym("Z", n, q)
-            kc_nz = ca.MX.sym("Kc_nz", sK.nnz())
-            cz = ca.MX.sym("c_over_jscale")
-            meas = cz * ca.sum1(ca.sum2(Z * ca.mtimes(ca.MX(sK, kc_nz), Z)))
+            Z = X.sym("Z", n, q)
+            kc_nz = X.sym("Kc_nz", sK.nnz())
+            cz = X.sym("c_over_jscale")
+            meas = cz * ca.sum1(ca.sum2(Z * ca.mtimes(X(sK, kc_nz), Z)))
             zvars, zcons = [ca.vec(Z)], [ca.vec(Z[self.idx.tolist(), :] - R)]
             mpar = [kc_nz, cz]
         else:
