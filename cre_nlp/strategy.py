@@ -322,10 +322,21 @@ def update(model, test, strategy=None, candidates=None, progress=None, ipopt_opt
         scores = select_candidates(pm, test, L, p, active, settings, test.lam)
         need = settings.min_gain if floor is None else max(settings.min_gain, floor.removal)
         picked = []
-        for s in scores:
-            if len(picked) >= settings.max_per_stage or s.removal < need:
+        if scores and scores[0].removal >= need:
+            picked.append(Selection(**{**scores[0].__dict__, "reason": _reason(scores[0], len(scores))}))
+        # further picks of the same stage are conditional: the earlier picks are set to their
+        # 1-D optimum, the model relocalized and the candidates screened again, so that a
+        # parameter merely mimicking one already picked is not taken as well
+        p_try = p.copy()
+        while picked and len(picked) < settings.max_per_stage:
+            p_try[picked[-1].index] = picked[-1].factor_alone - 1.0
+            Lt = localize(pm, test, r=r, p=p_try, sensor_idx=idx, G=L.G)
+            more = select_candidates(pm, test, Lt, p_try, active + [s.index for s in picked], settings, test.lam)
+            if not more or more[0].removal < need:
                 break
-            picked.append(Selection(**{**s.__dict__, "reason": _reason(s, len(scores))}))
+            s = more[0]
+            picked.append(Selection(**{**s.__dict__, "reason": _reason(s, len(more)).replace(
+                "of the stage's CRE", "of the CRE left once the stage's earlier picks are set")}))
         if not picked:
             best = scores[0] if scores else None
             why = (f"{100 * settings.min_gain:.0f}%" if floor is None or need == settings.min_gain else
@@ -362,7 +373,7 @@ def update(model, test, strategy=None, candidates=None, progress=None, ipopt_opt
         else:
             p = _with(p, active, sol.p_active)
         # a parameter the NLP left unchanged explains nothing: free it no more
-        dropped = [j for j in active if abs(p[j]) < 1e-5]
+        dropped = [j for j in active if abs(p[j]) < 1e-4]
         if dropped:
             p[dropped] = 0.0
             active = [j for j in active if j not in dropped]
