@@ -155,15 +155,19 @@ class Frame2D:
         by_id = {e.id: e for e in self.elements}
         new = dict(by_id)
         for key, f in factors.items():
-            eid, typ = key
-            if eid not in by_id:
-                raise InputError(f"{self.source}: with_factors: unknown element {eid}")
-            if typ not in ELEMENT_PARAMETER_TYPES:
-                raise InputError(f"{self.source}: unknown parameter type {typ!r} for element {eid}; "
-                                 f"choose from {', '.join(ELEMENT_PARAMETER_TYPES)}")
+            eid, typ = self._check_parameter(key, by_id, "with_factors")
             e = new[eid]
             new[eid] = dataclasses.replace(e, **{typ: getattr(e, typ) * float(f)})
         return dataclasses.replace(self, elements=tuple(new[e.id] for e in self.elements))
+
+    def _check_parameter(self, key, known, where):
+        eid, typ = key
+        if eid not in known:
+            raise InputError(f"{self.source}: {where}: unknown element {eid}")
+        if typ not in ELEMENT_PARAMETER_TYPES:
+            raise InputError(f"{self.source}: unknown parameter type {typ!r} for element {eid}; "
+                             f"choose from {', '.join(ELEMENT_PARAMETER_TYPES)}")
+        return eid, typ
 
     def with_point_masses(self, masses):
         pm = dict(self.point_masses)
@@ -290,7 +294,9 @@ class Frame2D:
         for a_, i in enumerate(dofs):
             for b_, j in enumerate(dofs):
                 kb[:, i, j] = bend[a_][b_] * ei * L ** powers[a_][b_]
-        rot = lambda k: np.einsum("eji,ejk,ekl->eil", T, k, T)  # noqa: E731  T^T k T
+        def rot(k):  # T^T k T for every element
+            return np.einsum("eji,ejk,ekl->eil", T, k, T)
+
         ka, kb = rot(ka), rot(kb)
         m = np.zeros((n, 6, 6))
         ral = rho * A * L
@@ -350,15 +356,10 @@ class Frame2D:
         params = []
         seen = set()
         for item in parameters:
-            eid, typ = item
+            eid, typ = self._check_parameter(item, eid_pos, "parameter")
             if (eid, typ) in seen:
                 raise InputError(f"{self.source}: parameter ({eid}, {typ!r}) is listed twice")
             seen.add((eid, typ))
-            if eid not in eid_pos:
-                raise InputError(f"{self.source}: parameter: unknown element {eid}")
-            if typ not in ELEMENT_PARAMETER_TYPES:
-                raise InputError(f"{self.source}: unknown parameter type {typ!r} for element {eid}; "
-                                 f"choose from {', '.join(ELEMENT_PARAMETER_TYPES)}")
             k = eid_pos[eid]
             zero = np.zeros((6, 6))
             dk = {"I": kb[k], "A": ka[k], "E": ka[k] + kb[k], "rho": zero}[typ]
