@@ -57,8 +57,9 @@ real = model.with_factors(TABLE_1)
 # %% Measured modes: 78 translational DOFs, 10 modes
 test = simulate_test(real, sensors=SENSORS, n_modes=10, noise=NOISE or (0.0, 0.0), seed=SEED)
 
-# %% Staged updating: several parameters per stage (the paper's stage 1 took five)
-strategy = Staged(max_stages=8, max_per_stage=4)
+# %% Staged updating: several parameters per stage (the paper's stage 1 took five).
+# Three stages: the forward selection does not yet reach Table 1 here (see README).
+strategy = Staged(max_stages=3, max_per_stage=4)
 
 
 def run(progress=None):
