@@ -31,7 +31,8 @@ def one(noise, seed, real=REAL):
     first = st.scores[0].key if st.scores else None
     found = {(f["element"], f["type"]): f["factor"] for f in res.findings()}
     f_meas, _, f_upd = res.frequencies()
-    return {"map_hit": L.zone_names[L.ranking()[0]] == 8, "first": first, "found": found,
+    alone = next((sc.factor_alone for sc in st.scores if sc.key == (8, "I")), float("nan"))
+    return {"map_hit": L.zone_names[L.ranking()[0]] == 8, "first": first, "found": found, "alone": alone,
             "max_df": float(np.max(np.abs(f_upd - f_meas) / f_meas) * 100)}
 
 
@@ -55,6 +56,8 @@ def main():
             "I_8 factor median": float(np.median(fac)) if len(fac) else float("nan"),
             "I_8 factor 10-90%": (f"{np.percentile(fac, 10):.3f}-{np.percentile(fac, 90):.3f}" if len(fac) else "-"),
             "I_8 factor std": float(np.std(fac)) if len(fac) else float("nan"),
+            "I_8 factor if freed alone (all runs): median": float(np.nanmedian([r["alone"] for r in runs])),
+            "I_8 factor if freed alone: 10-90%": "{:.3f}-{:.3f}".format(*np.nanpercentile([r["alone"] for r in runs], [10, 90])),
             "exact model: runs with a (false) finding": sum(bool(r["found"]) for r in nulls) / n,
             "seconds per run": (time.perf_counter() - t0) / (2 * n),
         }))
