@@ -1,0 +1,142 @@
+"""Footbridge (SMU steel pedestrian bridge): leave-one-mode-out cross-validation.
+
+For each of the 5 measured modes: update the model (cases/footbridge.py
+settings) with the other 4 modes, then predict the held-out mode -- its
+frequency error and its MAC against its paired FE mode, for the nominal and
+the updated model.  The held-out mode is paired by MAC among the FE modes
+(Hungarian assignment of all 5 test shapes, as in the update; this uses the
+held-out shape for the pairing only).  Then the same table for the update
+with all 5 modes (in-sample: not a prediction).
+
+Measured (2 cores; each update 25-95 s):
+- r = 0.1 (the case's): folds 1-4 stop at the noise floor without any
+  correction; fold 5 finds y1 x0.32, which does not act on mode 5.  Held-out
+  errors unchanged in all 5 folds: no gain, no loss.  All 5 modes: y1 x0.39.
+- r = 0.5 (the library default): Frame x0.90 with z1 x6-10 in every fold;
+  held out, mode 1 +20.0 -> +18.5%, mode 2 +2.4 -> +0.2% (better), modes 3,
+  4, 5 worse by 0.9-1.0 std; mean |error| 8.06% -> 7.98%.
+
+Data: GPL-3.0, read at run time (see cases/footbridge.py; CRE_NLP_SMU_DATA).
+Run:  python studies/footbridge_cv.py [--r 0.1] [--max-stages 3] [--hold 1 2 ...]
+Each update takes 40-100 s on a 2-core machine.
+"""
+import argparse
+import dataclasses
+import importlib.util
+import pathlib
+import sys
+import time
+import warnings
+
+import numpy as np
+
+from cre_nlp.testdata import PairingWarning, pair_modes
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+def load_case():
+    spec = importlib.util.spec_from_file_location("footbridge_case", ROOT / "cases" / "footbridge.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def paired(pm, test, p, n_fe=10):
+    """(FE frequency, MAC) paired to every test mode, for parameters p."""
+    idx = pm.sensor_index(test.sensors, test.source)
+    modes = pm.modes(n_fe, p=p)
+    pr = pair_modes(test.shapes, modes.phi[idx, :], warn=False)
+    return modes.freq[pr.fe], pr.mac, pr.fe
+
+
+def changed(res, threshold=0.01):
+    f = res.findings(threshold)
+    return ", ".join(f"{x['name']} x{x['factor']:.3f}" for x in f) or "none"
+
+
+def held_out(case, pm, test, k, strategy, progress=None):
+    """Update with every mode but k; the prediction of mode k before and after."""
+    keep = [i for i in range(test.n_modes) if i != k]
+    t0 = time.perf_counter()
+    res = case.update_footbridge(pm, test.subset(keep), strategy=strategy, progress=progress)
+    with case.speedups():
+        f0, mac0, fe0 = paired(pm, test, None)
+        f1, mac1, fe1 = paired(pm, test, res.p)
+    fm, sd = test.freq[k], test.freq_std[k]
+    return {"mode": k + 1, "f": fm, "std": sd, "fe_before": fe0[k] + 1, "fe_after": fe1[k] + 1,
+            "err_before": 100 * (f0[k] - fm) / fm, "err_after": 100 * (f1[k] - fm) / fm,
+            "abs_hz_before": abs(f0[k] - fm), "abs_hz_after": abs(f1[k] - fm),
+            "mac_before": mac0[k], "mac_after": mac1[k], "changed": changed(res),
+            "stop": res.stop_reason, "seconds": time.perf_counter() - t0, "p": res.p.copy()}
+
+
+def table(rows, title):
+    out = [title, "",
+           ("| held-out mode | f measured (Hz) | f std (Hz) | error before (%) | error after (%) | "
+            "change / std | MAC before | MAC after | parameters changed |"),
+           "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        worse = (r["abs_hz_after"] - r["abs_hz_before"]) / r["std"]
+        fe = f"FE {r['fe_before']}" + ("" if r["fe_after"] == r["fe_before"] else f" -> FE {r['fe_after']}")
+        out.append(f"| {r['mode']} ({fe}) | {r['f']:.3f} | {r['std']:.3f} | {r['err_before']:+.2f} | "
+                   f"{r['err_after']:+.2f} | {worse:+.1f} | {r['mac_before']:.3f} | {r['mac_after']:.3f} | "
+                   f"{r['changed']} |")
+    return "\n".join(out)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--r", type=float, default=None, help="confidence r (default: the case's)")
+    ap.add_argument("--max-stages", type=int, default=None)
+    ap.add_argument("--hold", type=int, nargs="+", default=None, help="held-out modes (1-based), default all")
+    ap.add_argument("--no-full", action="store_true", help="skip the update with all 5 modes")
+    ap.add_argument("--verbose", action="store_true", help="progress lines of every update")
+    args = ap.parse_args(argv)
+    warnings.simplefilter("ignore", PairingWarning)
+    case = load_case()
+    pm, test = case.pm, case.test
+    strategy = case.strategy
+    if args.r is not None:
+        strategy = dataclasses.replace(strategy, r=(args.r,))
+    if args.max_stages is not None:
+        strategy = dataclasses.replace(strategy, max_stages=args.max_stages)
+    say = (lambda s: print("    " + s, file=sys.stderr, flush=True)) if args.verbose else None
+    hold = [h - 1 for h in (args.hold or range(1, test.n_modes + 1))]
+    print(f"Footbridge leave-one-mode-out CV: r = {strategy.r}, max_stages = {strategy.max_stages}, "
+          f"max_per_stage = {strategy.max_per_stage}, noise floor draws = {strategy.noise_floor_draws}")
+    rows = []
+    for k in hold:
+        r = held_out(case, pm, test, k, strategy, progress=say)
+        rows.append(r)
+        print(f"  held out mode {k + 1}: {r['seconds']:.0f} s; {r['changed']}; stop: {r['stop']}", file=sys.stderr,
+              flush=True)
+    print()
+    print(table(rows, "Held-out prediction (update with the other 4 modes). change / std: "
+                      "(|error after| - |error before|) in Hz over the held-out frequency's std; > 0 is worse."))
+    better = sum(r["abs_hz_after"] < r["abs_hz_before"] for r in rows)
+    worse = [r["mode"] for r in rows if r["abs_hz_after"] - r["abs_hz_before"] > r["std"]]
+    print()
+    print(f"Held-out frequency closer to the test in {better} of {len(rows)} modes; "
+          f"worse by more than its std: {worse or 'none'}; "
+          f"mean |error| {np.mean([abs(r['err_before']) for r in rows]):.2f}% -> "
+          f"{np.mean([abs(r['err_after']) for r in rows]):.2f}%")
+    if not args.no_full:
+        t0 = time.perf_counter()
+        res = case.update_footbridge(pm, test, strategy=strategy, progress=say)
+        with case.speedups():
+            f0, mac0, fe0 = paired(pm, test, None)
+            f1, mac1, fe1 = paired(pm, test, res.p)
+        full = [{"mode": k + 1, "f": test.freq[k], "std": test.freq_std[k], "fe_before": fe0[k] + 1,
+                 "fe_after": fe1[k] + 1, "err_before": 100 * (f0[k] - test.freq[k]) / test.freq[k],
+                 "err_after": 100 * (f1[k] - test.freq[k]) / test.freq[k],
+                 "abs_hz_before": abs(f0[k] - test.freq[k]), "abs_hz_after": abs(f1[k] - test.freq[k]),
+                 "mac_before": mac0[k], "mac_after": mac1[k], "changed": changed(res)}
+                for k in range(test.n_modes)]
+        print()
+        print(table(full, f"Update with all 5 modes (in-sample, not a prediction; {time.perf_counter() - t0:.0f} s; "
+                          f"stop: {res.stop_reason})"))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,144 @@
+"""SMU steel pedestrian bridge (cases/footbridge.py): data loading, nominal model, pairing,
+the case's speed workarounds, and one held-out-mode rotation of the cross-validation.
+
+The data (GPL-3.0) are not in the repository; they are read from
+../shared/data/smu-ywang-structures/steel_pedestrian_bridge or $CRE_NLP_SMU_DATA.
+"""
+import importlib.util
+import os
+import pathlib
+import warnings
+
+import numpy as np
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+DATA = pathlib.Path(os.environ.get("CRE_NLP_SMU_DATA") or ROOT.parent / "shared" / "data" / "smu-ywang-structures"
+                    / "steel_pedestrian_bridge")
+if not all((DATA / f).is_file() for f in ("SteelPedestrianBridgeExp.mat", "ExpModeInfo_FEM.mat")):
+    pytest.skip(f"SMU footbridge data not found in {DATA} (set CRE_NLP_SMU_DATA)", allow_module_level=True)
+
+from cre_nlp.localize import localize
+from cre_nlp.screening import Screener
+from cre_nlp.testdata import PairingWarning, pair_modes
+
+# README of the data (../shared/data/smu-ywang-structures/README.md), "Our check"
+NOMINAL_HZ = [4.660, 4.875, 6.654, 9.901, 11.381]
+PAIRED_MAC = [0.97, 0.99, 0.95, 0.97, 0.90]
+TEST_HZ = [4.063, 4.550, 6.823, 8.653, 11.498]
+
+
+@pytest.fixture(scope="module")
+def case():
+    spec = importlib.util.spec_from_file_location("footbridge_case_under_test", ROOT / "cases" / "footbridge.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.fixture(scope="module")
+def nominal(case):
+    with case.speedups():
+        return case.pm.modes(10)
+
+
+def test_case_loads_946_dofs_474_massless(case, nominal):
+    pm, test = case.pm, case.test
+    assert pm.n_dofs == 946 and pm.n_params == 17
+    assert int(np.sum(pm.M0.diagonal() == 0)) == 474
+    assert [p.key[0] for p in pm.parameters] == case.PARTS
+    assert abs(pm.K0 - sum(pm.triplets("K").matrix(946, select=[j]) for j in range(17))).max() < 1e-6
+    # the singular mass matrix is handled: finite, positive, M-normalised modes
+    assert np.all(np.isfinite(nominal.phi)) and np.all(nominal.lam > 0)
+    mm = np.einsum("ij,ij->j", nominal.phi, pm.M0 @ nominal.phi)
+    assert mm == pytest.approx(np.ones(10), rel=1e-8)
+    assert test.shapes.shape == (58, 5) and len(test.sensors) == 58
+    assert test.freq == pytest.approx(TEST_HZ, abs=1e-3)
+    assert np.all(test.freq_std > 0) and test.shape_std.shape == (58, 5)
+
+
+def test_frequency_std_is_the_converted_eigenvalue_std(case):
+    import scipy.io as sio
+    exp = sio.loadmat(DATA / "ExpModeInfo_FEM.mat")
+    t = case.test
+    # lam = (2 pi f)^2: std_lam = 8 pi^2 f std_f
+    assert 8 * np.pi**2 * t.freq * t.freq_std == pytest.approx(exp["std_lambdaExp"].ravel(), rel=1e-12)
+    assert (2 * np.pi * t.freq) ** 2 == pytest.approx(exp["lambdaExp"].ravel(), rel=1e-12)
+
+
+def test_bounds_are_the_sources(case):
+    fb = case.pm.factor_bounds((0.05, 10.0))
+    assert fb[0].tolist() == [0.9, 1.1] and fb[1].tolist() == [0.9, 1.1]
+    assert np.all(fb[2:13] == [0.8, 1.4])
+    assert np.all(fb[13:] == [0.01, 11.0])
+
+
+def test_nominal_frequencies_match_the_readme(nominal):
+    assert nominal.freq[:5] == pytest.approx(NOMINAL_HZ, rel=1e-3)
+
+
+def test_pairing_finds_test_modes_1_2_swapped(case, nominal):
+    pm, test = case.pm, case.test
+    idx = pm.sensor_index(test.sensors)
+    with pytest.warns(PairingWarning, match=r"test 1 <-> FE 2, test 2 <-> FE 1"):
+        pr = pair_modes(test.shapes, nominal.phi[idx, :])
+    assert pr.fe.tolist() == [1, 0, 2, 3, 4]
+    assert pr.swapped
+    assert pr.mac == pytest.approx(PAIRED_MAC, abs=0.02)
+
+
+def test_colamd_localization_equals_the_librarys(case):
+    """Workaround 2: the same KKT solution with another column ordering."""
+    pm, test = case.pm, case.test.subset([0, 3])
+    idx = pm.sensor_index(test.sensors)
+    L = localize(pm, test, r=0.1, sensor_idx=idx)  # the library's solver (MMD_AT_PLUS_A)
+    with case.speedups():
+        Lf = localize(pm, test, r=0.1, sensor_idx=idx, G=L.G)
+    assert Lf.U == pytest.approx(L.U, rel=1e-7, abs=1e-9 * np.abs(L.U).max())
+    assert Lf.E2 == pytest.approx(L.E2, rel=1e-8)
+    assert Lf.zone_eps == pytest.approx(L.zone_eps, rel=1e-6)
+
+
+def test_fast_screener_equals_the_librarys(case):
+    """Workaround 1: the closed-form screener gives the library's 1-D objective."""
+    pm, test = case.pm, case.test.subset([0, 3])
+    idx = pm.sensor_index(test.sensors)
+    with case.speedups():
+        L = localize(pm, test, r=0.1, sensor_idx=idx)
+        fast = case._screener(pm, test, L, np.zeros(17))
+        lib = Screener(pm, test, L, np.zeros(17))
+    assert isinstance(fast, case.FastScreener)
+    assert fast.base == pytest.approx(lib.base, rel=1e-9)
+    deltas = np.array([-0.15, -0.05, 0.03, 0.3, 2.0])
+    for name in ("Truss", "Conc1", "y1", "z1"):  # the frame (rank 810) is too slow for the library's screener
+        j = pm.param_index((name,))
+        assert fast.objective(j, deltas) == pytest.approx(lib.objective(j, deltas), rel=1e-8), name
+    fb = pm.factor_bounds((0.05, 10.0))
+    j = pm.param_index(("y1",))
+    assert fast.best(j, tuple(fb[j])) == pytest.approx(lib.best(j, tuple(fb[j])), rel=1e-8)
+
+
+def test_held_out_mode_5_is_not_predicted_worse(case):
+    """One rotation of studies/footbridge_cv.py (the full CV takes ~4 min): update with
+    modes 1-4, predict mode 5.  Measured: y1 x0.318 (the only fold of the five where the
+    update changes anything: with 4 modes the noise floor stops folds 1-4 before any
+    correction); held-out mode 5 stays at -1.02% (y1 does not act on it), while the
+    in-sample errors of modes 1 and 4 drop from +20.0% / +14.4% to +4.4% / +4.5% (and
+    mode 3 goes from -2.5% to -4.5%)."""
+    pm, test = case.pm, case.test
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PairingWarning)
+        res = case.update_footbridge(pm, test.subset([0, 1, 2, 3]))
+        with case.speedups():
+            idx = pm.sensor_index(test.sensors)
+            before, after = pm.modes(10), pm.modes(10, p=res.p)
+            pb = pair_modes(test.shapes, before.phi[idx, :], warn=False)
+            pa = pair_modes(test.shapes, after.phi[idx, :], warn=False)
+    err_before = np.abs(before.freq[pb.fe] - test.freq)
+    err_after = np.abs(after.freq[pa.fe] - test.freq)
+    # the held-out frequency is not predicted worse by more than its measurement std
+    assert err_after[4] <= err_before[4] + test.freq_std[4]
+    assert pa.mac[4] >= pb.mac[4] - 0.02
+    # and the update did something: the two worst in-sample errors (modes 1 and 4) are reduced
+    assert [f["name"] for f in res.findings()]
+    assert err_after[0] < 0.7 * err_before[0] and err_after[3] < 0.7 * err_before[3]
