@@ -139,7 +139,7 @@ def solve_pairs(K, M, lam, idx, G, um, c, method="auto", lu=None):
         rhs = np.zeros(2 * n)
         rhs[idx] = c * (G @ um[:, i])
         try:
-            sol = spla.splu(kkt, permc_spec="MMD_AT_PLUS_A").solve(rhs)
+            sol = spla.splu(kkt, permc_spec="COLAMD").solve(rhs)
         except RuntimeError as exc:
             raise SolverError(f"CRE localization: KKT system of mode {i + 1} is singular ({exc})") from None
         if not np.all(np.isfinite(sol)):

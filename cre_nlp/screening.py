@@ -76,7 +76,7 @@ class Screener:
                 self.inv.append(np.linalg.inv(A.toarray()))
             else:
                 A.sort_indices()
-                self.lu.append(spla.splu(A, permc_spec="MMD_AT_PLUS_A"))
+                self.lu.append(spla.splu(A, permc_spec="COLAMD"))
 
     def _columns(self, i, basis_cols, basis):
         """A_i^-1 U for U = basis placed on ``basis_cols``: rows at those columns and at the sensors."""
