@@ -47,11 +47,9 @@ import warnings
 import numpy as np
 import scipy.io as sio
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
-from cre_nlp import localize as _localize_module
 from cre_nlp import strategy as _strategy_module
-from cre_nlp.errors import InputError, SolverError
+from cre_nlp.errors import InputError
 from cre_nlp.parametric import ParametricModel
 from cre_nlp.screening import Screener
 from cre_nlp.strategy import Staged, update
@@ -195,7 +193,7 @@ def run(progress=None, data_dir=None, strategy=strategy):
     return update_footbridge(model, data, strategy=strategy, progress=progress)
 
 
-# %% Speed workarounds (library untouched; see the notes to the lead)
+# %% Speed workarounds still outside the library (see the README notes)
 # With the library alone one update of this 946-DOF model takes about an hour:
 # 1. screening.Screener forms a dense KKT inverse (2 x 946)^2 per mode and, per
 #    candidate and mode, a non-symmetric eigen-decomposition of size
@@ -203,8 +201,8 @@ def run(progress=None, data_dir=None, strategy=strategy):
 #    refinement levels of best(): 290 s for the frame alone, 216-650 s per
 #    screening (1-2 BLAS threads), 9 screenings per update (8 for the noise
 #    floor).  FastScreener below gives the same numbers (to 1e-10) in 2-3 s.
-# 2. localize.solve_pairs factorizes the KKT with SuperLU MMD_AT_PLUS_A:
-#    0.8 s per mode here (fill 1.8e6); COLAMD: 0.12 s (fill 5e5).
+# 2. (fixed in the library) localize.solve_pairs factorized the KKT with SuperLU
+#    MMD_AT_PLUS_A: 0.8 s per mode here (fill 1.8e6); it now uses COLAMD: 0.12 s.
 # 3. OpenBLAS threads: on this shared 2-core machine multi-threaded dense
 #    LAPACK is 10-30x slower than single-threaded (Cholesky of K, 946: 1.6 s
 #    vs 0.03 s; the dense generalized eigh of pm.modes: 8 s vs 0.3 s).
@@ -355,34 +353,6 @@ def _screener(model, test, L, p):
     return Screener(model, test, L, p)
 
 
-_LIBRARY_SOLVE_PAIRS = _localize_module.solve_pairs
-
-
-def _solve_pairs_colamd(K, M, lam, idx, G, um, c, method="auto", lu=None):
-    """``localize.solve_pairs`` with the direct KKT factorization ordered by COLAMD."""
-    n = K.shape[0]
-    if method != "auto" or n <= _localize_module.DENSE_LIMIT or n > _localize_module.DIRECT_LIMIT:
-        return _LIBRARY_SOLVE_PAIRS(K, M, lam, idx, G, um, c, method=method, lu=lu)
-    m = len(idx)
-    Pt = sp.csc_matrix((np.ones(m), (idx, np.arange(m))), shape=(n, m))
-    A11 = (Pt @ sp.csc_matrix(c * G) @ Pt.T).tocsc()
-    U, W = np.empty((n, len(lam))), np.empty((n, len(lam)))
-    for i in range(len(lam)):
-        Z = (K - lam[i] * M).tocsc()
-        kkt = sp.bmat([[A11, Z], [Z, -K]], format="csc")
-        kkt.sort_indices()
-        rhs = np.zeros(2 * n)
-        rhs[idx] = c * (G @ um[:, i])
-        try:
-            sol = spla.splu(kkt, permc_spec="COLAMD").solve(rhs)
-        except RuntimeError as exc:
-            raise SolverError(f"CRE localization: KKT system of mode {i + 1} is singular ({exc})") from None
-        if not np.all(np.isfinite(sol)):
-            raise SolverError(f"CRE localization: KKT solve of mode {i + 1} gave non-finite values")
-        U[:, i], W[:, i] = sol[:n], sol[n:]
-    return U, W
-
-
 def _openblas_handles():
     """(set, get) thread functions of every OpenBLAS loaded in this process (Linux; else none)."""
     try:
@@ -412,17 +382,17 @@ def _openblas_handles():
 
 @contextlib.contextmanager
 def speedups(blas_threads=1):
-    """Within: FastScreener, COLAMD localization, OpenBLAS on ``blas_threads`` threads."""
-    old = (_localize_module.solve_pairs, _strategy_module.Screener)
+    """Within: FastScreener, OpenBLAS on ``blas_threads`` threads."""
+    old = _strategy_module.Screener
     handles = _openblas_handles() if blas_threads else []
     before = [g() for _, g in handles]
-    _localize_module.solve_pairs, _strategy_module.Screener = _solve_pairs_colamd, _screener
+    _strategy_module.Screener = _screener
     for s, _ in handles:
         s(blas_threads)
     try:
         yield
     finally:
-        _localize_module.solve_pairs, _strategy_module.Screener = old
+        _strategy_module.Screener = old
         for (s, _), n in zip(handles, before):
             s(n)
 

@@ -87,18 +87,6 @@ def test_pairing_finds_test_modes_1_2_swapped(case, nominal):
     assert pr.mac == pytest.approx(PAIRED_MAC, abs=0.02)
 
 
-def test_colamd_localization_equals_the_librarys(case):
-    """Workaround 2: the same KKT solution with another column ordering."""
-    pm, test = case.pm, case.test.subset([0, 3])
-    idx = pm.sensor_index(test.sensors)
-    L = localize(pm, test, r=0.1, sensor_idx=idx)  # the library's solver (MMD_AT_PLUS_A)
-    with case.speedups():
-        Lf = localize(pm, test, r=0.1, sensor_idx=idx, G=L.G)
-    assert Lf.U == pytest.approx(L.U, rel=1e-7, abs=1e-9 * np.abs(L.U).max())
-    assert Lf.E2 == pytest.approx(L.E2, rel=1e-8)
-    assert Lf.zone_eps == pytest.approx(L.zone_eps, rel=1e-6)
-
-
 def test_fast_screener_equals_the_librarys(case):
     """Workaround 1: the closed-form screener gives the library's 1-D objective."""
     pm, test = case.pm, case.test.subset([0, 3])
