@@ -71,12 +71,14 @@ def main(argv=None):
     sub = parser.add_subparsers(dest="command", required=True)
     p_run = sub.add_parser("run", help="run a case script (cases/*.py) and print the report")
     p_run.add_argument("case")
-    p_upd = sub.add_parser("update", help="update a model (JSON) from test data (JSON)")
+    p_upd = sub.add_parser("update", help="update a model (JSON) from test data (JSON, or UFF .uff/.unv)")
     p_upd.add_argument("model")
     p_upd.add_argument("test")
     p_upd.add_argument("--r", type=float, nargs="+", help="confidence r per stage (default: see README)")
     p_upd.add_argument("--max-stages", type=int, default=None)
     p_upd.add_argument("--updated-model", metavar="OUT", help="write the updated model (same JSON format)")
+    p_upd.add_argument("--node-tol", type=float, metavar="METRES", help="UFF test: map test nodes to the nearest "
+                       "model node within this distance (default: by id, else 1%% of the model's size)")
     for p in (p_run, p_upd):
         p.add_argument("--json", metavar="OUT", help="write the JSON report here")
         p.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -93,7 +95,7 @@ def main(argv=None):
                 from .strategy import update
 
                 frame, candidates = io.load_model(args.model)
-                test = io.load_test(args.test)
+                test = io.load_test(args.test, model=frame, tol=args.node_tol)
                 result = update(frame, test, _staged_from_args(args), candidates=candidates, progress=progress)
                 if args.updated_model:
                     io.save_model(args.updated_model, updated_frame(frame, result), candidates)

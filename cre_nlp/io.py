@@ -19,6 +19,8 @@ Test file::
      "modes": [{"frequency": 2.538, "shape": [...one value per sensor...],
                 "frequency_std": 0.05, "shape_std": [...]}, ...]}   (std optional)
 
+Test files named ``*.uff`` / ``*.unv`` are universal files instead (see ``cre_nlp.uff``).
+
 Every object may also hold a ``"comment"`` key, which is ignored.  Anything
 wrong in a file raises ``InputError`` with a one-line message naming the file,
 the item and the problem.  Floats are written with ``repr`` precision, so a
@@ -480,9 +482,20 @@ def save_model(path, frame, candidates=None):
 # --------------------------------------------------------------------------
 # Test data
 # --------------------------------------------------------------------------
-def load_test(path):
-    """Read a test file: ``TestData`` (frequencies in Hz, shapes per sensor)."""
+def load_test(path, model=None, tol=None):
+    """Read a test file: ``TestData`` (frequencies in Hz, shapes per sensor).
+
+    ``.uff`` / ``.unv`` files are universal files (``cre_nlp.uff.load_test_uff``):
+    ``model`` (a ``Frame2D``) maps their nodes to the model's, by id or by
+    coordinates within ``tol`` metres.  Other files are JSON (``model`` unused).
+    """
+    if Path(path).suffix.lower() in (".uff", ".unv"):
+        from .uff import load_test_uff
+        return load_test_uff(path, model=model, tol=tol)
     data, name = _read_json(path)
+    if tol is not None:
+        raise InputError(f"{name}: a node tolerance applies to UFF test files (.uff, .unv) only; "
+                         f"a JSON test names the model's nodes")
     return test_from_dict(data, source=name)
 
 

@@ -1,0 +1,516 @@
+"""Measured modes from universal files (UFF / UNV), as modal-test software writes them.
+
+Read with ``pyuff``.  What is used:
+
+* dataset 55 (data at nodes): every record with modal data is one mode --
+  analysis type 2 (normal mode; frequency in Hz from record 8) or 3 / 7
+  (complex eigenvalue; natural frequency |s| / 2 pi with the eigenvalue s in
+  rad/s, and the complex shape turned into the real one closest to it);
+  3 values per node (x, y, z translations) or 6 (and rotations about x, y, z).
+  A node missing from a record is zero in that mode (UFF convention).
+* dataset 15 or 2411 (nodes): coordinates, to map test nodes to model nodes;
+* dataset 18 (coordinate systems, cartesian): node coordinates and
+  displacements given in a local system are turned into the global one;
+* dataset 164 (units): coordinates are divided by its length factor (to metres).
+
+The model is a plane frame in the x-y plane: x -> ``ux``, y -> ``uy``,
+rotation about z -> ``rz``.  A component that is zero in every mode was not
+measured and is dropped; non-zero out-of-plane components (z translation,
+rotations about x and y) are ignored with a ``UFFWarning``.  Anything wrong in
+a file raises ``InputError`` with one line naming the file, the item and the
+problem.
+
+``save_test_uff`` writes dataset 15 (when a model gives the coordinates) and
+one dataset 55 (normal mode) per mode.  pyuff writes record values in the
+standard E13.5 format, i.e. 6 significant digits: a round trip reproduces
+frequencies and every shape component to 5e-6 of its value.
+"""
+from __future__ import annotations
+
+import math
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+from .testdata import TestData
+
+__all__ = ["UFFWarning", "load_test_uff", "save_test_uff"]
+
+#: The six values per node of dataset 55, in their order.
+_COMPONENTS = ("ux", "uy", "uz", "rx", "ry", "rz")
+_IN_PLANE = (0, 1, 5)  # ux, uy, rz: the plane frame's dofs
+_OUT_OF_PLANE = {2: "z translations", 3: "rotations about x", 4: "rotations about y"}
+_WORDS = {"ux": "x translation", "uy": "y translation", "uz": "z translation",
+          "rx": "rotation about x", "ry": "rotation about y", "rz": "rotation about z"}
+_ANALYSIS = {0: "unknown", 1: "static", 2: "normal mode", 3: "complex eigenvalue", 4: "transient",
+             5: "frequency response", 6: "buckling", 7: "complex eigenvalue (second order)"}
+_MODAL = (2, 3, 7)
+_WANTED = (15, 18, 55, 164, 2411)  # the datasets we read; others (58 FRFs, ...) are skipped unread
+#: Default node tolerance for mapping by coordinates: this fraction of the
+#: model's bounding-box diagonal.
+DEFAULT_TOL_FRACTION = 0.01
+
+
+class UFFWarning(UserWarning):
+    """Something in a UFF file was ignored or looks suspicious."""
+
+
+def _fail(name, msg):
+    raise InputError(" ".join(f"{name}: {msg}".split()))  # one line whatever pyuff said
+
+
+def _g(x):
+    return f"{x:.6g}"
+
+
+def _m(x):
+    """A distance in metres, 4 digits."""
+    return f"{x:.4g} m"
+
+
+def _xyz(c):
+    return "(" + ", ".join(_g(float(v)) for v in c) + ")"
+
+
+def _pyuff():
+    try:
+        import pyuff
+    except ImportError:  # pragma: no cover - pyuff is a dependency
+        raise InputError("reading UFF files needs the pyuff package: pip install pyuff") from None
+    return pyuff
+
+
+# --------------------------------------------------------------------------
+# Reading the datasets
+# --------------------------------------------------------------------------
+def _open(path):
+    """(name, list of (type, number among its type, dset)) of the datasets we use."""
+    p = Path(path)
+    name = p.name or str(path)
+    try:
+        with open(p, "rb") as fh:
+            head = fh.read(1 << 16)
+    except FileNotFoundError:
+        raise InputError(f"{name}: file not found (looked for {path})") from None
+    except IsADirectoryError:
+        raise InputError(f"{name}: is a directory, not a file ({path})") from None
+    except OSError as exc:
+        raise InputError(f"{name}: cannot read the file: {exc.strerror or exc}") from None
+    if not head.strip():
+        raise InputError(f"{name}: the file is empty")
+    pyuff = _pyuff()
+    try:
+        uff = pyuff.UFF(str(p))
+        types = [int(t) for t in uff.get_set_types()]
+    except Exception as exc:  # pyuff raises bare Exceptions
+        _fail(name, f"not a readable universal file (UFF): {exc}")
+    if not types:
+        _fail(name, "not a universal file (UFF): no datasets (blocks between lines holding -1) found")
+    sets, count = [], {}
+    for i, t in enumerate(types):
+        if t not in _WANTED:
+            continue
+        count[t] = count.get(t, 0) + 1
+        try:
+            d = uff.read_sets(i)
+        except Exception as exc:
+            _fail(name, f"dataset {t} record {count[t]} (dataset {i + 1} in the file): cannot be read "
+                        f"(pyuff: {exc}); is the record truncated or garbled?")
+        sets.append((t, count[t], d))
+    if not count.get(55):
+        found = {}
+        for t in types:
+            found[t] = found.get(t, 0) + 1
+        listing = ", ".join(f"{t} (x{n})" if n > 1 else str(t) for t, n in found.items())
+        _fail(name, f"no dataset 55 (data at nodes: the mode shapes) in the file; it holds dataset{'s' if len(found) > 1 else ''} {listing}")
+    return name, sets
+
+
+def _int_ids(name, where, values):
+    out = []
+    for v in np.asarray(values, dtype=float).reshape(-1):
+        if not math.isfinite(v) or v != round(v):
+            _fail(name, f"{where}: node number {v!r} is not an integer")
+        out.append(int(round(v)))
+    return out
+
+
+def _coordinate_systems(name, sets):
+    """cs number -> (origin (3,), axes A (3, 3), type, where), A's columns the local axes in global."""
+    raw = {}
+    for t, k, d in sets:
+        if t != 18:
+            continue
+        try:
+            nums = _int_ids(name, f"dataset 18 record {k}", d["cs_num"])
+            for j, c in enumerate(nums):
+                raw[c] = (int(d["cs_type"][j]), int(d["ref_cs_num"][j]), int(d["method"][j]),
+                          np.asarray(d["ref_o"][j], float), np.asarray(d["x_point"][j], float),
+                          np.asarray(d["xz_point"][j], float), f"dataset 18 record {k}")
+        except (KeyError, IndexError, TypeError, ValueError):
+            _fail(name, f"dataset 18 record {k}: incomplete coordinate system definition")
+    done = {}
+
+    def resolve(c, chain=()):
+        if c in done:
+            return done[c]
+        if c not in raw:  # system 0, or a number the file does not define: the global system
+            return np.zeros(3), np.eye(3), 0, ""
+        if c in chain:
+            _fail(name, f"coordinate systems {' -> '.join(map(str, chain + (c,)))} refer to each other in a loop")
+        typ, ref, method, o, xp, xzp, where = raw[c]
+        if not (np.all(np.isfinite(o)) and np.all(np.isfinite(xp)) and np.all(np.isfinite(xzp))):
+            _fail(name, f"{where}: coordinate system {c} has NaN or inf in its definition")
+        e1 = xp - o
+        v = xzp - o
+        e2 = -np.cross(e1, v)
+        if np.linalg.norm(e1) == 0 or np.linalg.norm(e2) <= 1e-12 * np.linalg.norm(e1) * np.linalg.norm(v):
+            _fail(name, f"{where}: coordinate system {c}: its origin, +x point and +xz-plane point are collinear")
+        e1 = e1 / np.linalg.norm(e1)
+        e2 = e2 / np.linalg.norm(e2)
+        A = np.column_stack([e1, e2, np.cross(e1, e2)])
+        o_ref, A_ref, _, _ = resolve(ref, chain + (c,))
+        done[c] = (o_ref + A_ref @ o, A_ref @ A, typ, where)
+        return done[c]
+
+    return resolve
+
+
+def _coordinates(name, sets, resolve):
+    """test node -> global coordinates (3,) in metres, or {} when the file has none."""
+    length = 1.0
+    for t, k, d in sets:
+        if t == 164:
+            f = float(d.get("length", 1.0))
+            if not (math.isfinite(f) and f > 0):
+                _fail(name, f"dataset 164 record {k}: the length unit factor must be > 0, got {f!r}")
+            length = f
+    found = {15: {}, 2411: {}}  # node -> (coordinates, displacement cs), per dataset type
+    for t, k, d in sets:
+        if t not in (15, 2411):
+            continue
+        where = f"dataset {t} record {k}"
+        try:
+            ids = _int_ids(name, where, d["node_nums"])
+            xyz = np.column_stack([np.asarray(d[c], float).reshape(-1) for c in ("x", "y", "z")])
+            def_cs = np.asarray(d.get("def_cs", np.zeros(len(ids))), float).reshape(-1)
+            dcs = np.asarray(d.get("disp_cs", np.zeros(len(ids))), float).reshape(-1)
+        except (KeyError, TypeError, ValueError):
+            _fail(name, f"{where}: incomplete node records")
+        if xyz.shape[0] != len(ids):
+            _fail(name, f"{where}: {len(ids)} node numbers but {xyz.shape[0]} coordinate triples")
+        for j, n in enumerate(ids):
+            if not np.all(np.isfinite(xyz[j])):
+                _fail(name, f"{where}: node {n}: coordinates {_xyz(xyz[j])} are not finite")
+            o, A, typ, cs_where = resolve(int(def_cs[j]))
+            if typ != 0:
+                _fail(name, f"{where}: node {n} is defined in coordinate system {int(def_cs[j])} ({cs_where}), "
+                            f"which is not cartesian; only cartesian systems are supported")
+            g = (o + A @ xyz[j]) / length
+            prev = found[t].get(n)
+            if prev is not None and np.max(np.abs(prev[0] - g)) > 1e-9 * max(1.0, np.max(np.abs(g))):
+                _fail(name, f"{where}: node {n} is listed twice, at {_xyz(prev[0])} and {_xyz(g)}")
+            found[t][n] = (g, int(dcs[j]))
+    both = {**found[15], **found[2411]}  # dataset 2411 (double precision) takes precedence over 15
+    return {n: v[0] for n, v in both.items()}, {n: v[1] for n, v in both.items()}
+
+
+def _real_shape(v):
+    """(real shape, relative size of the imaginary part left) of a complex shape."""
+    flat = v.reshape(-1)
+    s = np.sum(flat * flat)
+    w = flat * np.exp(-0.5j * np.angle(s)) if s != 0 else flat
+    norm = np.linalg.norm(w)
+    return w.real.reshape(v.shape), (np.linalg.norm(w.imag) / norm if norm > 0 else 0.0)
+
+
+def _modes(name, sets):
+    """Every modal dataset-55 record: list of dict(label, freq, values {node: (6,) array})."""
+    modes, skipped = [], {}
+    for t, k, d in sets:
+        if t != 55:
+            continue
+        try:
+            at = int(d["analysis_type"])
+        except (KeyError, TypeError, ValueError):
+            _fail(name, f"dataset 55 record {k}: no analysis type in record 6")
+        if at not in _MODAL:
+            skipped[at] = skipped.get(at, 0) + 1
+            continue
+        mode_n = d.get("mode_n")
+        label = f"dataset 55 record {k}" + (f" (mode {mode_n})" if mode_n is not None else "")
+        ndv = int(d.get("n_data_per_node", 0))
+        if ndv not in (3, 6):
+            _fail(name, f"{label}: {ndv} values per node; mode shapes need 3 (x, y, z translations) "
+                        f"or 6 (translations and rotations)")
+        # frequency (Hz)
+        if at == 2:
+            f = float(d.get("freq", float("nan")))
+            what = "frequency"
+        else:
+            eig = complex(d.get("eig", complex("nan")))
+            if not (math.isfinite(eig.real) and math.isfinite(eig.imag)):
+                _fail(name, f"{label}: eigenvalue {eig} is NaN or inf")
+            f = abs(eig) / (2 * math.pi)
+            what = f"frequency |eigenvalue| / 2 pi (eigenvalue {eig})"
+        if not math.isfinite(f):
+            _fail(name, f"{label}: {what} is {f}; it must be a finite number of Hz")
+        if not f > 0:
+            _fail(name, f"{label}: {what} must be > 0 Hz, got {_g(f)}")
+        # shape
+        try:
+            nodes = [int(n) for n in np.asarray(d["node_nums"]).reshape(-1)]
+            vals = np.column_stack([np.asarray(d[f"r{c + 1}"]).reshape(-1) for c in range(ndv)])
+        except (KeyError, TypeError, ValueError):
+            _fail(name, f"{label}: incomplete node data")
+        if not nodes:
+            _fail(name, f"{label}: no node data (every value zero)")
+        if vals.shape[0] != len(nodes):
+            _fail(name, f"{label}: {len(nodes)} node numbers but {vals.shape[0]} value sets")
+        bad = ~np.isfinite(vals)
+        if bad.any():
+            j, c = np.argwhere(bad)[0]
+            v = vals[j, c]
+            kind = "NaN" if (np.isnan(v.real) or np.isnan(getattr(v, "imag", 0.0))) else "inf"
+            _fail(name, f"{label}: shape of node {nodes[j]} is {kind} ({_WORDS[_COMPONENTS[c]]})")
+        first = {}
+        for j, n in enumerate(nodes):
+            if n in first:
+                _fail(name, f"{label}: node {n} appears twice")
+            first[n] = j
+        if np.iscomplexobj(vals):
+            vals, imag = _real_shape(vals)
+            if imag > 0.1:
+                warnings.warn(f"{name}: {label}: the mode shape is complex (imaginary part {100 * imag:.0f} % "
+                              f"of it after the best rotation); using its real part", UFFWarning, stacklevel=3)
+        full = np.zeros((len(nodes), 6))
+        full[:, :ndv] = vals.real
+        modes.append({"label": label, "freq": f, "values": dict(zip(nodes, full))})
+    if not modes:
+        kinds = ", ".join(f"{n} of analysis type {a} ({_ANALYSIS.get(a, 'unknown')})" for a, n in skipped.items())
+        _fail(name, f"dataset 55 holds no modes (analysis type 2 normal mode, or 3 / 7 complex eigenvalue): "
+                    f"its records: {kinds}")
+    if skipped:
+        kinds = ", ".join(f"{n} of analysis type {a} ({_ANALYSIS.get(a, 'unknown')})" for a, n in skipped.items())
+        warnings.warn(f"{name}: ignored the dataset 55 records that are not modes: {kinds}", UFFWarning, stacklevel=3)
+    return modes
+
+
+# --------------------------------------------------------------------------
+# Mapping test nodes to model nodes
+# --------------------------------------------------------------------------
+def _model_xyz(model):
+    ids = list(model.nodes)
+    xyz = np.array([[float(model.nodes[n][0]), float(model.nodes[n][1]), 0.0] for n in ids])
+    return ids, xyz
+
+
+def _map_nodes(name, nodes, coords, model, tol):
+    """test node -> model node, for the measured test ``nodes``."""
+    if model is None:
+        if tol is not None:
+            _fail(name, "a node tolerance needs a model to map the test nodes to")
+        return {n: n for n in nodes}
+    ids, mxyz = _model_xyz(model)
+    span = float(np.linalg.norm(mxyz.max(axis=0) - mxyz.min(axis=0)))
+    if tol is None and all(n in model.nodes for n in nodes):
+        # by id; say so if the file's coordinates disagree with the model's
+        far = [(n, float(np.linalg.norm(coords[n] - mxyz[ids.index(n)]))) for n in nodes if n in coords]
+        far = [(n, dist) for n, dist in far if dist > DEFAULT_TOL_FRACTION * span]
+        if far:
+            n, dist = max(far, key=lambda x: x[1])
+            warnings.warn(f"{name}: test nodes mapped to model nodes by id, but {len(far)} of them lie away from "
+                          f"the model node of the same id (test node {n} at {_xyz(coords[n])} is {_m(dist)} "
+                          f"from model node {n}); give a node tolerance to map by coordinates instead",
+                          UFFWarning, stacklevel=3)
+        return {n: n for n in nodes}
+    default = tol is None
+    if default:
+        tol = DEFAULT_TOL_FRACTION * span
+    else:
+        tol = float(tol)
+        if not (math.isfinite(tol) and tol > 0):
+            _fail(name, f"the node tolerance must be a positive number of metres, got {tol!r}")
+    tol_text = (f"{_m(tol)} (the default, 1 % of the model's size {_m(span)})" if default else _m(tol))
+    if not coords:
+        n = next((n for n in nodes if n not in model.nodes), nodes[0])
+        why = "is not a model node" if n not in model.nodes else "must be mapped by coordinates (a tolerance was given)"
+        _fail(name, f"test node {n} {why}, and the file has no node coordinates (dataset 15 or 2411) to map "
+                    f"it by; model nodes: {_short(ids)}")
+    hint = ""
+    txyz = np.array([coords[n] for n in nodes if n in coords])
+    big = float(np.abs(mxyz).max())
+    if len(txyz) and big > 0:
+        ratio = float(np.abs(txyz).max()) / big
+        if ratio > 10 or 0 < ratio < 0.1:
+            hint = (f" (the test coordinates are about {float(f'{ratio:.2g}'):g} times the model's"
+                    f"{': millimetres?' if 300 < ratio < 3000 else ''} a units dataset 164 "
+                    f"converts them to metres)")
+    out, by_model = {}, {}
+    for n in nodes:
+        if n not in coords:
+            _fail(name, f"test node {n} has shape data but no coordinates in dataset 15 or 2411, so it cannot be "
+                        f"mapped to a model node by coordinates")
+        dist = np.linalg.norm(mxyz - coords[n], axis=1)
+        j = int(np.argmin(dist))
+        if dist[j] > tol:
+            _fail(name, f"test node {n} at {_xyz(coords[n])} matches no model node within {tol_text}: the nearest "
+                        f"is model node {ids[j]} at {_xyz(mxyz[j][:2])}, {_m(float(dist[j]))} away{hint}")
+        m = ids[j]
+        if m in by_model:
+            o = by_model[m]
+            _fail(name, f"test nodes {o} and {n} both map to model node {m} ({_m(float(np.linalg.norm(mxyz[j] - coords[o])))} "
+                        f"and {_m(float(dist[j]))} away; node tolerance {tol_text})")
+        by_model[m] = n
+        out[n] = m
+    return out
+
+
+def _short(ids, limit=12):
+    ids = [str(i) for i in ids]
+    return ", ".join(ids[:limit]) + (f", ... ({len(ids)} in all)" if len(ids) > limit else "")
+
+
+# --------------------------------------------------------------------------
+# Public functions
+# --------------------------------------------------------------------------
+def load_test_uff(path, model=None, tol=None, n_modes=None):
+    """Read measured modes from a UFF/UNV file: ``TestData`` (Hz, shapes per sensor).
+
+    ``model`` (a ``Frame2D``): map the test nodes to its nodes -- by id when
+    every measured test node id is a model node and ``tol`` is None, else by
+    nearest coordinates (dataset 15 / 2411) within ``tol`` metres (default 1 %
+    of the model's bounding-box diagonal); and check that no measured dof is
+    fixed by a support.  Without a model, sensors keep the file's node ids.
+    ``n_modes``: keep the lowest ``n_modes`` modes.  Modes are sorted by
+    frequency; sensors follow the file's node order, ux, uy, rz per node.
+    """
+    name, sets = _open(path)
+    resolve = _coordinate_systems(name, sets)
+    coords, disp_cs = _coordinates(name, sets, resolve)
+    modes = _modes(name, sets)
+    modes.sort(key=lambda m: m["freq"])
+    if n_modes is not None:
+        if isinstance(n_modes, bool) or not isinstance(n_modes, (int, np.integer)) or n_modes < 1:
+            _fail(name, f"the number of modes must be a positive integer, got {n_modes!r}")
+        if n_modes > len(modes):
+            _fail(name, f"{n_modes} modes asked for but the file has {len(modes)}")
+        modes = modes[:n_modes]
+
+    # displacements given in a local coordinate system -> global
+    for m in modes:
+        for n, v in m["values"].items():
+            c = disp_cs.get(n, 0)
+            if c:
+                _, A, typ, where = resolve(c)
+                if typ != 0:
+                    _fail(name, f"{m['label']}: node {n} has its displacements in coordinate system {c} ({where}), "
+                                f"which is not cartesian; only cartesian systems are supported")
+                v[:3], v[3:] = A @ v[:3], A @ v[3:]
+
+    nodes = list(dict.fromkeys(n for m in modes for n in m["values"]))  # file order
+    data = np.zeros((len(nodes), 6, len(modes)))
+    row = {n: i for i, n in enumerate(nodes)}
+    for k, m in enumerate(modes):
+        for n, v in m["values"].items():
+            data[row[n], :, k] = v
+
+    # out of plane: ignored, with a warning when not zero
+    inplane_max = np.abs(data[:, list(_IN_PLANE), :]).max(axis=(0, 1))
+    for c, words in _OUT_OF_PLANE.items():
+        a = np.abs(data[:, c, :])
+        if a.any():
+            i, k = np.unravel_index(int(np.argmax(a)), a.shape)
+            ratio = a[i, k] / inplane_max[k] if inplane_max[k] > 0 else float("inf")
+            warnings.warn(f"{name}: {words} are not zero at {int(np.count_nonzero(a.any(axis=1)))} node(s) (largest: "
+                          f"{_g(ratio)} times the largest in-plane value, node {nodes[i]}, {modes[k]['label']}); "
+                          f"the model is a plane frame in x-y, so they are ignored", UFFWarning, stacklevel=2)
+
+    # sensors: in-plane components not zero in every mode
+    sensor_rows = [(i, c) for i in range(len(nodes)) for c in _IN_PLANE if np.any(data[i, c, :])]
+    if not sensor_rows:
+        _fail(name, "every x translation, y translation and rotation about z is zero: nothing was measured in "
+                    "the model's x-y plane")
+    shapes = np.array([data[i, c, :] for i, c in sensor_rows]).reshape(len(sensor_rows), len(modes))
+    for k, m in enumerate(modes):
+        if not np.any(shapes[:, k]):
+            _fail(name, f"{m['label']}: every in-plane value (x, y translation, rotation about z) is zero")
+    measured = list(dict.fromkeys(nodes[i] for i, _ in sensor_rows))
+    mapping = _map_nodes(name, measured, coords, model, tol)
+    sensors = []
+    for i, c in sensor_rows:
+        n, dof = nodes[i], _COMPONENTS[c]
+        mn = mapping[n]
+        if model is not None and dof in model.supports.get(mn, ()):
+            which = f"test node {n}" + (f" (model node {mn})" if mn != n else "")
+            k = int(np.argmax(np.abs(data[i, c, :])))
+            _fail(name, f"{which} {dof}: measured ({_g(float(data[i, c, k]))} in {modes[k]['label']}) but the "
+                        f"model's support fixes that dof; remove it from the file or free it in the model")
+        sensors.append((mn, dof))
+    return TestData(tuple(sensors), np.array([m["freq"] for m in modes]), shapes, source=name)
+
+
+def save_test_uff(path, test, model=None):
+    """Write ``test`` (a ``TestData``) as a UFF file; returns ``path``.
+
+    Dataset 15 holds the sensor nodes' coordinates when ``model`` (a
+    ``Frame2D``) is given; then one dataset 55 (normal mode, displacement)
+    per mode: x, y, z translations per node, and rotations when a sensor is
+    an ``rz``.  Values are written with 6 significant digits (pyuff's E13.5);
+    ``freq_std`` / ``shape_std`` have no place in UFF and are not written.
+    """
+    pyuff = _pyuff()
+    p = Path(path)
+    name = p.name or str(path)
+    src = getattr(test, "source", "test data")
+    nodes, rows = [], {}
+    for k, (n, dof) in enumerate(test.sensors):
+        if isinstance(n, (bool, np.bool_)) or not isinstance(n, (int, np.integer)):
+            raise InputError(f"{src}: sensor {k + 1}: node {n!r}: only integer node ids can be saved to UFF")
+        if dof not in _IN_PLANE_NAMES:
+            raise InputError(f"{src}: sensor {k + 1}: dof {dof!r} cannot be saved to UFF; "
+                             f"choose from {', '.join(_IN_PLANE_NAMES)}")
+        if n not in rows:
+            rows[n] = len(nodes)
+            nodes.append(int(n))
+    rot = any(d == "rz" for _, d in test.sensors)
+    ndv = 6 if rot else 3
+    if model is not None:
+        missing = [n for n in nodes if n not in model.nodes]
+        if missing:
+            raise InputError(f"{src}: sensor node {missing[0]} is not in the model {getattr(model, 'name', '')!r}")
+    if test.freq_std is not None or test.shape_std is not None:
+        warnings.warn(f"{name}: UFF has no place for frequency_std / shape_std; they are not written",
+                      UFFWarning, stacklevel=2)
+    sets = []
+    if model is not None:
+        xy = [model.nodes[n] for n in nodes]
+        sets.append({"type": 15, "node_nums": np.array(nodes, dtype=int),
+                     "def_cs": np.zeros(len(nodes), dtype=int), "disp_cs": np.zeros(len(nodes), dtype=int),
+                     "color": np.zeros(len(nodes), dtype=int),
+                     "x": np.array([float(c[0]) for c in xy]), "y": np.array([float(c[1]) for c in xy]),
+                     "z": np.zeros(len(nodes))})
+    idx = {d: _COMPONENTS.index(d) for d in _IN_PLANE_NAMES}
+    ident = " ".join(str(src).split())[:80] or "NONE"
+    for k in range(test.n_modes):
+        vals = np.zeros((len(nodes), 6))
+        for s, (n, dof) in enumerate(test.sensors):
+            vals[rows[n], idx[dof]] = test.shapes[s, k]
+        d = {"type": 55, "id1": "cre_nlp test data", "id2": ident, "id3": "NONE", "id4": f"Mode {k + 1}",
+             "id5": "NONE", "model_type": 1, "analysis_type": 2, "data_ch": 3 if rot else 2,
+             "spec_data_type": 8, "load_case": 1, "mode_n": k + 1, "freq": float(test.freq[k]),
+             "modal_m": 0.0, "modal_damp_vis": 0.0, "modal_damp_his": 0.0,
+             "node_nums": np.array(nodes, dtype=int)}
+        for c in range(ndv):
+            d[f"r{c + 1}"] = vals[:, c].copy()
+        sets.append(d)
+    try:
+        pyuff.UFF(str(p)).write_sets(sets, mode="overwrite")
+    except Exception as exc:
+        _fail(name, f"cannot write the UFF file: {exc}")
+    return path
+
+
+_IN_PLANE_NAMES = tuple(_COMPONENTS[c] for c in _IN_PLANE)
