@@ -1,7 +1,6 @@
 """Measured modes from UFF files (cre_nlp.uff): round trip, node mapping, one-line errors, the CLI."""
 import json
 import math
-import warnings
 
 import numpy as np
 import pytest
