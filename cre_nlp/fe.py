@@ -19,6 +19,10 @@ import scipy.sparse as sp
 from .errors import InputError
 
 DOF_NAMES = ("ux", "uy", "rz")
+#: keys of model-extension parameters: ("mass", node), ("spring", node, dof), ("hinge", node, element)
+EXTENSION_KINDS = ("mass", "spring", "hinge")
+#: factor bounds of a spring parameter relative to its stiffness in the model (softening only)
+SPRING_FACTOR_BOUNDS = (1e-9, 1.0)
 ELEMENT_PARAMETER_TYPES = ("I", "A", "E", "rho")
 PARAMETER_WORDS = {
     "I": "bending stiffness EI",
@@ -118,8 +122,10 @@ class Frame2D:
 
     ``nodes`` maps node id -> (x, y); ``supports`` maps node id -> tuple of
     fixed DOF names; ``point_masses`` maps node id -> kg (translational);
-    ``springs`` is a tuple of (node, dof, k) to ground; ``hinges`` (node,
-    element, k_rot) are not supported here.  ``mass`` is ``"lumped"`` or
+    ``springs`` is a tuple of (node, dof, k) to ground; ``hinges`` is a tuple
+    of (node, element, k_rot): the element's end rotation at that node is its
+    own DOF ``rz@<element>``, joined to the node's ``rz`` by a rotational
+    spring k_rot (N m/rad) -- a semi-rigid (flexible) joint.  ``mass`` is ``"lumped"`` or
     ``"consistent"``; ``rotary_inertia`` selects rhoAL^3/78 (True) or zero
     rotary inertia (False) for lumped mass.
     """
@@ -129,6 +135,7 @@ class Frame2D:
     supports: dict = field(default_factory=dict)
     point_masses: dict = field(default_factory=dict)
     springs: tuple = ()
+    hinges: tuple = ()
     mass: str = "lumped"
     rotary_inertia: bool = True
     name: str = "frame"
@@ -180,6 +187,49 @@ class Frame2D:
 
     def with_supports(self, supports):
         return dataclasses.replace(self, supports=dict(supports))
+
+    def with_hinges(self, hinges):
+        """A copy with flexible joints added: ``[(node, element, k_rot), ...]``."""
+        return dataclasses.replace(self, hinges=tuple(self.hinges) + tuple((int(n), int(e), float(k))
+                                                                           for n, e, k in hinges))
+
+    def mass_scale(self):
+        """Reference mass (kg) of a point-mass parameter: 5 % of the structure's mass."""
+        L, _, _ = self.element_geometry()
+        total = float(sum(e.rho * e.A * l for e, l in zip(self.elements, L)))
+        return 0.05 * total
+
+    def _extension_parameter(self, key, index, springs_by_key, adjacent, me):
+        from .parametric import Parameter
+
+        kind = key[0]
+        if kind == "mass":
+            if len(key) != 2 or key[1] not in self.nodes:
+                raise InputError(f"{self.source}: parameter {key!r}: a point mass needs a known node, e.g. ('mass', 11)")
+            nid = key[1]
+            dofs = np.array([index[(nid, d)] for d in ("ux", "uy") if (nid, d) in index])
+            if not len(dofs):
+                raise InputError(f"{self.source}: parameter {key!r}: both translations of node {nid} are fixed")
+            m_ref = self.mass_scale()
+            return Parameter(key=key, zone=adjacent.get(nid), dofs=dofs, dK=np.zeros((len(dofs), len(dofs))),
+                             dM=m_ref * np.eye(len(dofs)), bounds=(1.0, 21.0), kind="point_mass", node=nid,
+                             scale=m_ref, text=f"point mass at node {nid}")
+        if kind in ("spring", "hinge"):
+            if key not in springs_by_key:
+                what = "spring (node, dof)" if kind == "spring" else "hinge (node, element)"
+                raise InputError(f"{self.source}: parameter {key!r}: the model has no such {what}")
+            dofs, blk = springs_by_key[key]
+            nid = key[1]
+            k0 = float(abs(blk[0, 0]))
+            if kind == "spring":
+                return Parameter(key=key, zone=adjacent.get(nid), dofs=dofs, dK=blk.copy(), dM=np.zeros_like(blk),
+                                 bounds=SPRING_FACTOR_BOUNDS, kind="support_spring", node=nid, dof=key[2],
+                                 scale=k0, rebase=True, text=f"spring at node {nid} {key[2]}")
+            return Parameter(key=key, zone=key[2], dofs=dofs, dK=blk.copy(), dM=np.zeros_like(blk),
+                             bounds=SPRING_FACTOR_BOUNDS, kind="hinge_spring", node=nid, dof="rz",
+                             element=key[2], scale=k0, rebase=True,
+                             text=f"joint of element {key[2]} at node {nid}")
+        raise InputError(f"{self.source}: unknown parameter kind {kind!r}; choose from {', '.join(EXTENSION_KINDS)}")
 
     # ------------------------------------------------------------- validate
     def validate(self):
@@ -237,15 +287,46 @@ class Frame2D:
             if not (math.isfinite(k) and k > 0):
                 raise InputError(f"{src}: spring at node {nid} {d}: k must be finite and > 0, got {k!r}")
 
+        by_id = {e.id: e for e in self.elements}
+        seen_h = set()
+        for (nid, eid, k) in self.hinges:
+            where = f"{src}: hinge at node {nid}, element {eid}"
+            if nid not in self.nodes:
+                raise InputError(f"{where}: unknown node {nid}")
+            if eid not in by_id:
+                raise InputError(f"{where}: unknown element {eid}")
+            if nid not in by_id[eid].nodes:
+                raise InputError(f"{where}: element {eid} does not end at node {nid} (its nodes are {by_id[eid].nodes})")
+            if not (isinstance(k, (int, float, np.floating)) and math.isfinite(k) and k > 0):
+                raise InputError(f"{where}: k_rot must be finite and > 0, got {k!r}")
+            if "rz" in self.supports.get(nid, ()):
+                raise InputError(f"{where}: the node's rotation is fixed by a support; use a support spring instead")
+            if (nid, eid) in seen_h:
+                raise InputError(f"{where}: listed twice")
+            seen_h.add((nid, eid))
+        for nid in {n for n, _ in seen_h}:
+            attached = [e.id for e in self.elements if nid in e.nodes]
+            if all((nid, e) in seen_h for e in attached) and not any(n == nid and d == "rz" for n, d, _ in self.springs):
+                raise InputError(f"{src}: hinges at node {nid}: every element there is hinged, so the node's "
+                                 f"rotation has no stiffness; leave one element rigidly connected")
+
     # ----------------------------------------------------------------- dofs
     def dof_map(self):
-        """(free_index, labels): free_index[(node, dof)] -> row in K; labels list."""
+        """(free_index, labels): free_index[(node, dof)] -> row in K; labels list.
+
+        A hinge (node, element, k) adds the DOF ``(node, "rz@<element>")``
+        right after the node's own DOFs."""
         labels = []
+        hinged = {}
+        for nid, eid, _ in self.hinges:
+            hinged.setdefault(nid, []).append(eid)
         for nid in self.nodes:
             fixed = set(self.supports.get(nid, ()))
             for d in DOF_NAMES:
                 if d not in fixed:
                     labels.append((nid, d))
+            for eid in hinged.get(nid, ()):
+                labels.append((nid, f"rz@{eid}"))
         return {lab: i for i, lab in enumerate(labels)}, labels
 
     def element_geometry(self):
@@ -258,9 +339,12 @@ class Frame2D:
     def element_dofs(self, index):
         """(n_elements, 6) free-DOF indices, -1 where the DOF is fixed."""
         out = np.full((len(self.elements), 6), -1, dtype=np.int64)
+        hinged = {(n, e) for n, e, _ in self.hinges}
         for k, e in enumerate(self.elements):
             for a, n in enumerate(e.nodes):
                 for b, d in enumerate(DOF_NAMES):
+                    if d == "rz" and (n, e.id) in hinged:
+                        d = f"rz@{e.id}"
                     out[k, 3 * a + b] = index.get((n, d), -1)
         return out
 
@@ -331,20 +415,26 @@ class Frame2D:
         ka, kb, me = self.element_parts()
         K = coo_from_blocks(edofs, ka + kb, n)
         M = coo_from_blocks(edofs, me, n)
-        extra_k = []
+        # springs to ground and hinge springs: 2x2 / 1x1 blocks on the free DOFs
+        spring_blocks = []  # (key, dofs, block)
         for nid, d, kval in self.springs:
             i = index.get((nid, d))
             if i is None:
                 raise InputError(f"{self.source}: spring at node {nid} {d}: that DOF is fixed by a support")
-            extra_k.append((i, kval))
+            spring_blocks.append((("spring", nid, d), np.array([i]), np.array([[kval]])))
+        for nid, eid, kval in self.hinges:
+            a, b = index[(nid, "rz")], index[(nid, f"rz@{eid}")]
+            spring_blocks.append((("hinge", nid, eid), np.array([a, b]), kval * np.array([[1.0, -1.0], [-1.0, 1.0]])))
         pm_rows = []
         for nid, mval in self.point_masses.items():
             for d in ("ux", "uy"):
                 i = index.get((nid, d))
                 if i is not None:
                     pm_rows.append((i, mval))
-        if extra_k:
-            K = K + sp.csc_matrix(([v for _, v in extra_k], ([i for i, _ in extra_k], [i for i, _ in extra_k])), shape=(n, n))
+        for _, dofs, blk in spring_blocks:
+            r = np.repeat(dofs, len(dofs))
+            c = np.tile(dofs, len(dofs))
+            K = K + sp.csc_matrix((blk.reshape(-1), (r, c)), shape=(n, n))
         if pm_rows:
             M = M + sp.csc_matrix(([v for _, v in pm_rows], ([i for i, _ in pm_rows], [i for i, _ in pm_rows])), shape=(n, n))
         if not (np.all(np.isfinite(K.data)) and np.all(np.isfinite(M.data))):
@@ -353,13 +443,22 @@ class Frame2D:
         eid_pos = {e.id: k for k, e in enumerate(self.elements)}
         if parameters is None:
             parameters = [(e.id, t) for e in self.elements for t in ("I", "A")]
+        springs_by_key = {key: (dofs, blk) for key, dofs, blk in spring_blocks}
+        adjacent = {}
+        for e in self.elements:
+            for nd in e.nodes:
+                adjacent.setdefault(nd, e.id)
         params = []
         seen = set()
         for item in parameters:
+            item = tuple(item)
+            if item in seen:
+                raise InputError(f"{self.source}: parameter {item!r} is listed twice")
+            seen.add(item)
+            if item and item[0] in EXTENSION_KINDS:
+                params.append(self._extension_parameter(item, index, springs_by_key, adjacent, me))
+                continue
             eid, typ = self._check_parameter(item, eid_pos, "parameter")
-            if (eid, typ) in seen:
-                raise InputError(f"{self.source}: parameter ({eid}, {typ!r}) is listed twice")
-            seen.add((eid, typ))
             k = eid_pos[eid]
             zero = np.zeros((6, 6))
             dk = {"I": kb[k], "A": ka[k], "E": ka[k] + kb[k], "rho": zero}[typ]
@@ -367,9 +466,11 @@ class Frame2D:
             params.append(Parameter(key=(eid, typ), zone=eid, dofs=edofs[k], dK=dk, dM=dm,
                                     text=f"element {eid}: {PARAMETER_WORDS[typ]}"))
         zones = ZoneSet.from_blocks([e.id for e in self.elements], edofs, ka + kb, n)
-        if extra_k:
-            zones = zones.with_extra("springs", sp.csc_matrix(
-                ([v for _, v in extra_k], ([i for i, _ in extra_k], [i for i, _ in extra_k])), shape=(n, n)))
+        if spring_blocks:
+            rr = np.concatenate([np.repeat(d, len(d)) for _, d, _ in spring_blocks])
+            cc = np.concatenate([np.tile(d, len(d)) for _, d, _ in spring_blocks])
+            vv = np.concatenate([b.reshape(-1) for _, _, b in spring_blocks])
+            zones = zones.with_extra("springs", sp.csc_matrix((vv, (rr, cc)), shape=(n, n)))
         coords = np.array([self.nodes[nid] for nid, _ in labels], float)
         return ParametricModel(K0=K.tocsc(), M0=M.tocsc(), parameters=tuple(params), zones=zones,
                                dof_labels=tuple(labels), name=self.name, source=self.source,

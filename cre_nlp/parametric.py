@@ -14,7 +14,7 @@ quadratic forms for all parameters at once are one ``np.bincount``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import scipy.linalg as sla
@@ -102,6 +102,16 @@ class Parameter:
     dK_sparse: sp.spmatrix | None = None
     dM_sparse: sp.spmatrix | None = None
     bounds: tuple | None = None  # (low, high) factor bounds; None: the strategy's
+    # model extensions (cre_nlp.extensions): "element" | "substructure" | "point_mass" |
+    # "support_spring" | "hinge_spring"; ``scale``: kg per unit p (point mass, nominal 0) or the
+    # spring's stiffness at p = 0 (N/m or N m/rad); ``rebase``: the strategy may move the nominal
+    # value to the screened one before the NLP, so that p stays O(1) (springs span decades)
+    kind: str = "element"
+    node: object = None
+    dof: str | None = None
+    element: object = None
+    scale: float = 1.0
+    rebase: bool = False
 
     def triplets(self, which):
         if self.dofs is not None:
@@ -115,10 +125,60 @@ class Parameter:
         keep = c.data != 0
         return c.row[keep].astype(np.int64), c.col[keep].astype(np.int64), c.data[keep]
 
+    def value(self, p):
+        """The physical value at p: a factor (element, substructure), kg (point
+        mass) or N/m, N m/rad (springs)."""
+        if self.kind == "point_mass":
+            return self.scale * float(p)
+        if self.kind in ("support_spring", "hinge_spring"):
+            return self.scale * (1.0 + float(p))
+        return 1.0 + float(p)
+
+    @property
+    def unit(self):
+        if self.kind == "point_mass":
+            return "kg"
+        if self.kind in ("support_spring", "hinge_spring"):
+            return "N m/rad" if self.dof == "rz" else "N/m"
+        return "x"
+
     def describe(self):
+        if self.kind == "point_mass":
+            return {"kind": "point_mass", "node": self.node}
+        if self.kind == "support_spring":
+            return {"kind": "support_spring", "node": self.node, "dof": self.dof}
+        if self.kind == "hinge_spring":
+            return {"kind": "hinge_spring", "node": self.node, "dof": "rz", "element": self.element}
         if len(self.key) == 2 and self.key[1] in ("I", "A", "E", "rho"):
-            return {"element": self.key[0], "type": self.key[1]}
-        return {"name": str(self.key[0]), "type": "factor"}
+            return {"kind": "element", "element": self.key[0], "type": self.key[1]}
+        return {"kind": "substructure", "name": str(self.key[0]), "type": "factor"}
+
+    def sentence(self, p, std=None):
+        """The finding in words, e.g. "a mass of 0.120 kg is missing at node 11"."""
+        v = self.value(p)
+        unit = "" if self.unit == "x" else " " + self.unit
+        pm_ = "" if std is None or not math.isfinite(std) else f" (std {std:.2g}{unit})"
+        if self.kind == "point_mass":
+            return f"a mass of {v:.3g} kg is missing at node {self.node}" + pm_
+        if self.kind == "support_spring":
+            what = "rotational" if self.dof == "rz" else "translational"
+            return (f"the support at node {self.node} is not rigid in {self.dof}: {what} stiffness "
+                    f"{v:.3g} {self.unit}" + pm_)
+        if self.kind == "hinge_spring":
+            return (f"the joint at node {self.node} is flexible (connection of element {self.element}): "
+                    f"rotational stiffness {v:.3g} N m/rad" + pm_)
+        return f"{self.text} is {v:.3g} times the model's" + pm_
+
+    def rebased(self, p):
+        """This parameter with its nominal moved to p (spring kinds): (new parameter, scale ratio)."""
+        f = 1.0 + float(p)
+        lo, hi = self.bounds if self.bounds is not None else (None, None)
+        new = replace(self, dK=None if self.dK is None else self.dK * f, dM=None if self.dM is None else self.dM * f,
+                      dK_sparse=None if self.dK_sparse is None else self.dK_sparse * f,
+                      dM_sparse=None if self.dM_sparse is None else self.dM_sparse * f,
+                      scale=self.scale * f,
+                      bounds=None if lo is None else (lo / f, hi / f))
+        return new
 
 
 class ZoneSet:
@@ -221,6 +281,101 @@ class ParametricModel:
             dof_labels = tuple((i, "dof") for i in range(n))
         return cls(K0=K0, M0=M0, parameters=tuple(params), zones=zs, dof_labels=tuple(dof_labels),
                    name=name, source=source)
+
+    def rebased(self, p, indices):
+        """Move the nominal of parameters ``indices`` to their values in ``p``.
+
+        Returns (model, p') with the same K(p), M(p): K0 gains p_j dK_j, the
+        parameter's dK_j, scale and bounds are multiplied by its factor 1 + p_j,
+        and p'_j = 0.  Used for springs, whose stiffness spans decades."""
+        p = self._p(p).copy()
+        indices = [int(j) for j in indices if p[j] != 0.0]
+        if not indices:
+            return self, p
+        w = np.zeros(self.n_params)
+        w[indices] = p[indices]
+        K0 = (self.K0 + self.triplets("K").matrix(self.n_dofs, weights=w)).tocsc()
+        M0 = (self.M0 + self.triplets("M").matrix(self.n_dofs, weights=w)).tocsc()
+        params = list(self.parameters)
+        for j in indices:
+            params[j] = params[j].rebased(p[j])
+            p[j] = 0.0
+        new = replace(self, K0=K0, M0=M0, parameters=tuple(params), _cache={})
+        return new, p
+
+    def rigid_extensions(self, exclude=()):
+        """Indices of spring extensions still at their rigid nominal (not rebased), not in ``exclude``."""
+        ex = set(int(j) for j in exclude)
+        return [j for j, par in enumerate(self.parameters)
+                if j not in ex and par.kind in ("support_spring", "hinge_spring")
+                and par.bounds is not None and par.bounds[1] <= 1.0]
+
+    def tied(self, rigid):
+        """This model with the rigid spring extensions ``rigid`` made exactly rigid.
+
+        A support spring's DOF is removed (fixed again); a hinge's element-end
+        rotation is tied to the node's rotation.  The stiff nominal springs
+        then vanish from K (their energy is zero on the tied DOFs), which keeps
+        the joint NLP well conditioned.  Returns ``(model, keep_params,
+        keep_dofs)``: the new model's parameter j is this model's
+        ``keep_params[j]``; its DOF i was DOF ``keep_dofs[i]`` here.
+        """
+        rigid = sorted(set(int(j) for j in rigid))
+        if not rigid:
+            return self, np.arange(self.n_params), np.arange(self.n_dofs)
+        n = self.n_dofs
+        target = np.arange(n)  # DOF -> DOF it is merged into (-1: removed)
+        for j in rigid:
+            par = self.parameters[j]
+            if par.kind == "support_spring":
+                target[par.dofs[0]] = -1
+            elif par.kind == "hinge_spring":
+                a, b = par.dofs
+                target[b] = a
+            else:
+                raise InputError(f"parameter {par.key!r} is not a spring extension")
+        # resolve chains (b -> a where a is itself merged or removed)
+        for _ in range(n):
+            nxt = np.where(target >= 0, target[np.maximum(target, 0)], -1)
+            if np.array_equal(nxt, target):
+                break
+            target = nxt
+        keep_dofs = np.flatnonzero(target == np.arange(n))
+        new_index = np.full(n, -1, dtype=np.int64)
+        new_index[keep_dofs] = np.arange(len(keep_dofs))
+        mapping = np.where(target >= 0, new_index[np.maximum(target, 0)], -1)
+        m = len(keep_dofs)
+        rows = np.flatnonzero(mapping >= 0)
+        T = sp.csc_matrix((np.ones(len(rows)), (rows, mapping[rows])), shape=(n, m))
+
+        drop = set(rigid)
+        params = []
+        for j, par in enumerate(self.parameters):
+            if j in drop:
+                continue
+            if par.dofs is not None:
+                params.append(replace(par, dofs=mapping[par.dofs]))
+            else:
+                params.append(replace(par, dK_sparse=None if par.dK_sparse is None else (T.T @ par.dK_sparse @ T).tocsc(),
+                                      dM_sparse=None if par.dM_sparse is None else (T.T @ par.dM_sparse @ T).tocsc()))
+        # remove the rigid springs' own stiffness before tying (their energy is zero once tied)
+        Kfull = self.K0.copy()
+        for j in rigid:
+            r_, c_, v_ = self.parameters[j].triplets("K")
+            Kfull = Kfull - sp.csc_matrix((v_, (r_, c_)), shape=(n, n))
+        K0 = (T.T @ Kfull @ T).tocsc()
+        M0 = (T.T @ self.M0 @ T).tocsc()
+        K0.eliminate_zeros()
+        zt = self.zones.trip
+        ok = (mapping[zt.rows] >= 0) & (mapping[zt.cols] >= 0)
+        zones = ZoneSet(self.zones.names, Triplets(mapping[zt.rows][ok], mapping[zt.cols][ok], zt.vals[ok],
+                                                   zt.owner[ok], zt.n_owners))
+        labels = tuple(self.dof_labels[i] for i in keep_dofs)
+        coords = None if self.dof_coords is None else self.dof_coords[keep_dofs]
+        keep_params = np.array([j for j in range(self.n_params) if j not in drop], dtype=np.int64)
+        new = replace(self, K0=K0, M0=M0, parameters=tuple(params), zones=zones, dof_labels=labels,
+                      dof_coords=coords, frame=None, _cache={})
+        return new, keep_params, keep_dofs
 
     # ---------------------------------------------------------- sizes
     @property
@@ -343,7 +498,9 @@ class ParametricModel:
                 raise InputError(f"{self.source}: the stiffness matrix is singular: the structure is a "
                                  f"mechanism (add supports or check connectivity)") from None
             dk = np.diag(Kd)
-            if np.min(np.abs(np.diag(c))) ** 2 < 1e-12 * dk.max():
+            # each pivot against its own diagonal (stiff springs of model extensions make the
+            # largest diagonal entry a poor yardstick)
+            if np.min(np.abs(np.diag(c)) ** 2 / np.maximum(np.abs(dk), 1e-300)) < 1e-12:
                 raise InputError(f"{self.source}: the stiffness matrix is singular: the structure is a "
                                  f"mechanism (add supports or check connectivity)")
             mu, y = sla.eigh(Md, Kd, subset_by_index=[n - n_modes, n - 1], driver="gvx")
@@ -381,8 +538,8 @@ class ParametricModel:
             except RuntimeError:
                 raise InputError(f"{self.source}: the stiffness matrix is singular: the structure is a "
                                  f"mechanism (add supports or check connectivity)") from None
-            d = np.abs(lu.U.diagonal())
-            if d.min() < 1e-13 * d.max():
+            d = np.abs(lu.U.diagonal()) / np.maximum(np.abs(K.diagonal()[lu.perm_c]), 1e-300)
+            if d.min() < 1e-13:
                 raise InputError(f"{self.source}: the stiffness matrix is singular: the structure is a "
                                  f"mechanism (add supports or check connectivity)")
             for old in [k for k in self._cache if isinstance(k, tuple)][:-2]:

@@ -26,6 +26,8 @@ def paired_mac(result, which):
     modes = result.initial_modes if which == "initial" else result.updated_modes
     pairing = result.initial_pairing if which == "initial" else result.updated_pairing
     idx = result.final.sensor_idx
+    if which == "initial" and getattr(result, "initial_sensor_idx", None) is not None:
+        idx = result.initial_sensor_idx
     return np.diag(mac(result.test.shapes, modes.phi[np.ix_(idx, pairing.fe)]))
 
 

@@ -139,7 +139,8 @@ class Screener:
         for _ in range(levels):
             xs = np.linspace(lo, hi, points)
             vals = self.objective(j, f0 * (np.exp(xs) - 1.0))
-            vals = np.where(np.isfinite(vals), vals, np.inf)
+            # E^2 >= 0: a negative value is a Woodbury breakdown (near-singular update), not a fit
+            vals = np.where(np.isfinite(vals) & (vals >= -1e-9 * max(base, 1e-300)), vals, np.inf)
             a = int(np.argmin(vals))
             if vals[a] < best_val:
                 best_val, best_x = float(vals[a]), float(xs[a])

@@ -119,8 +119,104 @@ class Stage:
     orthogonality_residual: float
 
 
+@dataclass(frozen=True)
+class Working:
+    """The model the data are compared with: ``pm`` with its rigid spring
+    extensions (those not freed) tied exactly rigid (``ParametricModel.tied``).
+    ``keep_p``/``keep_d``: its parameters / DOFs in ``pm``'s numbering."""
+
+    model: object
+    keep_p: np.ndarray
+    keep_d: np.ndarray
+    rigid: tuple
+
+    def p(self, p):
+        return np.asarray(p, float)[self.keep_p]
+
+    def index(self, j):
+        return int(np.searchsorted(self.keep_p, j))
+
+
+def working(pm, active=()):
+    rigid = tuple(pm.rigid_extensions(exclude=active))
+    key = ("working", rigid)
+    w = pm._cache.get(key)
+    if w is None:
+        pw, kp, kd = pm.tied(rigid)
+        w = Working(pw, kp, kd, rigid)
+        pm._cache[key] = w
+    return w
+
+
+def localize_working(pm, test, r, p, active=(), G=None, weighting="auto", method="auto"):
+    """Localization on the working model (rigid extensions tied); U, V on its DOFs."""
+    w = working(pm, active)
+    idx = w.model.sensor_index(test.sensors, test.source)
+    return localize(w.model, test, r=r, p=w.p(p), sensor_idx=idx, G=G, weighting=weighting, method=method)
+
+
 def select_candidates(pm, test, L, p, active, settings, lam):
-    """Score candidates by the CRE removed if freed alone; best first."""
+    """Score candidates by the CRE removed if freed alone; best first.
+
+    ``L``: the localization at ``p`` on the working model (``localize_working``).
+    Spring extensions still rigid are screened one by one, each in the model
+    where only it is released (a stiff nominal spring would swamp the
+    Woodbury update's precision); everything else in one pass.
+    """
+    w = working(pm, active)
+    if L.U.shape[0] != w.model.n_dofs:
+        raise ValueError("select_candidates: L must be localized on the working model (use localize_working)")
+    if w.model is pm:
+        return _select_plain(pm, test, L, p, active, settings, lam)
+    pos = {int(j): k for k, j in enumerate(w.keep_p)}
+    scores = _select_plain(w.model, test, L, w.p(p), [pos[j] for j in active if j in pos], settings, lam)
+    scores = [dataclasses.replace(s, index=int(w.keep_p[s.index])) for s in scores]
+    scores += _screen_springs(pm, test, L, p, active, settings)
+    scores.sort(key=lambda s: -s.removal)
+    return scores
+
+
+#: a released spring is screened from this factor of its rigid nominal (then up to 1e6 x it)
+SPRING_SCREEN_REF = 1e-6
+
+
+def _screen_springs(pm, test, L, p, active, settings):
+    """Selection records of the rigid spring extensions, each screened in its own model."""
+    w = working(pm, active)
+    zone_rank = np.empty(len(L.zone_names), dtype=int)
+    zone_rank[L.ranking()] = np.arange(1, len(L.zone_names) + 1)
+    share = L.zone_eps**2 / max(L.eps**2, 1e-300)
+    zidx = {nm: k for k, nm in enumerate(L.zone_names)}
+    c = L.r / (1 - L.r)
+    e2_w = float(sum(c * (L.G @ L.um[:, i]) @ (L.um[:, i] - L.U[L.sensor_idx, i]) for i in range(test.n_modes)))
+    rigid = list(w.rigid)
+    if len(rigid) > settings.screen // 2:  # narrow by the map: springs next to the worst zones
+        rigid = sorted(rigid, key=lambda j: zone_rank[zidx[pm.parameters[j].zone]]
+                       if pm.parameters[j].zone in zidx else 10**9)[: settings.screen // 2]
+    out = []
+    for j in rigid:
+        others = [k for k in w.rigid if k != j]
+        pj, kp, _ = pm.tied(others)
+        jj = int(np.searchsorted(kp, j))
+        q = p[kp].copy()
+        q[jj] = SPRING_SCREEN_REF - 1.0
+        pj, q = pj.rebased(q, [jj])
+        idx = pj.sensor_index(test.sensors, test.source)
+        Lj = localize(pj, test, r=L.r, p=q, sensor_idx=idx, G=L.G)
+        scr = Screener(pj, test, Lj, q)
+        lo, hi = pj.parameters[jj].bounds
+        rem_j, fac = scr.best(jj, (lo, hi))
+        best_val = float(scr.base.sum()) * (1.0 - rem_j)
+        removal = max(0.0, (e2_w - best_val) / e2_w) if e2_w > 0 else 0.0
+        z = zidx.get(pm.parameters[j].zone, -1)
+        out.append(Selection(index=j, key=pm.parameters[j].key, removal=removal,
+                             factor_alone=fac * SPRING_SCREEN_REF,
+                             zone_rank=int(zone_rank[z]) if z >= 0 else -1,
+                             zone_share=float(share[z]) if z >= 0 else 0.0, reason=""))
+    return out
+
+
+def _select_plain(pm, test, L, p, active, settings, lam):
     zone_rank = np.empty(len(L.zone_names), dtype=int)
     zone_rank[L.ranking()] = np.arange(1, len(L.zone_names) + 1)
     eps2 = max(L.eps**2, 1e-300)
@@ -180,6 +276,10 @@ def noise_floor(pm, test, r, p, draws=8, seed=0, idx=None, G=None, settings=None
     """
     if test.freq_std is None and test.shape_std is None:
         return None
+    full, p_full = pm, np.asarray(p, float)
+    w = working(pm, active)
+    if w.model is not pm:  # compare with the working model (rigid extensions tied)
+        pm, p, idx, G = w.model, w.p(p), None, None
     idx = pm.sensor_index(test.sensors, test.source) if idx is None else idx
     n_mass = int(np.count_nonzero(abs(pm.M0).sum(axis=0)))
     modes = pm.modes(min(test.n_modes + 4, n_mass), p=p)
@@ -200,7 +300,7 @@ def noise_floor(pm, test, r, p, draws=8, seed=0, idx=None, G=None, settings=None
         L = localize(pm, t, r=r, p=p, sensor_idx=idx, G=G)
         eps.append(L.eps)
         if settings is not None:
-            sc = select_candidates(pm, t, L, p, list(active), settings, t.lam)
+            sc = select_candidates(full, t, L, p_full, list(active), settings, t.lam)
             rem.append(sc[0].removal if sc else 0.0)
     return NoiseFloor(eps=float(np.median(eps)), eps_draws=tuple(eps),
                       removal=float(max(rem)) if rem else float("nan"), removal_draws=tuple(rem))
@@ -221,6 +321,8 @@ class UpdateResult:
     noise_floor: NoiseFloor | None
     stop_reason: str
     seconds: float
+    initial_sensor_idx: np.ndarray | None = None  # sensors in initial_modes (None: final.sensor_idx)
+    active: tuple = ()  # parameters free in the last NLP
 
     # ------------------------------------------------------------ numbers
     @property
@@ -239,9 +341,16 @@ class UpdateResult:
     def corrections(self):
         """Parameters changed by the update: list of (index, key, factor)."""
         out = []
-        for j in np.flatnonzero(self.p):
+        for j in self.changed():
             out.append((int(j), self.model.parameters[j].key, 1.0 + float(self.p[j])))
         return out
+
+    def changed(self):
+        """Indices of the parameters the update moved (a rebased spring counts even at p = 0)."""
+        pars = self.model.parameters
+        return [int(j) for j in range(len(pars)) if self.p[j] != 0.0 or
+                (pars[j].kind in ("support_spring", "hinge_spring") and pars[j].bounds is not None
+                 and pars[j].bounds[1] > 1.0)]
 
     def findings(self, threshold=0.01):
         """Corrections larger than ``threshold`` (relative), in words."""
@@ -294,11 +403,13 @@ def update(model, test, strategy=None, candidates=None, progress=None, ipopt_opt
     n_fe = min(n_fe, n_mass)
     if n_fe < test.n_modes:
         raise InputError(f"{test.source}: {test.n_modes} measured modes but the model has only {n_mass} DOFs with mass")
-    initial_modes = pm.modes(n_fe)
-    initial_pairing = pair_modes(test.shapes, initial_modes.phi[idx, :])
+    w0 = working(pm)
+    idx_w0 = w0.model.sensor_index(test.sensors, test.source)
+    initial_modes = w0.model.modes(n_fe)
+    initial_pairing = pair_modes(test.shapes, initial_modes.phi[idx_w0, :])
     fbounds = pm.factor_bounds(settings.bounds)
     p = np.zeros(pm.n_params)
-    G = measurement_norm(pm.factor_K(p), pm.n_dofs, idx, test, settings.weighting)
+    G = measurement_norm(pm.factor_K(p), pm.n_dofs, idx, test, settings.weighting) if w0.model is pm else None
     floor = noise_floor(pm, test, settings.r_at(0), p, settings.noise_floor_draws, settings.seed, idx, G, settings)
     if floor is not None:
         say(f"noise floor ({settings.noise_floor_draws} draws of the stated noise on the nominal model): "
@@ -311,7 +422,7 @@ def update(model, test, strategy=None, candidates=None, progress=None, ipopt_opt
     nlp_cache = {}
     for t in range(settings.max_stages):
         r = settings.r_at(t)
-        L = localize(pm, test, r=r, p=p, sensor_idx=idx, weighting=settings.weighting)
+        L = localize_working(pm, test, r, p, active, weighting=settings.weighting)
         say(f"stage {t + 1}: r = {r:g}, eps^q = {L.eps:.4g} (localization {L.seconds:.2f} s)")
         if eps_tol is None:
             eps_tol = max(1e-3 * L.eps, 1e-12)
@@ -321,22 +432,39 @@ def update(model, test, strategy=None, candidates=None, progress=None, ipopt_opt
             break
         scores = select_candidates(pm, test, L, p, active, settings, test.lam)
         need = settings.min_gain if floor is None else max(settings.min_gain, floor.removal)
+        # picks of one stage are conditional: each pick is set to its 1-D optimum, the model
+        # relocalized and the candidates screened again, so that a parameter merely mimicking
+        # one already picked is not taken as well
         picked = []
-        if scores and scores[0].removal >= need:
-            picked.append(Selection(**{**scores[0].__dict__, "reason": _reason(scores[0], len(scores))}))
-        # further picks of the same stage are conditional: the earlier picks are set to their
-        # 1-D optimum, the model relocalized and the candidates screened again, so that a
-        # parameter merely mimicking one already picked is not taken as well
         p_try = p.copy()
-        while picked and len(picked) < settings.max_per_stage:
-            p_try[picked[-1].index] = picked[-1].factor_alone - 1.0
-            Lt = localize(pm, test, r=r, p=p_try, sensor_idx=idx, G=L.G)
-            more = select_candidates(pm, test, Lt, p_try, active + [s.index for s in picked], settings, test.lam)
-            if not more or more[0].removal < need:
-                break
+        more = scores
+        while more and more[0].removal >= need and len(picked) < settings.max_per_stage:
             s = more[0]
-            picked.append(Selection(**{**s.__dict__, "reason": _reason(s, len(more)).replace(
-                "of the stage's CRE", "of the CRE left once the stage's earlier picks are set")}))
+            why = _reason(s, len(more))
+            if picked:
+                why = why.replace("of the stage's CRE", "of the CRE left once the stage's earlier picks are set")
+            picked.append(Selection(**{**s.__dict__, "reason": why}))
+            j = s.index
+            p_try[j] = s.factor_alone - 1.0
+            if pm.parameters[j].rebase and p_try[j] != 0.0:
+                # springs span decades: move the nominal to the screened value so that p stays O(1)
+                f = 1.0 + p_try[j]
+
+                def conv(v, f=f, j=j):  # a p vector of the old nominal in the new one
+                    v = v.copy()
+                    v[j] = (1.0 + v[j]) / f - 1.0
+                    return v
+
+                pm, p_try = pm.rebased(p_try, [j])
+                p = conv(p)
+                stages = [dataclasses.replace(st, p_before=conv(st.p_before), p_after=conv(st.p_after))
+                          for st in stages]
+                fbounds = pm.factor_bounds(settings.bounds)
+            if len(picked) >= settings.max_per_stage:
+                break
+            on = active + [q.index for q in picked]
+            Lt = localize_working(pm, test, r, p_try, on, G=L.G)
+            more = select_candidates(pm, test, Lt, p_try, on, settings, test.lam)
         if not picked:
             best = scores[0] if scores else None
             why = (f"{100 * settings.min_gain:.0f}%" if floor is None or need == settings.min_gain else
@@ -350,46 +478,61 @@ def update(model, test, strategy=None, candidates=None, progress=None, ipopt_opt
         for s in picked:
             say(f"  selected {pm.parameters[s.index].text}: {s.reason}")
         active = active + [s.index for s in picked]
-        key = tuple(active)
+        p_before = p.copy()
+        p_start = p_try
+        # the NLP runs on the working model: rigid extensions not in play are tied exactly
+        # rigid (their stiff nominal springs would ruin its conditioning)
+        w = working(pm, active)
+        pos = {int(j): k for k, j in enumerate(w.keep_p)}
+        act_w = [pos[j] for j in active]
+        idx_w = w.model.sensor_index(test.sensors, test.source)
+        key = (tuple(active), id(w.model))
         if key not in nlp_cache:
-            nlp_cache[key] = JointNLP(pm, test, active, p, idx, ipopt_options=ipopt_options,
+            nlp_cache.clear()
+            nlp_cache[key] = JointNLP(w.model, test, act_w, w.p(p_start), idx_w, ipopt_options=ipopt_options,
                                       measurement="guyan" if L.weighting == "guyan" else "matrix")
         nlp = nlp_cache[key]
-        p_before = p.copy()
-        p0 = p[active]
-        for s in picked:  # start the newcomers at their 1-D optimum
-            p0[active.index(s.index)] = s.factor_alone - 1.0
-        # the warm start fields must match p0: relocalize if newcomers moved
-        L0 = localize(pm, test, r=r, p=_with(p, active, p0), sensor_idx=idx, G=L.G)
+        p0 = p_start[active]
+        # the warm start fields must match p0: relocalize at the newcomers' values
+        L0 = localize_working(pm, test, r, p_start, active, G=L.G)
         sol = nlp.solve(p0, L0.U, L0.V, L.um, L.G, r, lb=fbounds[active, 0] - 1.0,
-                        ub=fbounds[active, 1] - 1.0, jscale=L.objective,
-                        Kc=pm.K(p))
+                        ub=fbounds[active, 1] - 1.0, jscale=L.objective, Kc=w.model.K(w.p(p_start)))
         say(f"  IPOPT: {sol.stats.status}, {sol.stats.iterations} iterations, {sol.stats.seconds:.2f} s; "
-            + ", ".join(f"{pm.parameters[j].key}: x{1 + v:.4f}" for j, v in zip(active, sol.p_active)))
+            + ", ".join(f"{pm.parameters[j].key}: {_value_text(pm.parameters[j], v)}"
+                        for j, v in zip(active, sol.p_active)))
         if not sol.stats.success:
             warnings.warn(f"stage {t + 1}: IPOPT did not converge ({sol.stats.status}); the stage's "
                           f"parameters are kept from the 1-D screening", RuntimeWarning, stacklevel=2)
-            p = _with(p, active, p0)
+            p = _with(p_start, active, p0)
         else:
-            p = _with(p, active, sol.p_active)
-        # a parameter the NLP left unchanged explains nothing: free it no more
-        dropped = [j for j in active if abs(p[j]) < 1e-4]
+            p = _with(p_start, active, sol.p_active)
+        # a parameter the NLP left unchanged explains nothing: free it no more (a rebased
+        # spring keeps its screened value, which is its nominal now)
+        dropped = [j for j in active if abs(p[j]) < 1e-4 and not pm.parameters[j].rebase]
         if dropped:
             p[dropped] = 0.0
             active = [j for j in active if j not in dropped]
         stages.append(Stage(t + 1, r, L, tuple(scores), tuple(picked), tuple(active), p_before, p.copy(),
                             sol.stats, sol.equilibrium_residual, sol.orthogonality_residual))
-    final = localize(pm, test, r=stages[-1].r if stages else settings.r_at(0), p=p, sensor_idx=idx,
-                     weighting=settings.weighting)
-    updated_modes = pm.modes(n_fe, p=p)
+    final = localize_working(pm, test, stages[-1].r if stages else settings.r_at(0), p, active,
+                             weighting=settings.weighting)
+    wf = working(pm, active)
+    updated_modes = wf.model.modes(n_fe, p=wf.p(p))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", PairingWarning)
-        updated_pairing = pair_modes(test.shapes, updated_modes.phi[idx, :], warn=False)
+        updated_pairing = pair_modes(test.shapes, updated_modes.phi[final.sensor_idx, :], warn=False)
     say(f"final eps^q = {final.eps:.4g} ({stop})")
     return UpdateResult(model=pm, test=test, settings=settings, stages=tuple(stages), p=p, final=final,
                         initial_modes=initial_modes, updated_modes=updated_modes,
                         initial_pairing=initial_pairing, updated_pairing=updated_pairing,
-                        noise_floor=floor, stop_reason=stop, seconds=time.perf_counter() - t_start)
+                        noise_floor=floor, stop_reason=stop, seconds=time.perf_counter() - t_start,
+                        initial_sensor_idx=idx_w0, active=tuple(active))
+
+
+def _value_text(par, v):
+    if par.kind in ("element", "substructure"):
+        return f"x{1 + v:.4f}"
+    return f"{par.value(v):.4g} {par.unit}"
 
 
 def _with(p, active, values):

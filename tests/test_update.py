@@ -90,7 +90,7 @@ def test_report_dict_has_the_documented_keys(cantilever, sensors):
         assert k in d
     st = d["stages"][0]
     assert set(st) >= {"r", "global_error", "element_errors", "selected", "corrections", "solver"}
-    assert st["selected"] == [{"element": 8, "type": "I", "reason": st["selected"][0]["reason"]}]
+    assert st["selected"] == [{"kind": "element", "element": 8, "type": "I", "reason": st["selected"][0]["reason"]}]
     assert st["solver"]["status"] == "Solve_Succeeded" and st["solver"]["iterations"] > 0
     assert d["findings"][0]["text"] == "element 8: bending stiffness EI is 2.00 times the model's"
     assert max(d["element_errors"] if False else st["element_errors"], key=st["element_errors"].get) == "8"
