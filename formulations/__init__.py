@@ -1,1 +1,119 @@
-"""NLP formulations of the CRE updating problem, one module each."""
+"""Formulations of the correction stage, one module each, one interface, one registry.
+
+    from formulations import get, names
+    names()                       # ('cre_joint', 'cre_reduced', 'cre_eliminated', 'eigensensitivity')
+    f = get("cre_eliminated")     # a fresh Formulation object (keyword options go to its constructor)
+    c = f.correct(pm, test, active, p, r, bounds, L=L)
+    c.p_active, c.stats.iterations, c.stats.seconds, c.objective
+
+Every formulation corrects the parameters ``active`` (indices into
+``pm.parameters``) of a ``ParametricModel`` from a ``TestData``, starting at
+the full parameter vector ``p`` (the others stay fixed there), within the
+factor bounds ``bounds`` (``(len(active), 2)``, factors 1 + p).  ``L`` is the
+stage's ``Localization`` at ``p`` (its K_r and normalised shapes); a
+formulation that needs it computes it when not given.  It returns a
+``Correction``.
+
+* ``cre_joint``: the full-field joint NLP over (u_i, v_i, p) (CasADi/IPOPT).
+* ``cre_reduced``: the same NLP with u_i = T a_i, v_i = T b_i in a reduced
+  basis T (modes + static residual vectors), so its size does not grow with
+  the model; it also localizes and screens in that basis.
+* ``cre_eliminated``: the paper's route, u and v eliminated in closed form
+  (eq. 15) and p updated by a gradient method (adjoint gradient).
+* ``eigensensitivity``: classical inverse eigensensitivity (frequencies and
+  paired mode shapes, Tikhonov regularization, MAC re-pairing each iteration).
+
+``formulations.staged.update(model, test, formulation=...)`` runs the staged
+strategy of ``cre_nlp.strategy`` (localize -> select -> correct) with any of
+them.
+"""
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+#: name -> module; each module defines ``Formulation`` (the class) and ``NAME``
+REGISTRY = {
+    "cre_joint": "formulations.cre_joint",
+    "cre_reduced": "formulations.cre_reduced",
+    "cre_eliminated": "formulations.cre_eliminated",
+    "eigensensitivity": "formulations.eigensensitivity",
+}
+
+
+@dataclass(frozen=True)
+class Stats:
+    """What a correction cost and how it ended (IPOPT's names where it applies)."""
+
+    status: str
+    success: bool
+    iterations: int
+    seconds: float
+    build_seconds: float = 0.0
+    objective: float = float("nan")
+
+    def to_dict(self):
+        return {"status": self.status, "success": self.success, "iterations": self.iterations,
+                "seconds": round(self.seconds, 4), "build_seconds": round(self.build_seconds, 4),
+                "objective": self.objective}
+
+
+@dataclass(frozen=True)
+class Correction:
+    """Result of one correction: the active parameters' new values (p, factor - 1)."""
+
+    p_active: np.ndarray
+    stats: Stats
+    objective: float
+    equilibrium_residual: float = float("nan")
+    orthogonality_residual: float = float("nan")
+    info: dict = field(default_factory=dict)
+
+
+@runtime_checkable
+class Formulation(Protocol):
+    """The common interface.  Optional hooks a formulation may define:
+    ``localize(pm, test, r, p, idx, weighting, G=None)`` -> Localization and
+    ``select(pm, test, L, p, active, settings)`` -> scores (best first), used by
+    ``formulations.staged`` instead of the full-field ones."""
+
+    name: str
+
+    def correct(self, pm, test, active, p, r, bounds, *, L=None, ipopt_options=None):
+        ...
+
+
+def names():
+    """Registered formulation names."""
+    return tuple(REGISTRY)
+
+
+def get(name, **options):
+    """A new instance of the formulation registered as ``name``."""
+    if isinstance(name, Formulation) and not isinstance(name, str):
+        return name
+    try:
+        module = importlib.import_module(REGISTRY[name])
+    except KeyError:
+        from cre_nlp.errors import InputError
+
+        raise InputError(f"unknown formulation {name!r}; known: {', '.join(REGISTRY)}") from None
+    return module.Formulation(**options)
+
+
+def stage_localization(pm, test, p, r, L=None, weighting="auto"):
+    """The stage's localization at p (given, or computed full-field)."""
+    if L is not None:
+        return L
+    from cre_nlp.localize import localize
+
+    return localize(pm, test, r=r, p=p, weighting=weighting)
+
+
+def with_values(p, active, values):
+    out = np.array(p, float, copy=True)
+    out[list(active)] = values
+    return out

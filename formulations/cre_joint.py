@@ -267,3 +267,46 @@ class JointNLP:
         orth = self._orth_residual(xs)
         return JointSolution(p_active=pa, U=U, V=V, stats=stats, equilibrium_residual=eqr,
                              orthogonality_residual=orth)
+
+
+class Formulation:
+    """``cre_joint`` behind the common interface of ``formulations``.
+
+    One ``JointNLP`` is built per (active set, fixed parameters) and kept:
+    a later stage with the same free parameters reuses the compiled solver.
+    """
+
+    name = NAME
+
+    def __init__(self, orthogonality=True, symbolic="MX"):
+        self.orthogonality = orthogonality
+        self.symbolic = symbolic
+        self._nlps = {}
+
+    def correct(self, pm, test, active, p, r, bounds, *, L=None, ipopt_options=None):
+        from cre_nlp.localize import localize
+
+        from . import Correction, Stats, stage_localization, with_values
+
+        active = list(active)
+        p = np.asarray(p, float)
+        L = stage_localization(pm, test, p, r, L)
+        measurement = "guyan" if L.weighting == "guyan" else "matrix"
+        p_base = with_values(p, active, 0.0)
+        key = (id(pm), tuple(active), p_base.tobytes(), measurement, repr(ipopt_options))
+        nlp = self._nlps.get(key)
+        if nlp is None:
+            nlp = JointNLP(pm, test, active, p_base, L.sensor_idx, ipopt_options=ipopt_options,
+                           orthogonality=self.orthogonality, measurement=measurement, symbolic=self.symbolic)
+            self._nlps = {key: nlp}  # keep the last one only (its pattern fits this model)
+        # warm start fields that match p (the caller may have moved newcomers off L.p)
+        L0 = L if np.array_equal(L.p, p) else localize(pm, test, r=r, p=p, sensor_idx=L.sensor_idx, G=L.G)
+        b = np.asarray(bounds, float).reshape(len(active), 2)
+        sol = nlp.solve(p[active], L0.U, L0.V, L.um, L.G, r, lb=b[:, 0] - 1.0, ub=b[:, 1] - 1.0,
+                        jscale=L.objective, Kc=pm.K(L.p))
+        st = sol.stats
+        stats = Stats(status=st.status, success=st.success, iterations=st.iterations, seconds=st.seconds,
+                      build_seconds=st.build_seconds, objective=st.objective)
+        return Correction(p_active=sol.p_active, stats=stats, objective=st.objective,
+                          equilibrium_residual=sol.equilibrium_residual,
+                          orthogonality_residual=sol.orthogonality_residual, info={"U": sol.U, "V": sol.V})

@@ -1,0 +1,161 @@
+"""The four correction formulations: one interface, the same answer on exact data."""
+import pathlib
+
+import numpy as np
+import pytest
+
+from cre_nlp import InputError
+from cre_nlp.localize import localize
+from cre_nlp.strategy import update
+from cre_nlp.testdata import simulate_test
+from formulations import Correction, get, names
+from formulations import staged
+
+ALL = ("cre_joint", "cre_reduced", "cre_eliminated", "eigensensitivity")
+SHARED = pathlib.Path(__file__).resolve().parents[2] / "shared" / "data"
+
+
+@pytest.fixture(scope="module")
+def exact(request):
+    from conftest import A, E, I, L_BEAM, N_EL, RHO, SENSORS
+    from cre_nlp import Frame2D
+
+    beam = Frame2D.beam(L_BEAM, N_EL, E, A, I, RHO, clamp=0)
+    pm = beam.parametric()
+    test = simulate_test(beam.with_factors({(8, "I"): 2.0}), SENSORS, 5)
+    return beam, pm, test, localize(pm, test, r=0.1)
+
+
+def test_registry_names_and_unknown_name():
+    assert names() == ALL
+    for n in ALL:
+        assert get(n).name == n
+    with pytest.raises(InputError, match="unknown formulation 'nope'"):
+        get("nope")
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_each_recovers_the_cantilever_factor_from_the_nominal_model(exact, name):
+    _, pm, test, L = exact
+    j = pm.param_index((8, "I"))
+    c = get(name).correct(pm, test, [j], np.zeros(pm.n_params), 0.1, [[0.05, 10.0]], L=L)
+    assert isinstance(c, Correction)
+    assert c.stats.success, c.stats.status
+    assert 1 + c.p_active[0] == pytest.approx(2.0, rel=5e-3)  # the issue's bound; seen: < 1e-5
+    assert c.stats.iterations > 0 and c.stats.seconds > 0
+
+
+def test_all_four_agree_on_exact_data_with_two_free_parameters(exact):
+    """I_8 (the truth, x2) and A_8 (truth x1) free together: every formulation gives the same pair."""
+    _, pm, test, L = exact
+    act = [pm.param_index((8, "I")), pm.param_index((8, "A"))]
+    got = {n: 1 + get(n).correct(pm, test, act, np.zeros(pm.n_params), 0.1, [[0.05, 10.0]] * 2, L=L).p_active
+           for n in ALL}
+    for n, v in got.items():
+        assert v == pytest.approx([2.0, 1.0], rel=5e-3), n
+        assert v == pytest.approx(got["cre_joint"], rel=1e-3), n
+
+
+@pytest.mark.parametrize("name", ALL)
+def test_staged_update_with_each_formulation_finds_element_8(exact, name):
+    beam, _, test, _ = exact
+    res = staged.update(beam, test, formulation=name)
+    found = res.findings()
+    assert [(f["element"], f["type"]) for f in found] == [(8, "I")]
+    assert found[0]["factor"] == pytest.approx(2.0, rel=5e-3)
+
+
+def test_staged_cre_joint_reproduces_strategy_update(exact):
+    beam, _, test, _ = exact
+    a = update(beam, test)
+    b = staged.update(beam, test, formulation="cre_joint")
+    assert np.allclose(a.p, b.p, rtol=0, atol=1e-10)
+    assert [s.selected for s in a.stages] == [s.selected for s in b.stages]
+
+
+def test_eliminated_gradient_matches_finite_differences(exact):
+    _, pm, test, L = exact
+    act = [pm.param_index((8, "I")), pm.param_index((8, "A")), pm.param_index((3, "I"))]
+    f = get("cre_eliminated").objective_and_gradient(pm, test, act, np.zeros(pm.n_params), 0.1, L.G, L.um,
+                                                     L.sensor_idx)
+    x = np.array([0.3, 0.1, -0.2])
+    _, g = f(x)
+    h = 1e-6
+    fd = [(f(x + h * e)[0] - f(x - h * e)[0]) / (2 * h) for e in np.eye(3)]
+    assert g == pytest.approx(fd, rel=1e-4)
+
+
+def test_eigensensitivity_jacobian_matches_finite_differences(exact):
+    _, pm, test, L = exact
+    es = get("eigensensitivity")
+    act = [pm.param_index((8, "I")), pm.param_index((5, "A"))]
+    p = np.zeros(pm.n_params)
+    p[act] = [0.2, -0.1]
+    _, S, _ = es.residuals(pm, test, p, L.sensor_idx, 9, active=act)
+    h = 1e-6
+    for k, j in enumerate(act):
+        e = np.zeros(pm.n_params)
+        e[j] = h
+        fd = (es.residuals(pm, test, p + e, L.sensor_idx, 9, False)[0]
+              - es.residuals(pm, test, p - e, L.sensor_idx, 9, False)[0]) / (2 * h)
+        assert np.max(np.abs(fd - S[:, k])) < 1e-4 * np.max(np.abs(S[:, k]))
+
+
+def test_cre_joint_formulation_reuses_its_compiled_nlp(exact):
+    _, pm, test, L = exact
+    f = get("cre_joint")
+    j = pm.param_index((8, "I"))
+    f.correct(pm, test, [j], np.zeros(pm.n_params), 0.1, [[0.05, 10.0]], L=L)
+    nlp = next(iter(f._nlps.values()))
+    p = np.zeros(pm.n_params)
+    p[j] = 0.5
+    c = f.correct(pm, test, [j], p, 0.1, [[0.05, 10.0]], L=L)
+    assert next(iter(f._nlps.values())) is nlp
+    assert 1 + c.p_active[0] == pytest.approx(2.0, rel=1e-4)
+
+
+def _map_difference(pm, test, r=0.1):
+    L = localize(pm, test, r=r)
+    red = get("cre_reduced")
+    Lr = red.localize(pm, test, r, np.zeros(pm.n_params), L.sensor_idx)
+    return (float(np.max(np.abs(Lr.zone_eps - L.zone_eps)) / L.zone_eps.max()), L, Lr,
+            red.last["basis"].size)
+
+
+def test_reduced_error_map_agrees_with_the_full_field_map_cantilever(exact):
+    _, pm, test, _ = exact
+    d, L, Lr, size = _map_difference(pm, test)
+    assert size < pm.n_dofs
+    assert d < 1e-4  # seen 1.8e-5 (basis 16 of 45 DOFs)
+    assert Lr.eps == pytest.approx(L.eps, rel=1e-6)
+    assert list(Lr.ranking()[:5]) == list(L.ranking()[:5])
+
+
+@pytest.mark.skipif(not SHARED.is_dir(), reason="../shared/data is not beside the checkout")
+def test_reduced_error_map_agrees_with_the_full_field_map_truss():
+    """HYPOTHETICAL truss geometry (cases/garteur_truss.py)."""
+    from cre_nlp.cli import load_case
+
+    case = load_case(str(pathlib.Path(__file__).resolve().parents[1] / "cases" / "garteur_truss.py"))
+    pm = case.model.parametric()
+    d, L, Lr, size = _map_difference(pm, case.test)
+    assert d < 2e-3  # seen 6.7e-4 (basis 98 of 216 DOFs, 78 of them the sensors)
+    assert list(Lr.ranking()[:5]) == list(L.ranking()[:5])
+
+
+def test_reduced_on_a_larger_frame_matches_full_field_and_recovers_the_change():
+    """~5,000-DOF building frame, one base column's I halved, 10 modes, 40 sensors."""
+    from benchmarks.bench_core import building_frame, frame_for_dofs, frame_sensors, measured_modes
+
+    nb, ns, nsub = frame_for_dofs(5000)
+    frame, info = building_frame(nb, ns, nsub)
+    pm = frame.parametric()
+    real = frame.with_factors({(info["base_column"], "I"): 0.5}).parametric(parameters=[])
+    test = measured_modes(real, frame_sensors(info, nb, ns, 40), 10)
+    d, L, Lr, size = _map_difference(pm, test)
+    assert d < 2e-3 and size < 200
+    res = staged.update(frame, test, formulation=get("cre_reduced"), noise_floor_draws=0,
+                        strategy=__import__("cre_nlp.strategy", fromlist=["Staged"]).Staged(max_stages=2))
+    found = res.findings()
+    assert found and (found[0]["element"], found[0]["type"]) == (info["base_column"], "I")
+    assert found[0]["factor"] == pytest.approx(0.5, rel=5e-3)
