@@ -64,14 +64,23 @@ def _save(plt, fig, path, crop=False):
 
 
 def param_label(item):
-    """'element 8: I' or 'substructure K3: factor' from a describe() dict."""
-    if "element" in item:
+    """'element 8: I', 'substructure K3', 'point mass at node 11', ... from a describe() dict."""
+    kind = item.get("kind", "element" if "element" in item else "substructure")
+    if kind == "point_mass":
+        return f"point mass at node {item['node']}"
+    if kind == "support_spring":
+        return f"support spring at node {item['node']} {item['dof']}"
+    if kind == "hinge_spring":
+        return f"joint of element {item['element']} at node {item['node']}"
+    if kind == "element":
         return f"element {item['element']}: {item['type']}"
     return f"substructure {item['name']}"
 
 
 def param_zone(item, zones):
     """The error-map zone (a key of element_errors) of a parameter dict, or None."""
+    if "element" not in item and "name" not in item:
+        return None
     name = str(item["element"]) if "element" in item else str(item["name"])
     if name in zones:
         return name
@@ -102,7 +111,7 @@ def final_corrections(d):
     """{element id: [(type, factor), ...]} of the findings (final factors > 1% off)."""
     out = {}
     for f in d.get("findings", []):
-        if "element" in f:
+        if f.get("kind", "element") == "element" and "element" in f and "type" in f:
             out.setdefault(f["element"], []).append((f["type"], float(f["factor"])))
     return out
 
@@ -477,8 +486,9 @@ def markdown(d, figures, structure_note=None):
                    f"residual {_g(sv.get('equilibrium_residual'), '.2g')}, orthogonality residual "
                    f"{_g(sv.get('orthogonality_residual'), '.2g')}."), ""]
         if st["corrections"] and sv is not None:
-            L += ["Factors after the stage: " + "; ".join(f"{_esc(param_label(c))} x{c['factor']:.4f}"
-                                                         for c in st["corrections"]) + ".", ""]
+            L += ["Values after the stage: " + "; ".join(
+                f"{_esc(param_label(c))} " + (f"x{c['factor']:.4f}" if c.get("kind", "element") in ("element", "substructure")
+                                              else f"{c['value']:.4g}") for c in st["corrections"]) + ".", ""]
     L += ["## MAC", ""]
     if "mac" in figures:
         L += [f"![MAC matrices]({figures['mac']})", "",

@@ -11,6 +11,7 @@ Model file::
      "supports": [{"node": 0, "dofs": ["ux", "uy", "rz"]}],
      "point_masses": [{"node": 5, "m": 0.1}],       (optional)
      "springs": [{"node": 0, "dof": "rz", "k": 1e4}],  (optional)
+     "hinges": [{"node": 6, "element": 7, "k": 2e3}],  (optional: flexible joint, N m/rad)
      "parameters": [{"element": 8, "type": "I"}, ...]  (optional)}
 
 Test file::
@@ -241,7 +242,7 @@ def _known(names, limit=12):
 # Models
 # --------------------------------------------------------------------------
 _MODEL_REQUIRED = ("mass", "nodes", "materials", "sections", "elements", "supports")
-_MODEL_OPTIONAL = ("name", "rotary_inertia", "point_masses", "springs", "parameters")
+_MODEL_OPTIONAL = ("name", "rotary_inertia", "point_masses", "springs", "hinges", "parameters")
 
 
 def load_model(path):
@@ -374,6 +375,25 @@ def model_from_dict(data, source="model", default_name="frame"):
             ck.fail(f"{where} {d}", "that dof is fixed by a support")
         springs.append((nid, d, ck.number(item["k"], f"{where} {d}: k", positive=True)))
 
+    # hinges: flexible connection of an element's end rotation to its node
+    hinges = []
+    element_nodes = {e.id: e.nodes for e in elements}
+    for k, item in enumerate(ck.lst(data.get("hinges", []), "hinges")):
+        where = f"hinges[{k}]"
+        ck.obj(item, where, ("node", "element", "k"))
+        nid = ck.integer(item["node"], f"{where}: node")
+        eid = ck.integer(item["element"], f"{where}: element")
+        if nid not in nodes:
+            ck.fail(where, f"unknown node {nid}; known: {_known(nodes)}")
+        if eid not in element_nodes:
+            ck.fail(where, f"unknown element {eid}; known: {_known(sorted(element_nodes))}")
+        where = f"hinge at node {nid}, element {eid}"
+        if nid not in element_nodes[eid]:
+            ck.fail(where, f"element {eid} does not end at node {nid}")
+        if (nid, eid) in {(h[0], h[1]) for h in hinges}:
+            ck.fail(where, "listed twice")
+        hinges.append((nid, eid, ck.number(item["k"], f"{where}: k", positive=True)))
+
     # nodes on no element: their free dofs have no stiffness
     connected = {n for e in elements for n in e.nodes}
     sprung = {(n, d) for n, d, _ in springs}
@@ -391,7 +411,8 @@ def model_from_dict(data, source="model", default_name="frame"):
         candidates = _parse_parameters(ck, data["parameters"], seen)
 
     frame = Frame2D(nodes=nodes, elements=tuple(elements), supports=supports, point_masses=point_masses,
-                    springs=tuple(springs), mass=mass, rotary_inertia=rotary, name=name, source=source)
+                    springs=tuple(springs), hinges=tuple(hinges), mass=mass, rotary_inertia=rotary, name=name,
+                    source=source)
     return frame, candidates
 
 
@@ -460,6 +481,9 @@ def model_to_dict(frame, candidates=None):
     if frame.springs:
         out["springs"] = [{"node": _plain_int(n, "node id", src), "dof": str(d), "k": float(k)}
                           for n, d, k in frame.springs]
+    if frame.hinges:
+        out["hinges"] = [{"node": _plain_int(n, "node id", src), "element": _plain_int(e, "element id", src),
+                          "k": float(k)} for n, e, k in frame.hinges]
     if candidates is not None:
         ids = {e.id for e in frame.elements}
         params = []

@@ -53,7 +53,8 @@ def summary_text(res):
                f"vs {test.source} ({test.n_modes} modes, {len(test.sensors)} sensors)")
     if res.noise_floor is not None:
         nf = res.noise_floor
-        out.append(f"noise floor from the stated measurement std ({len(nf.eps_draws)} draws on the nominal model): "
+        src = ("assumed" if res.test.freq_std is None and res.test.shape_std is None else "stated")
+        out.append(f"noise floor from the {src} measurement std ({len(nf.eps_draws)} draws on the nominal model): "
                    f"eps^q = {nf.eps:.4g}; best single parameter removes up to {100 * nf.removal:.1f}% from noise alone")
     for msg in res.initial_pairing.messages:
         out.append(f"pairing (initial model): {msg}")
@@ -73,7 +74,10 @@ def summary_text(res):
         if st.scores:
             out.append("  candidates by CRE removed if freed alone:")
             for s in st.scores[:5]:
-                out.append(f"    {_key_label(pm, s.key):<60} {100 * s.removal:6.1f}%  factor {s.factor_alone:.3f}")
+                par = pm.parameters[s.index]
+                val = (f"factor {s.factor_alone:.3f}" if par.kind in ("element", "substructure")
+                       else f"value {s.value_alone:.3g} {par.unit}")
+                out.append(f"    {_key_label(pm, s.key):<60} {100 * s.removal:6.1f}%  {val}")
         for s in st.selected:
             out.append(f"  selected: {_key_label(pm, s.key)} -- {s.reason}")
         if st.solver is not None:
@@ -82,7 +86,11 @@ def summary_text(res):
                        f"(build {sv.build_seconds:.3f} s); equilibrium residual {st.equilibrium_residual:.1e}, "
                        f"orthogonality residual {st.orthogonality_residual:.1e}")
             for j in st.active:
-                out.append(f"    {pm.parameters[j].text}: factor {1 + st.p_before[j]:.4f} -> {1 + st.p_after[j]:.4f}")
+                par = pm.parameters[j]
+                if par.kind in ("element", "substructure"):
+                    out.append(f"    {par.text}: factor {1 + st.p_before[j]:.4f} -> {1 + st.p_after[j]:.4f}")
+                else:
+                    out.append(f"    {par.text}: {par.value(st.p_before[j]):.4g} -> {par.value(st.p_after[j]):.4g} {par.unit}")
     out.append("")
     out.append(f"Stopped: {res.stop_reason}")
     out.append(f"Global error eps^q: {res.global_error_initial:.4g} -> {res.global_error_final:.4g}")
@@ -115,9 +123,11 @@ def result_dict(res):
             "element_errors": {str(z): float(e) for z, e in zip(L.zone_names, L.zone_eps)},
             "element_eta": {str(z): float(e) for z, e in zip(L.zone_names, L.zone_eta)},
             "candidate_scores": [{**pm.parameters[s.index].describe(), "error_removed": s.removal,
-                                  "factor_alone": s.factor_alone} for s in st.scores[:20]],
+                                  "factor_alone": s.factor_alone, "value_alone": _num(s.value_alone)}
+                                 for s in st.scores[:20]],
             "selected": [{**pm.parameters[s.index].describe(), "reason": s.reason} for s in st.selected],
-            "corrections": [{**pm.parameters[j].describe(), "factor": 1.0 + float(st.p_after[j])} for j in st.active],
+            "corrections": [{**pm.parameters[j].describe(), "factor": 1.0 + float(st.p_after[j]),
+                             "value": pm.parameters[j].value(st.p_after[j])} for j in st.active],
             "solver": None if st.solver is None else {**st.solver.to_dict(),
                                                       "equilibrium_residual": _num(st.equilibrium_residual),
                                                       "orthogonality_residual": _num(st.orthogonality_residual)},

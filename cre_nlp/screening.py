@@ -70,13 +70,19 @@ class Screener:
         self._blocks = {}
         self.inv = []
         self.lu = []
+        self._eig = {}
+        if self.dense:
+            Kd, Md = K.toarray(), M.toarray()
+            A11 = np.zeros((n, n))
+            A11[np.ix_(self.idx, self.idx)] = self.c * np.asarray(L.G)
         for i, lam in enumerate(test.lam):
-            A = _kkt(K, M, lam, self.idx, L.G, self.c)
             if self.dense:
-                self.inv.append(np.linalg.inv(A.toarray()))
-            else:
-                A.sort_indices()
-                self.lu.append(spla.splu(A, permc_spec="COLAMD"))
+                Z = Kd - lam * Md
+                self.inv.append(np.linalg.inv(np.block([[A11, Z], [Z, -Kd]])))
+                continue
+            A = _kkt(K, M, lam, self.idx, L.G, self.c)
+            A.sort_indices()
+            self.lu.append(spla.splu(A, permc_spec="COLAMD"))
 
     def _columns(self, i, basis_cols, basis):
         """A_i^-1 U for U = basis placed on ``basis_cols``: rows at those columns and at the sensors."""
@@ -107,15 +113,28 @@ class Screener:
         candidate), (I + d D~ Q)^-1 d D~ x~ = V diag(d / (1 + d mu)) V^-1 D~ x~,
         so every trial d costs O(n_sensors * rho).
         """
+        deltas = np.asarray(deltas, float)
+        total = np.zeros(len(deltas))
+        for i, (mu, g, SVG, base_i) in enumerate(self._decomposed(j)):
+            with np.errstate(divide="ignore", invalid="ignore"):
+                wts = deltas[:, None] / (1.0 + deltas[:, None] * mu[None, :])
+            # c (um - Pi u(d))^T G um  with  Pi u(d) = Pi u(0) - S V (wts * g)
+            total += base_i + self.c * np.real((wts * g[None, :]) @ SVG)
+        return total
+
+    def _decomposed(self, j):
+        """Per mode: eigenvalues mu, coefficients g, (S V)^T G um and the base E_i^2 (cached per candidate)."""
+        out = self._eig.get(j)
+        if out is not None:
+            return out
         dofs, R, dkr, dmr = self._reduced(j)
         n, rho = self.n, R.shape[1]
         cols = np.concatenate([dofs, n + dofs])
         basis = np.zeros((2 * len(dofs), 2 * rho))
         basis[: len(dofs), :rho] = R
         basis[len(dofs):, rho:] = R
-        deltas = np.asarray(deltas, float)
-        total = np.zeros(len(deltas))
         zero = np.zeros((rho, rho))
+        out = []
         for i, lam in enumerate(self.test.lam):
             Q, S = self._columns(i, cols, basis)
             dz = dkr - lam * dmr
@@ -123,12 +142,10 @@ class Screener:
             xt = basis.T @ self.x0[i][cols]
             mu, V = np.linalg.eig(D @ Q)
             g = np.linalg.solve(V, D @ xt)
-            SV = S @ V
-            with np.errstate(divide="ignore", invalid="ignore"):
-                wts = deltas[:, None] / (1.0 + deltas[:, None] * mu[None, :])
-            pu = self.L.U[self.idx, i][None, :] - np.real((wts * g[None, :]) @ SV.T)
-            total += self.c * ((self.L.um[:, i][None, :] - pu) @ self.Gum[i])
-        return total
+            SVG = (S @ V).T @ self.Gum[i]
+            out.append((mu, g, SVG, float(self.base[i])))
+        self._eig[j] = out
+        return out
 
     def best(self, j, bounds=(0.05, 10.0), levels=5, points=13):
         """(share of the CRE removed, best factor) when p_j alone is freed."""

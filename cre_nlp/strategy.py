@@ -57,6 +57,10 @@ class Staged:
     noise_floor_draws: int = 8
     seed: int = 0
     weighting: str = "auto"
+    assumed_noise: tuple | None = None  # (frequency, shape) relative std for the noise floor of data without std
+    # "greedy": the conditional one-at-a-time picks below; "sparse": one L1 joint fit of all
+    # candidates in the eliminated form, then the joint NLP on its support (cre_nlp/selection.py)
+    selection: str = "greedy"
 
     def __post_init__(self):
         if self.r is None:
@@ -70,6 +74,8 @@ class Staged:
             raise InputError(f"Staged: factor bounds must satisfy 0 < low < 1 < high, got {self.bounds}")
         if self.max_stages < 1 or self.max_per_stage < 1:
             raise InputError("Staged: max_stages and max_per_stage must be >= 1")
+        if self.selection not in ("greedy", "sparse"):
+            raise InputError(f"Staged: selection must be 'greedy' or 'sparse', got {self.selection!r}")
         if self.weighting not in ("auto", "guyan", "std"):
             raise InputError(f"Staged: weighting must be 'auto', 'guyan' or 'std', got {self.weighting!r}")
 
@@ -102,6 +108,7 @@ class Selection:
     zone_rank: int  # rank (1 = worst) of its zone in the eps^q(s) map
     zone_share: float  # eps^q(s)^2 / (eps^q)^2 of its zone
     reason: str
+    value_alone: float = float("nan")  # physical value at factor_alone (factor, kg, N/m, N m/rad)
 
 
 @dataclass(frozen=True)
@@ -195,12 +202,19 @@ def _screen_springs(pm, test, L, p, active, settings):
                        if pm.parameters[j].zone in zidx else 10**9)[: settings.screen // 2]
     out = []
     for j in rigid:
-        others = [k for k in w.rigid if k != j]
-        pj, kp, _ = pm.tied(others)
-        jj = int(np.searchsorted(kp, j))
+        key = ("spring-model", w.rigid, j)
+        cached = pm._cache.get(key)
+        if cached is None:  # the working model with spring j alone released, at SPRING_SCREEN_REF x rigid
+            others = [k for k in w.rigid if k != j]
+            pj, kp, _ = pm.tied(others)
+            jj = int(np.searchsorted(kp, j))
+            q0 = np.zeros(pj.n_params)
+            q0[jj] = SPRING_SCREEN_REF - 1.0
+            pj, _ = pj.rebased(q0, [jj])
+            cached = pm._cache[key] = (pj, kp, jj)
+        pj, kp, jj = cached
         q = p[kp].copy()
-        q[jj] = SPRING_SCREEN_REF - 1.0
-        pj, q = pj.rebased(q, [jj])
+        q[jj] = 0.0
         idx = pj.sensor_index(test.sensors, test.source)
         Lj = localize(pj, test, r=L.r, p=q, sensor_idx=idx, G=L.G)
         scr = Screener(pj, test, Lj, q)
@@ -212,7 +226,8 @@ def _screen_springs(pm, test, L, p, active, settings):
         out.append(Selection(index=j, key=pm.parameters[j].key, removal=removal,
                              factor_alone=fac * SPRING_SCREEN_REF,
                              zone_rank=int(zone_rank[z]) if z >= 0 else -1,
-                             zone_share=float(share[z]) if z >= 0 else 0.0, reason=""))
+                             zone_share=float(share[z]) if z >= 0 else 0.0, reason="",
+                             value_alone=pm.parameters[j].value(fac * SPRING_SCREEN_REF - 1.0)))
     return out
 
 
@@ -242,15 +257,18 @@ def _select_plain(pm, test, L, p, active, settings, lam):
         z = pz[j]
         scores.append(Selection(index=j, key=pm.parameters[j].key, removal=rem, factor_alone=fac,
                                 zone_rank=int(zone_rank[z]) if z >= 0 else -1,
-                                zone_share=float(share[z]) if z >= 0 else 0.0, reason=""))
+                                zone_share=float(share[z]) if z >= 0 else 0.0, reason="",
+                                value_alone=pm.parameters[j].value(fac - 1.0)))
     scores.sort(key=lambda s: -s.removal)
     return scores
 
 
-def _reason(s, n_screened):
+def _reason(s, n_screened, par=None):
     where = (f"its zone ranks {s.zone_rank} in the error map with {100 * s.zone_share:.1f}% of eps^2"
              if s.zone_rank > 0 else "its zone is not in the error map")
-    return (f"freeing it alone removes {100 * s.removal:.1f}% of the stage's CRE (best factor {s.factor_alone:.3f}), "
+    best = (f"best factor {s.factor_alone:.3f}" if par is None or par.kind in ("element", "substructure")
+            else f"best value {s.value_alone:.3g} {par.unit}")
+    return (f"freeing it alone removes {100 * s.removal:.1f}% of the stage's CRE ({best}), "
             f"best of {n_screened} candidates; {where}")
 
 
@@ -269,7 +287,13 @@ class NoiseFloor:
     removal_draws: tuple
 
 
-def noise_floor(pm, test, r, p, draws=8, seed=0, idx=None, G=None, settings=None, active=()):
+def with_relative_std(test, freq_rel, shape_rel):
+    """``test`` with stated std: ``freq_rel`` x frequency, ``shape_rel`` x |shape component|."""
+    return TestData(test.sensors, test.freq, test.shapes, freq_std=freq_rel * np.abs(test.freq),
+                    shape_std=shape_rel * np.abs(test.shapes), source=test.source)
+
+
+def noise_floor(pm, test, r, p, draws=8, seed=0, idx=None, G=None, settings=None, active=(), weighting=None):
     """Monte Carlo null: the model's own modes (paired to the test) at the
     sensors, perturbed with the test's frequency_std / shape_std, localized and
     screened like real data.  None if the test states no standard deviations.
@@ -297,7 +321,7 @@ def noise_floor(pm, test, r, p, draws=8, seed=0, idx=None, G=None, settings=None
         f = f_model * (1 + rel_f * rng.standard_normal(test.n_modes))
         s = s_model + sd * rng.standard_normal(s_model.shape)
         t = TestData(test.sensors, f, s, freq_std=test.freq_std, shape_std=sd, source="noise-floor draw")
-        L = localize(pm, t, r=r, p=p, sensor_idx=idx, G=G)
+        L = localize(pm, t, r=r, p=p, sensor_idx=idx, G=G, weighting=weighting or "auto")
         eps.append(L.eps)
         if settings is not None:
             sc = select_candidates(full, t, L, p_full, list(active), settings, t.lam)
@@ -353,13 +377,18 @@ class UpdateResult:
                  and pars[j].bounds[1] > 1.0)]
 
     def findings(self, threshold=0.01):
-        """Corrections larger than ``threshold`` (relative), in words."""
+        """Corrections in words: element/substructure factors that moved by more
+        than ``threshold`` (relative), and every model extension the update took."""
         out = []
         for j, key, fac in self.corrections():
-            if abs(fac - 1.0) < threshold:
-                continue
             par = self.model.parameters[j]
-            out.append({**par.describe(), "factor": fac, "text": f"{par.text} is {fac:.2f} times the model's"})
+            if par.kind in ("element", "substructure"):
+                if abs(fac - 1.0) < threshold:
+                    continue
+                out.append({**par.describe(), "factor": fac, "text": f"{par.text} is {fac:.2f} times the model's"})
+            else:
+                out.append({**par.describe(), "value": par.value(self.p[j]), "unit": par.unit,
+                            "text": par.sentence(self.p[j])})
         return out
 
     def summary(self):
@@ -410,9 +439,16 @@ def update(model, test, strategy=None, candidates=None, progress=None, ipopt_opt
     fbounds = pm.factor_bounds(settings.bounds)
     p = np.zeros(pm.n_params)
     G = measurement_norm(pm.factor_K(p), pm.n_dofs, idx, test, settings.weighting) if w0.model is pm else None
-    floor = noise_floor(pm, test, settings.r_at(0), p, settings.noise_floor_draws, settings.seed, idx, G, settings)
+    floor_test, stated = test, "stated"
+    if test.freq_std is None and test.shape_std is None and settings.assumed_noise and any(settings.assumed_noise):
+        floor_test, stated = with_relative_std(test, *settings.assumed_noise), "assumed"
+    weighting = settings.weighting
+    if weighting == "auto":
+        weighting = "std" if test.shape_std is not None else "guyan"
+    floor = noise_floor(pm, floor_test, settings.r_at(0), p, settings.noise_floor_draws, settings.seed, idx, G,
+                        settings, weighting=weighting)
     if floor is not None:
-        say(f"noise floor ({settings.noise_floor_draws} draws of the stated noise on the nominal model): "
+        say(f"noise floor ({settings.noise_floor_draws} draws of the {stated} noise on the nominal model): "
             f"eps^q = {floor.eps:.3g}; the best single parameter removes up to {100 * floor.removal:.1f}% from noise alone")
     # exact data: stop at round-off; noisy data: the removal test below decides
     eps_tol = settings.eps_tol
@@ -430,7 +466,7 @@ def update(model, test, strategy=None, candidates=None, progress=None, ipopt_opt
             stop = f"eps^q = {L.eps:.3g} is below the data's accuracy ({eps_tol:.3g})"
             stages.append(Stage(t + 1, r, L, (), (), tuple(active), p.copy(), p.copy(), None, float("nan"), float("nan")))
             break
-        scores = select_candidates(pm, test, L, p, active, settings, test.lam)
+        scores = select_candidates(pm, test, L, p, active, settings, test.lam) if settings.selection == "greedy" else []
         need = settings.min_gain if floor is None else max(settings.min_gain, floor.removal)
         # picks of one stage are conditional: each pick is set to its 1-D optimum, the model
         # relocalized and the candidates screened again, so that a parameter merely mimicking
@@ -440,7 +476,7 @@ def update(model, test, strategy=None, candidates=None, progress=None, ipopt_opt
         more = scores
         while more and more[0].removal >= need and len(picked) < settings.max_per_stage:
             s = more[0]
-            why = _reason(s, len(more))
+            why = _reason(s, len(more), pm.parameters[s.index])
             if picked:
                 why = why.replace("of the stage's CRE", "of the CRE left once the stage's earlier picks are set")
             picked.append(Selection(**{**s.__dict__, "reason": why}))
@@ -465,13 +501,22 @@ def update(model, test, strategy=None, candidates=None, progress=None, ipopt_opt
             on = active + [q.index for q in picked]
             Lt = localize_working(pm, test, r, p_try, on, G=L.G)
             more = select_candidates(pm, test, Lt, p_try, on, settings, test.lam)
-        if not picked:
+        sparse = None
+        if settings.selection == "sparse":
+            from .selection import sparse_stage
+            sparse = sparse_stage(pm, test, L, p, active, settings, eps_tol, say)
+            picked, p_try = list(sparse.picked), sparse.p
+            if sparse.proceed:
+                active = [j for j in active if j not in sparse.dropped]
+        if not picked and (sparse is None or not sparse.proceed):
             best = scores[0] if scores else None
             why = (f"{100 * settings.min_gain:.0f}%" if floor is None or need == settings.min_gain else
                    f"{100 * need:.1f}%, what the best candidate removes from noise alone")
             stop = ("nothing more can be explained: the best candidate "
                     + (f"({pm.parameters[best.index].text}) removes {100 * best.removal:.1f}% "
                        f"of the CRE (< {why})" if best else "set is empty"))
+            if sparse is not None:
+                stop = sparse.stop_reason
             stages.append(Stage(t + 1, r, L, tuple(scores), (), tuple(active), p.copy(), p.copy(), None,
                                 float("nan"), float("nan")))
             break

@@ -1,0 +1,470 @@
+"""Diagnose: what the simulation gets wrong, its cause, the model extended, the gain.
+
+``diagnose(model, test)`` answers four questions, in words backed by numbers:
+
+1. *What does the simulation get wrong?*  Frequency errors, MAC and the global
+   CRE error eps^q of the user's model, against the eps^q the data's noise
+   alone produces on that model (the noise floor: Monte Carlo draws of the
+   stated std, or of an assumed std, on the model's own modes).
+2. *What is the cause?*  Hypotheses -- element parameters (I, A), a point
+   mass at a node, a support spring replacing a rigid support, a flexible
+   joint -- are all candidates of one staged CRE update (localize, screen,
+   joint CasADi/IPOPT NLP, relocalize; ``cre_nlp.strategy``).  Each is scored
+   by the share of the CRE it removes if freed alone; a hypothesis is
+   *accepted* only if it beats the noise-floor test: it must remove more than
+   the best single candidate removes from noise alone (and at least
+   ``min_gain``).  One parameter is added per test, so the penalty is per
+   added parameter.  Uncertainties come from noise resampling: the accepted
+   set is refitted by the joint NLP on draws of the (stated or assumed) noise
+   around the measured data.
+3. *Extend the model.*  Accepted point masses, support springs and hinge
+   springs are written into the model (``updated_frame``; ``save_model``).
+4. *Measure the gain.*  eps^q, frequency errors and MAC before/after on the
+   written-out model, and on held-out modes: the accepted set refitted
+   without a mode predicts it.
+
+The verdict is ``"adequate"`` (within the noise, nothing accepted),
+``"parameter error"`` (only element parameters accepted) or ``"model-form
+error"`` (an extension accepted, or an error above the noise no candidate
+explains).
+"""
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .errors import InputError
+from .extensions import KINDS, apply, extend
+from .localize import localize
+from .strategy import Staged, localize_working, update, with_relative_std, working
+from .testdata import PairingWarning, TestData, mac, pair_modes
+
+#: relative (frequency, shape) std assumed when the test states none: 0.5 % and 3 %
+DEFAULT_NOISE = (0.005, 0.03)
+
+
+@dataclass(frozen=True)
+class Hypothesis:
+    kind: str  # "element" | "point_mass" | "support_spring" | "hinge_spring" | "substructure"
+    key: tuple
+    value: float  # factor (element), kg, N/m or N m/rad
+    unit: str
+    std: float  # from noise resampling (nan if not estimated)
+    error_removed: float  # share of the CRE removed when freed (at the stage it was tested)
+    accepted: bool
+    text: str
+    location: dict  # element/type or node/dof (describe())
+
+    def to_dict(self):
+        d = {**self.location, "kind": self.kind, "value": _num(self.value), "unit": self.unit,
+             "std": _num(self.std), "error_removed": _num(self.error_removed), "accepted": self.accepted,
+             "text": self.text}
+        return d
+
+
+@dataclass(frozen=True)
+class Diagnosis:
+    model: object  # the user's Frame2D (or ParametricModel)
+    test: TestData
+    result: object  # UpdateResult of the staged update on the extended model
+    noise: tuple  # (frequency, shape) relative std used for the floor
+    noise_source: str  # "stated" | "assumed" | "none"
+    noise_floor: object  # NoiseFloor or None
+    verdict: str
+    verdict_text: str
+    hypotheses: tuple
+    gain: dict
+    updated_model: object  # Frame2D with the accepted corrections and extensions, or None
+    seconds: float
+
+    @property
+    def accepted(self):
+        return [h for h in self.hypotheses if h.accepted]
+
+    def findings(self):
+        return [h.to_dict() for h in self.accepted]
+
+    def to_dict(self):
+        d = self.result.to_dict()
+        d.update({
+            "noise_floor": None if self.noise_floor is None else float(self.noise_floor.eps),
+            "noise_floor_max": None if self.noise_floor is None else float(max(self.noise_floor.eps_draws)),
+            "noise": {"frequency": self.noise[0], "shape": self.noise[1], "source": self.noise_source},
+            "verdict": self.verdict,
+            "verdict_text": self.verdict_text,
+            "hypotheses": [h.to_dict() for h in self.hypotheses],
+            "gain": self.gain,
+            "findings": self.findings(),
+            "seconds": self.seconds,
+        })
+        return d
+
+    def summary(self):
+        return summary_text(self)
+
+
+def _num(x):
+    try:
+        x = float(x)
+    except (TypeError, ValueError):
+        return None
+    return x if math.isfinite(x) else None
+
+
+def _pct(a, b):
+    return 100.0 * (np.asarray(a, float) - np.asarray(b, float)) / np.asarray(b, float)
+
+
+# --------------------------------------------------------------------------
+# the pieces
+# --------------------------------------------------------------------------
+def _modes_at_sensors(pm, test, n_fe):
+    idx = pm.sensor_index(test.sensors, test.source)
+    modes = pm.modes(min(n_fe, int(np.count_nonzero(abs(pm.M0).sum(axis=0)))))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PairingWarning)
+        pr = pair_modes(test.shapes, modes.phi[idx, :], warn=False)
+    return modes, idx, pr
+
+
+def compare(pm, test, n_fe=None):
+    """Frequencies (paired), errors in %, paired MAC of a parametric model against the test."""
+    n_fe = n_fe or min(max(test.n_modes + 4, 2 * test.n_modes), pm.n_dofs)
+    modes, idx, pr = _modes_at_sensors(pm, test, n_fe)
+    f = modes.freq[pr.fe]
+    m = np.diag(mac(test.shapes, modes.phi[np.ix_(idx, pr.fe)]))
+    return f, _pct(f, test.freq), m, pr
+
+
+def _perturbed(test, noise, rng):
+    """A draw of the noise around the measured data (multiplicative, like simulate_test)."""
+    sf, ss = noise
+    f = test.freq * (1 + sf * rng.standard_normal(test.n_modes))
+    s = test.shapes * (1 + ss * rng.standard_normal(test.shapes.shape))
+    return TestData(test.sensors, f, s, test.freq_std, test.shape_std, source="resampled test")
+
+
+def _refit(res, test, p_start, free, r):
+    """Joint NLP over the parameters ``free`` on ``test``, from ``p_start``; returns p or None."""
+    from formulations.cre_joint import JointNLP
+
+    pm = res.model
+    w = working(pm, free)
+    pos = {int(j): k for k, j in enumerate(w.keep_p)}
+    act = [pos[j] for j in free]
+    idx = w.model.sensor_index(test.sensors, test.source)
+    L = localize_working(pm, test, r, p_start, free, weighting=res.settings.weighting)
+    if L.eps < 1e-6:  # already at round-off: nothing to refit
+        return p_start.copy()
+    nlp = JointNLP(w.model, test, act, w.p(p_start), idx,
+                   measurement="guyan" if L.weighting == "guyan" else "matrix")
+    fb = pm.factor_bounds(res.settings.bounds)
+    sol = nlp.solve(p_start[free], L.U, L.V, L.um, L.G, r, lb=fb[free, 0] - 1.0, ub=fb[free, 1] - 1.0,
+                    jscale=L.objective, Kc=w.model.K(w.p(p_start)))
+    if not sol.stats.success:
+        return None
+    out = p_start.copy()
+    out[free] = sol.p_active
+    return out
+
+
+def resample_std(res, noise, draws=8, seed=1):
+    """Std of every changed parameter's value over refits on noise draws around the data."""
+    free = res.changed()
+    if not free or draws < 2 or not any(noise):
+        return {j: (0.0 if not any(noise) else float("nan")) for j in free}
+    rng = np.random.default_rng(seed)
+    r = res.stages[-1].r if res.stages else res.settings.r_at(0)
+    vals = {j: [] for j in free}
+    for _ in range(draws):
+        p = _refit(res, _perturbed(res.test, noise, rng), res.p.copy(), free, r)
+        if p is None:
+            continue
+        for j in free:
+            vals[j].append(res.model.parameters[j].value(p[j]))
+    return {j: (float(np.std(v, ddof=1)) if len(v) >= 2 else float("nan")) for j, v in vals.items()}
+
+
+def _held_out(frame_or_pm, res, keep, modes, r):
+    """Refit the accepted set without each held-out mode; predict it."""
+    test = res.test
+    out = []
+    for k in modes:
+        others = [i for i in range(test.n_modes) if i != k]
+        t_fit = test.subset(others)
+        base_pm = frame_or_pm.parametric() if hasattr(frame_or_pm, "parametric") else frame_or_pm
+        f0, e0, m0, _ = compare(base_pm, test)
+        if keep:
+            res_k = replace(res, test=t_fit)
+            p = _refit(res_k, t_fit, res.p.copy(), keep, r)
+        else:
+            p = None
+        if p is None:
+            e1, m1 = e0, m0
+            refit = bool(not keep)
+        else:
+            upd = apply(frame_or_pm, res.model, p, keep) if hasattr(frame_or_pm, "parametric") else None
+            pm1 = upd.parametric() if upd is not None else res.model
+            f1, e1, m1, _ = compare(pm1, test)
+            refit = True
+        out.append({"mode": k + 1, "frequency_error_pct": [float(e0[k]), float(e1[k])],
+                    "mac": [float(m0[k]), float(m1[k])], "refit_converged": refit})
+    return out
+
+
+# --------------------------------------------------------------------------
+# the command
+# --------------------------------------------------------------------------
+def diagnose(model, test, kinds=KINDS, strategy=None, noise=None, held_out="auto", draws=8, n_modes=None,
+             progress=None):
+    """Diagnose ``model`` (Frame2D; a ParametricModel gets element/substructure
+    hypotheses only) against ``test``.
+
+    ``kinds``: hypothesis kinds (default all: element, point_mass,
+    support_spring, hinge_spring).  ``noise``: (frequency, shape) relative std
+    for the noise floor and the uncertainties when the test states no std
+    (default ``DEFAULT_NOISE``; (0, 0) treats the data as exact).
+    ``held_out``: test modes (1-based) to hold out for the gain check, "auto"
+    (the highest mode when there are at least 4) or None.  ``draws``: noise
+    resampling draws for the uncertainties.  ``n_modes``: use only the first
+    n test modes.  Returns a ``Diagnosis``.
+    """
+    t0 = time.perf_counter()
+    say = progress or (lambda s: None)
+    if not isinstance(test, TestData):
+        raise InputError(f"test must be TestData, got {type(test).__name__}")
+    if n_modes is not None:
+        if not isinstance(n_modes, (int, np.integer)) or n_modes < 1:
+            raise InputError(f"{test.source}: the number of modes must be a positive integer, got {n_modes!r}")
+        if n_modes > test.n_modes:
+            raise InputError(f"{test.source}: {n_modes} modes asked for but the test has {test.n_modes}")
+        test = test.subset(range(n_modes))
+    is_frame = hasattr(model, "parametric")
+    if not is_frame:
+        bad = [k for k in kinds if k != "element"]
+        if bad:
+            kinds = ("element",)
+            say(f"the model is given as matrices: only its own parameters are hypotheses ({', '.join(bad)} need a Frame2D)")
+    # noise: stated by the test, or assumed
+    if test.freq_std is not None or test.shape_std is not None:
+        fs = float(np.median(test.freq_std / test.freq)) if test.freq_std is not None else 0.0
+        ss = (float(np.median(test.shape_std / np.maximum(np.abs(test.shapes), 1e-300)))
+              if test.shape_std is not None else 0.0)
+        noise_used, source = (fs, ss), "stated"
+    else:
+        noise_used = tuple(DEFAULT_NOISE if noise is None else noise)
+        if len(noise_used) != 2 or any(not (math.isfinite(v) and v >= 0) for v in noise_used):
+            raise InputError(f"noise must be two relative std values >= 0 (frequency, shape), got {noise!r}")
+        source = "assumed" if any(noise_used) else "none"
+    settings = strategy or Staged(max_stages=4, noise_floor_draws=12)
+    if not isinstance(settings, Staged):
+        raise InputError(f"strategy must be a Staged(...) object, got {type(settings).__name__}")
+    if source == "assumed":
+        settings = replace(settings, assumed_noise=noise_used)
+    # hypotheses: the extended model
+    if is_frame:
+        ext, cands = extend(model, kinds=kinds)
+        pm = ext.parametric(cands)
+        say(f"hypotheses: {len(cands)} candidates ({', '.join(kinds)}) on {model.name}")
+    else:
+        pm = model
+    res = update(pm, test, settings, progress=say)
+    floor = res.noise_floor
+    keep = res.changed()
+    r = res.stages[-1].r if res.stages else res.settings.r_at(0)
+
+    # uncertainties by noise resampling
+    std = resample_std(res, noise_used if source != "none" else (0.0, 0.0), draws=draws) if keep else {}
+
+    # the hypotheses, accepted first
+    picked_at = {}
+    for st in res.stages:
+        for s in st.selected:
+            picked_at.setdefault(s.index, s.removal)
+    hyps = []
+    for j in keep:
+        par = res.model.parameters[j]
+        v = par.value(res.p[j])
+        if par.kind in ("element", "substructure") and abs(v - 1.0) < 0.01:
+            continue
+        hyps.append(Hypothesis(kind=par.kind, key=par.key, value=v, unit=par.unit, std=std.get(j, float("nan")),
+                               error_removed=float(picked_at.get(j, float("nan"))), accepted=True,
+                               text=par.sentence(res.p[j], std.get(j)), location=_location(par)))
+    taken = {h.key for h in hyps}
+    threshold = max(settings.min_gain, floor.removal) if floor is not None else settings.min_gain
+    if res.stages and res.stages[0].scores:
+        for s in res.stages[0].scores[:10]:
+            par = res.model.parameters[s.index]
+            if par.key in taken:
+                continue
+            text = _rejected_text(par, s)
+            hyps.append(Hypothesis(kind=par.kind, key=par.key, value=float(s.value_alone), unit=par.unit,
+                                   std=float("nan"), error_removed=float(s.removal), accepted=False,
+                                   text=text + f"; not accepted (removes {100 * s.removal:.1f}% of the CRE alone"
+                                   + (", below the noise test's " + f"{100 * threshold:.1f}%" if s.removal < threshold
+                                      else ", but is not needed once the accepted ones are fitted") + ")",
+                                   location=_location(par)))
+    accepted = [h for h in hyps if h.accepted]
+
+    # the updated model and the gain
+    updated = apply(model, res.model, res.p, keep) if is_frame else None
+    pm_before = model.parametric() if is_frame else model
+    pm_after = updated.parametric() if is_frame else working(res.model, keep).model
+    p_after = None if is_frame else working(res.model, keep).p(res.p)
+    f0, e0, m0, pr0 = compare(pm_before, test)
+    if is_frame:
+        f1, e1, m1, pr1 = compare(pm_after, test)
+        eps_after = localize(pm_after, test, r=r, weighting=res.settings.weighting).eps
+    else:
+        f1, e1, m1 = res.frequencies()[2], _pct(res.frequencies()[2], test.freq), None
+        eps_after = res.global_error_final
+        m1 = np.diag(mac(test.shapes, res.updated_modes.phi[np.ix_(res.final.sensor_idx, res.updated_pairing.fe)]))
+        del p_after
+    eps_before = localize(pm_before, test, r=res.stages[0].r if res.stages else r,
+                          weighting=res.settings.weighting).eps
+    if held_out == "auto":
+        ho = [test.n_modes - 1] if test.n_modes >= 4 else []
+    elif held_out is None:
+        ho = []
+    else:
+        ho = []
+        for k in held_out:
+            if not isinstance(k, (int, np.integer)) or not 1 <= k <= test.n_modes:
+                raise InputError(f"held_out: mode {k!r} is not a test mode (1..{test.n_modes})")
+            ho.append(int(k) - 1)
+    held = _held_out(model if is_frame else pm, res, keep, ho, r) if ho and accepted else [
+        {"mode": k + 1, "frequency_error_pct": [float(e0[k]), float(e0[k])], "mac": [float(m0[k]), float(m0[k])],
+         "refit_converged": True} for k in ho]
+    gain = {
+        "global_error": [float(eps_before), float(eps_after)],
+        "max_abs_frequency_error_pct": [float(np.max(np.abs(e0))), float(np.max(np.abs(e1)))],
+        "min_mac": [float(np.min(m0)), float(np.min(m1))],
+        "frequencies": {"measured": test.freq.tolist(), "before": f0.tolist(), "after": np.asarray(f1).tolist()},
+        "held_out": {"modes": [h["mode"] for h in held],
+                     "max_abs_frequency_error_pct": ([float(max(abs(h["frequency_error_pct"][0]) for h in held)),
+                                                      float(max(abs(h["frequency_error_pct"][1]) for h in held))]
+                                                     if held else None),
+                     "min_mac": ([float(min(h["mac"][0] for h in held)), float(min(h["mac"][1] for h in held))]
+                                 if held else None),
+                     "per_mode": held},
+    }
+
+    # the verdict
+    floor_max = max(floor.eps_draws) if floor is not None else 0.0
+    within = floor is not None and eps_before <= floor_max
+    if not accepted:
+        if within or eps_before <= 1e-6:
+            verdict = "adequate"
+            vt = (f"The model is adequate within the {source} noise: eps^q = {eps_before:.3g}, while noise alone "
+                  f"gives {floor.eps:.3g} (median; up to {floor_max:.3g})" if floor is not None else
+                  f"The model reproduces the data: eps^q = {eps_before:.3g}")
+            vt += "; no hypothesis beats the noise."
+        else:
+            verdict = "model-form error"
+            vt = (f"The error (eps^q = {eps_before:.3g}"
+                  + (f", noise alone gives {floor.eps:.3g}" if floor is not None else "")
+                  + ") is above the noise, but no candidate hypothesis explains it: the model's form is wrong "
+                    "in a way not among the candidates (check geometry, boundary conditions, mass distribution).")
+    else:
+        kinds_acc = {h.kind for h in accepted}
+        verdict = "parameter error" if kinds_acc <= {"element", "substructure"} else "model-form error"
+        what = "; ".join(h.text for h in accepted)
+        vt = (f"{'Parameter' if verdict == 'parameter error' else 'Model-form'} error: {what}. "
+              f"eps^q {eps_before:.3g} -> {eps_after:.3g}"
+              + (f" (noise alone: {floor.eps:.3g})" if floor is not None else "")
+              + f"; largest frequency error {gain['max_abs_frequency_error_pct'][0]:.2f}% -> "
+                f"{gain['max_abs_frequency_error_pct'][1]:.2f}%.")
+    say(f"verdict: {verdict}")
+    return Diagnosis(model=model, test=test, result=res, noise=noise_used, noise_source=source, noise_floor=floor,
+                     verdict=verdict, verdict_text=vt, hypotheses=tuple(hyps), gain=gain, updated_model=updated,
+                     seconds=time.perf_counter() - t0)
+
+
+def _location(par):
+    d = par.describe()
+    d.pop("kind", None)
+    return d
+
+
+def _rejected_text(par, s):
+    if par.kind in ("element", "substructure"):
+        return f"{par.text} at {s.factor_alone:.3g} times the model's"
+    return _sentence_at(par, s.value_alone)
+
+
+def _sentence_at(par, value):
+    if par.kind == "point_mass":
+        return f"a mass of {value:.3g} kg missing at node {par.node}"
+    if par.kind == "support_spring":
+        return f"the support at node {par.node} flexible in {par.dof}: stiffness {value:.3g} {par.unit}"
+    if par.kind == "hinge_spring":
+        return f"the joint at node {par.node} flexible (element {par.element}): {value:.3g} N m/rad"
+    return par.text
+
+
+# --------------------------------------------------------------------------
+# the readable report
+# --------------------------------------------------------------------------
+def summary_text(dg):
+    res, test = dg.result, dg.test
+    g = dg.gain
+    out = [f"CRE diagnosis: {getattr(dg.model, 'name', 'model')} vs {test.source} "
+           f"({test.n_modes} modes, {len(test.sensors)} sensors)", ""]
+    out.append("1. What the simulation gets wrong")
+    out.append(f"  {'mode':>4} {'measured Hz':>11} {'model Hz':>10} {'err %':>7} {'MAC':>6}")
+    fm, fb = g["frequencies"]["measured"], g["frequencies"]["before"]
+    m0 = res.to_dict()["mac"]["initial"]
+    for i in range(test.n_modes):
+        out.append(f"  {i + 1:>4} {fm[i]:>11.4f} {fb[i]:>10.4f} {_pct(fb[i], fm[i]):>7.2f} {m0[i]:>6.3f}")
+    for msg in res.initial_pairing.messages:
+        out.append(f"  pairing: {msg}")
+    e0 = g["global_error"][0]
+    if dg.noise_floor is not None:
+        nf = dg.noise_floor
+        src = ("stated in the test" if dg.noise_source == "stated" else
+               f"assumed: {100 * dg.noise[0]:.2g}% on frequencies, {100 * dg.noise[1]:.2g}% on shapes; "
+               "state frequency_std/shape_std or use --noise")
+        out.append(f"  global CRE error eps^q = {e0:.4g}; noise alone gives {nf.eps:.4g} "
+                   f"(median of {len(nf.eps_draws)} draws, max {max(nf.eps_draws):.4g}; noise {src})")
+    else:
+        out.append(f"  global CRE error eps^q = {e0:.4g} (data treated as exact: no noise floor)")
+    out.append("")
+    out.append(f"2. The cause -- verdict: {dg.verdict.upper()}")
+    out.append(f"  {dg.verdict_text}")
+    if dg.hypotheses:
+        out.append("  hypotheses, ranked (share of the CRE removed when freed):")
+        for h in dg.hypotheses:
+            mark = "ACCEPTED" if h.accepted else "rejected"
+            out.append(f"    [{mark}] {h.text}" + (f"; removes {100 * h.error_removed:.1f}%" if h.accepted and
+                                                  math.isfinite(h.error_removed) else ""))
+    out.append("")
+    out.append("3. The model, corrected and extended")
+    acc = dg.accepted
+    if acc:
+        for h in acc:
+            out.append(f"  - {h.text}")
+        if dg.updated_model is not None:
+            out.append("  (write it out with --updated-model OUT.json; it reloads with the same frequencies)")
+    else:
+        out.append("  nothing to change")
+    out.append("")
+    out.append("4. The gain")
+    out.append(f"  eps^q: {g['global_error'][0]:.4g} -> {g['global_error'][1]:.4g}")
+    out.append(f"  largest |frequency error|: {g['max_abs_frequency_error_pct'][0]:.3f}% -> "
+               f"{g['max_abs_frequency_error_pct'][1]:.3f}%")
+    out.append(f"  lowest MAC: {g['min_mac'][0]:.4f} -> {g['min_mac'][1]:.4f}")
+    ho = g["held_out"]
+    if ho["modes"]:
+        for h in ho["per_mode"]:
+            out.append(f"  held-out mode {h['mode']} (refit without it, then predicted): frequency error "
+                       f"{h['frequency_error_pct'][0]:.3f}% -> {h['frequency_error_pct'][1]:.3f}%, MAC "
+                       f"{h['mac'][0]:.4f} -> {h['mac'][1]:.4f}")
+    else:
+        out.append("  held-out modes: none (fewer than 4 modes, or none asked)")
+    out.append("")
+    out.append(f"Stages: {len(res.stages)}; stopped: {res.stop_reason}; total {dg.seconds:.2f} s")
+    return "\n".join(out)
