@@ -79,7 +79,25 @@ def main(argv=None):
     p_upd.add_argument("--updated-model", metavar="OUT", help="write the updated model (same JSON format)")
     p_upd.add_argument("--node-tol", type=float, metavar="METRES", help="UFF test: map test nodes to the nearest "
                        "model node within this distance (default: by id, else 1%% of the model's size)")
-    for p in (p_run, p_upd):
+    p_dia = sub.add_parser("diagnose", help="what the model gets wrong, the cause in words, the model "
+                           "extended, and the gain (MODEL JSON, TEST JSON or UFF)")
+    p_dia.add_argument("model")
+    p_dia.add_argument("test")
+    p_dia.add_argument("--kinds", nargs="+", metavar="KIND", default=None,
+                       help="hypothesis kinds (default all): element point_mass support_spring hinge_spring")
+    p_dia.add_argument("--noise", type=float, nargs=2, metavar=("FREQ", "SHAPE"), default=None,
+                       help="relative std assumed when the test states none (default 0.005 0.03; 0 0 = exact data)")
+    p_dia.add_argument("--held-out", type=int, nargs="*", metavar="MODE", default=None,
+                       help="test modes (1-based) held out for the gain check (default: the highest of >= 4 modes; "
+                            "give the flag alone for none)")
+    p_dia.add_argument("--n-modes", type=int, default=None, help="use only the first N test modes")
+    p_dia.add_argument("--draws", type=int, default=8, help="noise-resampling draws for the uncertainties")
+    p_dia.add_argument("--max-stages", type=int, default=None)
+    p_dia.add_argument("--updated-model", metavar="OUT",
+                       help="write the corrected and extended model (same JSON format)")
+    p_dia.add_argument("--node-tol", type=float, metavar="METRES", help="UFF test: map test nodes to the nearest "
+                       "model node within this distance")
+    for p in (p_run, p_upd, p_dia):
         p.add_argument("--json", metavar="OUT", help="write the JSON report here")
         p.add_argument("--quiet", action="store_true", help="no progress lines")
         p.add_argument("--report", metavar="DIR", help="write a Markdown report with figures and the JSON report here")
@@ -90,6 +108,8 @@ def main(argv=None):
             warnings.simplefilter("always")
             if args.command == "run":
                 result = run_case(args.case, progress)
+            elif args.command == "diagnose":
+                result = _diagnose_from_args(args, progress)
             else:
                 from . import io
                 from .strategy import update
@@ -121,6 +141,32 @@ def main(argv=None):
         sys.stderr.close()
         return 0
     return 0
+
+
+def _diagnose_from_args(args, progress):
+    from . import io
+    from .diagnose import diagnose
+    from .extensions import KINDS
+    from .strategy import Staged
+
+    frame, candidates = io.load_model(args.model)
+    if candidates is not None:
+        raise InputError(f"{args.model}: diagnose generates its own hypotheses; remove \"parameters\" "
+                         f"(or use cre-nlp update to update just those)")
+    kinds = tuple(args.kinds) if args.kinds else KINDS
+    for k in kinds:
+        if k not in KINDS:
+            raise InputError(f"--kinds: unknown hypothesis kind {k!r}; choose from {', '.join(KINDS)}")
+    test = io.load_test(args.test, model=frame, tol=args.node_tol)
+    held = "auto" if args.held_out is None else (args.held_out or None)
+    if args.draws < 0:
+        raise InputError(f"--draws must be >= 0, got {args.draws}")
+    strategy = Staged(max_stages=args.max_stages or 4, noise_floor_draws=12)
+    dg = diagnose(frame, test, kinds=kinds, strategy=strategy, noise=args.noise, held_out=held,
+                  draws=args.draws, n_modes=args.n_modes, progress=progress)
+    if args.updated_model and dg.updated_model is not None:
+        io.save_model(args.updated_model, dg.updated_model)
+    return dg
 
 
 def updated_frame(frame, result):

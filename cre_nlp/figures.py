@@ -500,6 +500,33 @@ def markdown(d, figures, structure_note=None):
     return "\n".join(L)
 
 
+def diagnosis_markdown(d):
+    """The diagnosis section: verdict, hypotheses table, gain table (from the report dict)."""
+    g = d["gain"]
+    L = ["## Diagnosis", "", f"**Verdict: {_esc(d['verdict'])}.** {_esc(d['verdict_text'])}", ""]
+    nf = d.get("noise_floor")
+    noise = d.get("noise", {})
+    if nf is not None:
+        L += [(f"Noise floor: eps^q = {nf:.4g} (median; max {d.get('noise_floor_max', nf):.4g}) from "
+               f"{noise.get('source', 'stated')} noise of {100 * noise.get('frequency', 0):.2g}% on frequencies and "
+               f"{100 * noise.get('shape', 0):.2g}% on shapes."), ""]
+    L += ["| hypothesis | value | std | CRE removed | accepted |", "|---|---|---|---|---|"]
+    for h in d["hypotheses"]:
+        L.append(f"| {_esc(h['text'].split('; not accepted')[0])} | {_g(h['value'])} {h['unit'] if h['unit'] != 'x' else ''} "
+                 f"| {_g(h['std'], '.2g')} | {_g(100 * h['error_removed'] if h['error_removed'] is not None else None, '.3g')}% "
+                 f"| {'yes' if h['accepted'] else 'no'} |")
+    L += ["", "| gain | before | after |", "|---|---|---|",
+          f"| global error eps^q | {_g(g['global_error'][0])} | {_g(g['global_error'][1])} |",
+          f"| largest frequency error % | {_g(g['max_abs_frequency_error_pct'][0])} | {_g(g['max_abs_frequency_error_pct'][1])} |",
+          f"| lowest MAC | {_g(g['min_mac'][0])} | {_g(g['min_mac'][1])} |"]
+    for h in g["held_out"]["per_mode"]:
+        L.append(f"| held-out mode {h['mode']}: frequency error % | {_g(h['frequency_error_pct'][0])} | "
+                 f"{_g(h['frequency_error_pct'][1])} |")
+        L.append(f"| held-out mode {h['mode']}: MAC | {_g(h['mac'][0])} | {_g(h['mac'][1])} |")
+    L += ["", "Held-out modes: the accepted hypotheses are refitted without the mode, which is then predicted.", ""]
+    return "\n".join(L) + "\n"
+
+
 # --------------------------------------------------------------------------
 # everything
 # --------------------------------------------------------------------------
@@ -514,9 +541,14 @@ def report_dict(result):
 def write_report(result, directory):
     """Write ``report.md``, ``report.json`` and the PNG figures into ``directory``.
 
-    Returns {"markdown": path, "json": path, "figures": {name: path},
-    "data": {name: plotted data}}.
+    ``result``: an UpdateResult, or a Diagnosis (then the report opens with
+    the diagnosis and report.json is ``diagnosis.to_dict()`` plus the MAC
+    matrices).  Returns {"markdown": path, "json": path, "figures": {name:
+    path}, "data": {name: plotted data}}.
     """
+    diagnosis = None
+    if hasattr(result, "verdict") and hasattr(result, "result"):
+        diagnosis, result = result, result.result
     _plt()  # fail early, before writing anything, if matplotlib is missing
     directory = os.fspath(directory)
     try:
@@ -524,6 +556,9 @@ def write_report(result, directory):
     except OSError as exc:
         raise InputError(f"{directory}: cannot create the report directory: {exc.strerror}") from None
     d = report_dict(result)
+    if diagnosis is not None:
+        d.update({k: v for k, v in diagnosis.to_dict().items() if k not in d or k in (
+            "findings", "noise_floor", "seconds")})
     json_path = os.path.join(directory, "report.json")
     try:
         with open(json_path, "w", encoding="utf-8") as fh:
@@ -553,7 +588,11 @@ def write_report(result, directory):
     md_path = os.path.join(directory, "report.md")
     try:
         with open(md_path, "w", encoding="utf-8") as fh:
-            fh.write(markdown(d, files, note))
+            text = markdown(d, files, note)
+            if diagnosis is not None:
+                head, rest = text.split("\n", 1)
+                text = head + "\n\n" + diagnosis_markdown(d) + rest
+            fh.write(text)
     except OSError as exc:
         raise InputError(f"{md_path}: cannot write the report: {exc.strerror}") from None
     return {"markdown": md_path, "json": json_path,
