@@ -97,11 +97,18 @@ def main(argv=None):
                        help="write the corrected and extended model (same JSON format)")
     p_dia.add_argument("--node-tol", type=float, metavar="METRES", help="UFF test: map test nodes to the nearest "
                        "model node within this distance")
+    p_std = sub.add_parser("study", help="run a study script (studies/*.py): a grid of runs, resumable, "
+                           "on a local or remote Dask cluster")
+    from .study import add_arguments as _study_arguments
+    _study_arguments(p_std)
     for p in (p_run, p_upd, p_dia):
         p.add_argument("--json", metavar="OUT", help="write the JSON report here")
         p.add_argument("--quiet", action="store_true", help="no progress lines")
         p.add_argument("--report", metavar="DIR", help="write a Markdown report with figures and the JSON report here")
     args = parser.parse_args(argv)
+    if args.command == "study":
+        from .study import main_from_args
+        return main_from_args(args)
     progress = None if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
     try:
         with warnings.catch_warnings(record=True) as caught:

@@ -1,0 +1,678 @@
+"""Studies: a grid of independent, seeded runs, resumable, on any executor.
+
+A study script (``cre-nlp study STUDY.py``) defines ``study = Study(...)``::
+
+    from cre_nlp.study import Study
+
+    def run(case, formulation, noise, seed):       # one run; returns a dict of metrics
+        ...
+        return {"hit": True, "param_error": 1e-5, "iterations": 9, "status": "Solve_Succeeded"}
+
+    study = Study(name="noise", grid={"case": ["cantilever"], "formulation": ["cre_joint"],
+                                      "noise": [0.0, 1.0], "seed": range(50)}, run=run)
+
+Every grid point is one run, keyed by its axis values.  ``execute`` runs the
+points not yet in ``OUT/results.jsonl`` (resume: finished runs are never
+recomputed), appends each row as soon as its run finishes (flushed and
+fsynced: an interrupted study loses nothing that had finished), rewrites the
+tidy table ``OUT/results.csv`` and, at the end (also after an interruption),
+``OUT/summary.md`` with its plots.  The runner adds to every row ``key``,
+``wall_seconds``, ``peak_rss_mb`` (the largest resident memory of the
+executing process seen while the run ran, sampled every 20 ms: per run when
+one run executes per process at a time), ``status`` (the run's own, or
+``error: ...``), ``worker`` and ``finished``.  A progress line on stderr shows
+runs done / total and the ETA.
+
+Execution goes through a ``concurrent.futures.Executor``: by default a local
+Dask ``Client(processes=False)`` (an in-process cluster, no server to start);
+``scheduler="tcp://host:8786"`` sends the same study to an existing Dask
+cluster (its workers need cre_nlp installed; the study module is shipped by
+value); ``executor="process"`` uses a fresh process per run (exact per-run
+peak memory); ``"thread"`` and ``"serial"`` the obvious; or pass any Executor.
+"""
+from __future__ import annotations
+
+import concurrent.futures as cf
+import csv
+import importlib.util
+import itertools
+import json
+import math
+import os
+import socket
+import sys
+import threading
+import time
+import traceback
+from dataclasses import dataclass, field
+
+from .errors import InputError
+
+STANDARD = ("key", "status", "wall_seconds", "peak_rss_mb", "worker", "finished")
+
+
+@dataclass
+class Study:
+    """``grid``: axis name -> values (points are the Cartesian product, in
+    order); ``run(**point)`` -> dict; ``keep(point)`` -> bool filters points
+    (e.g. one seed for noise-free data); ``summary(rows, out_dir)`` -> extra
+    Markdown appended to the standard summary; ``top_k`` etc. are free-form
+    ``options`` for the study's own use."""
+
+    name: str
+    grid: dict
+    run: object
+    keep: object = None
+    summary: object = None
+    description: str = ""
+    options: dict = field(default_factory=dict)
+
+    def points(self):
+        axes = list(self.grid)
+        pts = [dict(zip(axes, vals)) for vals in itertools.product(*(list(self.grid[a]) for a in axes))]
+        return [p for p in pts if self.keep is None or self.keep(p)]
+
+
+def run_key(point):
+    """The run's identity: its axis values, as a stable string."""
+    return json.dumps({k: _plain(v) for k, v in point.items()}, sort_keys=True)
+
+
+def _plain(v):
+    if hasattr(v, "item") and not isinstance(v, (list, tuple, dict, str)):
+        v = v.item()
+    if isinstance(v, tuple):
+        return list(v)
+    return v
+
+
+# ---------------------------------------------------------------- one run
+class _PeakRSS:
+    """Samples this process' resident memory in a thread while a run runs."""
+
+    def __init__(self, every=0.02):
+        self.every, self.peak, self._stop = every, 0.0, threading.Event()
+        self._page = os.sysconf("SC_PAGE_SIZE") if hasattr(os, "sysconf") else 4096
+
+    def _rss(self):
+        try:
+            with open("/proc/self/statm") as fh:
+                return int(fh.read().split()[1]) * self._page / 2**20
+        except OSError:
+            import resource
+
+            return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+    def _loop(self):
+        while not self._stop.is_set():
+            self.peak = max(self.peak, self._rss())
+            self._stop.wait(self.every)
+
+    def __enter__(self):
+        self.peak = self._rss()
+        self._t = threading.Thread(target=self._loop, daemon=True)
+        self._t.start()
+        return self
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        self._t.join()
+        self.peak = max(self.peak, self._rss())
+
+
+def execute_point(fn, point, key):
+    """Run one point (on the worker); never raises an Exception: errors become rows."""
+    t0 = time.perf_counter()
+    row = {}
+    with _PeakRSS() as mem:
+        try:
+            out = fn(**point)
+            row.update(out or {})
+            row.setdefault("status", "ok")
+        except Exception as exc:  # noqa: BLE001 - a failed run is a result too
+            tb = traceback.extract_tb(exc.__traceback__)
+            where = f" ({os.path.basename(tb[-1].filename)}:{tb[-1].lineno})" if tb else ""
+            row["status"] = f"error: {type(exc).__name__}: {exc}{where}"[:500]
+    row.update({k: _plain(v) for k, v in point.items()})
+    row.update({"key": key, "wall_seconds": time.perf_counter() - t0, "peak_rss_mb": mem.peak,
+                "worker": f"{socket.gethostname()}:{os.getpid()}:{threading.get_ident() % 10000}",
+                "finished": time.strftime("%Y-%m-%dT%H:%M:%S")})
+    return {k: _plain(v) for k, v in row.items()}
+
+
+# ---------------------------------------------------------------- storage
+def read_rows(out_dir):
+    """Rows already written (a torn last line from a kill is ignored)."""
+    path = os.path.join(out_dir, "results.jsonl")
+    rows = []
+    if not os.path.exists(path):
+        return rows
+    with open(path, encoding="utf-8") as fh:
+        for line in fh:
+            line = line.strip()
+            if not line:
+                continue
+            try:
+                rows.append(json.loads(line))
+            except json.JSONDecodeError:
+                continue
+    return rows
+
+
+def _append(out_dir, row):
+    path = os.path.join(out_dir, "results.jsonl")
+    with open(path, "a", encoding="utf-8") as fh:
+        fh.write(json.dumps(row, default=str) + "\n")
+        fh.flush()
+        os.fsync(fh.fileno())
+
+
+def write_csv(out_dir, rows, axes=()):
+    """The tidy table: one row per run, axes first, then metrics, then the runner's columns."""
+    cols = list(axes)
+    for r in rows:
+        for k in r:
+            if k not in cols and k not in STANDARD:
+                cols.append(k)
+    cols += [k for k in STANDARD if k != "key"] + ["key"]
+    path = os.path.join(out_dir, "results.csv")
+    tmp = path + ".tmp"
+    with open(tmp, "w", newline="", encoding="utf-8") as fh:
+        w = csv.DictWriter(fh, fieldnames=cols, extrasaction="ignore")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: (json.dumps(v) if isinstance(v, (list, dict)) else v) for k, v in r.items()})
+    os.replace(tmp, path)
+    return path
+
+
+# ---------------------------------------------------------------- executors
+class SerialExecutor(cf.Executor):
+    """Runs each submission at once in the calling thread (KeyboardInterrupt propagates)."""
+
+    def submit(self, fn, /, *args, **kwargs):
+        f = cf.Future()
+        try:
+            f.set_result(fn(*args, **kwargs))
+        except Exception as exc:  # noqa: BLE001
+            f.set_exception(exc)
+        return f
+
+
+def _child(conn, fn, args, kwargs):
+    try:
+        conn.send(("ok", fn(*args, **kwargs)))
+    except BaseException as exc:  # noqa: BLE001
+        conn.send(("error", f"{type(exc).__name__}: {exc}"))
+    finally:
+        conn.close()
+
+
+class ForkExecutor(cf.Executor):
+    """A fresh forked process per submission, at most ``workers`` at a time: the
+    run's peak memory is its own (functions need not be importable by name)."""
+
+    def __init__(self, workers=1):
+        import multiprocessing as mp
+
+        self._ctx = mp.get_context("fork")
+        self._slots = threading.Semaphore(workers)
+        self._procs = set()
+        self._lock = threading.Lock()
+
+    def submit(self, fn, /, *args, **kwargs):
+        fut = cf.Future()
+
+        def go():
+            with self._slots:
+                if fut.cancelled():
+                    return
+                fut.set_running_or_notify_cancel()
+                recv, send = self._ctx.Pipe(duplex=False)
+                proc = self._ctx.Process(target=_child, args=(send, fn, args, kwargs), daemon=True)
+                with self._lock:
+                    self._procs.add(proc)
+                proc.start()
+                send.close()
+                try:
+                    kind, val = recv.recv()
+                except EOFError:
+                    kind, val = "error", f"worker process died (exit code {proc.exitcode})"
+                proc.join()
+                with self._lock:
+                    self._procs.discard(proc)
+                if kind == "ok":
+                    fut.set_result(val)
+                else:
+                    fut.set_exception(RuntimeError(val))
+
+        threading.Thread(target=go, daemon=True).start()
+        return fut
+
+    def shutdown(self, wait=True, cancel_futures=False):
+        if not wait:
+            with self._lock:
+                for p in list(self._procs):
+                    p.terminate()
+
+
+class _DaskExecutor:
+    """A Dask client's concurrent.futures executor, closing the client it started."""
+
+    def __init__(self, client, own):
+        self.client, self.own = client, own
+        self.executor = client.get_executor()
+        self.workers = max(1, sum(client.nthreads().values()))
+
+    def submit(self, fn, *args, **kwargs):
+        return self.executor.submit(fn, *args, **kwargs)
+
+    def shutdown(self, wait=True, cancel_futures=False):
+        try:
+            self.executor.shutdown(wait=wait)
+        finally:
+            if self.own:
+                self.client.close()
+                if getattr(self, "cluster", None) is not None:
+                    self.cluster.close()
+
+
+def make_executor(executor=None, scheduler=None, workers=1, module=None):
+    """(executor, n_workers, owned).  ``executor``: None/"dask" (local in-process
+    Dask cluster, or ``scheduler``'s), "process", "thread", "serial", or an
+    Executor object (not shut down here)."""
+    if executor is not None and not isinstance(executor, str):
+        return executor, workers, False
+    kind = executor or "dask"
+    if scheduler is not None and kind != "dask":
+        raise InputError(f"--scheduler needs the dask executor, not {kind!r}")
+    if kind == "serial":
+        return SerialExecutor(), 1, True
+    if kind == "thread":
+        return cf.ThreadPoolExecutor(max_workers=workers), workers, True
+    if kind == "process":
+        return ForkExecutor(workers), workers, True
+    if kind != "dask":
+        raise InputError(f"unknown executor {kind!r}: use dask, process, thread or serial")
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise InputError("the dask executor needs dask[distributed]: pip install 'dask[distributed]'") from None
+    if scheduler:
+        client = Client(scheduler)
+        if module is not None:  # the study script is not importable on the workers: ship it by value
+            import cloudpickle
+
+            cloudpickle.register_pickle_by_value(module)
+        ex = _DaskExecutor(client, own=True)
+        return ex, ex.workers, True
+    cluster = LocalCluster(n_workers=1, threads_per_worker=workers, processes=False, dashboard_address=None)
+    client = Client(cluster)
+    ex = _DaskExecutor(client, own=True)
+    ex.cluster = cluster
+    return ex, workers, True
+
+
+# ---------------------------------------------------------------- the loop
+def _fmt(sec):
+    if not math.isfinite(sec):
+        return "?"
+    sec = int(round(sec))
+    h, rem = divmod(sec, 3600)
+    m, s = divmod(rem, 60)
+    return f"{h}h{m:02d}m" if h else f"{m}m{s:02d}s" if m else f"{s}s"
+
+
+class Progress:
+    def __init__(self, total, already, stream=None, every=0.5):
+        self.total, self.already, self.done, self.errors = total, already, 0, 0
+        self.t0 = time.perf_counter()
+        self.stream = sys.stderr if stream is None else stream
+        self.every, self._last = every, 0.0
+
+    def line(self):
+        n = self.already + self.done
+        el = time.perf_counter() - self.t0
+        left = self.total - n
+        eta = el / self.done * left if self.done else float("nan")
+        width = 24
+        fill = int(width * n / max(self.total, 1))
+        return (f"[{'#' * fill}{'.' * (width - fill)}] {n}/{self.total} runs"
+                + (f" ({self.already} from before)" if self.already else "")
+                + (f", {self.errors} errors" if self.errors else "")
+                + f", elapsed {_fmt(el)}, ETA {_fmt(eta) if left else '0s'}")
+
+    def update(self, row=None, force=False):
+        if row is not None:
+            self.done += 1
+            self.errors += str(row.get("status", "")).startswith("error")
+        now = time.perf_counter()
+        if force or now - self._last >= self.every or self.already + self.done == self.total:
+            self._last = now
+            end = "\n" if self.already + self.done == self.total or force else ""
+            try:
+                self.stream.write("\r" + self.line() + end)
+                self.stream.flush()
+            except (OSError, ValueError):
+                pass
+
+
+def execute(study, out_dir, executor=None, scheduler=None, workers=1, max_runs=None, progress=True,
+            retry_errors=False, module=None, summarize=True, stream=None):
+    """Run the study's missing points; returns all rows (old and new).
+
+    ``max_runs``: stop after this many new runs (the rest stay for a later
+    call).  ``retry_errors``: rerun points whose row is an error.  A
+    KeyboardInterrupt stops submitting, keeps every finished row, writes the
+    table and summary, and is re-raised."""
+    os.makedirs(out_dir, exist_ok=True)
+    points = study.points()
+    keys = [run_key(p) for p in points]
+    if len(set(keys)) != len(keys):
+        raise InputError(f"study {study.name}: two grid points have the same key")
+    old = read_rows(out_dir)
+    if retry_errors:
+        old = [r for r in old if not str(r.get("status", "")).startswith("error")]
+    done = {r["key"] for r in old if "key" in r}
+    todo = [(k, p) for k, p in zip(keys, points) if k not in done]
+    if max_runs is not None:
+        todo = todo[:max_runs]
+    rows = list(old)
+    prog = Progress(len(points), sum(k in done for k in keys), stream) if progress else None
+    if prog:
+        prog.update(force=not todo)
+    interrupted = None
+    if todo:
+        ex, n_workers, owned = make_executor(executor, scheduler, workers, module)
+        window = max(1, 2 * n_workers)
+        pending, meta = set(), {}
+        it = iter(todo)
+
+        def take(f):
+            k, p = meta.pop(f)
+            try:
+                row = f.result()
+            except Exception as exc:  # noqa: BLE001 - the executor lost the run
+                row = {**{a: _plain(v) for a, v in p.items()}, "key": k,
+                       "status": f"error: {type(exc).__name__}: {exc}"[:500],
+                       "finished": time.strftime("%Y-%m-%dT%H:%M:%S")}
+            _append(out_dir, row)
+            rows.append(row)
+            if prog:
+                prog.update(row)
+
+        try:
+            while True:
+                while len(pending) < window:
+                    nxt = next(it, None)
+                    if nxt is None:
+                        break
+                    k, p = nxt
+                    fut = ex.submit(execute_point, study.run, p, k)
+                    meta[fut] = (k, p)
+                    pending.add(fut)
+                if not pending:
+                    break
+                finished, pending = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
+                for f in finished:
+                    take(f)
+                write_csv(out_dir, rows, study.grid)
+        except KeyboardInterrupt as exc:
+            interrupted = exc
+            for f in list(pending):  # keep what finished meanwhile, cancel the rest
+                if f.done() and not f.cancelled():
+                    take(f)
+                else:
+                    f.cancel()
+        finally:
+            if owned:
+                try:
+                    ex.shutdown(wait=interrupted is None, cancel_futures=True)
+                except TypeError:
+                    ex.shutdown(wait=interrupted is None)
+            if prog and interrupted is not None:
+                prog.stream.write("\ninterrupted: finished runs are kept; run the study again to resume\n")
+    write_csv(out_dir, rows, study.grid)
+    if summarize:
+        write_summary(study, rows, out_dir)
+    if interrupted is not None:
+        raise interrupted
+    return rows
+
+
+# ---------------------------------------------------------------- summary
+def _num(v):
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        return float("nan")
+    return x
+
+
+def _median(vals):
+    xs = sorted(x for x in map(_num, vals) if math.isfinite(x))
+    if not xs:
+        return float("nan")
+    n = len(xs)
+    return xs[n // 2] if n % 2 else 0.5 * (xs[n // 2 - 1] + xs[n // 2])
+
+
+def _cell(x, digits=3):
+    if isinstance(x, str):
+        return x
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "-"
+    if isinstance(x, (int,)) and not isinstance(x, bool):
+        return str(x)
+    if abs(x) >= 1e4 or (abs(x) < 1e-3 and x != 0):
+        return f"{x:.{digits - 1}e}"
+    return f"{x:.{digits}g}"
+
+
+METRICS = [("hit", "hit rate", "mean"), ("param_error", "param. error (median)", "median"),
+           ("freq_error_pct", "freq. error % (median)", "median"),
+           ("heldout_error_pct", "held-out freq. error % (median)", "median"),
+           ("wall_seconds", "wall s (median)", "median"), ("iterations", "iterations (median)", "median"),
+           ("peak_rss_mb", "peak MB (max)", "max")]
+
+
+def group_table(rows, by, metrics=METRICS):
+    """Markdown table of the metrics per group of ``by`` axes."""
+    groups = {}
+    for r in rows:
+        groups.setdefault(tuple(_plain(r.get(a)) if not isinstance(r.get(a), list) else json.dumps(r.get(a))
+                                for a in by), []).append(r)
+    present = [(k, lab, how) for k, lab, how in metrics if any(k in r for r in rows)]
+    head = "| " + " | ".join(list(by) + ["runs", "errors"] + [lab for _, lab, _ in present]) + " |"
+    lines = [head, "|" + "---|" * (len(by) + 2 + len(present))]
+    for g, rs in groups.items():
+        vals = []
+        for k, _, how in present:
+            xs = [r.get(k) for r in rs if k in r and r.get(k) not in (None, "")]
+            if how == "mean":
+                nums = [float(bool(x) if isinstance(x, bool) else _num(x)) for x in xs]
+                nums = [x for x in nums if math.isfinite(x)]
+                vals.append(sum(nums) / len(nums) if nums else float("nan"))
+            elif how == "max":
+                nums = [x for x in map(_num, xs) if math.isfinite(x)]
+                vals.append(max(nums) if nums else float("nan"))
+            else:
+                vals.append(_median(xs))
+        n_err = sum(str(r.get("status", "")).startswith("error") for r in rs)
+        lines.append("| " + " | ".join([str(x) for x in g] + [str(len(rs)), str(n_err)] + [_cell(v) for v in vals]) + " |")
+    return "\n".join(lines)
+
+
+def plot_hit_rate(rows, path, x="noise", series="formulation", panel="case", y="hit"):
+    """Hit rate vs noise per formulation (one panel per case).  Returns the path or None."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [r for r in rows if y in r and x in r]
+    if not rows:
+        return None
+    panels = sorted({str(r.get(panel)) for r in rows})
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.5 * len(panels), 3.4), squeeze=False)
+    for ax, pn in zip(axes[0], panels):
+        for s in sorted({str(r[series]) for r in rows}):
+            pts = {}
+            for r in rows:
+                if str(r.get(panel)) == pn and str(r[series]) == s:
+                    pts.setdefault(_num(r[x]), []).append(float(bool(r[y])) if isinstance(r[y], bool) else _num(r[y]))
+            xs = sorted(pts)
+            ax.plot(xs, [sum(pts[v]) / len(pts[v]) for v in xs], marker="o", label=s)
+        ax.set_title(pn)
+        ax.set_xlabel(x)
+        ax.set_ylabel(f"{y} rate")
+        ax.set_ylim(-0.05, 1.05)
+        ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_time_vs_dofs(rows, path, x="dofs", y="wall_seconds", series="formulation", ref="eigsh_seconds"):
+    """Time vs DOF per formulation, log-log, with the eigsh reference line."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = [r for r in rows if x in r and math.isfinite(_num(r.get(y)))
+            and not str(r.get("status", "")).startswith(("error", "skipped"))]
+    if not rows:
+        return None
+    fig, ax = plt.subplots(figsize=(5.5, 4))
+    for s in sorted({str(r[series]) for r in rows}):
+        pts = {}
+        for r in rows:
+            if str(r[series]) == s:
+                pts.setdefault(_num(r[x]), []).append(_num(r[y]))
+        xs = sorted(pts)
+        ax.loglog(xs, [_median(pts[v]) for v in xs], marker="o", label=s)
+    refs = {}
+    for r in rows:
+        if math.isfinite(_num(r.get(ref))):
+            refs.setdefault(_num(r[x]), []).append(_num(r[ref]))
+    if refs:
+        xs = sorted(refs)
+        ax.loglog(xs, [_median(refs[v]) for v in xs], "k--", label="eigsh (10 modes)")
+    ax.set_xlabel("DOFs")
+    ax.set_ylabel("seconds")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def write_summary(study, rows, out_dir):
+    """``summary.md``: what ran, a table per group, the plots, and the study's own part."""
+    axes = list(study.grid)
+    by = [a for a in axes if a not in ("seed",)]
+    n_total = len(study.points())
+    parts = [f"# Study `{study.name}`", "", study.description.strip(), "",
+             f"{len(rows)} of {n_total} runs finished "
+             f"({sum(str(r.get('status', '')).startswith('error') for r in rows)} errors). "
+             f"Table: `results.csv` (one row per run).", ""]
+    if rows:
+        parts += ["## Per group (medians over seeds)", "", group_table(rows, by), ""]
+        try:
+            if "noise" in axes and any("hit" in r for r in rows):
+                if plot_hit_rate(rows, os.path.join(out_dir, "hit_rate_vs_noise.png")):
+                    parts += ["![hit rate vs noise](hit_rate_vs_noise.png)", ""]
+            if any("dofs" in r for r in rows):
+                if plot_time_vs_dofs(rows, os.path.join(out_dir, "time_vs_dofs.png")):
+                    parts += ["![time vs DOFs](time_vs_dofs.png)", ""]
+        except ImportError:
+            parts += ["(plots need matplotlib)", ""]
+        if study.summary is not None:
+            parts += [study.summary(rows, out_dir) or "", ""]
+    path = os.path.join(out_dir, "summary.md")
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write("\n".join(parts).rstrip() + "\n")
+    return path
+
+
+# ---------------------------------------------------------------- loading
+def load_study(path):
+    """Import a study script; it must define ``study`` (a Study)."""
+    if not os.path.isfile(path):
+        raise InputError(f"{path}: study script not found")
+    name = "cre_study_" + os.path.splitext(os.path.basename(path))[0]
+    spec = importlib.util.spec_from_file_location(name, path)
+    if spec is None or spec.loader is None:
+        raise InputError(f"{path}: not a Python script")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # workers (threads, forked processes) find its functions by name
+    try:
+        spec.loader.exec_module(module)
+    except SyntaxError as exc:
+        raise InputError(f"{path}: line {exc.lineno}: syntax error: {exc.msg}") from None
+    st = getattr(module, "study", None)
+    if not isinstance(st, Study):
+        raise InputError(f"{path}: a study script must define study = Study(...)")
+    return module, st
+
+
+def restrict(study, where):
+    """A copy of the study with axes restricted: ``where`` = ["seed=0,1", "case=cantilever"]."""
+    import dataclasses
+
+    grid = dict(study.grid)
+    for w in where or ():
+        if "=" not in w:
+            raise InputError(f"--where {w!r}: expected AXIS=V1,V2,...")
+        axis, vals = w.split("=", 1)
+        if axis not in grid:
+            raise InputError(f"--where {w!r}: the study has no axis {axis!r}; axes: {', '.join(grid)}")
+        want = vals.split(",")
+        if axis == "seed" and len(want) == 1 and ":" in want[0]:
+            a, b = want[0].split(":")
+            want = [str(i) for i in range(int(a), int(b))]
+        kept = [v for v in grid[axis] if str(_plain(v)) in want]
+        if not kept:
+            raise InputError(f"--where {w!r}: none of {vals} is a value of {axis!r}")
+        grid[axis] = kept
+    return dataclasses.replace(study, grid=grid)
+
+
+# ---------------------------------------------------------------- command line
+def add_arguments(p):
+    p.add_argument("study", help="study script defining study = Study(...)")
+    p.add_argument("--out", metavar="DIR", help="results folder (default: study-results/NAME)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="send the runs to this Dask scheduler "
+                   "(default: a local in-process Dask cluster)")
+    p.add_argument("--executor", choices=("dask", "process", "thread", "serial"), default="dask",
+                   help="how runs execute locally (process: a fresh process per run, exact per-run memory)")
+    p.add_argument("--workers", type=int, default=1, help="runs at a time locally (default 1)")
+    p.add_argument("--where", action="append", metavar="AXIS=V1,V2",
+                   help="restrict an axis of the grid (repeatable; seed=0:5 for a range)")
+    p.add_argument("--max-runs", type=int, default=None, help="stop after this many new runs")
+    p.add_argument("--retry-errors", action="store_true", help="rerun the runs that ended in an error")
+    p.add_argument("--quiet", action="store_true", help="no progress line")
+
+
+def main_from_args(args):
+    try:
+        module, st = load_study(args.study)
+        st = restrict(st, args.where)
+        out = args.out or os.path.join("study-results", st.name)
+        rows = execute(st, out, executor=args.executor, scheduler=args.scheduler, workers=args.workers,
+                       max_runs=args.max_runs, progress=not args.quiet, retry_errors=args.retry_errors,
+                       module=module)
+    except InputError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted; finished runs are in the results folder", file=sys.stderr)
+        return 130
+    n_err = sum(str(r.get("status", "")).startswith("error") for r in rows)
+    print(f"{len(rows)} runs in {os.path.join(out, 'results.csv')} ({n_err} errors); "
+          f"summary: {os.path.join(out, 'summary.md')}")
+    return 0
