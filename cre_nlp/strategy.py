@@ -534,7 +534,11 @@ def update(model, test, strategy=None, candidates=None, progress=None, ipopt_opt
         key = (tuple(active), id(w.model))
         if key not in nlp_cache:
             nlp_cache.clear()
-            nlp_cache[key] = JointNLP(w.model, test, act_w, w.p(p_start), idx_w, ipopt_options=ipopt_options,
+            opts = ipopt_options
+            if sparse is not None:  # warm start at the eliminated refit: start IPOPT's barrier small
+                from .selection import IPOPT_WARM
+                opts = {**IPOPT_WARM, **(ipopt_options or {})}
+            nlp_cache[key] = JointNLP(w.model, test, act_w, w.p(p_start), idx_w, ipopt_options=opts,
                                       measurement="guyan" if L.weighting == "guyan" else "matrix")
         nlp = nlp_cache[key]
         p0 = p_start[active]
