@@ -20,49 +20,21 @@ The script runs ``diagnose``: verdict, ranked hypotheses (element I/A, point
 masses, support springs, flexible joints), the extended model and the gain,
 including the held-out highest mode.
 """
-from cre_nlp import Element, Frame2D
+from cre_nlp.benchmarks import PORTAL, PORTAL_MODES, PORTAL_SENSORS, portal
 from cre_nlp.diagnose import diagnose
 from cre_nlp.testdata import MODERATE_NOISE, simulate_test
 
-E, RHO = 2.1e11, 7850.0
-A, I = 53.8e-4, 3692e-8  # HEA 200
-H, SPAN = 3.0, 4.0
-N_COL, N_BEAM = 6, 8
 SEED = 0
 NOISE = MODERATE_NOISE
-
-
-def portal(n_col=N_COL, n_beam=N_BEAM):
-    """The nominal portal frame as a Frame2D."""
-    nodes, elements = {}, []
-    for k in range(n_col + 1):  # left column, bottom to top
-        nodes[k] = (0.0, H * k / n_col)
-    for k in range(1, n_beam + 1):  # beam, left to right
-        nodes[n_col + k] = (SPAN * k / n_beam, H)
-    top_right = n_col + n_beam
-    for k in range(1, n_col + 1):  # right column, top to bottom
-        nodes[top_right + k] = (SPAN, H * (1 - k / n_col))
-    order = list(range(top_right + n_col + 1))
-    for e in range(len(order) - 1):
-        elements.append(Element(e + 1, (order[e], order[e + 1]), E, A, I, RHO))
-    base_right = top_right + n_col
-    return Frame2D(nodes=nodes, elements=tuple(elements),
-                   supports={0: ("ux", "uy", "rz"), base_right: ("ux", "uy", "rz")},
-                   name="steel portal frame (HEA 200)")
-
-
-#: sensors: ux at three heights of each column, uy at the beam's inner nodes
-SENSORS = ([(n, "ux") for n in (2, 4, 6)] + [(n, "uy") for n in range(7, 14)] + [(14, "uy")]
-           + [(n, "ux") for n in (16, 18, 14)])
-EI = E * I
-HIDDEN = {"hinge": (6, 7, 5 * EI / SPAN)}  # (node, element, k_rot N m/rad)
+EI = PORTAL["E"] * PORTAL["I"]
+HIDDEN = (6, 7, 5 * EI / PORTAL["span"])  # (node, element, k_rot N m/rad): 9.7e6 N m/rad
 
 # %% Structure
 model = portal()
 
 # %% Simulated real structure and its measured modes
-real = model.with_hinges([HIDDEN["hinge"]])
-test = simulate_test(real, sensors=SENSORS, n_modes=6, noise=NOISE, seed=SEED)
+real = model.with_hinges([HIDDEN])
+test = simulate_test(real, sensors=list(PORTAL_SENSORS), n_modes=PORTAL_MODES, noise=NOISE, seed=SEED)
 
 
 # %% Diagnose
