@@ -14,7 +14,14 @@ the six column joints (nodes 5, 6, 29, 30, 53, 54) -- and q = 10 modes.
 
 ``NOISE``: None for exact data, or (frequency, shape) relative std; the
 paper's level is PAPER_NOISE = (0.02, 0.10), seeded by ``SEED``.
-Run:  cre-nlp run cases/garteur_truss.py
+
+Selection: ``Staged(selection="sparse")`` (cre_nlp/selection.py): one L1
+joint fit of all 156 candidates in the eliminated CRE, refit and pruned,
+then the joint CasADi/IPOPT NLP on its support.  The greedy one-at-a-time
+selection takes parameters that mimic Table 1's (A_9, A_11 for A_7, A_8).
+
+Run:  cre-nlp run cases/garteur_truss.py      (the report)
+      python cases/garteur_truss.py           (the report and the paper's Tables 2-6)
 """
 import json
 import os
@@ -57,14 +64,87 @@ real = model.with_factors(TABLE_1)
 # %% Measured modes: 78 translational DOFs, 10 modes
 test = simulate_test(real, sensors=SENSORS, n_modes=10, noise=NOISE or (0.0, 0.0), seed=SEED)
 
-# %% Staged updating: several parameters per stage (the paper's stage 1 took five).
-# Three stages: the forward selection does not yet reach Table 1 here (see README).
-strategy = Staged(max_stages=3, max_per_stage=4)
+# %% Staged updating: the sparse joint selection frees Table 1's 11 parameters in one stage here
+strategy = Staged(max_stages=3, selection="sparse")
 
 
 def run(progress=None):
     return update(model, test, strategy=strategy, progress=progress)
 
 
+# %% The paper's tables, for comparison (its geometry, not ours: frequencies differ)
+PAPER_TABLE_2 = (-20.3, 0.7, -3.25, -11.85, 0.25)  # initial frequency errors %, modes 1-5
+PAPER_TABLE_5 = {(6, "I"): 1.21, (7, "I"): 1.28, (18, "I"): 0.20, (19, "I"): 0.290, (20, "I"): 0.157,
+                 (21, "I"): 0.228, (22, "I"): 0.110, (6, "A"): 1.91, (7, "A"): 1.75}  # with noise
+PAPER_TABLE_6 = (1.55, 2.55, -0.30, -1.80, 0.15)  # final frequency errors %, modes 1-5 (with noise)
+
+
+def _nominal(key):
+    e = next(el for el in model.elements if el.id == key[0])
+    return {"I": (e.I, "m^4"), "A": (e.A, "m^2")}[key[1]]
+
+
+def frequency_errors(result, which="updated"):
+    """(f_FE - f_test) / f_test in %, per test mode (paired FE modes)."""
+    f_test, f_init, f_upd = result.frequencies()
+    f = f_init if which == "initial" else f_upd
+    return 100.0 * (f - f_test) / f_test
+
+
+def factors(result):
+    """Final factor of every candidate parameter: {key: factor}."""
+    pm = result.model
+    return {par.key: 1.0 + float(result.p[j]) for j, par in enumerate(pm.parameters)}
+
+
+def tables(result, table_1=None, n_modes=5, paper=True, tol=0.02):
+    """The paper's Tables 2, 3-5 and 6 for ``result`` (text)."""
+    table_1 = TABLE_1 if table_1 is None else table_1
+    out = []
+    modes = range(1, n_modes + 1)
+    head = "  Mode no.            " + "".join(f"{i:>8}" for i in modes)
+    err0, err1 = frequency_errors(result, "initial"), frequency_errors(result, "updated")
+    out += ["Table 2  Initial analyzed vs experimental eigenfrequencies, df/f %  (HYPOTHETICAL geometry)", head,
+            "  this model          " + "".join(f"{v:>8.2f}" for v in err0[:n_modes])]
+    if paper:
+        out.append("  paper (its geometry)" + "".join(f"{v:>8.2f}" for v in PAPER_TABLE_2[:n_modes]))
+    for st in result.stages:
+        if st.solver is None:
+            continue
+        changed = [j for j in st.active if abs(st.p_after[j] - st.p_before[j]) > 0 or j in
+                   [s.index for s in st.selected]]
+        out += ["", f"Table {2 + st.number}-like  Results of correction stage {st.number} (r = {st.r:g}, "
+                f"eps^q {st.localization.eps:.4g} before)"]
+        for j in changed:
+            key = result.model.parameters[j].key
+            nom, unit = _nominal(key)
+            f0, f1 = 1 + st.p_before[j], 1 + st.p_after[j]
+            out.append(f"  d{key[1]}_{key[0]:<3} = {(f1 - f0) * nom:+.4g} {unit}   (factor {f0:.4f} -> {f1:.4f})")
+    fac = factors(result)
+    elems = sorted({k[0] for k in table_1} | {k[0] for k, f in fac.items() if abs(f - 1) > tol})
+    cols = "".join(f"{e:>8}" for e in elems)
+    out += ["", "Table 5  Final corrections of the structural parameters (factor on the model's value)",
+            "  Element             " + cols]
+    for t in ("I", "A"):
+        out.append(f"  {t} simulated         " + "".join(f"{table_1.get((e, t), 1.0):>8.3f}" for e in elems))
+        out.append(f"  {t} corrected         " + "".join(f"{fac.get((e, t), 1.0):>8.3f}" for e in elems))
+        if paper and table_1 is TABLE_1:
+            out.append(f"  {t} paper (noisy)     " + "".join(
+                f"{PAPER_TABLE_5[(e, t)]:>8.3f}" if (e, t) in PAPER_TABLE_5 else f"{'-':>8}" for e in elems))
+    wrong = {k: f for k, f in fac.items() if abs(f / table_1.get(k, 1.0) - 1) > tol}
+    out.append(f"  parameters off by more than {100 * tol:.0f}% of the simulated factor: "
+               + (", ".join(f"{k[1]}_{k[0]} {f:.3f} (simulated {table_1.get(k, 1.0):.3f})"
+                            for k, f in sorted(wrong.items())) if wrong else "none"))
+    out += ["", "Table 6  Final analyzed vs experimental eigenfrequencies, df/f %", head,
+            "  this model          " + "".join(f"{v:>8.3f}" for v in err1[:n_modes])]
+    if paper:
+        out.append("  paper (noisy)       " + "".join(f"{v:>8.2f}" for v in PAPER_TABLE_6[:n_modes]))
+    out.append(f"  ({result.seconds:.1f} s, {len(result.stages)} stages; {result.stop_reason})")
+    return "\n".join(out)
+
+
 if __name__ == "__main__":
-    print(run(progress=print).summary())
+    res = run(progress=print)
+    print(res.summary())
+    print()
+    print(tables(res))
