@@ -75,10 +75,15 @@ class Screener:
             Kd, Md = K.toarray(), M.toarray()
             A11 = np.zeros((n, n))
             A11[np.ix_(self.idx, self.idx)] = self.c * np.asarray(L.G)
+            A = np.zeros((2 * n, 2 * n))
+            A[:n, :n] = A11
+            A[n:, n:] = -Kd
         for i, lam in enumerate(test.lam):
             if self.dense:
                 Z = Kd - lam * Md
-                self.inv.append(np.linalg.inv(np.block([[A11, Z], [Z, -Kd]])))
+                A[:n, n:] = Z
+                A[n:, :n] = Z
+                self.inv.append(np.linalg.inv(A))
                 continue
             A = _kkt(K, M, lam, self.idx, L.G, self.c)
             A.sort_indices()
@@ -133,12 +138,14 @@ class Screener:
         basis = np.zeros((2 * len(dofs), 2 * rho))
         basis[: len(dofs), :rho] = R
         basis[len(dofs):, rho:] = R
-        zero = np.zeros((rho, rho))
         out = []
+        D = np.zeros((2 * rho, 2 * rho))
         for i, lam in enumerate(self.test.lam):
             Q, S = self._columns(i, cols, basis)
             dz = dkr - lam * dmr
-            D = np.block([[zero, dz], [dz, -dkr]])
+            D[:rho, rho:] = dz
+            D[rho:, :rho] = dz
+            D[rho:, rho:] = -dkr
             xt = basis.T @ self.x0[i][cols]
             mu, V = np.linalg.eig(D @ Q)
             g = np.linalg.solve(V, D @ xt)

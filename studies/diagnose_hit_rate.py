@@ -1,0 +1,137 @@
+"""Hit rate of ``diagnose`` over noise seeds, per hidden effect (issue: diagnose).
+
+For each hidden effect of ``cre_nlp.benchmarks.EFFECTS`` (cantilever and
+portal frame; stiffness up/down, missing mass, flexible support, flexible
+joint, two effects) and for the exact model ("null"), ``--seeds`` noisy tests
+(moderate noise: 0.5 % frequencies, 3 % shapes) are diagnosed.  A run *hits*
+when every hidden cause is accepted with the right kind and place; its value
+is *within tolerance* when |value - true| <= 20 % (elements, masses) or 30 %
+(springs) -- the tests' bounds.  *Wrong* counts runs that accept anything
+else.  For the null rows, the hit is the verdict "adequate".
+
+    python studies/diagnose_hit_rate.py --seeds 50 --workers 2 --out diag_runs.csv
+
+Rows are appended to ``--out`` as runs finish; a rerun skips the runs already
+there (resume).  The table is printed (Markdown) at the end.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import sys
+import time
+import warnings
+from concurrent.futures import ProcessPoolExecutor, as_completed
+
+import numpy as np
+
+FIELDS = ["structure", "effect", "seed", "verdict", "hit", "within_tol", "wrong", "max_rel_err", "seconds",
+          "accepted"]
+
+
+def _one(structure, effect_name, seed, noise):
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    warnings.simplefilter("ignore")
+    from cre_nlp.benchmarks import EFFECTS, STRUCTURES, simulated
+    from cre_nlp.diagnose import diagnose
+    from cre_nlp.testdata import simulate_test
+
+    t0 = time.perf_counter()
+    if effect_name == "null":
+        build, sensors, n_modes = STRUCTURES[structure]
+        model = build()
+        test = simulate_test(model, list(sensors), n_modes, noise=noise, seed=seed)
+        dg = diagnose(model, test, draws=0)
+        acc = dg.findings()
+        hit = dg.verdict == "adequate"
+        return dict(structure=structure, effect="null", seed=seed, verdict=dg.verdict, hit=int(hit),
+                    within_tol=int(hit), wrong=int(bool(acc)), max_rel_err="", seconds=time.perf_counter() - t0,
+                    accepted="; ".join(h["text"] for h in acc))
+    eff = next(e for e in EFFECTS if e.structure == structure and e.name == effect_name)
+    model, test = simulated(eff, noise=noise, seed=seed)
+    dg = diagnose(model, test, draws=0)
+    acc = dg.findings()
+    exp = eff.expected()
+    hit, within, errs = True, True, []
+    for ex in exp:
+        m = [h for h in acc if ex.matches(h)]
+        if not m:
+            hit = within = False
+            continue
+        rel = abs(m[0]["value"] - ex.value) / abs(ex.value)
+        errs.append(rel)
+        if rel > (0.30 if ex.kind.endswith("spring") else 0.20):
+            within = False
+    wrong = any(not any(ex.matches(h) for ex in exp) for h in acc)
+    return dict(structure=structure, effect=effect_name, seed=seed, verdict=dg.verdict, hit=int(hit),
+                within_tol=int(hit and within), wrong=int(wrong), max_rel_err=max(errs) if errs else "",
+                seconds=time.perf_counter() - t0, accepted="; ".join(h["text"] for h in acc))
+
+
+def _done(path):
+    if not os.path.exists(path):
+        return set()
+    with open(path, newline="") as fh:
+        return {(r["structure"], r["effect"], int(r["seed"])) for r in csv.DictReader(fh)}
+
+
+def table(path):
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    groups = {}
+    for r in rows:
+        groups.setdefault((r["structure"], r["effect"]), []).append(r)
+    out = ["| structure | hidden effect | runs | found (kind + place) | value within tol. | wrong findings | "
+           "median / 95th pct rel. error | median time s |", "|---|---|---|---|---|---|---|---|"]
+    for (s, e), rs in groups.items():
+        n = len(rs)
+        errs = np.array([float(r["max_rel_err"]) for r in rs if r["max_rel_err"] not in ("", None)])
+        err = f"{100 * np.median(errs):.1f}% / {100 * np.percentile(errs, 95):.1f}%" if errs.size else "-"
+        found = sum(int(r["hit"]) for r in rs)
+        label = "none (exact model): verdict adequate" if e == "null" else e
+        out.append(f"| {s} | {label} | {n} | {found}/{n} | {sum(int(r['within_tol']) for r in rs)}/{n} | "
+                   f"{sum(int(r['wrong']) for r in rs)}/{n} | {err} | "
+                   f"{np.median([float(r['seconds']) for r in rs]):.1f} |")
+    return "\n".join(out)
+
+
+def main(argv=None):
+    from cre_nlp.benchmarks import EFFECTS
+    from cre_nlp.testdata import MODERATE_NOISE
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=50)
+    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--out", default="diagnose_hit_rate.csv")
+    ap.add_argument("--structure", choices=["cantilever", "portal"], default=None)
+    args = ap.parse_args(argv)
+    jobs = []
+    structures = [args.structure] if args.structure else ["cantilever", "portal"]
+    for s in structures:
+        for name in [e.name for e in EFFECTS if e.structure == s] + ["null"]:
+            for seed in range(args.seeds):
+                jobs.append((s, name, seed))
+    done = _done(args.out)
+    todo = [j for j in jobs if j not in done]
+    print(f"{len(jobs)} runs, {len(jobs) - len(todo)} already in {args.out}, {len(todo)} to go", file=sys.stderr)
+    new = not os.path.exists(args.out)
+    t0 = time.perf_counter()
+    with open(args.out, "a", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=FIELDS)
+        if new:
+            w.writeheader()
+        with ProcessPoolExecutor(max_workers=args.workers) as ex:
+            futs = {ex.submit(_one, *j, MODERATE_NOISE): j for j in todo}
+            for k, f in enumerate(as_completed(futs), 1):
+                w.writerow(f.result())
+                fh.flush()
+                el = time.perf_counter() - t0
+                print(f"\r{k}/{len(todo)} runs, {el:.0f} s, ETA {el / k * (len(todo) - k):.0f} s", end="",
+                      file=sys.stderr, flush=True)
+    print(file=sys.stderr)
+    print(table(args.out))
+
+
+if __name__ == "__main__":
+    main()
