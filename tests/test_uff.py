@@ -356,3 +356,29 @@ def test_cli_update_from_a_uff_test_with_renumbered_nodes(model, tmp_path, capsy
     assert main(["update", str(mpath), str(rpath), "--node-tol", "0.001", "--quiet"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("error: renum.unv: test node 501") and len(err.splitlines()) == 1
+
+
+# --------------------------------------------------------------------------
+# duplicate node ids, and diagnose from a UFF file
+# --------------------------------------------------------------------------
+def test_duplicate_node_ids_are_one_line_errors(model, test, tmp_path):
+    nodes = [n for n, _ in test.sensors]
+    xyz = [(*model.nodes[n], 0.0) for n in nodes]
+    sets = sets_for(test, xyz=xyz)
+    sets.append(rec15([nodes[0]], [(9.0, 9.0, 0.0)]))  # node 3 again, elsewhere
+    path = write(tmp_path / "dup15.uff", sets)
+    one_line_error(lambda: load_test_uff(path, model=model), "dup15.uff", "node 3 is listed twice")
+    sets = sets_for(test)
+    sets[0] = rec55(nodes[:2] + [nodes[0]], test.shapes[:3, 0], test.freq[0])
+    path = write(tmp_path / "dup55.uff", sets)
+    one_line_error(lambda: load_test_uff(path, model=model), "dup55.uff", "node 3")
+
+
+def test_cli_diagnose_reads_a_uff_test(model, tmp_path, capsys):
+    real = model.with_point_masses({11: 0.1})
+    t = simulate_test(real, sensors=SENSORS, n_modes=5)
+    mpath = io.save_model(tmp_path / "model.json", model)
+    upath = save_test_uff(tmp_path / "test.uff", t, model=model)
+    rc = main(["diagnose", str(mpath), str(upath), "--quiet", "--draws", "0"])
+    out = capsys.readouterr().out
+    assert rc == 0 and "missing at node 11" in out
