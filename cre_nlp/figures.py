@@ -112,7 +112,7 @@ def final_corrections(d):
     out = {}
     for f in d.get("findings", []):
         if f.get("kind", "element") == "element" and "element" in f and "type" in f:
-            out.setdefault(f["element"], []).append((f["type"], float(f["factor"])))
+            out.setdefault(f["element"], []).append((f["type"], float(f.get("factor", f.get("value")))))
     return out
 
 

@@ -176,3 +176,21 @@ def test_n_modes_and_held_out_arguments_are_checked():
         diagnose(model, test, held_out=[7])
     with pytest.raises(InputError, match="unknown hypothesis kind"):
         diagnose(model, test, kinds=("element", "crack"))
+
+
+def test_report_directory_of_a_diagnosis(tmp_path):
+    pytest.importorskip("matplotlib")
+    from cre_nlp.figures import write_report
+
+    effect = next(e for e in EFFECTS if e.structure == "cantilever" and e.name == "flexible support")
+    model, test = simulated(effect)
+    dg = diagnose(model, test, draws=0)
+    out = write_report(dg, tmp_path / "rep")
+    d = json.loads((tmp_path / "rep" / "report.json").read_text())
+    assert d["verdict"] == dg.verdict == "model-form error"
+    assert [h["text"] for h in d["hypotheses"]] == [h.text for h in dg.hypotheses]
+    assert d["findings"][0]["kind"] == "support_spring"
+    md = (tmp_path / "rep" / "report.md").read_text()
+    assert "## Diagnosis" in md and "the support at node 0 is not rigid in rz" in md
+    for f in out["figures"].values():
+        assert (tmp_path / "rep" / f.split("/")[-1]).stat().st_size > 1000
