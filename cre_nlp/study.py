@@ -18,8 +18,9 @@ fsynced: an interrupted study loses nothing that had finished), rewrites the
 tidy table ``OUT/results.csv`` and, at the end (also after an interruption),
 ``OUT/summary.md`` with its plots.  The runner adds to every row ``key``,
 ``wall_seconds``, ``peak_rss_mb`` (the largest resident memory of the
-executing process seen while the run ran, sampled every 20 ms: per run when
-one run executes per process at a time), ``status`` (the run's own, or
+executing process seen while the run ran, sampled every 20 ms; it includes
+what earlier runs left allocated in a long-lived worker: exact per run with
+``executor="process"``), ``status`` (the run's own, or
 ``error: ...``), ``worker`` and ``finished``.  A progress line on stderr shows
 runs done / total and the ETA.
 
@@ -306,7 +307,8 @@ def make_executor(executor=None, scheduler=None, workers=1, module=None):
             cloudpickle.register_pickle_by_value(module)
         ex = _DaskExecutor(client, own=True)
         return ex, ex.workers, True
-    cluster = LocalCluster(n_workers=1, threads_per_worker=workers, processes=False, dashboard_address=None)
+    cluster = LocalCluster(n_workers=1, threads_per_worker=workers, processes=False,
+                           dashboard_address="127.0.0.1:0", worker_dashboard_address="127.0.0.1:0")
     client = Client(cluster)
     ex = _DaskExecutor(client, own=True)
     ex.cluster = cluster
@@ -542,7 +544,7 @@ def plot_time_vs_dofs(rows, path, x="dofs", y="wall_seconds", series="formulatio
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    rows = [r for r in rows if x in r and math.isfinite(_num(r.get(y)))
+    rows = [r for r in rows if x in r and math.isfinite(_num(r.get(y))) and math.isfinite(_num(r.get(x)))
             and not str(r.get("status", "")).startswith(("error", "skipped"))]
     if not rows:
         return None
@@ -586,8 +588,10 @@ def write_summary(study, rows, out_dir):
             if "noise" in axes and any("hit" in r for r in rows):
                 if plot_hit_rate(rows, os.path.join(out_dir, "hit_rate_vs_noise.png")):
                     parts += ["![hit rate vs noise](hit_rate_vs_noise.png)", ""]
-            if any("dofs" in r for r in rows):
-                if plot_time_vs_dofs(rows, os.path.join(out_dir, "time_vs_dofs.png")):
+            if "dofs" in axes:
+                x = "n_dofs" if any("n_dofs" in r for r in rows) else "dofs"
+                y = "stage_seconds" if any("stage_seconds" in r for r in rows) else "wall_seconds"
+                if plot_time_vs_dofs(rows, os.path.join(out_dir, "time_vs_dofs.png"), x=x, y=y):
                     parts += ["![time vs DOFs](time_vs_dofs.png)", ""]
         except ImportError:
             parts += ["(plots need matplotlib)", ""]

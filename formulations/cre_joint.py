@@ -42,6 +42,11 @@ IPOPT_DEFAULTS = {
 }
 
 
+#: IPOPT options of a dual warm start (the multipliers of the previous stage's solution)
+WARM_OPTIONS = {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-8, "warm_start_slack_bound_push": 1e-8,
+                "warm_start_mult_bound_push": 1e-8, "mu_init": 1e-6}
+
+
 @dataclass(frozen=True)
 class SolverStats:
     status: str
@@ -65,6 +70,9 @@ class JointSolution:
     stats: SolverStats
     equilibrium_residual: float  # max_i ||K v_i - lam_i M u_i|| / ||K v_i||
     orthogonality_residual: float  # max_{i<j} |u_i^T M u_j| / sqrt(m_ii m_jj)
+    x: np.ndarray | None = None  # the NLP's primal solution (all variables, for a warm start)
+    lam_x: np.ndarray | None = None  # bound multipliers
+    lam_g: np.ndarray | None = None  # constraint multipliers
 
 
 def _keys(mat):
@@ -111,7 +119,7 @@ class JointNLP:
     """
 
     def __init__(self, pm, test, active, p_fixed, sensor_idx, ipopt_options=None, orthogonality=True,
-                 measurement="guyan", symbolic="MX"):
+                 measurement="guyan", symbolic="MX", warm_start=False):
         """``measurement``: "guyan" when the norm on the measured DOFs is the Guyan
         reduction K_r of a stiffness K_c (then ||x||^2_{K_r} = min z^T K_c z over
         z with Pi z = x, written with an auxiliary field z_i per mode so that the
@@ -184,8 +192,9 @@ class JointNLP:
             g.append(ca.vertcat(*[ca.dot(U[:, i], MU[:, j]) for i in range(q) for j in range(i + 1, q)]) * ospar)
         x = ca.vertcat(ca.vec(U), ca.vec(V), p, *zvars)
         par = ca.vertcat(ca.vec(um), *mpar, inv_j, ospar)
-        opts = {"ipopt": {**IPOPT_DEFAULTS, **(ipopt_options or {})}, "print_time": False,
-                "error_on_fail": False}
+        ip = {**IPOPT_DEFAULTS, **(WARM_OPTIONS if warm_start else {}), **(ipopt_options or {})}
+        opts = {"ipopt": ip, "print_time": False, "error_on_fail": False}
+        self.warm_start = warm_start
         gg = ca.vertcat(*g)
         self.solver = ca.nlpsol("cre_joint", "ipopt", {"x": x, "f": J, "g": gg, "p": par}, opts)
         self.n_g = int(gg.numel())
@@ -206,10 +215,14 @@ class JointNLP:
         M = self.Mb + sum((pj * d for pj, d in zip(p_active, self.dM)), sp.csc_matrix(self.Mb.shape))
         return sp.csc_matrix(K), sp.csc_matrix(M)
 
-    def solve(self, p0, U0, V0, um, G, r, lb=-0.95, ub=9.0, jscale=None, Kc=None):
+    def solve(self, p0, U0, V0, um, G, r, lb=-0.95, ub=9.0, jscale=None, Kc=None, warm=None):
         """Solve from the warm start (p0, U0, V0); ``jscale`` divides the objective
         (default: its value at the warm start).  With measurement="guyan", ``Kc``
-        is the stiffness whose Guyan reduction is ``G`` (default K(p0))."""
+        is the stiffness whose Guyan reduction is ``G`` (default K(p0)).
+        Parameters with lb == ub are fixed (IPOPT removes them): one NLP built
+        over a superset of parameters serves every stage.  ``warm``: a previous
+        ``JointSolution`` of this NLP whose multipliers start the solve (built
+        with ``warm_start=True``); the primal start stays (p0, U0, V0)."""
         n, q = self.n, self.q
         c = r / (1 - r)
         K0, M0 = self.matrices(p0)
@@ -246,7 +259,11 @@ class JointNLP:
         ubx = np.concatenate([free, np.broadcast_to(ub, na), fz])
         x0 = np.concatenate([U0.T.reshape(-1), V0.T.reshape(-1), p0, *z0])
         t0 = time.perf_counter()
-        sol = self.solver(x0=x0, p=fixed, lbx=lbx, ubx=ubx, lbg=0, ubg=0)
+        call = {"x0": x0, "p": fixed, "lbx": lbx, "ubx": ubx, "lbg": 0, "ubg": 0}
+        if warm is not None and warm.lam_g is not None and self.warm_start:
+            call["lam_g0"] = warm.lam_g
+            call["lam_x0"] = warm.lam_x
+        sol = self.solver(**call)
         st = self.solver.stats()
         wall = time.perf_counter() - t0
         status = str(st.get("return_status", "unknown"))
@@ -266,22 +283,30 @@ class JointNLP:
         eqr = float(np.max(np.linalg.norm(rres, axis=0) / np.maximum(np.linalg.norm(KV, axis=0), 1e-300)))
         orth = self._orth_residual(xs)
         return JointSolution(p_active=pa, U=U, V=V, stats=stats, equilibrium_residual=eqr,
-                             orthogonality_residual=orth)
+                             orthogonality_residual=orth, x=xs, lam_x=np.asarray(sol["lam_x"]).ravel(),
+                             lam_g=np.asarray(sol["lam_g"]).ravel())
 
 
 class Formulation:
     """``cre_joint`` behind the common interface of ``formulations``.
 
-    One ``JointNLP`` is built per (active set, fixed parameters) and kept:
-    a later stage with the same free parameters reuses the compiled solver.
+    ``reuse=True`` (default): ONE ``JointNLP`` over all candidate parameters
+    (models with at most ``reuse_limit`` parameters) is built on the first
+    correction and serves every later one: the parameters not free in a stage
+    are fixed through their bounds (lb = ub, removed by IPOPT).  With
+    ``dual_warm_start`` its multipliers start the next stage's solve.
+    ``reuse=False``: one NLP per active set (as ``cre_nlp.strategy.update``).
     """
 
     name = NAME
 
-    def __init__(self, orthogonality=True, symbolic="MX"):
+    def __init__(self, orthogonality=True, symbolic="MX", reuse=True, reuse_limit=400, dual_warm_start=False):
         self.orthogonality = orthogonality
         self.symbolic = symbolic
+        self.reuse, self.reuse_limit, self.dual_warm_start = reuse, reuse_limit, dual_warm_start
         self._nlps = {}
+        self._last = None
+        self.builds = 0
 
     def correct(self, pm, test, active, p, r, bounds, *, L=None, ipopt_options=None):
         from cre_nlp.localize import localize
@@ -292,21 +317,38 @@ class Formulation:
         p = np.asarray(p, float)
         L = stage_localization(pm, test, p, r, L)
         measurement = "guyan" if L.weighting == "guyan" else "matrix"
-        p_base = with_values(p, active, 0.0)
-        key = (id(pm), tuple(active), p_base.tobytes(), measurement, repr(ipopt_options))
+        b = np.asarray(bounds, float).reshape(len(active), 2)
+        if self.reuse and pm.n_params <= self.reuse_limit:
+            params = list(range(pm.n_params))
+            p_base = np.zeros(pm.n_params)
+        else:
+            params = active
+            p_base = with_values(p, active, 0.0)
+        key = (id(pm), tuple(params), p_base.tobytes(), measurement, repr(ipopt_options), id(test))
         nlp = self._nlps.get(key)
         if nlp is None:
-            nlp = JointNLP(pm, test, active, p_base, L.sensor_idx, ipopt_options=ipopt_options,
-                           orthogonality=self.orthogonality, measurement=measurement, symbolic=self.symbolic)
+            nlp = JointNLP(pm, test, params, p_base, L.sensor_idx, ipopt_options=ipopt_options,
+                           orthogonality=self.orthogonality, measurement=measurement, symbolic=self.symbolic,
+                           warm_start=self.dual_warm_start)
             self._nlps = {key: nlp}  # keep the last one only (its pattern fits this model)
+            self._last = None
+            self.builds += 1
         # warm start fields that match p (the caller may have moved newcomers off L.p)
         L0 = L if np.array_equal(L.p, p) else localize(pm, test, r=r, p=p, sensor_idx=L.sensor_idx, G=L.G)
-        b = np.asarray(bounds, float).reshape(len(active), 2)
-        sol = nlp.solve(p[active], L0.U, L0.V, L.um, L.G, r, lb=b[:, 0] - 1.0, ub=b[:, 1] - 1.0,
-                        jscale=L.objective, Kc=pm.K(L.p))
+        pos = {j: k for k, j in enumerate(params)}
+        lb = p[params].copy()
+        ub = p[params].copy()
+        for k, j in enumerate(active):
+            lb[pos[j]], ub[pos[j]] = b[k, 0] - 1.0, b[k, 1] - 1.0
+        warm = self._last if self.dual_warm_start else None
+        sol = nlp.solve(p[params], L0.U, L0.V, L.um, L.G, r, lb=lb, ub=ub, jscale=L.objective, Kc=pm.K(L.p),
+                        warm=warm)
+        self._last = sol
         st = sol.stats
         stats = Stats(status=st.status, success=st.success, iterations=st.iterations, seconds=st.seconds,
                       build_seconds=st.build_seconds, objective=st.objective)
-        return Correction(p_active=sol.p_active, stats=stats, objective=st.objective,
+        pa = sol.p_active[[pos[j] for j in active]]
+        return Correction(p_active=pa, stats=stats, objective=st.objective,
                           equilibrium_residual=sol.equilibrium_residual,
-                          orthogonality_residual=sol.orthogonality_residual, info={"U": sol.U, "V": sol.V})
+                          orthogonality_residual=sol.orthogonality_residual,
+                          info={"U": sol.U, "V": sol.V, "builds": self.builds, "nlp_parameters": len(params)})

@@ -40,6 +40,9 @@ def update(model, test, formulation="cre_joint", strategy=None, candidates=None,
     if not isinstance(test, TestData):
         raise InputError(f"test must be TestData, got {type(test).__name__}")
     settings = settings.resolved(test)
+    if getattr(settings, "selection", "greedy") != "greedy":
+        raise InputError(f"formulations.staged: only the greedy selection is supported here, not "
+                         f"{settings.selection!r} (use cre_nlp.strategy.update for cre_joint)")
     say = progress or (lambda s: None)
     idx = pm.sensor_index(test.sensors, test.source)
     n_mass = int(np.count_nonzero(abs(pm.M0).sum(axis=0)))

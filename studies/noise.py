@@ -23,7 +23,9 @@ modified ones; k = 1 for the cantilever, 9 for the truss), ``hit_fraction``,
 (largest |factor - true factor| / true factor over the true and the changed
 parameters), ``freq_error_pct`` (updated vs measured, used modes),
 ``heldout_error_pct`` (updated vs the true structure, the held-out modes),
-``iterations`` (solver iterations, all stages), ``status``, ``n_found``.
+``iterations`` (solver iterations, all stages), ``status``, ``n_found``,
+``first_pick`` / ``first_pick_hit`` (the stage-1 best candidate, whether or not
+it beat the noise-alone threshold, and whether it is a modified parameter).
 cre_joint runs through ``cre_nlp.strategy.update``; the others through
 ``formulations.staged.update`` (same localization, selection and stopping).
 """
@@ -31,6 +33,7 @@ from __future__ import annotations
 
 import functools
 import os
+import statistics
 import sys
 import warnings
 
@@ -113,6 +116,7 @@ def metrics(res, truth, test_all, q, real_pm):
     f_true = true_modes.freq[ho]
     ho_err = float(np.max(np.abs(upd.freq[pr.fe] - f_true) / f_true) * 100)
     solved = [s.solver for s in res.stages if s.solver is not None]
+    first = res.stages[0].scores[0].key if res.stages[0].scores else None
     return {
         "hit": bool(hit_fraction == 1.0),
         "hit_fraction": hit_fraction,
@@ -124,6 +128,8 @@ def metrics(res, truth, test_all, q, real_pm):
         "solver_seconds": float(sum(s.seconds for s in solved)),
         "status": solved[-1].status if solved else "no correction",
         "n_found": len(res.findings()),
+        "first_pick": "" if first is None else f"{first[1]}{first[0]}" if len(first) == 2 else str(first),
+        "first_pick_hit": bool(first is not None and first in truth),
         "found": ", ".join(f"{f.get('type', '')}{f.get('element', f.get('name', ''))}x{f['factor']:.3f}"
                            for f in res.findings()),
         "stages": len(res.stages),
@@ -176,8 +182,8 @@ def summary(rows, out_dir):
                     cells.append("-")
                     continue
                 hit = sum(bool(r["hit"]) for r in rs) / len(rs)
-                pe = sorted(float(r["param_error"]) for r in rs)
-                cells.append(f"{hit:.2f} / {pe[len(pe) // 2]:.3g} ({len(rs)})")
+                pe = statistics.median(float(r["param_error"]) for r in rs)
+                cells.append(f"{hit:.2f} / {pe:.3g} ({len(rs)})")
             lines.append(f"| {f} | " + " | ".join(cells) + " |")
         lines.append("")
     lines.append("Cells: hit rate / median parameter error (runs).")

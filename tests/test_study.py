@@ -50,7 +50,8 @@ def _csv(out):
 def test_tiny_study_on_an_in_process_dask_cluster(tmp_path):
     from distributed import Client, LocalCluster
 
-    with LocalCluster(n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None) as cluster, \
+    with LocalCluster(n_workers=1, threads_per_worker=2, processes=False, dashboard_address="127.0.0.1:0",
+                      worker_dashboard_address="127.0.0.1:0") as cluster, \
             Client(cluster) as client:
         rows = execute(tiny(), str(tmp_path), executor=client.get_executor(), workers=2, progress=False)
     assert sorted((r["a"], r["seed"]) for r in rows) == [(a, s) for a in (1, 2, 3) for s in (0, 1)]
