@@ -114,11 +114,11 @@ class Formulation:
             Zd[k, k] = 1.0
             V = sla.solve(Zd, F, assume_a="sym")
         else:
-            Z = Z.tolil()
-            Z[k, :] = 0.0
-            Z[:, k] = 0.0
-            Z[k, k] = 1.0
-            Z = Z.tocsc()
+            keep = np.ones(n)
+            keep[k] = 0.0
+            D = sp.diags(keep)
+            Z = (D @ Z @ D + sp.csc_matrix(([1.0], ([k], [k])), shape=(n, n))).tocsc()
+            Z.sort_indices()
             V = spla.splu(Z, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                           options={"SymmetricMode": True}).solve(F)
         c = -(Mphi @ V) - 0.5 * np.array([phi @ (dm @ phi) for dm in dM])
