@@ -517,14 +517,19 @@ def plot_hit_rate(rows, path, x="noise", series="formulation", panel="case", y="
         return None
     panels = sorted({str(r.get(panel)) for r in rows})
     fig, axes = plt.subplots(1, len(panels), figsize=(4.5 * len(panels), 3.4), squeeze=False)
+    names = sorted({str(r[series]) for r in rows})
+    span = (max(_num(r[x]) for r in rows) - min(_num(r[x]) for r in rows)) or 1.0
+    styles = ["-", "--", "-.", ":"]
     for ax, pn in zip(axes[0], panels):
-        for s in sorted({str(r[series]) for r in rows}):
+        for k, s in enumerate(names):
             pts = {}
             for r in rows:
                 if str(r.get(panel)) == pn and str(r[series]) == s:
                     pts.setdefault(_num(r[x]), []).append(float(bool(r[y])) if isinstance(r[y], bool) else _num(r[y]))
             xs = sorted(pts)
-            ax.plot(xs, [sum(pts[v]) / len(pts[v]) for v in xs], marker="o", label=s)
+            dx = 0.012 * span * (k - (len(names) - 1) / 2)  # a small offset: coinciding series stay visible
+            ax.plot([v + dx for v in xs], [sum(pts[v]) / len(pts[v]) for v in xs], marker="o", ms=4,
+                    ls=styles[k % len(styles)], label=s)
         ax.set_title(pn)
         ax.set_xlabel(x)
         ax.set_ylabel(f"{y} rate")
@@ -662,7 +667,17 @@ def add_arguments(p):
     p.add_argument("--quiet", action="store_true", help="no progress line")
 
 
+def _terminate(signum, frame):
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
 def main_from_args(args):
+    import signal
+
+    try:  # a batch system's SIGTERM stops the study like Ctrl-C: finished runs kept, children ended
+        signal.signal(signal.SIGTERM, _terminate)
+    except ValueError:  # not in the main thread
+        pass
     try:
         module, st = load_study(args.study)
         st = restrict(st, args.where)

@@ -25,7 +25,11 @@ factorization) timed in the same run:
 
 Budget: a formulation is run only up to its cap in ``CAPS`` (stated in the
 summary table as "skipped: above budget"); the caps come from measured
-growth on this machine so that no run exceeds about BUDGET seconds.
+growth on this machine (2 shared cores, load average 6-7 while measured) so that
+no run exceeds about BUDGET seconds: cre_joint took 200 s at 1e3 DOFs (the
+orthogonality constraints couple all modes in the KKT factorization),
+cre_eliminated 670 s at 1e5 DOFs (one deflated-PCG localization per function
+evaluation).
 Columns: ``stage_seconds``, ``eigsh_seconds``, ``ratio`` (= stage/eigsh),
 ``loc_seconds``, ``select_seconds``, ``correct_seconds``, ``assembly_seconds``
 (model and parametric form, not in the stage), ``peak_rss_mb``,
@@ -52,9 +56,9 @@ DOFS = [100, 1000, 10000, 50000, 100000, 200000]
 FORMULATIONS = ["cre_reduced", "cre_joint", "cre_eliminated", "eigensensitivity"]
 N_MODES = 10
 SELECT_LIMIT = 1000
-BUDGET = 300.0
+BUDGET = 900.0
 #: largest size run per formulation (see the module doc)
-CAPS = {"cre_reduced": 200000, "cre_joint": 1000, "cre_eliminated": 200000, "eigensensitivity": 200000}
+CAPS = {"cre_reduced": 200000, "cre_joint": 1000, "cre_eliminated": 100000, "eigensensitivity": 200000}
 
 
 def frame_case(dofs):

@@ -172,3 +172,45 @@ def test_shipped_noise_study_smoke_on_dask(tmp_path):
     assert {"heldout_error_pct", "iterations", "freq_error_pct", "map_hit_fraction"} <= set(exact[0])
     assert "Hit rate" in (tmp_path / "summary.md").read_text()
     json.dumps(rows)  # rows are plain data
+
+
+SLOW_SCRIPT = '''
+import time
+from cre_nlp.study import Study
+
+def run(a):
+    time.sleep(0.4)
+    return {"value": a}
+
+study = Study(name="slow", grid={"a": list(range(8))}, run=run)
+'''
+
+
+def test_cli_study_stopped_by_sigterm_keeps_finished_runs_and_resumes(tmp_path):
+    """A real signal, as a batch system sends it: the process stops, what finished stays, a rerun completes."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    script = tmp_path / "slow.py"
+    script.write_text(SLOW_SCRIPT)
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "cre_nlp.cli", "study", str(script), "--out", str(out), "--executor", "serial",
+           "--quiet"]
+    env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    t0 = time.time()
+    while len(read_rows(str(out))) < 2 and time.time() - t0 < 60:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGTERM)
+    proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    kept = read_rows(str(out))
+    assert 2 <= len(kept) < 8
+    done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    rows = read_rows(str(out))
+    assert sorted(r["a"] for r in rows) == list(range(8))  # each run exactly once
+    assert all(r["finished"] == next(k for k in kept if k["key"] == r["key"])["finished"]
+               for r in rows if r["key"] in {k["key"] for k in kept})
