@@ -61,6 +61,10 @@ DELTA = 1e-3
 SUPPORT = 5e-3
 #: noisy data: the L1 weight is this quantile over noise draws of the largest weighted gradient
 NOISE_QUANTILE = 0.9
+#: Newton iterations of a refit on a noisy support (the NLP corrects after it anyway)
+REFIT_ITER = 30
+#: noisy data: refits tried by the backward pruning per stage
+PRUNE_TRIES = 6
 #: IPOPT options of the stage's NLP when it starts from the sparse refit (close to its solution):
 #: the default barrier start mu_init = 0.1 cost 33-49 iterations on the exact truss, 1e-6 cost 3-6
 IPOPT_WARM = {"mu_init": 1e-6}
@@ -225,8 +229,9 @@ class EliminatedCRE:
 
 
 def penalized_fit(E, p0, subset, scale, alpha=0.0, weights=None, bounds=None, delta=DELTA, max_iter=80,
-                  rtol=1e-10):
-    """Minimize E^2(p)/scale + alpha sum_j w_j sqrt(p_j^2 + delta^2) over p[subset].
+                  rtol=1e-10, centre=None):
+    """Minimize E^2(p)/scale + alpha sum_j w_j sqrt((p_j - centre_j)^2 + delta^2) over p[subset]
+    (centre: 0, the nominal model, unless given).
 
     Damped Newton with the exact Hessian (shifted to be positive definite:
     the CRE is not convex far from its minimum), steps clipped to the bounds.
@@ -237,11 +242,13 @@ def penalized_fit(E, p0, subset, scale, alpha=0.0, weights=None, bounds=None, de
     if len(subset) == 0:
         return p, E.value(p), 0
     w = np.ones(len(subset)) if weights is None else np.asarray(weights, float)
+    c0 = np.zeros(len(subset)) if centre is None else np.asarray(centre, float)
     lo = np.full(len(subset), -np.inf) if bounds is None else bounds[subset, 0] - 1.0
     hi = np.full(len(subset), np.inf) if bounds is None else bounds[subset, 1] - 1.0
     p[subset] = np.clip(p[subset], lo, hi)
 
     def pen(x):
+        x = x - c0
         s = np.sqrt(x**2 + delta**2)
         return alpha * float(np.sum(w * (s - delta))), alpha * w * x / s, alpha * w * delta**2 / s**3
 
@@ -369,6 +376,30 @@ def removal_costs(E, q, support):
     return 0.5 * q[S] ** 2 / Hinv_diag
 
 
+def quadratic_backward(H, x, threshold):
+    """Backward elimination on the quadratic model f(x + d) = f + d^T H d / 2 at a
+    minimum x (gradient 0): repeatedly fix at 0 the parameter whose removal (the
+    others re-optimized) costs least, x_j^2 / (2 [H^-1]_jj), while that cost is
+    below ``threshold``.  Returns (positions kept, total cost)."""
+    keep = list(range(len(x)))
+    x = np.array(x, float)
+    total = 0.0
+    while keep:
+        Hs = H[np.ix_(keep, keep)]
+        lam, V = np.linalg.eigh(Hs)
+        lam = np.maximum(lam, 1e-12 * max(float(np.abs(lam).max()), 1e-300))
+        Hi = (V / lam) @ V.T
+        xs = x[keep]
+        cost = 0.5 * xs**2 / np.diag(Hi)
+        k = int(np.argmin(cost))
+        if cost[k] >= threshold:
+            break
+        total += float(cost[k])
+        x[keep] = xs - Hi[:, k] * (xs[k] / Hi[k, k])  # the others re-optimized, x_k -> 0
+        keep.pop(k)
+    return keep, total
+
+
 def select_sparse(pm, test, L, p, active, settings, eps_tol, candidates=None, say=None):
     """The sparse selection of one stage (see the module docstring).
 
@@ -421,33 +452,44 @@ def select_sparse(pm, test, L, p, active, settings, eps_tol, candidates=None, sa
 
     if f_start <= target:
         return done([], p.copy(), f_start, f_start)
-    x, fx, _ = penalized_fit(E, p, cand, scale, alpha=alpha, weights=w, bounds=bounds)
+    # the penalty: changes from the nominal model, except for parameters freed in earlier
+    # stages (their correction is accepted: moving them again is what costs)
+    centre = np.where(np.isin(cand, list(active)), p[cand], 0.0)
+    x, fx, _ = penalized_fit(E, p, cand, scale, alpha=alpha, weights=w, bounds=bounds, centre=centre)
     S = [int(j) for j in cand if abs(x[j]) > SUPPORT]
     start = base.copy()
     start[S] = x[S]
-    q, fq, _ = penalized_fit(E, start, np.array(S, dtype=np.int64), scale, bounds=bounds)
+    q, fq, _ = penalized_fit(E, start, np.array(S, dtype=np.int64), scale, bounds=bounds,
+                             max_iter=80 if grads is None else REFIT_ITER)
     say(f"    L1 fit of {len(cand)} candidates (alpha {alpha:.2e}): {len(S)} parameters, "
         f"E^2 {fx / f_start:.3g} of the stage's, {fq / f_start:.3g} refitted without the penalty")
     if not S:
         return done([], p.copy(), f_start, fx)
-    # backward pruning: drop a parameter whose refit without it still meets the target
-    # (exact data) or loses less than what noise alone gives one parameter (noisy data)
+    # backward pruning, one parameter at a time (correlated parameters are each cheap to drop,
+    # not all together), cheapest first by the quadratic model of the refit without it:
+    # exact data: drop it if the refit without it still meets the target;
+    # noisy data: drop it if the refit without it loses less than what noise alone gives one
+    # parameter (at most PRUNE_TRIES refits: on noisy data the CRE is not convex and the
+    # quadratic model is poor for factors far from 1, so each drop is checked by a refit)
     pruned = []
-    while len(S) > 1:
-        limit = max(target, fq) if grads is None else None
+    tries = 0
+    while len(S) > 1 and (grads is None or tries < PRUNE_TRIES):
+        limit = max(target, fq)
         cost = removal_costs(E, q, S)
         accepted = False
         for k in np.argsort(cost):
-            if limit is not None and fq + cost[k] > 4.0 * limit:
+            if grads is None and fq + cost[k] > 4.0 * limit:
                 break  # the quadratic model says: needed (and so are the rest)
-            if limit is None and cost[k] > 4.0 * threshold * f_start:
+            if grads is not None and tries >= PRUNE_TRIES:
                 break
             j = S[k]
             rest = [i for i in S if i != j]
             start = q.copy()
             start[j] = 0.0
-            qq, fqq, _ = penalized_fit(E, start, np.array(rest, dtype=np.int64), scale, bounds=bounds)
-            ok = fqq <= limit * (1 + 1e-9) if limit is not None else (fqq - fq) < threshold * f_start
+            qq, fqq, _ = penalized_fit(E, start, np.array(rest, dtype=np.int64), scale, bounds=bounds,
+                                       max_iter=80 if grads is None else REFIT_ITER)
+            tries += 1
+            ok = fqq <= limit * (1 + 1e-9) if grads is None else fqq - fq < threshold * f_start
             if ok:
                 say(f"    pruned {pm.parameters[j].text}: the refit without it loses "
                     f"{100 * (fqq - fq) / f_start:.3g}% of the stage's E^2")
@@ -457,9 +499,10 @@ def select_sparse(pm, test, L, p, active, settings, eps_tol, candidates=None, sa
                 break
         if not accepted:
             break
-    if grads is not None and len(S) == 1:
-        c = removal_costs(E, q, S)[0] / f_start
-        if c < threshold:
+    if grads is not None and len(S) == 1 and tries < PRUNE_TRIES:
+        start = q.copy()
+        start[S] = 0.0
+        if (E.value(start) - fq) < threshold * f_start:
             return done([], p.copy(), f_start, fx, pruned + S)
     return done(S, q, fq, fx, pruned)
 
@@ -475,6 +518,19 @@ class SparseStage:
     proceed: bool  # False: nothing to correct in this stage
     stop_reason: str
     detail: SparseSelection
+
+
+def sparse_scale(pm, p, L):
+    """The NLP's objective scale after a sparse selection: the modal energy
+    sum_i (||u_i||_K^2 + ||v_i||_K^2) / 2 at the stage's start (the denominator
+    of eps^q), so that the scaled objective is about (eps^q)^2.  Scaling by the
+    stage's E^2 instead (the greedy path) made the NLP's Hessian 100-10000 x
+    larger for small modifications: started at the refit (already optimal on
+    exact data), IPOPT then needed Hessian regularization 1e-2 at every
+    iteration and stalled at a dual infeasibility of 1e-8 (truss, I_70 x 0.7:
+    16 iterations, 24 s CPU; with this scale 3 iterations, about 3 s)."""
+    K = pm.K(p)
+    return float(0.5 * (np.einsum("ij,ij->", L.U, K @ L.U) + np.einsum("ij,ij->", L.V, K @ L.V)))
 
 
 def _working(pm, active):

@@ -503,7 +503,7 @@ def update(model, test, strategy=None, candidates=None, progress=None, ipopt_opt
             more = select_candidates(pm, test, Lt, p_try, on, settings, test.lam)
         sparse = None
         if settings.selection == "sparse":
-            from .selection import sparse_stage
+            from .selection import sparse_scale, sparse_stage
             sparse = sparse_stage(pm, test, L, p, active, settings, eps_tol, say)
             picked, p_try = list(sparse.picked), sparse.p
             if sparse.proceed:
@@ -545,7 +545,8 @@ def update(model, test, strategy=None, candidates=None, progress=None, ipopt_opt
         # the warm start fields must match p0: relocalize at the newcomers' values
         L0 = localize_working(pm, test, r, p_start, active, G=L.G)
         sol = nlp.solve(p0, L0.U, L0.V, L.um, L.G, r, lb=fbounds[active, 0] - 1.0,
-                        ub=fbounds[active, 1] - 1.0, jscale=L.objective, Kc=w.model.K(w.p(p_start)))
+                        ub=fbounds[active, 1] - 1.0, Kc=w.model.K(w.p(p_start)),
+                        jscale=L.objective if sparse is None else sparse_scale(w.model, w.p(p), L))
         say(f"  IPOPT: {sol.stats.status}, {sol.stats.iterations} iterations, {sol.stats.seconds:.2f} s; "
             + ", ".join(f"{pm.parameters[j].key}: {_value_text(pm.parameters[j], v)}"
                         for j, v in zip(active, sol.p_active)))

@@ -1,0 +1,54 @@
+"""Hidden modifications of the HYPOTHETICAL truss (cases/garteur_truss.py) are
+recovered noise-free by the sparse selection: the right parameters with factors
+within 2%, and no other parameter moved by more than 2%.
+
+About 4-7 s per case here (10 modes, 78 sensors, 156 candidates), the
+paper's Table 1 (11 parameters at once) included; the file about 35 s.
+"""
+import pathlib
+
+import pytest
+
+from cre_nlp.cli import load_case
+from cre_nlp.strategy import Staged, update
+from cre_nlp.testdata import simulate_test
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+SHARED = ROOT.parent / "shared" / "data"
+pytestmark = pytest.mark.skipif(not SHARED.is_dir(), reason="../shared/data is not beside the checkout")
+
+HIDDEN = [
+    {(20, "I"): 0.5},  # one diagonal element of the tip bay
+    {(70, "I"): 0.7},  # bay 1, next to the wall
+    {(33, "I"): 0.6, (45, "A"): 1.3},  # two effects of both kinds in bay 2
+    {(6, "A"): 2.0, (9, "A"): 0.7},  # A_9 is what the greedy selection takes for A_6's effect
+    {(12, "I"): 1.4, (13, "I"): 1.4},  # two neighbours meeting at a node
+]
+
+
+@pytest.fixture(scope="module")
+def case():
+    return load_case(str(ROOT / "cases" / "garteur_truss.py"))
+
+
+def _check(res, hidden, tol=0.02):
+    fac = {par.key: 1.0 + float(res.p[j]) for j, par in enumerate(res.model.parameters)}
+    for key, f in hidden.items():
+        assert fac[key] == pytest.approx(f, rel=tol), key
+    moved = {k: f for k, f in fac.items() if k not in hidden and abs(f - 1.0) > tol}
+    assert moved == {}
+
+
+@pytest.mark.parametrize("hidden", HIDDEN, ids=["+".join(f"{t}{e}x{f}" for (e, t), f in h.items()) for h in HIDDEN])
+def test_noise_free_hidden_modification_is_recovered(case, hidden):
+    test = simulate_test(case.model.with_factors(hidden), sensors=case.SENSORS, n_modes=10)
+    res = update(case.model, test, Staged(max_stages=3, selection="sparse"))
+    _check(res, hidden)
+    assert res.global_error_final < 1e-3 * res.global_error_initial
+
+
+def test_table_1_is_recovered(case):
+    res = case.run()
+    _check(res, case.TABLE_1)
+    text = case.tables(res)
+    assert "Table 5" in text and "more than 2% of the simulated factor: none" in text
