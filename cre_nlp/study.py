@@ -471,7 +471,8 @@ def _cell(x, digits=3):
     return f"{x:.{digits}g}"
 
 
-METRICS = [("hit", "hit rate", "mean"), ("param_error", "param. error (median)", "median"),
+METRICS = [("hit", "hit rate", "mean"), ("hit_fraction", "hit fraction (mean)", "mean"),
+           ("param_error", "param. error (median)", "median"),
            ("freq_error_pct", "freq. error % (median)", "median"),
            ("heldout_error_pct", "held-out freq. error % (median)", "median"),
            ("wall_seconds", "wall s (median)", "median"), ("iterations", "iterations (median)", "median"),
@@ -582,10 +583,13 @@ def write_summary(study, rows, out_dir):
     """``summary.md``: what ran, a table per group, the plots, and the study's own part."""
     axes = list(study.grid)
     by = [a for a in axes if a not in ("seed",)]
-    n_total = len(study.points())
+    keys = {run_key(p) for p in study.points()}
+    n_in = sum(r.get("key") in keys for r in rows)
+    other = len(rows) - n_in
     parts = [f"# Study `{study.name}`", "", study.description.strip(), "",
-             f"{len(rows)} of {n_total} runs finished "
-             f"({sum(str(r.get('status', '')).startswith('error') for r in rows)} errors). "
+             f"{n_in} of {len(keys)} runs of this grid finished"
+             + (f", plus {other} rows from other restrictions of the grid" if other else "")
+             + f" ({sum(str(r.get('status', '')).startswith('error') for r in rows)} errors). "
              f"Table: `results.csv` (one row per run).", ""]
     if rows:
         parts += ["## Per group (medians over seeds)", "", group_table(rows, by), ""]

@@ -182,11 +182,13 @@ def summary(rows, out_dir):
                     cells.append("-")
                     continue
                 hit = sum(bool(r["hit"]) for r in rs) / len(rs)
+                frac = statistics.mean(float(r["hit_fraction"]) for r in rs)
                 pe = statistics.median(float(r["param_error"]) for r in rs)
-                cells.append(f"{hit:.2f} / {pe:.3g} ({len(rs)})")
+                cells.append(f"{hit:.2f} / {frac:.2f} / {pe:.3g} ({len(rs)})")
             lines.append(f"| {f} | " + " | ".join(cells) + " |")
         lines.append("")
-    lines.append("Cells: hit rate / median parameter error (runs).")
+    lines.append("Cells: hit rate / mean share of the modified elements in the top k / median parameter "
+                 "error (runs).")
     return "\n".join(lines)
 
 

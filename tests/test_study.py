@@ -60,7 +60,7 @@ def test_tiny_study_on_an_in_process_dask_cluster(tmp_path):
     assert len(table) == 6 and list(table[0])[:2] == ["a", "seed"]
     assert {int(r["value"]) for r in table} == {1, 2, 4, 5, 9, 10}
     text = (tmp_path / "summary.md").read_text()
-    assert "6 of 6 runs finished" in text and "| a | runs |" in text
+    assert "6 of 6 runs of this grid finished" in text and "| a | runs |" in text
 
 
 def test_default_executor_is_a_local_dask_cluster(tmp_path):
