@@ -294,13 +294,21 @@ class Formulation:
     (models with at most ``reuse_limit`` parameters) is built on the first
     correction and serves every later one: the parameters not free in a stage
     are fixed through their bounds (lb = ub, removed by IPOPT).  With
-    ``dual_warm_start`` its multipliers start the next stage's solve.
+    ``dual_warm_start`` (default) the previous stage's multipliers start the
+    next stage's solve (IPOPT warm_start_init_point, mu_init 1e-6).
     ``reuse=False``: one NLP per active set (as ``cre_nlp.strategy.update``).
+
+    Measured on the HYPOTHETICAL truss (3 greedy stages of up to 4
+    parameters, exact data, load average ~5): IPOPT 16 / 9 / 62 iterations,
+    7.6 / 6.1 / 64.5 s with one NLP per stage (the last only "acceptable");
+    5 / 6 / 6 iterations, 2.3 / 2.8 / 3.0 s with the reused NLP and dual warm
+    start, same objective at stages 1-2 and 2.5 % lower at stage 3; one build
+    of 1.1 s instead of three (0.55 + 1.49 + 1.37 s).
     """
 
     name = NAME
 
-    def __init__(self, orthogonality=True, symbolic="MX", reuse=True, reuse_limit=400, dual_warm_start=False):
+    def __init__(self, orthogonality=True, symbolic="MX", reuse=True, reuse_limit=400, dual_warm_start=True):
         self.orthogonality = orthogonality
         self.symbolic = symbolic
         self.reuse, self.reuse_limit, self.dual_warm_start = reuse, reuse_limit, dual_warm_start
