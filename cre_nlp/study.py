@@ -141,6 +141,29 @@ def execute_point(fn, point, key):
     return {k: _plain(v) for k, v in row.items()}
 
 
+def execute_blob(blob, point, key):
+    """``execute_point`` for a run function shipped by value (cloudpickle) to a remote worker."""
+    import cloudpickle
+
+    return execute_point(cloudpickle.loads(blob), point, key)
+
+
+def _by_value(fn, module=None):
+    """The run function as cloudpickle bytes, its study module pickled by value
+    (a study script is not importable on a remote cluster's workers)."""
+    import inspect
+
+    import cloudpickle
+
+    mod = module or inspect.getmodule(fn)
+    if mod is not None and mod.__name__ in sys.modules and mod.__name__ != "__main__":
+        try:
+            cloudpickle.register_pickle_by_value(mod)
+        except ValueError:
+            pass
+    return cloudpickle.dumps(fn)
+
+
 # ---------------------------------------------------------------- storage
 def read_rows(out_dir):
     """Rows already written (a torn last line from a kill is ignored)."""
@@ -301,10 +324,6 @@ def make_executor(executor=None, scheduler=None, workers=1, module=None):
         raise InputError("the dask executor needs dask[distributed]: pip install 'dask[distributed]'") from None
     if scheduler:
         client = Client(scheduler)
-        if module is not None:  # the study script is not importable on the workers: ship it by value
-            import cloudpickle
-
-            cloudpickle.register_pickle_by_value(module)
         ex = _DaskExecutor(client, own=True)
         return ex, ex.workers, True
     cluster = LocalCluster(n_workers=1, threads_per_worker=workers, processes=False,
@@ -387,6 +406,9 @@ def execute(study, out_dir, executor=None, scheduler=None, workers=1, max_runs=N
     if todo:
         ex, n_workers, owned = make_executor(executor, scheduler, workers, module)
         window = max(1, 2 * n_workers)
+        runner, fn = execute_point, study.run
+        if scheduler:  # a remote cluster: the run function travels by value
+            runner, fn = execute_blob, _by_value(study.run, module)
         pending, meta = set(), {}
         it = iter(todo)
 
@@ -410,7 +432,7 @@ def execute(study, out_dir, executor=None, scheduler=None, workers=1, max_runs=N
                     if nxt is None:
                         break
                     k, p = nxt
-                    fut = ex.submit(execute_point, study.run, p, k)
+                    fut = ex.submit(runner, fn, p, k)
                     meta[fut] = (k, p)
                     pending.add(fut)
                 if not pending:

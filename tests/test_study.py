@@ -214,3 +214,34 @@ def test_cli_study_stopped_by_sigterm_keeps_finished_runs_and_resumes(tmp_path):
     assert sorted(r["a"] for r in rows) == list(range(8))  # each run exactly once
     assert all(r["finished"] == next(k for k in kept if k["key"] == r["key"])["finished"]
                for r in rows if r["key"] in {k["key"] for k in kept})
+
+
+REMOTE_SCRIPT = '''
+import os
+from cre_nlp.study import Study
+
+def helper(a):
+    return a * 10
+
+def run(a, seed):
+    return {"value": helper(a) + seed, "pid": os.getpid()}
+
+study = Study(name="remote", grid={"a": [1, 2], "seed": [0, 1]}, run=run)
+'''
+
+
+def test_cli_study_on_an_existing_dask_cluster_via_scheduler_address(tmp_path):
+    """--scheduler: a real TCP scheduler with a worker process; the study script (not importable
+    there) travels by value."""
+    from distributed import LocalCluster
+
+    script = tmp_path / "remote_study.py"
+    script.write_text(REMOTE_SCRIPT)
+    out = tmp_path / "out"
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address="127.0.0.1:0",
+                      worker_dashboard_address="127.0.0.1:0") as cluster:
+        rc = main(["study", str(script), "--out", str(out), "--scheduler", cluster.scheduler_address, "--quiet"])
+    assert rc == 0
+    rows = read_rows(str(out))
+    assert sorted((r["a"], r["seed"], r["value"]) for r in rows) == [(1, 0, 10), (1, 1, 11), (2, 0, 20), (2, 1, 21)]
+    assert all(r["status"] == "ok" and r["pid"] != os.getpid() for r in rows)  # ran in the worker process
