@@ -111,10 +111,10 @@ def tables(result, table_1=None, n_modes=5, paper=True, tol=0.02):
     for st in result.stages:
         if st.solver is None:
             continue
-        changed = [j for j in st.active if abs(st.p_after[j] - st.p_before[j]) > 0 or j in
-                   [s.index for s in st.selected]]
-        out += ["", f"Table {2 + st.number}-like  Results of correction stage {st.number} (r = {st.r:g}, "
-                f"eps^q {st.localization.eps:.4g} before)"]
+        changed = [j for j in dict.fromkeys(list(st.active) + [int(k) for k in range(len(st.p_after))
+                                                               if st.p_after[k] != st.p_before[k]])]
+        out += ["", (f"Table {2 + st.number}-like  Results of correction stage {st.number} (r = {st.r:g}, "
+                     f"eps^q {st.localization.eps:.4g} before)")]
         for j in changed:
             key = result.model.parameters[j].key
             nom, unit = _nominal(key)

@@ -15,7 +15,6 @@ from cre_nlp.testdata import simulate_test
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared" / "data"
-pytestmark = pytest.mark.skipif(not SHARED.is_dir(), reason="../shared/data is not beside the checkout")
 
 HIDDEN = [
     {(20, "I"): 0.5},  # one diagonal element of the tip bay
@@ -28,6 +27,8 @@ HIDDEN = [
 
 @pytest.fixture(scope="module")
 def case():
+    if not SHARED.is_dir():
+        pytest.skip("../shared/data is not beside the checkout")
     return load_case(str(ROOT / "cases" / "garteur_truss.py"))
 
 
@@ -52,3 +53,21 @@ def test_table_1_is_recovered(case):
     _check(res, case.TABLE_1)
     text = case.tables(res)
     assert "Table 5" in text and "more than 2% of the simulated factor: none" in text
+
+
+# The cantilever of the paper's Fig. 1 (tests/conftest.py): two simultaneous effects that the
+# greedy selection gets wrong (it picks A_14 first and ends on three wrong parameters)
+def test_sparse_selection_finds_the_cantilever_two_effect_case(cantilever, sensors):
+    hidden = {(2, "I"): 0.7, (13, "A"): 1.4}
+    test = simulate_test(cantilever.with_factors(hidden), sensors, 5)
+    _check(update(cantilever, test, Staged(selection="sparse")), hidden)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_sparse_selection_frees_nothing_from_noise_alone(cantilever, sensors, seed):
+    from cre_nlp.testdata import MODERATE_NOISE
+
+    res = update(cantilever, simulate_test(cantilever, sensors, 5, noise=MODERATE_NOISE, seed=seed),
+                 Staged(selection="sparse"))
+    assert res.findings() == []
+    assert "noise alone" in res.stop_reason
