@@ -126,18 +126,21 @@ def build_basis(pm, p, idx, n_modes, mass_enrichment=1, modes=None, drop=1e-13):
     Fi = 0.5 * (Fi + Fi.T)  # = Psi^T K Psi, the Guyan stiffness
     Psi = X @ Fi
     t_static = time.perf_counter() - t0
-    if modes is None:
+    if modes is None and n_modes > 0:
         modes = pm.modes(n_modes, p=p)
-    phi = modes.phi[:, :n_modes]
+    phi = modes.phi[:, :n_modes] if n_modes > 0 else np.zeros((n, 0))
     t_modes = time.perf_counter() - t0 - t_static
-    parts = [phi]
+    # block Krylov K^-1 M on Psi, each block zero at the sensors and K-orthogonalized against the
+    # earlier ones before the next product (else the blocks collapse onto the lowest mode)
+    Xn, dropped = _k_orthonormal(phi - Psi @ phi[idx, :], K, drop=drop) if phi.shape[1] else (np.zeros((n, 0)), 0)
     Y = Psi
     for _ in range(mass_enrichment):
         Y = lu.solve(np.asarray(M @ Y))
-        parts.append(Y)
-    Xn = np.hstack(parts)
-    Xn = Xn - Psi @ Xn[idx, :]  # zero at the sensors
-    Xn, dropped = _k_orthonormal(Xn, K, drop=drop)
+        Y = Y - Psi @ Y[idx, :]
+        Yn, d = _k_orthonormal(Y, K, against=Xn, drop=drop)
+        dropped += d
+        Xn = np.hstack([Xn, Yn])
+        Y = Yn
     kappa = float(np.trace(Fi) / m)  # X^T K X = kappa I: the same scale as the sensor block
     T = np.hstack([Psi, Xn * np.sqrt(kappa)])
     # K Psi = Pi^T F^-1 and X = 0 at the sensors, so T^T K T = blockdiag(F^-1, kappa I)
@@ -163,7 +166,11 @@ def add_directions(pm, basis, directions, q, drop=1e-13):
     n = pm.n_dofs
     K, M = pm.K(p), pm.M(p)
     lu = pm.factor_K(p)
-    phi = basis.modes.phi[:, :q]
+    if basis.modes is not None:
+        phi = basis.modes.phi[:, :q]
+    else:  # Krylov basis: the Ritz vectors of the reduced model stand for the modes
+        mu, Q = sla.eigh(basis.Mr, basis.Kr)
+        phi = basis.T @ Q[:, ::-1][:, :q]
     rhs = []
     for j in directions:
         for which in ("K", "M"):
@@ -406,7 +413,10 @@ class ReducedNLP:
 
 class Formulation:
     """``cre_reduced``: options ``n_modes`` (modal part of the basis; default
-    2 q), ``mass_enrichment`` (depth of K^-1 M Psi terms), ``refresh`` (basis
+    2 q; 0: no eigen-solution, a block-Krylov basis of depth
+    ``mass_enrichment`` on Psi instead, which needed depth 3 (160 vectors) for
+    map agreement 1e-3 at 2e4 DOFs and was no faster), ``mass_enrichment``
+    (depth of the K^-1 M Psi terms), ``refresh`` (basis
     rebuilds per correction), ``orthogonality`` (u_i^T M u_j = 0 in the NLP,
     as in cre_joint; off by default: its Hessian couples every pair of modes
     and made the NLP 5x slower at 96 reduced DOFs and 10 modes, while the
@@ -421,6 +431,8 @@ class Formulation:
         self.last = {}
 
     def _nm(self, pm, test):
+        if self.n_modes == 0:
+            return 0
         n_mass = int(np.count_nonzero(abs(pm.M0).sum(axis=0)))
         return min(self.n_modes or 2 * test.n_modes, n_mass, pm.n_dofs)
 
