@@ -168,7 +168,7 @@ def _diagnose_from_args(args, progress):
     held = "auto" if args.held_out is None else (args.held_out or None)
     if args.draws < 0:
         raise InputError(f"--draws must be >= 0, got {args.draws}")
-    strategy = Staged(max_stages=args.max_stages or 4, noise_floor_draws=12)
+    strategy = Staged(max_stages=args.max_stages or 4, noise_floor_draws=12, floor_rule="z99")
     dg = diagnose(frame, test, kinds=kinds, strategy=strategy, noise=args.noise, held_out=held,
                   draws=args.draws, n_modes=args.n_modes, progress=progress)
     if args.updated_model and dg.updated_model is not None:

@@ -92,7 +92,7 @@ class Diagnosis:
         d = self.result.to_dict()
         d.update({
             "noise_floor": None if self.noise_floor is None else float(self.noise_floor.eps),
-            "noise_floor_max": None if self.noise_floor is None else float(max(self.noise_floor.eps_draws)),
+            "noise_floor_max": None if self.noise_floor is None else float(self.noise_floor.eps_threshold),
             "noise": {"frequency": self.noise[0], "shape": self.noise[1], "source": self.noise_source},
             "verdict": self.verdict,
             "verdict_text": self.verdict_text,
@@ -260,7 +260,7 @@ def diagnose(model, test, kinds=KINDS, strategy=None, noise=None, held_out="auto
         if len(noise_used) != 2 or any(not (math.isfinite(v) and v >= 0) for v in noise_used):
             raise InputError(f"noise must be two relative std values >= 0 (frequency, shape), got {noise!r}")
         source = "assumed" if any(noise_used) else "none"
-    settings = strategy or Staged(max_stages=4, noise_floor_draws=12)
+    settings = strategy or Staged(max_stages=4, noise_floor_draws=12, floor_rule="z99")
     if not isinstance(settings, Staged):
         raise InputError(f"strategy must be a Staged(...) object, got {type(settings).__name__}")
     if source == "assumed":
@@ -354,13 +354,13 @@ def diagnose(model, test, kinds=KINDS, strategy=None, noise=None, held_out="auto
     }
 
     # the verdict
-    floor_max = max(floor.eps_draws) if floor is not None else 0.0
+    floor_max = floor.eps_threshold if floor is not None else 0.0
     within = floor is not None and eps_before <= floor_max
     if not accepted:
         if within or eps_before <= 1e-6:
             verdict = "adequate"
             vt = (f"The model is adequate within the {source} noise: eps^q = {eps_before:.3g}, while noise alone "
-                  f"gives {floor.eps:.3g} (median; up to {floor_max:.3g})" if floor is not None else
+                  f"gives {floor.eps:.3g} (median; {floor_max:.3g} at its 99 % level)" if floor is not None else
                   f"The model reproduces the data: eps^q = {eps_before:.3g}")
             vt += "; no hypothesis beats the noise."
         else:
@@ -429,7 +429,7 @@ def summary_text(dg):
                f"assumed: {100 * dg.noise[0]:.2g}% on frequencies, {100 * dg.noise[1]:.2g}% on shapes; "
                "state frequency_std/shape_std or use --noise")
         out.append(f"  global CRE error eps^q = {e0:.4g}; noise alone gives {nf.eps:.4g} "
-                   f"(median of {len(nf.eps_draws)} draws, max {max(nf.eps_draws):.4g}; noise {src})")
+                   f"(median of {len(nf.eps_draws)} draws, {nf.eps_threshold:.4g} at its 99 % level; noise {src})")
     else:
         out.append(f"  global CRE error eps^q = {e0:.4g} (data treated as exact: no noise floor)")
     out.append("")

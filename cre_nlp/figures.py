@@ -507,7 +507,7 @@ def diagnosis_markdown(d):
     nf = d.get("noise_floor")
     noise = d.get("noise", {})
     if nf is not None:
-        L += [(f"Noise floor: eps^q = {nf:.4g} (median; max {d.get('noise_floor_max', nf):.4g}) from "
+        L += [(f"Noise floor: eps^q = {nf:.4g} (median; {d.get('noise_floor_max', nf):.4g} at its 99 % level) from "
                f"{noise.get('source', 'stated')} noise of {100 * noise.get('frequency', 0):.2g}% on frequencies and "
                f"{100 * noise.get('shape', 0):.2g}% on shapes."), ""]
     L += ["| hypothesis | value | std | CRE removed | accepted |", "|---|---|---|---|---|"]

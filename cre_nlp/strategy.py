@@ -58,6 +58,7 @@ class Staged:
     seed: int = 0
     weighting: str = "auto"
     assumed_noise: tuple | None = None  # (frequency, shape) relative std for the noise floor of data without std
+    floor_rule: str = "max"  # noise threshold from the draws: "max" (largest draw) or "z99" (see _upper)
     # "greedy": the conditional one-at-a-time picks below; "sparse": one L1 joint fit of all
     # candidates in the eliminated form, then the joint NLP on its support (cre_nlp/selection.py)
     selection: str = "greedy"
@@ -76,6 +77,8 @@ class Staged:
             raise InputError("Staged: max_stages and max_per_stage must be >= 1")
         if self.selection not in ("greedy", "sparse"):
             raise InputError(f"Staged: selection must be 'greedy' or 'sparse', got {self.selection!r}")
+        if self.floor_rule not in ("max", "z99"):
+            raise InputError(f"Staged: floor_rule must be 'max' or 'z99', got {self.floor_rule!r}")
         if self.weighting not in ("auto", "guyan", "std"):
             raise InputError(f"Staged: weighting must be 'auto', 'guyan' or 'std', got {self.weighting!r}")
 
@@ -276,15 +279,22 @@ def _reason(s, n_screened, par=None):
 class NoiseFloor:
     """What the stated measurement noise alone produces on the (exact) model.
 
-    ``eps``: median eps^q over the draws; ``removal``: the largest share of
-    the CRE that the best single candidate removes from pure noise (the
-    threshold a real finding must beat); ``draws``.
+    ``eps``: median eps^q over the draws; ``removal``: the share of the CRE
+    that the best single candidate removes from pure noise -- the largest
+    draw (rule "max", ``update``'s default) or mean + 2.33 std, not below it
+    (rule "z99", ``diagnose``'s) -- the threshold a real finding must beat.
     """
 
     eps: float
     eps_draws: tuple
     removal: float
     removal_draws: tuple
+    rule: str = "max"
+
+    @property
+    def eps_threshold(self):
+        """eps^q that noise alone exceeds rarely (by ``rule``, see ``_upper``)."""
+        return _upper(self.eps_draws, self.rule)
 
 
 def with_relative_std(test, freq_rel, shape_rel):
@@ -326,8 +336,28 @@ def noise_floor(pm, test, r, p, draws=8, seed=0, idx=None, G=None, settings=None
         if settings is not None:
             sc = select_candidates(full, t, L, p_full, list(active), settings, t.lam)
             rem.append(sc[0].removal if sc else 0.0)
+    rule = "max" if settings is None else settings.floor_rule
     return NoiseFloor(eps=float(np.median(eps)), eps_draws=tuple(eps),
-                      removal=float(max(rem)) if rem else float("nan"), removal_draws=tuple(rem))
+                      removal=_upper(rem, rule) if rem else float("nan"), removal_draws=tuple(rem), rule=rule)
+
+
+#: one-sided normal quantile of the noise-floor thresholds (99 %)
+FLOOR_QUANTILE_Z = 2.33
+
+
+def _upper(draws, rule="z99"):
+    """The threshold of the draws: their maximum ("max"), or ("z99") mean +
+    2.33 std (the 99 % one-sided normal quantile), never below the maximum.
+
+    The maximum of a dozen draws alone is a noisy estimate of a high quantile:
+    measured on 24 null tests of the portal frame, 25 % exceeded the maximum
+    of one fixed set of 12 draws."""
+    d = np.asarray(draws, float)
+    if d.size == 0:
+        return float("nan")
+    if rule == "max" or d.size < 2:
+        return float(d.max())
+    return float(max(d.max(), d.mean() + FLOOR_QUANTILE_Z * d.std(ddof=1)))
 
 
 @dataclass(frozen=True)

@@ -105,11 +105,14 @@ def main(argv=None):
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--out", default="diagnose_hit_rate.csv")
     ap.add_argument("--structure", choices=["cantilever", "portal"], default=None)
+    ap.add_argument("--effects", nargs="+", default=None, help="effect names to run (default all, and 'null')")
     args = ap.parse_args(argv)
     jobs = []
     structures = [args.structure] if args.structure else ["cantilever", "portal"]
     for s in structures:
         for name in [e.name for e in EFFECTS if e.structure == s] + ["null"]:
+            if args.effects and name not in args.effects:
+                continue
             for seed in range(args.seeds):
                 jobs.append((s, name, seed))
     done = _done(args.out)
