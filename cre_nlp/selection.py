@@ -607,6 +607,10 @@ def sparse_stage(pm, test, L, p, active, settings, eps_tol, say=None):
         stop = (f"nothing more can be explained: the sparse joint fit keeps the same {len(support)} parameters "
                 f"and removes {100 * gain:.1f}% more of the CRE (< {100 * settings.min_gain:.0f}%)")
         return SparseStage((), support, (), q, False, stop, sel)
+    if gain < 0:
+        stop = (f"nothing more can be explained: the sparse joint fit's support ({len(support)} parameters) "
+                f"does not improve on the stage's parameters (its refit leaves E^2 {100 * -gain:.1f}% higher)")
+        return SparseStage((), support, dropped, q, False, stop, sel)
     if gain < settings.min_gain:
         stop = (f"nothing more can be explained: the sparse joint fit removes {100 * gain:.1f}% of the CRE "
                 f"(< {100 * settings.min_gain:.0f}%)")
