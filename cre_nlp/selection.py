@@ -49,8 +49,8 @@ model's modal basis below DENSE_KKT DOFs, see EliminatedCRE).
 Measured (noise-free, HYPOTHETICAL truss of cases/garteur_truss.py, 156
 candidates): the greedy selection takes A_9, A_11 for A_7, A_8 and misses
 Table 1; this selection frees exactly Table 1's 11 parameters in one stage
-(L1 fit about 30 Newton iterations, 5-10 s), the NLP confirms them (3-5 IPOPT
-iterations).  The cantilever's I_2 x 0.7 with A_13 x 1.4, where the greedy
+(L1 fit 56 Newton iterations, refit 6, 111 KKT solves of all modes, 2.6-6 s
+here), the NLP confirms them (3 IPOPT iterations, about 1 s).  The cantilever's I_2 x 0.7 with A_13 x 1.4, where the greedy
 selection ends on three wrong parameters, is found exactly.
 """
 from __future__ import annotations
