@@ -40,7 +40,7 @@ import numpy as np
 from .errors import InputError
 from .extensions import KINDS, apply, extend
 from .localize import localize
-from .strategy import Staged, localize_working, update, with_relative_std, working
+from .strategy import Staged, localize_working, update, working
 from .testdata import PairingWarning, TestData, mac, pair_modes
 
 #: relative (frequency, shape) std assumed when the test states none: 0.5 % and 3 %
@@ -122,19 +122,19 @@ def _pct(a, b):
 # --------------------------------------------------------------------------
 # the pieces
 # --------------------------------------------------------------------------
-def _modes_at_sensors(pm, test, n_fe):
+def _modes_at_sensors(pm, test, n_fe, p=None):
     idx = pm.sensor_index(test.sensors, test.source)
-    modes = pm.modes(min(n_fe, int(np.count_nonzero(abs(pm.M0).sum(axis=0)))))
+    modes = pm.modes(min(n_fe, int(np.count_nonzero(abs(pm.M0).sum(axis=0)))), p=p)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", PairingWarning)
         pr = pair_modes(test.shapes, modes.phi[idx, :], warn=False)
     return modes, idx, pr
 
 
-def compare(pm, test, n_fe=None):
-    """Frequencies (paired), errors in %, paired MAC of a parametric model against the test."""
+def compare(pm, test, n_fe=None, p=None):
+    """Frequencies (paired), errors in %, paired MAC of a parametric model (at ``p``) against the test."""
     n_fe = n_fe or min(max(test.n_modes + 4, 2 * test.n_modes), pm.n_dofs)
-    modes, idx, pr = _modes_at_sensors(pm, test, n_fe)
+    modes, idx, pr = _modes_at_sensors(pm, test, n_fe, p)
     f = modes.freq[pr.fe]
     m = np.diag(mac(test.shapes, modes.phi[np.ix_(idx, pr.fe)]))
     return f, _pct(f, test.freq), m, pr
@@ -197,7 +197,7 @@ def _held_out(frame_or_pm, res, keep, modes, r):
         others = [i for i in range(test.n_modes) if i != k]
         t_fit = test.subset(others)
         base_pm = frame_or_pm.parametric() if hasattr(frame_or_pm, "parametric") else frame_or_pm
-        f0, e0, m0, _ = compare(base_pm, test)
+        _, e0, m0, _ = compare(base_pm, test)
         if keep:
             res_k = replace(res, test=t_fit)
             p = _refit(res_k, t_fit, res.p.copy(), keep, r)
@@ -207,9 +207,11 @@ def _held_out(frame_or_pm, res, keep, modes, r):
             e1, m1 = e0, m0
             refit = bool(not keep)
         else:
-            upd = apply(frame_or_pm, res.model, p, keep) if hasattr(frame_or_pm, "parametric") else None
-            pm1 = upd.parametric() if upd is not None else res.model
-            f1, e1, m1, _ = compare(pm1, test)
+            if hasattr(frame_or_pm, "parametric"):
+                _, e1, m1, _ = compare(apply(frame_or_pm, res.model, p, keep).parametric(), test)
+            else:
+                w = working(res.model, keep)
+                _, e1, m1, _ = compare(w.model, test, p=w.p(p))
             refit = True
         out.append({"mode": k + 1, "frequency_error_pct": [float(e0[k]), float(e1[k])],
                     "mac": [float(m0[k]), float(m1[k])], "refit_converged": refit})
@@ -313,17 +315,15 @@ def diagnose(model, test, kinds=KINDS, strategy=None, noise=None, held_out="auto
     # the updated model and the gain
     updated = apply(model, res.model, res.p, keep) if is_frame else None
     pm_before = model.parametric() if is_frame else model
-    pm_after = updated.parametric() if is_frame else working(res.model, keep).model
-    p_after = None if is_frame else working(res.model, keep).p(res.p)
-    f0, e0, m0, pr0 = compare(pm_before, test)
-    if is_frame:
-        f1, e1, m1, pr1 = compare(pm_after, test)
+    f0, e0, m0, _ = compare(pm_before, test)
+    if is_frame:  # the gain of the written-out model itself
+        pm_after = updated.parametric()
+        f1, e1, m1, _ = compare(pm_after, test)
         eps_after = localize(pm_after, test, r=r, weighting=res.settings.weighting).eps
     else:
-        f1, e1, m1 = res.frequencies()[2], _pct(res.frequencies()[2], test.freq), None
+        w = working(res.model, keep)
+        f1, e1, m1, _ = compare(w.model, test, p=w.p(res.p))
         eps_after = res.global_error_final
-        m1 = np.diag(mac(test.shapes, res.updated_modes.phi[np.ix_(res.final.sensor_idx, res.updated_pairing.fe)]))
-        del p_after
     eps_before = localize(pm_before, test, r=res.stages[0].r if res.stages else r,
                           weighting=res.settings.weighting).eps
     if held_out == "auto":

@@ -194,3 +194,13 @@ def test_report_directory_of_a_diagnosis(tmp_path):
     assert "## Diagnosis" in md and "the support at node 0 is not rigid in rz" in md
     for f in out["figures"].values():
         assert (tmp_path / "rep" / f.split("/")[-1]).stat().st_size > 1000
+
+
+def test_matrices_model_gets_its_own_parameters_as_hypotheses():
+    """A ParametricModel (e.g. from another FE code) is diagnosed with its own parameters only."""
+    model, test = simulated(EFFECTS[0])
+    dg = diagnose(model.parametric(), test, draws=0)
+    assert [(h["kind"], h["element"], h["type"]) for h in dg.findings()] == [("element", 8, "I")]
+    assert dg.updated_model is None and dg.verdict == "parameter error"
+    assert dg.gain["max_abs_frequency_error_pct"][1] < 0.01
+    assert abs(dg.gain["held_out"]["per_mode"][0]["frequency_error_pct"][1]) < 0.01
