@@ -97,18 +97,26 @@ def _no_duplicates(pairs):
     return out
 
 
-def _read_json(path):
-    """(data, name): the parsed file and the file name used in messages."""
+def read_bytes(path, limit=None):
+    """(bytes, name): the file's content (its first ``limit`` bytes) and the file
+    name used in messages; a missing or unreadable file is a one-line InputError."""
     p = Path(path)
     name = p.name or str(path)
     try:
-        raw = p.read_bytes()
+        with open(p, "rb") as fh:
+            raw = fh.read() if limit is None else fh.read(limit)
     except FileNotFoundError:
         raise InputError(f"{name}: file not found (looked for {path})") from None
     except IsADirectoryError:
         raise InputError(f"{name}: is a directory, not a file ({path})") from None
     except OSError as exc:
         raise InputError(f"{name}: cannot read the file: {exc.strerror or exc}") from None
+    return raw, name
+
+
+def _read_json(path):
+    """(data, name): the parsed file and the file name used in messages."""
+    raw, name = read_bytes(path)
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:

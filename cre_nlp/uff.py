@@ -87,17 +87,10 @@ def _pyuff():
 # --------------------------------------------------------------------------
 def _open(path):
     """(name, list of (type, number among its type, dset)) of the datasets we use."""
+    from .io import read_bytes
+
     p = Path(path)
-    name = p.name or str(path)
-    try:
-        with open(p, "rb") as fh:
-            head = fh.read(1 << 16)
-    except FileNotFoundError:
-        raise InputError(f"{name}: file not found (looked for {path})") from None
-    except IsADirectoryError:
-        raise InputError(f"{name}: is a directory, not a file ({path})") from None
-    except OSError as exc:
-        raise InputError(f"{name}: cannot read the file: {exc.strerror or exc}") from None
+    head, name = read_bytes(p, limit=1 << 16)
     if not head.strip():
         raise InputError(f"{name}: the file is empty")
     pyuff = _pyuff()

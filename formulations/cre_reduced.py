@@ -227,39 +227,6 @@ def reduced_model(pm, basis, select=()):
     return pmr, np.array(p[select], float)
 
 
-class _CachedScreener(Screener):
-    """``Screener`` with each (candidate, mode) eigen-decomposition kept across
-    the refinement levels of ``best`` (they do not depend on the trial step)."""
-
-    def objective(self, j, deltas):
-        cache = self.__dict__.setdefault("_eig", {})
-        deltas = np.asarray(deltas, float)
-        total = np.zeros(len(deltas))
-        for i in range(self.test.n_modes):
-            hit = cache.get((j, i))
-            if hit is None:
-                dofs, R, dkr, dmr = self._reduced(j)
-                n, rho = self.n, R.shape[1]
-                cols = np.concatenate([dofs, n + dofs])
-                basis = np.zeros((2 * len(dofs), 2 * rho))
-                basis[: len(dofs), :rho] = R
-                basis[len(dofs):, rho:] = R
-                Q, S = self._columns(i, cols, basis)
-                dz = dkr - self.test.lam[i] * dmr
-                zero = np.zeros((rho, rho))
-                D = np.block([[zero, dz], [dz, -dkr]])
-                xt = basis.T @ self.x0[i][cols]
-                mu, V = np.linalg.eig(D @ Q)
-                hit = (mu, np.linalg.solve(V, D @ xt), S @ V)
-                cache[(j, i)] = hit
-            mu, g, SV = hit
-            with np.errstate(divide="ignore", invalid="ignore"):
-                wts = deltas[:, None] / (1.0 + deltas[:, None] * mu[None, :])
-            pu = self.L.U[self.idx, i][None, :] - np.real((wts * g[None, :]) @ SV.T)
-            total += self.c * ((self.L.um[:, i][None, :] - pu) @ self.Gum[i])
-        return total
-
-
 def first_order_gain(pm, L, lam, chunk=1 << 20):
     """dJ/dp_j at L for every parameter (the pre-ranking of ``select_candidates``,
     summed over modes triplet by triplet, in chunks)."""
@@ -498,7 +465,7 @@ class Formulation:
         b = self.basis(pm, test, p, L.sensor_idx)
         pmr, pr = reduced_model(pm, b, cand)
         Lr = localize(pmr, test, r=L.r, p=pr, sensor_idx=np.arange(b.m), G=L.G)
-        scr = _CachedScreener(pmr, test, Lr, pr)
+        scr = Screener(pmr, test, Lr, pr)  # caches each candidate's eigen-decomposition
         fb = pm.factor_bounds(settings.bounds)
         scores = []
         for k, j in enumerate(cand):

@@ -208,7 +208,7 @@ def test_cli_study_stopped_by_sigterm_keeps_finished_runs_and_resumes(tmp_path):
     assert proc.returncode == 130
     kept = read_rows(str(out))
     assert 2 <= len(kept) < 8
-    done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120)
+    done = subprocess.run(cmd, check=False, env=env, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     rows = read_rows(str(out))
     assert sorted(r["a"] for r in rows) == list(range(8))  # each run exactly once
