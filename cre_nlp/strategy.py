@@ -438,12 +438,21 @@ def _as_parametric(model, candidates):
     return model
 
 
-def update(model, test, strategy=None, candidates=None, progress=None, ipopt_options=None):
+def update(model, test, strategy=None, candidates=None, progress=None, ipopt_options=None, formulation=None,
+           noise_floor_draws=None):
     """Update ``model`` (Frame2D or ParametricModel) from ``test`` (TestData).
 
     Returns an ``UpdateResult``; ``result.summary()`` is the readable report
     and ``result.to_dict()`` the JSON report.  ``progress``: a callable
     receiving one line per step (e.g. ``print``).
+
+    ``formulation``: None or "cre_joint" (default) corrects each stage with
+    the joint CasADi/IPOPT NLP, one NLP per active set; any other name of the
+    ``formulations`` registry (or a formulation object) corrects with its
+    ``correct`` and localizes / screens with its own ``localize`` / ``select``
+    when it has them (``cre_reduced``): same stages, selection and stopping
+    rules.  ``noise_floor_draws`` overrides ``strategy.noise_floor_draws``
+    (0: no noise floor).
     """
     from formulations.cre_joint import JointNLP
 
@@ -455,6 +464,31 @@ def update(model, test, strategy=None, candidates=None, progress=None, ipopt_opt
     if not isinstance(test, TestData):
         raise InputError(f"test must be TestData, got {type(test).__name__}")
     settings = settings.resolved(test)
+    if noise_floor_draws is not None:
+        settings = dataclasses.replace(settings, noise_floor_draws=int(noise_floor_draws))
+    form = None
+    if formulation is not None and not (isinstance(formulation, str) and formulation == "cre_joint"):
+        from formulations import get as _get_formulation
+
+        form = _get_formulation(formulation) if isinstance(formulation, str) else formulation
+        if settings.selection != "greedy":
+            raise InputError(f"selection {settings.selection!r} runs with the cre_joint formulation only, "
+                             f"not {getattr(form, 'name', form)!r}")
+    own_loc = getattr(form, "localize", None)
+    own_sel = getattr(form, "select", None)
+
+    def loc_at(pm, r, p, active, G=None):
+        if own_loc is None:
+            return localize_working(pm, test, r, p, active, G=G, weighting=settings.weighting)
+        if working(pm, active).model is not pm:
+            raise InputError(f"formulation {form.name!r} localizes in its own basis and does not take "
+                             f"extension hypotheses (masses, springs, hinges); use cre_joint")
+        return own_loc(pm, test, r, p, pm.sensor_index(test.sensors, test.source), settings.weighting, G=G)
+
+    def select_at(pm, L, p, active):
+        if own_sel is None:
+            return select_candidates(pm, test, L, p, active, settings, test.lam)
+        return own_sel(pm, test, L, p, active, settings)
     say = progress or (lambda s: None)
     idx = pm.sensor_index(test.sensors, test.source)
     n_fe = min(max(test.n_modes + 4, 2 * test.n_modes), pm.n_dofs)
@@ -488,7 +522,7 @@ def update(model, test, strategy=None, candidates=None, progress=None, ipopt_opt
     nlp_cache = {}
     for t in range(settings.max_stages):
         r = settings.r_at(t)
-        L = localize_working(pm, test, r, p, active, weighting=settings.weighting)
+        L = loc_at(pm, r, p, active)
         say(f"stage {t + 1}: r = {r:g}, eps^q = {L.eps:.4g} (localization {L.seconds:.2f} s)")
         if eps_tol is None:
             eps_tol = max(1e-3 * L.eps, 1e-12)
@@ -496,7 +530,7 @@ def update(model, test, strategy=None, candidates=None, progress=None, ipopt_opt
             stop = f"eps^q = {L.eps:.3g} is below the data's accuracy ({eps_tol:.3g})"
             stages.append(Stage(t + 1, r, L, (), (), tuple(active), p.copy(), p.copy(), None, float("nan"), float("nan")))
             break
-        scores = select_candidates(pm, test, L, p, active, settings, test.lam) if settings.selection == "greedy" else []
+        scores = select_at(pm, L, p, active) if settings.selection == "greedy" else []
         need = settings.min_gain if floor is None else max(settings.min_gain, floor.removal)
         # picks of one stage are conditional: each pick is set to its 1-D optimum, the model
         # relocalized and the candidates screened again, so that a parameter merely mimicking
@@ -529,8 +563,8 @@ def update(model, test, strategy=None, candidates=None, progress=None, ipopt_opt
             if len(picked) >= settings.max_per_stage:
                 break
             on = active + [q.index for q in picked]
-            Lt = localize_working(pm, test, r, p_try, on, G=L.G)
-            more = select_candidates(pm, test, Lt, p_try, on, settings, test.lam)
+            Lt = loc_at(pm, r, p_try, on, G=L.G)
+            more = select_at(pm, Lt, p_try, on)
         sparse = None
         if settings.selection == "sparse":
             from .selection import sparse_scale, sparse_stage
@@ -561,27 +595,33 @@ def update(model, test, strategy=None, candidates=None, progress=None, ipopt_opt
         pos = {int(j): k for k, j in enumerate(w.keep_p)}
         act_w = [pos[j] for j in active]
         idx_w = w.model.sensor_index(test.sensors, test.source)
-        key = (tuple(active), id(w.model))
-        if key not in nlp_cache:
-            nlp_cache.clear()
-            opts = ipopt_options
-            if sparse is not None:  # warm start at the eliminated refit: start IPOPT's barrier small
-                from .selection import IPOPT_WARM
-                opts = {**IPOPT_WARM, **(ipopt_options or {})}
-            nlp_cache[key] = JointNLP(w.model, test, act_w, w.p(p_start), idx_w, ipopt_options=opts,
-                                      measurement="guyan" if L.weighting == "guyan" else "matrix")
-        nlp = nlp_cache[key]
         p0 = p_start[active]
-        # the warm start fields must match p0: relocalize at the newcomers' values
-        L0 = localize_working(pm, test, r, p_start, active, G=L.G)
-        sol = nlp.solve(p0, L0.U, L0.V, L.um, L.G, r, lb=fbounds[active, 0] - 1.0,
-                        ub=fbounds[active, 1] - 1.0, Kc=w.model.K(w.p(p_start)),
-                        jscale=L.objective if sparse is None else sparse_scale(w.model, w.p(p), L))
-        say(f"  IPOPT: {sol.stats.status}, {sol.stats.iterations} iterations, {sol.stats.seconds:.2f} s; "
+        if form is not None:
+            sol = form.correct(w.model, test, act_w, w.p(p_start), r, fbounds[active], L=L,
+                               ipopt_options=ipopt_options)
+            solver_name = form.name
+        else:
+            key = (tuple(active), id(w.model))
+            if key not in nlp_cache:
+                nlp_cache.clear()
+                opts = ipopt_options
+                if sparse is not None:  # warm start at the eliminated refit: start IPOPT's barrier small
+                    from .selection import IPOPT_WARM
+                    opts = {**IPOPT_WARM, **(ipopt_options or {})}
+                nlp_cache[key] = JointNLP(w.model, test, act_w, w.p(p_start), idx_w, ipopt_options=opts,
+                                          measurement="guyan" if L.weighting == "guyan" else "matrix")
+            nlp = nlp_cache[key]
+            # the warm start fields must match p0: relocalize at the newcomers' values
+            L0 = localize_working(pm, test, r, p_start, active, G=L.G)
+            sol = nlp.solve(p0, L0.U, L0.V, L.um, L.G, r, lb=fbounds[active, 0] - 1.0,
+                            ub=fbounds[active, 1] - 1.0, Kc=w.model.K(w.p(p_start)),
+                            jscale=L.objective if sparse is None else sparse_scale(w.model, w.p(p), L))
+            solver_name = "IPOPT"
+        say(f"  {solver_name}: {sol.stats.status}, {sol.stats.iterations} iterations, {sol.stats.seconds:.2f} s; "
             + ", ".join(f"{pm.parameters[j].key}: {_value_text(pm.parameters[j], v)}"
                         for j, v in zip(active, sol.p_active)))
         if not sol.stats.success:
-            warnings.warn(f"stage {t + 1}: IPOPT did not converge ({sol.stats.status}); the stage's "
+            warnings.warn(f"stage {t + 1}: {solver_name} did not converge ({sol.stats.status}); the stage's "
                           f"parameters are kept from the 1-D screening", RuntimeWarning, stacklevel=2)
             p = _with(p_start, active, p0)
         else:
@@ -594,8 +634,7 @@ def update(model, test, strategy=None, candidates=None, progress=None, ipopt_opt
             active = [j for j in active if j not in dropped]
         stages.append(Stage(t + 1, r, L, tuple(scores), tuple(picked), tuple(active), p_before, p.copy(),
                             sol.stats, sol.equilibrium_residual, sol.orthogonality_residual))
-    final = localize_working(pm, test, stages[-1].r if stages else settings.r_at(0), p, active,
-                             weighting=settings.weighting)
+    final = loc_at(pm, stages[-1].r if stages else settings.r_at(0), p, active)
     wf = working(pm, active)
     updated_modes = wf.model.modes(n_fe, p=wf.p(p))
     with warnings.catch_warnings():

@@ -23,9 +23,8 @@ formulation that needs it computes it when not given.  It returns a
 * ``eigensensitivity``: classical inverse eigensensitivity (frequencies and
   paired mode shapes, Tikhonov regularization, MAC re-pairing each iteration).
 
-``formulations.staged.update(model, test, formulation=...)`` runs the staged
-strategy of ``cre_nlp.strategy`` (localize -> select -> correct) with any of
-them.
+``cre_nlp.strategy.update(model, test, formulation=...)`` runs the staged
+strategy (localize -> select -> correct) with any of them.
 """
 from __future__ import annotations
 
@@ -78,7 +77,7 @@ class Formulation(Protocol):
     """The common interface.  Optional hooks a formulation may define:
     ``localize(pm, test, r, p, idx, weighting, G=None)`` -> Localization and
     ``select(pm, test, L, p, active, settings)`` -> scores (best first), used by
-    ``formulations.staged`` instead of the full-field ones."""
+    ``cre_nlp.strategy.update`` instead of the full-field ones."""
 
     name: str
 

@@ -17,17 +17,21 @@ Noise: ``noise`` is the fraction of the paper's level (2 % on frequencies,
 exact data and is run for seed 0 only (seeds change nothing there).  Two
 modes beyond the q used are simulated too and held out.
 
-Per run: ``hit`` (the k elements with the largest corrections are the k
-modified ones; k = 1 for the cantilever, 9 for the truss), ``hit_fraction``,
-``map_hit_fraction`` (the same for the raw stage-1 CRE map), ``param_error``
+Per run: ``hit`` (the k elements with the largest corrections are all
+modified ones, k = min(modified elements, parameters the strategy may free):
+k = 1 for the cantilever, 4 for the truss, whose one stage frees at most 4 of
+Table 1's 9 elements), ``hit_fraction`` (the share of the modified elements
+among the corrected ones: at most 4/9 on the truss), ``map_hit_fraction``
+(the share of the modified elements among the raw stage-1 CRE map's top
+ones, as many as were modified), ``param_error``
 (largest |factor - true factor| / true factor over the true and the changed
 parameters), ``freq_error_pct`` (updated vs measured, used modes),
 ``heldout_error_pct`` (updated vs the true structure, the held-out modes),
 ``iterations`` (solver iterations, all stages), ``status``, ``n_found``,
 ``first_pick`` / ``first_pick_hit`` (the stage-1 best candidate, whether or not
 it beat the noise-alone threshold, and whether it is a modified parameter).
-cre_joint runs through ``cre_nlp.strategy.update``; the others through
-``formulations.staged.update`` (same localization, selection and stopping).
+Every run is ``cre_nlp.strategy.update(..., formulation=...)``: same
+localization, selection and stopping; cre_joint with update's own joint NLP.
 """
 from __future__ import annotations
 
@@ -81,12 +85,14 @@ def _elements(keys):
 
 def metrics(res, truth, test_all, q, real_pm):
     """The per-run numbers of the module doc, from an UpdateResult."""
+    cap = res.settings.max_stages * res.settings.max_per_stage
     pm = res.model
     fac = 1.0 + res.p
     keys = [par.key for par in pm.parameters]
     changed = {keys[j] for j in np.flatnonzero(np.abs(res.p) > 1e-3)}
     true_el = _elements(truth)
     k = len(true_el)
+    k_hit = min(k, cap)
     order = np.argsort(-np.abs(np.log(np.maximum(fac, 1e-12))), kind="stable")
     top = []
     for j in order:
@@ -98,6 +104,7 @@ def metrics(res, truth, test_all, q, real_pm):
         if len(top) == k:
             break
     hit_fraction = len(set(top) & true_el) / k
+    hit = len(top) >= k_hit and set(top[:k_hit]) <= true_el
     L = res.stages[0].localization
     zr = [L.zone_names[z] for z in L.ranking()[:k]]
     map_fraction = len(set(zr) & true_el) / k
@@ -118,7 +125,7 @@ def metrics(res, truth, test_all, q, real_pm):
     solved = [s.solver for s in res.stages if s.solver is not None]
     first = res.stages[0].scores[0].key if res.stages[0].scores else None
     return {
-        "hit": bool(hit_fraction == 1.0),
+        "hit": bool(hit),
         "hit_fraction": hit_fraction,
         "map_hit_fraction": map_fraction,
         "param_error": float(max(errs)),
@@ -141,7 +148,6 @@ def metrics(res, truth, test_all, q, real_pm):
 def run(case_name, formulation, noise, seed):
     from cre_nlp.strategy import update
     from cre_nlp.testdata import PAPER_NOISE, simulate_test
-    from formulations import staged
 
     model, real, truth, sensors, q, strategy = case(case_name)
     level = (PAPER_NOISE[0] * noise, PAPER_NOISE[1] * noise)
@@ -149,10 +155,7 @@ def run(case_name, formulation, noise, seed):
     test = test_all.subset(range(q))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        if formulation == "cre_joint":
-            res = update(model, test, strategy=strategy)
-        else:
-            res = staged.update(model, test, formulation=formulation, strategy=strategy)
+        res = update(model, test, strategy=strategy, formulation=formulation)
         return metrics(res, truth, test_all, q, _real_pm(case_name))
 
 
@@ -187,8 +190,8 @@ def summary(rows, out_dir):
                 cells.append(f"{hit:.2f} / {frac:.2f} / {pe:.3g} ({len(rs)})")
             lines.append(f"| {f} | " + " | ".join(cells) + " |")
         lines.append("")
-    lines.append("Cells: hit rate / mean share of the modified elements in the top k / median parameter "
-                 "error (runs).")
+    lines.append("Cells: hit rate (the top k corrected elements all modified; k = 1 cantilever, 4 truss) / "
+                 "mean share of the modified elements that were corrected / median parameter error (runs).")
     return "\n".join(lines)
 
 

@@ -9,7 +9,6 @@ from cre_nlp.localize import localize
 from cre_nlp.strategy import update
 from cre_nlp.testdata import simulate_test
 from formulations import Correction, get, names
-from formulations import staged
 
 ALL = ("cre_joint", "cre_reduced", "cre_eliminated", "eigensensitivity")
 SHARED = pathlib.Path(__file__).resolve().parents[2] / "shared" / "data"
@@ -59,18 +58,34 @@ def test_all_four_agree_on_exact_data_with_two_free_parameters(exact):
 @pytest.mark.parametrize("name", ALL)
 def test_staged_update_with_each_formulation_finds_element_8(exact, name):
     beam, _, test, _ = exact
-    res = staged.update(beam, test, formulation=name)
+    res = update(beam, test, formulation=name)
     found = res.findings()
     assert [(f["element"], f["type"]) for f in found] == [(8, "I")]
     assert found[0]["factor"] == pytest.approx(2.0, rel=5e-3)
 
 
-def test_staged_cre_joint_reproduces_strategy_update(exact):
+def test_cre_joint_formulation_object_reproduces_the_built_in_joint_nlp(exact):
+    """The formulation hook (a Formulation object: reused NLP, dual warm start)
+    against update's own joint NLP per active set: same stages, same result."""
     beam, _, test, _ = exact
     a = update(beam, test)
-    b = staged.update(beam, test, formulation="cre_joint")
-    assert np.allclose(a.p, b.p, rtol=0, atol=1e-10)
+    b = update(beam, test, formulation=get("cre_joint"))
+    assert np.allclose(a.p, b.p, rtol=0, atol=1e-6)
     assert [s.selected for s in a.stages] == [s.selected for s in b.stages]
+    assert all(s.solver.iterations > 0 for s in b.stages if s.solver is not None)
+
+
+def test_formulation_hook_rejects_sparse_selection_and_reduced_with_extensions(exact):
+    from cre_nlp.errors import InputError
+    from cre_nlp.strategy import Staged
+
+    beam, _, test, _ = exact
+    with pytest.raises(InputError, match="cre_joint formulation only"):
+        update(beam, test, strategy=Staged(selection="sparse"), formulation="cre_eliminated")
+    from cre_nlp.extensions import hypothesis_model
+
+    with pytest.raises(InputError, match="extension hypotheses"):
+        update(hypothesis_model(beam, kinds=("element", "support_spring")), test, formulation="cre_reduced")
 
 
 def test_eliminated_gradient_matches_finite_differences(exact):
@@ -154,7 +169,7 @@ def test_reduced_on_a_larger_frame_matches_full_field_and_recovers_the_change():
     test = measured_modes(real, frame_sensors(info, nb, ns, 40), 10)
     d, L, Lr, size = _map_difference(pm, test)
     assert d < 2e-3 and size < 200
-    res = staged.update(frame, test, formulation=get("cre_reduced"), noise_floor_draws=0,
+    res = update(frame, test, formulation=get("cre_reduced"), noise_floor_draws=0,
                         strategy=__import__("cre_nlp.strategy", fromlist=["Staged"]).Staged(max_stages=2))
     found = res.findings()
     assert found and (found[0]["element"], found[0]["type"]) == (info["base_column"], "I")
