@@ -16,7 +16,10 @@
 
 "init" is the CasADi build of the NLP and IPOPT solver (``JointNLP(...)``),
 "solve" the IPOPT call; both from a localization at the nominal model (its
-u, v fields are the warm start).  Medians over ``--repeat`` runs.
+u, v fields are the primal start), with the IPOPT start options of the
+``cre_joint`` formulation (``WARM_OPTIONS``: mu_init 1e-6, zero initial
+multipliers; without them IPOPT's least-squares multipliers took 3x more
+iterations at 2e4 DOFs).  Medians over ``--repeat`` runs.
 """
 from __future__ import annotations
 
@@ -51,7 +54,8 @@ def timed(pm, test, active, repeat, r=0.1, ipopt_options=None, truth=None):
     builds, solves, its = [], [], []
     for _ in range(repeat):
         t0 = time.perf_counter()
-        nlp = JointNLP(pm, test, active, p, L.sensor_idx, ipopt_options=ipopt_options, measurement=meas)
+        nlp = JointNLP(pm, test, active, p, L.sensor_idx, ipopt_options=ipopt_options, measurement=meas,
+                       warm_start=True)
         t1 = time.perf_counter()
         s = nlp.solve(p[active], L.U, L.V, L.um, L.G, r)
         t2 = time.perf_counter()
@@ -94,7 +98,7 @@ def cantilever(repeat):
     b, s_, it = [], [], []
     for _ in range(repeat):
         t0 = time.perf_counter()
-        nlp = JointNLP(pm, test, list(range(pm.n_params)), p, L.sensor_idx, measurement="guyan")
+        nlp = JointNLP(pm, test, list(range(pm.n_params)), p, L.sensor_idx, measurement="guyan", warm_start=True)
         t1 = time.perf_counter()
         lb = np.zeros(pm.n_params)
         ub = np.zeros(pm.n_params)
@@ -125,7 +129,7 @@ def truss(repeat):
     show("2. Truss (HYPOTHETICAL geometry), Table 1's 14 parameters free", timed(pm, test, active, repeat, truth=truth))
 
 
-def frame(dofs, n_modes, repeat, order):
+def frame(dofs, n_modes, repeat, order, extra=None):
     from benchmarks.bench_core import building_frame, frame_for_dofs, frame_sensors, measured_modes
 
     nb, ns, nsub = frame_for_dofs(dofs)
@@ -134,10 +138,9 @@ def frame(dofs, n_modes, repeat, order):
     real = fr.with_factors({(info["base_column"], "I"): 0.5}).parametric(parameters=[])
     test = measured_modes(real, frame_sensors(info, nb, ns, 40), n_modes)
     j = pm.param_index((info["base_column"], "I"))
-    opts = {"mumps_pivot_order": order} if order is not None else None
-    show(f"3. Plane frame, base column's I free (true x0.5), MUMPS ordering "
-         f"{'default of cre_joint' if order is None else order}",
-         timed(pm, test, [j], repeat, ipopt_options=opts, truth=np.array([0.5])))
+    opts = {**({"mumps_pivot_order": order} if order is not None else {}), **(extra or {})}
+    show(f"3. Plane frame, base column's I free (true x0.5), IPOPT options beyond cre_joint's: {opts or 'none'}",
+         timed(pm, test, [j], repeat, ipopt_options=opts or None, truth=np.array([0.5])))
 
 
 def main(argv=None):
@@ -148,6 +151,8 @@ def main(argv=None):
     ap.add_argument("--frame-modes", type=int, default=5)
     ap.add_argument("--frame-repeat", type=int, default=1)
     ap.add_argument("--order", type=int, default=None, help="MUMPS ordering (IPOPT mumps_pivot_order)")
+    ap.add_argument("--ipopt", action="append", default=[], metavar="OPTION=VALUE",
+                    help="an IPOPT option for the frame's NLP (repeatable), e.g. acceptable_iter=3")
     args = ap.parse_args(argv)
     import casadi
 
@@ -158,7 +163,17 @@ def main(argv=None):
         cantilever(args.repeat)
         truss(args.repeat)
     if args.frame_dofs:
-        frame(args.frame_dofs, args.frame_modes, args.frame_repeat, args.order)
+        extra = {}
+        for item in args.ipopt:
+            k, _, v = item.partition("=")
+            try:
+                extra[k] = int(v)
+            except ValueError:
+                try:
+                    extra[k] = float(v)
+                except ValueError:
+                    extra[k] = v
+        frame(args.frame_dofs, args.frame_modes, args.frame_repeat, args.order, extra)
 
 
 if __name__ == "__main__":

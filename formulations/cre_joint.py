@@ -119,11 +119,13 @@ class JointNLP:
     """
 
     def __init__(self, pm, test, active, p_fixed, sensor_idx, ipopt_options=None, orthogonality=True,
-                 measurement="guyan", symbolic="MX", warm_start=False):
+                 measurement="guyan", symbolic="MX", warm_start=False, hessian="analytic"):
         """``measurement``: "guyan" when the norm on the measured DOFs is the Guyan
         reduction K_r of a stiffness K_c (then ||x||^2_{K_r} = min z^T K_c z over
         z with Pi z = x, written with an auxiliary field z_i per mode so that the
-        KKT matrix stays sparse), or "matrix" for a given (ideally diagonal) G."""
+        KKT matrix stays sparse), or "matrix" for a given (ideally diagonal) G.
+        ``hessian``: "analytic" (default: the Lagrangian's Hessian written out
+        block by block, ``_lagrangian_hessian``) or "casadi" (CasADi's AD)."""
         t0 = time.perf_counter()
         self.pm = pm
         self.active = np.asarray(active, dtype=int)
@@ -196,10 +198,93 @@ class JointNLP:
         opts = {"ipopt": ip, "print_time": False, "error_on_fail": False}
         self.warm_start = warm_start
         gg = ca.vertcat(*g)
+        self.hessian = hessian
+        if hessian == "analytic":
+            # the Lagrangian is at most bilinear: its Hessian written out block by block.  CasADi's
+            # own (sparsity detection + colouring over all n q unknowns) grows like n^2: 16 of the
+            # 18 s of the build at 4,746 DOFs, 7 minutes at 18,966
+            Kc_m = X(sK, kc_nz) if measurement == "guyan" else None
+            opts["hess_lag"] = self._lagrangian_hessian(
+                X, x, par, int(gg.numel()), U, V, Kp, Mp, [_dm_sparse(d) for d in dK],
+                [_dm_sparse(d) for d in dM] if mass_free else None, inv_j, rs, ospar,
+                Kc_m, cz if measurement == "guyan" else None, Gs if measurement == "matrix" else None)
+        elif hessian != "casadi":
+            raise ValueError(f"hessian must be 'analytic' or 'casadi', got {hessian!r}")
         self.solver = ca.nlpsol("cre_joint", "ipopt", {"x": x, "f": J, "g": gg, "p": par}, opts)
         self.n_g = int(gg.numel())
         self.Kb, self.Mb, self.dK, self.dM = Kb, Mb, dK, dM
         self.build_seconds = time.perf_counter() - t0
+
+    def _lagrangian_hessian(self, X, x, par, n_g, U, V, Kp, Mp, dK, dM, inv_j, rs, ospar, Kc, cz, Gs):
+        """``hess_lag`` for IPOPT: (x, p, lam_f, lam_g) -> upper triangle of the Hessian of
+        lam_f f + lam_g^T g, with x = [vec U, vec V, p, vec Z].  Blocks (W_i = u_i - v_i,
+        y_i = the equilibrium multipliers of mode i scaled as its rows, nu_ij those of the
+        orthogonality constraints times their scales, a = 2 lam_f / jscale):
+        U_iU_i, V_iV_i = a K(p) (+ the measurement term), U_iV_i = -a K(p), U_iU_j = nu_ij M(p),
+        Z_iZ_i = 2 lam_f c K_c, p_kU_i = a dK_k W_i - lam_i dM_k y_i + sum_j nu_ij dM_k u_j,
+        p_kV_i = -a dK_k W_i + dK_k y_i, p p = 0 (everything is affine in p)."""
+        n, q, m, na = self.n, self.q, self.m, self.na
+        lf = X.sym("lam_f")
+        lg = X.sym("lam_g", n_g)
+        Y = ca.reshape(lg[: n * q], n, q) * ca.repmat(ca.DM(rs), 1, q)
+        off = n * q + (m * q if Kc is not None else 0)
+        nu = {}
+        if self.n_orth:
+            k = 0
+            for i in range(q):
+                for j in range(i + 1, q):
+                    nu[(i, j)] = nu[(j, i)] = lg[off + k] * ospar[k]
+                    k += 1
+        a = 2 * lf * inv_j
+        W = U - V
+        zero = lambda r, c: X(r, c)  # noqa: E731  (structurally zero block)
+        aK = a * Kp
+        if Gs is not None:  # matrix measurement: 2 lam_f Pi^T G Pi on every U_iU_i block
+            E = ca.DM(ca.Sparsity.triplet(n, m, [int(v) for v in self.idx], list(range(m))), 1.0)
+            uu_diag = aK + lf * ca.mtimes(ca.mtimes(E, Gs + Gs.T), E.T)
+        else:
+            uu_diag = aK
+        nb = 2 * q + 1 + (q if Kc is not None else 0)
+        B = [[None] * nb for _ in range(nb)]
+        for i in range(q):
+            for j in range(q):
+                B[i][j] = uu_diag if i == j else (nu[(i, j)] * Mp if nu else zero(n, n))
+                B[i][q + j] = -aK if i == j else zero(n, n)
+                B[q + i][j] = -aK if i == j else zero(n, n)
+                B[q + i][q + j] = aK if i == j else zero(n, n)
+        pu, pv = [], []
+        for i in range(q):
+            cu, cv = [], []
+            for k in range(na):
+                col_u = a * ca.mtimes(dK[k], W[:, i])
+                col_v = -col_u + ca.mtimes(dK[k], Y[:, i])
+                if dM is not None and dM[k].nnz():
+                    col_u = col_u - self.lam[i] * ca.mtimes(dM[k], Y[:, i])
+                    for j in range(q):
+                        if j != i and nu:
+                            col_u = col_u + nu[(i, j)] * ca.mtimes(dM[k], U[:, j])
+                cu.append(col_u)
+                cv.append(col_v)
+            pu.append(ca.horzcat(*cu))
+            pv.append(ca.horzcat(*cv))
+        P = 2 * q
+        for i in range(q):
+            B[i][P], B[P][i] = pu[i], pu[i].T
+            B[q + i][P], B[P][q + i] = pv[i], pv[i].T
+        B[P][P] = zero(na, na)
+        if Kc is not None:
+            Z0 = P + 1
+            for i in range(q):
+                for j in range(nb):
+                    if j == Z0 + i:
+                        continue
+                    rows = n if j != P else na
+                    B[Z0 + i][j] = zero(n, rows) if j != P else zero(n, na)
+                    B[j][Z0 + i] = zero(rows, n) if j != P else zero(na, n)
+                B[Z0 + i][Z0 + i] = lf * cz * (Kc + Kc.T)
+        H = ca.blockcat(B)
+        return ca.Function("nlp_hess_l", [x, par, lf, lg], [ca.triu(H)],
+                           ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
 
     def _orth_residual(self, x):
         n, q, na = self.n, self.q, self.na

@@ -174,3 +174,29 @@ def test_reduced_on_a_larger_frame_matches_full_field_and_recovers_the_change():
     found = res.findings()
     assert found and (found[0]["element"], found[0]["type"]) == (info["base_column"], "I")
     assert found[0]["factor"] == pytest.approx(0.5, rel=5e-3)
+
+
+@pytest.mark.parametrize("measurement", ["guyan", "matrix"])
+def test_cre_joint_analytic_hessian_equals_casadi_ad(measurement):
+    """The written-out Lagrangian Hessian (default) against CasADi's AD one, at a random
+    point, multipliers and NLP parameters: I and A (stiffness and mass) free,
+    orthogonality constraints on, both measurement norms."""
+    from conftest import A, E, I, L_BEAM, N_EL, RHO, SENSORS
+    from cre_nlp import Frame2D
+    from formulations.cre_joint import JointNLP
+
+    beam = Frame2D.beam(L_BEAM, N_EL, E, A, I, RHO, clamp=0)
+    test = simulate_test(beam.with_factors({(8, "I"): 2.0}), SENSORS, 5, noise=(0.01, 0.03), seed=1)
+    pm = beam.parametric()
+    p = np.zeros(pm.n_params)
+    act = [pm.param_index((8, "I")), pm.param_index((8, "A")), pm.param_index((3, "A"))]
+    L = localize(pm, test, r=0.1, p=p, weighting="guyan" if measurement == "guyan" else "std")
+    a = JointNLP(pm, test, act, p, L.sensor_idx, measurement=measurement)
+    b = JointNLP(pm, test, act, p, L.sensor_idx, measurement=measurement, hessian="casadi")
+    rng = np.random.default_rng(0)
+    args = (rng.standard_normal(a.solver.size_in(0)[0]), rng.standard_normal(a.solver.size_in(1)[0]), 0.7,
+            rng.standard_normal(a.n_g))
+    Ha = np.triu(a.solver.get_function("nlp_hess_l")(*args).full())
+    Hb = np.triu(b.solver.get_function("nlp_hess_l")(*args).full())
+    assert np.array_equal(Ha != 0, Hb != 0)
+    assert np.max(np.abs(Ha - Hb)) <= 1e-12 * np.max(np.abs(Hb))
