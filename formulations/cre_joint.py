@@ -37,8 +37,10 @@ IPOPT_DEFAULTS = {
     "print_level": 0,
     "sb": "yes",
     "mu_strategy": "monotone",
-    # MUMPS ordering: QAMD. The default ("auto") was 10-100x slower on these KKT systems
-    "mumps_pivot_order": 6,
+    # MUMPS ordering: METIS (nested dissection).  Measured (shared machine): 954 DOFs / 5 modes
+    # 0.41 s per IPOPT iteration vs 0.46 s with QAMD; truss (10 modes) 21 s vs 27 s for the same
+    # 40 iterations; MUMPS' "auto" and PORD were 7-100x slower on these KKT systems
+    "mumps_pivot_order": 5,
 }
 
 
