@@ -8,8 +8,10 @@
    free, and the NLP over all 30 candidates with only I_8 free (the others
    fixed through their bounds, as when one NLP serves every stage).
 2. GARTEUR-style truss on our HYPOTHETICAL geometry (cases/garteur_truss.py;
-   Table 1's 14 parameter changes, 78 sensors, 10 modes, noise-free): the
-   NLP with Table 1's 14 parameters free, started from the nominal model.
+   Table 1's changes, 11 parameters, 78 sensors, 10 modes, noise-free): the
+   NLP with Table 1's 11 parameters free, started from the nominal model;
+   and the NLP of stage 1 of the staged update (up to 4 parameters, started
+   at their screened values), as ``strategy.update`` builds and solves it.
 3. Optional: a plane building frame (benchmarks/bench_core.py) of about
    ``--frame-dofs`` DOFs, base column's I halved, 40 sensors,
    ``--frame-modes`` modes, the base column's I free from the nominal model.
@@ -126,7 +128,26 @@ def truss(repeat):
     keys = list(mod.TABLE_1)
     active = [pm.param_index(k) for k in keys]
     truth = np.array([mod.TABLE_1[k] for k in keys])
-    show("2. Truss (HYPOTHETICAL geometry), Table 1's 14 parameters free", timed(pm, test, active, repeat, truth=truth))
+    show(f"2a. Truss (HYPOTHETICAL geometry), Table 1's {len(active)} parameters free from the nominal model",
+         timed(pm, test, active, repeat, truth=truth))
+    # the NLP as the staged update solves it: stage 1 frees up to 4 parameters, started at their
+    # screened (1-D optimal) values
+    from cre_nlp.strategy import Staged, update
+
+    builds, solves, its = [], [], []
+    for _ in range(repeat):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the nominal model's modes 9 and 10 swap (PairingWarning)
+            res = update(mod.model, test, strategy=Staged(max_stages=1, max_per_stage=4))
+        st = res.stages[0].solver
+        builds.append(st.build_seconds)
+        solves.append(st.seconds)
+        its.append(st.iterations)
+    print(f"== 2b. Truss, stage 1 of the staged update ({len(res.stages[0].active)} parameters free: "
+          + ", ".join(f"{k[1]}{k[0]}" for k in (pm.parameters[j].key for j in res.stages[0].active)) + ")")
+    print(f"  init {statistics.median(builds):.3f} s, solve {statistics.median(solves):.3f} s, "
+          f"init + solve {statistics.median([b + s_ for b, s_ in zip(builds, solves)]):.3f} s, "
+          f"{int(statistics.median(its))} iterations, {st.status}")
 
 
 def frame(dofs, n_modes, repeat, order, extra=None):
