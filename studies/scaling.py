@@ -26,8 +26,9 @@ factorization) timed in the same run:
 Budget: a formulation is run only up to its cap in ``CAPS`` (stated in the
 summary table as "skipped: above budget"); the caps come from measured
 growth on this machine (2 shared cores, load average 6-7 while measured) so that
-no run exceeds about BUDGET seconds: cre_joint took 200 s at 1e3 DOFs (the
-orthogonality constraints couple all modes in the KKT factorization),
+no run exceeds about BUDGET seconds: cre_joint took 24 s at 1e3 DOFs and
+grows fast with 10 modes (the orthogonality constraints couple all modes in
+the KKT factorization; benchmarks/bench_joint.py times it at 2e4 DOFs with 5),
 cre_eliminated 670 s at 1e5 DOFs (one deflated-PCG localization per function
 evaluation).
 Columns: ``stage_seconds``, ``eigsh_seconds``, ``ratio`` (= stage/eigsh),
