@@ -27,8 +27,9 @@ Budget: a formulation is run only up to its cap in ``CAPS`` (stated in the
 summary table as "skipped: above budget"); the caps come from measured
 growth on this machine (2 shared cores, load average 6-7 while measured) so that
 no run exceeds about BUDGET seconds: cre_joint took 24 s at 1e3 DOFs and
-grows fast with 10 modes (the orthogonality constraints couple all modes in
-the KKT factorization; benchmarks/bench_joint.py times it at 2e4 DOFs with 5),
+297 s at 1e4 with 10 modes, growing faster than n (the orthogonality
+constraints couple all modes in the KKT factorization;
+benchmarks/bench_joint.py times it at 2e4 DOFs with 5 modes),
 cre_eliminated 670 s at 1e5 DOFs (one deflated-PCG localization per function
 evaluation).
 Columns: ``stage_seconds``, ``eigsh_seconds``, ``ratio`` (= stage/eigsh),
@@ -59,7 +60,7 @@ N_MODES = 10
 SELECT_LIMIT = 1000
 BUDGET = 900.0
 #: largest size run per formulation (see the module doc)
-CAPS = {"cre_reduced": 200000, "cre_joint": 1000, "cre_eliminated": 100000, "eigensensitivity": 200000}
+CAPS = {"cre_reduced": 200000, "cre_joint": 10000, "cre_eliminated": 100000, "eigensensitivity": 200000}
 
 
 def frame_case(dofs):
