@@ -156,7 +156,7 @@ pm, test = load_footbridge()
 #   (10-40 s here, see the notes at the end); with all 5 modes the update
 #   stops after one correction anyway (stage 2 is below the noise floor).
 strategy = Staged(r=0.1, max_stages=3, max_per_stage=1)
-# MUMPS ordering METIS: about 2x faster than the library's QAMD on this NLP (measured)
+# MUMPS ordering METIS (also the library default now; measured about 2x faster than QAMD here)
 IPOPT_OPTIONS = {"mumps_pivot_order": 5}
 
 
