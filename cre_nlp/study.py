@@ -387,6 +387,10 @@ def execute(study, out_dir, executor=None, scheduler=None, workers=1, max_runs=N
     KeyboardInterrupt stops submitting, keeps every finished row, writes the
     table and summary, and is re-raised."""
     os.makedirs(out_dir, exist_ok=True)
+    if os.path.exists(os.path.join(out_dir, "results.csv")) and not os.path.exists(os.path.join(out_dir, "results.jsonl")):
+        # the table is rewritten from results.jsonl: without it the rows in the table would be lost
+        raise InputError(f"{os.path.join(out_dir, 'results.csv')}: a results table without its run record "
+                         f"results.jsonl; resuming would overwrite it: move it away or choose another --out")
     points = study.points()
     keys = [run_key(p) for p in points]
     if len(set(keys)) != len(keys):

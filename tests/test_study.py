@@ -245,3 +245,15 @@ def test_cli_study_on_an_existing_dask_cluster_via_scheduler_address(tmp_path):
     rows = read_rows(str(out))
     assert sorted((r["a"], r["seed"], r["value"]) for r in rows) == [(1, 0, 10), (1, 1, 11), (2, 0, 20), (2, 1, 21)]
     assert all(r["status"] == "ok" and r["pid"] != os.getpid() for r in rows)  # ran in the worker process
+
+
+def test_a_table_without_its_run_record_is_not_overwritten(tmp_path):
+    """results.csv alone (e.g. copied from elsewhere): the study refuses instead of rewriting it."""
+    from cre_nlp.errors import InputError
+    from cre_nlp.study import Study, execute
+
+    (tmp_path / "results.csv").write_text("a,key\n1,x\n")
+    st = Study(name="t", grid={"a": [1, 2]}, run=lambda a: {"b": a})
+    with pytest.raises(InputError, match="results.csv: a results table without its run record"):
+        execute(st, str(tmp_path), executor="serial", progress=False)
+    assert (tmp_path / "results.csv").read_text() == "a,key\n1,x\n"
