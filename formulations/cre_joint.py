@@ -223,7 +223,7 @@ class JointNLP:
         y_i = the equilibrium multipliers of mode i scaled as its rows, nu_ij those of the
         orthogonality constraints times their scales, a = 2 lam_f / jscale):
         U_iU_i, V_iV_i = a K(p) (+ the measurement term), U_iV_i = -a K(p), U_iU_j = nu_ij M(p),
-        Z_iZ_i = 2 lam_f c K_c, p_kU_i = a dK_k W_i - lam_i dM_k y_i + sum_j nu_ij dM_k u_j,
+        Z_iZ_i = lam_f c (K_c + K_c^T), p_kU_i = a dK_k W_i - lam_i dM_k y_i + sum_j nu_ij dM_k u_j,
         p_kV_i = -a dK_k W_i + dK_k y_i, p p = 0 (everything is affine in p)."""
         n, q, m, na = self.n, self.q, self.m, self.na
         lf = X.sym("lam_f")
@@ -239,23 +239,23 @@ class JointNLP:
                     k += 1
         a = 2 * lf * inv_j
         W = U - V
-        zero = lambda r, c: X(r, c)  # noqa: E731  (structurally zero block)
         aK = a * Kp
         if Gs is not None:  # matrix measurement: 2 lam_f Pi^T G Pi on every U_iU_i block
             E = ca.DM(ca.Sparsity.triplet(n, m, [int(v) for v in self.idx], list(range(m))), 1.0)
             uu_diag = aK + lf * ca.mtimes(ca.mtimes(E, Gs + Gs.T), E.T)
         else:
             uu_diag = aK
-        nb = 2 * q + 1 + (q if Kc is not None else 0)
-        B = [[None] * nb for _ in range(nb)]
+        # block rows/columns: U_1..U_q, V_1..V_q, p, Z_1..Z_q; structurally zero unless set below
+        sizes = [n] * (2 * q) + [na] + ([n] * q if Kc is not None else [])
+        B = [[X(r, c) for c in sizes] for r in sizes]
+        P = 2 * q
         for i in range(q):
+            B[i][i] = uu_diag
+            B[i][q + i] = B[q + i][i] = -aK
+            B[q + i][q + i] = aK
             for j in range(q):
-                B[i][j] = uu_diag if i == j else (nu[(i, j)] * Mp if nu else zero(n, n))
-                B[i][q + j] = -aK if i == j else zero(n, n)
-                B[q + i][j] = -aK if i == j else zero(n, n)
-                B[q + i][q + j] = aK if i == j else zero(n, n)
-        pu, pv = [], []
-        for i in range(q):
+                if j != i and nu:
+                    B[i][j] = nu[(i, j)] * Mp
             cu, cv = [], []
             for k in range(na):
                 col_u = a * ca.mtimes(dK[k], W[:, i])
@@ -267,23 +267,13 @@ class JointNLP:
                             col_u = col_u + nu[(i, j)] * ca.mtimes(dM[k], U[:, j])
                 cu.append(col_u)
                 cv.append(col_v)
-            pu.append(ca.horzcat(*cu))
-            pv.append(ca.horzcat(*cv))
-        P = 2 * q
-        for i in range(q):
-            B[i][P], B[P][i] = pu[i], pu[i].T
-            B[q + i][P], B[P][q + i] = pv[i], pv[i].T
-        B[P][P] = zero(na, na)
-        if Kc is not None:
-            Z0 = P + 1
-            for i in range(q):
-                for j in range(nb):
-                    if j == Z0 + i:
-                        continue
-                    rows = n if j != P else na
-                    B[Z0 + i][j] = zero(n, rows) if j != P else zero(n, na)
-                    B[j][Z0 + i] = zero(rows, n) if j != P else zero(na, n)
-                B[Z0 + i][Z0 + i] = lf * cz * (Kc + Kc.T)
+            if na:
+                B[i][P] = ca.horzcat(*cu)
+                B[P][i] = B[i][P].T
+                B[q + i][P] = ca.horzcat(*cv)
+                B[P][q + i] = B[q + i][P].T
+            if Kc is not None:
+                B[P + 1 + i][P + 1 + i] = lf * cz * (Kc + Kc.T)
         H = ca.blockcat(B)
         return ca.Function("nlp_hess_l", [x, par, lf, lg], [ca.triu(H)],
                            ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
