@@ -39,9 +39,9 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
-from cre_nlp.localize import localize  # noqa: E402
-from cre_nlp.testdata import simulate_test  # noqa: E402
-from formulations.cre_joint import JointNLP  # noqa: E402
+from cre_nlp.localize import localize
+from cre_nlp.testdata import simulate_test
+from formulations.cre_joint import JointNLP
 
 
 def peak_rss_mb():
@@ -151,7 +151,12 @@ def truss(repeat):
 
 
 def frame(dofs, n_modes, repeat, order, extra=None):
-    from benchmarks.bench_core import building_frame, frame_for_dofs, frame_sensors, measured_modes
+    from benchmarks.bench_core import (
+        building_frame,
+        frame_for_dofs,
+        frame_sensors,
+        measured_modes,
+    )
 
     nb, ns, nsub = frame_for_dofs(dofs)
     fr, info = building_frame(nb, ns, nsub)

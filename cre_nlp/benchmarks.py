@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from .fe import Element, Frame2D
 
 # ---------------------------------------------------------------- cantilever
-CANTILEVER = dict(length=1.80, n_elements=15, E=2e11, A=1e-4, I=8.33e-10, rho=7800.0)
+CANTILEVER = {"length": 1.80, "n_elements": 15, "E": 2e11, "A": 1e-4, "I": 8.33e-10, "rho": 7800.0}
 CANTILEVER_SENSORS = tuple((n, "uy") for n in (3, 5, 7, 9, 11, 13, 15))
 CANTILEVER_MODES = 5
 
@@ -27,7 +27,7 @@ def cantilever():
 
 
 # ---------------------------------------------------------------- portal frame
-PORTAL = dict(E=2.1e11, rho=7850.0, A=53.8e-4, I=3692e-8, H=3.0, span=4.0, n_col=6, n_beam=8)
+PORTAL = {"E": 2.1e11, "rho": 7850.0, "A": 53.8e-4, "I": 3692e-8, "H": 3.0, "span": 4.0, "n_col": 6, "n_beam": 8}
 PORTAL_SENSORS = ((2, "ux"), (4, "ux"), (6, "ux"), *((n, "uy") for n in range(7, 15)),
                   (16, "ux"), (18, "ux"), (14, "ux"))
 PORTAL_MODES = 6

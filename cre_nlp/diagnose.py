@@ -412,8 +412,8 @@ def _sentence_at(par, value):
 def summary_text(dg):
     res, test = dg.result, dg.test
     g = dg.gain
-    out = [f"CRE diagnosis: {getattr(dg.model, 'name', 'model')} vs {test.source} "
-           f"({test.n_modes} modes, {len(test.sensors)} sensors)", ""]
+    out = [(f"CRE diagnosis: {getattr(dg.model, 'name', 'model')} vs {test.source} "
+            f"({test.n_modes} modes, {len(test.sensors)} sensors)"), ""]
     out.append("1. What the simulation gets wrong")
     out.append(f"  {'mode':>4} {'measured Hz':>11} {'model Hz':>10} {'err %':>7} {'MAC':>6}")
     fm, fb = g["frequencies"]["measured"], g["frequencies"]["before"]

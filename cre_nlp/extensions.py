@@ -58,7 +58,7 @@ def extend(frame, kinds=KINDS, element_types=("I", "A"), nodes=None, rigid=RIGID
     sel = set(frame.nodes) if nodes is None else set(nodes)
     missing = sel - set(frame.nodes)
     if missing:
-        raise InputError(f"{frame.source}: hypotheses at unknown node {sorted(missing)[0]}")
+        raise InputError(f"{frame.source}: hypotheses at unknown node {min(missing)}")
     cands = []
     if "element" in kinds:
         cands += [(e.id, t) for e in frame.elements for t in element_types]
@@ -94,7 +94,7 @@ def extend(frame, kinds=KINDS, element_types=("I", "A"), nodes=None, rigid=RIGID
             for e in els[1:]:
                 if (nid, e.id) in existing:
                     continue
-                ka, kb, _ = frame_parts_of(frame, e)
+                _, kb, _ = frame_parts_of(frame, e)
                 end = 2 if e.nodes[0] == nid else 5
                 hinges.append((nid, e.id, rigid * float(kb[end, end])))
                 cands.append(("hinge", nid, e.id))

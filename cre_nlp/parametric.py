@@ -305,7 +305,7 @@ class ParametricModel:
 
     def rigid_extensions(self, exclude=()):
         """Indices of spring extensions still at their rigid nominal (not rebased), not in ``exclude``."""
-        ex = set(int(j) for j in exclude)
+        ex = {int(j) for j in exclude}
         return [j for j, par in enumerate(self.parameters)
                 if j not in ex and par.kind in ("support_spring", "hinge_spring")
                 and par.bounds is not None and par.bounds[1] <= 1.0]
@@ -320,7 +320,7 @@ class ParametricModel:
         keep_dofs)``: the new model's parameter j is this model's
         ``keep_params[j]``; its DOF i was DOF ``keep_dofs[i]`` here.
         """
-        rigid = sorted(set(int(j) for j in rigid))
+        rigid = sorted({int(j) for j in rigid})
         if not rigid:
             return self, np.arange(self.n_params), np.arange(self.n_dofs)
         n = self.n_dofs

@@ -338,7 +338,7 @@ def make_executor(executor=None, scheduler=None, workers=1, module=None):
 def _fmt(sec):
     if not math.isfinite(sec):
         return "?"
-    sec = int(round(sec))
+    sec = round(sec)
     h, rem = divmod(sec, 3600)
     m, s = divmod(rem, 60)
     return f"{h}h{m:02d}m" if h else f"{m}m{s:02d}s" if m else f"{s}s"
@@ -620,9 +620,9 @@ def write_summary(study, rows, out_dir):
     if rows:
         parts += ["## Per group (medians over seeds)", "", group_table(rows, by), ""]
         try:
-            if "noise" in axes and any("hit" in r for r in rows):
-                if plot_hit_rate(rows, os.path.join(out_dir, "hit_rate_vs_noise.png")):
-                    parts += ["![hit rate vs noise](hit_rate_vs_noise.png)", ""]
+            if ("noise" in axes and any("hit" in r for r in rows)
+                    and plot_hit_rate(rows, os.path.join(out_dir, "hit_rate_vs_noise.png"))):
+                parts += ["![hit rate vs noise](hit_rate_vs_noise.png)", ""]
             if "dofs" in axes:
                 x = "n_dofs" if any("n_dofs" in r for r in rows) else "dofs"
                 y = "stage_seconds" if any("stage_seconds" in r for r in rows) else "wall_seconds"

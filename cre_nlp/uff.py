@@ -97,7 +97,7 @@ def _open(path):
     try:
         uff = pyuff.UFF(str(p))
         types = [int(t) for t in uff.get_set_types()]
-    except Exception as exc:  # pyuff raises bare Exceptions
+    except Exception as exc:  # noqa: BLE001  (pyuff raises bare Exceptions: one-line error)
         _fail(name, f"not a readable universal file (UFF): {exc}")
     if not types:
         _fail(name, "not a universal file (UFF): no datasets (blocks between lines holding -1) found")
@@ -108,7 +108,7 @@ def _open(path):
         count[t] = count.get(t, 0) + 1
         try:
             d = uff.read_sets(i)
-        except Exception as exc:
+        except Exception as exc:  # noqa: BLE001  (pyuff: any failure becomes a one-line error)
             _fail(name, f"dataset {t} record {count[t]} (dataset {i + 1} in the file): cannot be read "
                         f"(pyuff: {exc}); is the record truncated or garbled?")
         sets.append((t, count[t], d))
@@ -126,7 +126,7 @@ def _int_ids(name, where, values):
     for v in np.asarray(values, dtype=float).reshape(-1):
         if not math.isfinite(v) or v != round(v):
             _fail(name, f"{where}: node number {v!r} is not an integer")
-        out.append(int(round(v)))
+        out.append(round(v))
     return out
 
 
@@ -153,7 +153,7 @@ def _coordinate_systems(name, sets):
             return np.zeros(3), np.eye(3), 0, ""
         if c in chain:
             _fail(name, f"coordinate systems {' -> '.join(map(str, chain + (c,)))} refer to each other in a loop")
-        typ, ref, method, o, xp, xzp, where = raw[c]
+        typ, ref, _method, o, xp, xzp, where = raw[c]
         if not (np.all(np.isfinite(o)) and np.all(np.isfinite(xp)) and np.all(np.isfinite(xzp))):
             _fail(name, f"{where}: coordinate system {c} has NaN or inf in its definition")
         e1 = xp - o
@@ -501,7 +501,7 @@ def save_test_uff(path, test, model=None):
         sets.append(d)
     try:
         pyuff.UFF(str(p)).write_sets(sets, mode="overwrite")
-    except Exception as exc:
+    except Exception as exc:  # noqa: BLE001  (pyuff: any failure becomes a one-line error)
         _fail(name, f"cannot write the UFF file: {exc}")
     return path
 

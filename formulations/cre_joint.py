@@ -200,7 +200,6 @@ class JointNLP:
         opts = {"ipopt": ip, "print_time": False, "error_on_fail": False}
         self.warm_start = warm_start
         gg = ca.vertcat(*g)
-        self.hessian = hessian
         if hessian == "analytic":
             # the Lagrangian is at most bilinear: its Hessian written out block by block.  CasADi's
             # own (sparsity detection + colouring over all n q unknowns) grows like n^2: 16 of the

@@ -169,7 +169,7 @@ def add_directions(pm, basis, directions, q, drop=1e-13):
     if basis.modes is not None:
         phi = basis.modes.phi[:, :q]
     else:  # Krylov basis: the Ritz vectors of the reduced model stand for the modes
-        mu, Q = sla.eigh(basis.Mr, basis.Kr)
+        _, Q = sla.eigh(basis.Mr, basis.Kr)
         phi = basis.T @ Q[:, ::-1][:, :q]
     rhs = []
     for j in directions:

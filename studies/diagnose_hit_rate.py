@@ -45,9 +45,9 @@ def _one(structure, effect_name, seed, noise):
         dg = diagnose(model, test, draws=0)
         acc = dg.findings()
         hit = dg.verdict == "adequate"
-        return dict(structure=structure, effect="null", seed=seed, verdict=dg.verdict, hit=int(hit),
-                    within_tol=int(hit), wrong=int(bool(acc)), max_rel_err="", seconds=time.perf_counter() - t0,
-                    accepted="; ".join(h["text"] for h in acc))
+        return {"structure": structure, "effect": "null", "seed": seed, "verdict": dg.verdict, "hit": int(hit),
+                "within_tol": int(hit), "wrong": int(bool(acc)), "max_rel_err": "",
+                "seconds": time.perf_counter() - t0, "accepted": "; ".join(h["text"] for h in acc)}
     eff = next(e for e in EFFECTS if e.structure == structure and e.name == effect_name)
     model, test = simulated(eff, noise=noise, seed=seed)
     dg = diagnose(model, test, draws=0)
@@ -64,9 +64,9 @@ def _one(structure, effect_name, seed, noise):
         if rel > (0.30 if ex.kind.endswith("spring") else 0.20):
             within = False
     wrong = any(not any(ex.matches(h) for ex in exp) for h in acc)
-    return dict(structure=structure, effect=effect_name, seed=seed, verdict=dg.verdict, hit=int(hit),
-                within_tol=int(hit and within), wrong=int(wrong), max_rel_err=max(errs) if errs else "",
-                seconds=time.perf_counter() - t0, accepted="; ".join(h["text"] for h in acc))
+    return {"structure": structure, "effect": effect_name, "seed": seed, "verdict": dg.verdict, "hit": int(hit),
+            "within_tol": int(hit and within), "wrong": int(wrong), "max_rel_err": max(errs) if errs else "",
+            "seconds": time.perf_counter() - t0, "accepted": "; ".join(h["text"] for h in acc)}
 
 
 def _done(path):
@@ -82,8 +82,8 @@ def table(path):
     groups = {}
     for r in rows:
         groups.setdefault((r["structure"], r["effect"]), []).append(r)
-    out = ["| structure | hidden effect | runs | found (kind + place) | value within tol. | wrong findings | "
-           "median / 95th pct rel. error | median time s |", "|---|---|---|---|---|---|---|---|"]
+    out = [("| structure | hidden effect | runs | found (kind + place) | value within tol. | wrong findings | "
+            "median / 95th pct rel. error | median time s |"), "|---|---|---|---|---|---|---|---|"]
     for (s, e), rs in groups.items():
         n = len(rs)
         errs = np.array([float(r["max_rel_err"]) for r in rs if r["max_rel_err"] not in ("", None)])

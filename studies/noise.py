@@ -47,7 +47,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
-from cre_nlp.study import Study  # noqa: E402
+from cre_nlp.study import Study
 
 FORMULATIONS = ["cre_joint", "cre_reduced", "cre_eliminated", "eigensensitivity"]
 NOISE = [0.0, 0.25, 0.5, 1.0]  # fractions of PAPER_NOISE
@@ -56,7 +56,7 @@ HELD_OUT = 2
 TRUSS_STAGES = 1  # one stage of up to 4 parameters (the full 3-stage run takes ~80 s; see README)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def case(name):
     """(model, real structure, truth {key: factor}, sensors, q, Staged)."""
     from cre_nlp import Frame2D
@@ -159,7 +159,7 @@ def run(case_name, formulation, noise, seed):
         return metrics(res, truth, test_all, q, _real_pm(case_name))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _real_pm(case_name):
     return case(case_name)[1].parametric(parameters=[])
 

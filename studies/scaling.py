@@ -52,7 +52,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
-from cre_nlp.study import Study  # noqa: E402
+from cre_nlp.study import Study
 
 DOFS = [100, 1000, 10000, 50000, 100000, 200000]
 FORMULATIONS = ["cre_reduced", "cre_joint", "cre_eliminated", "eigensensitivity"]
@@ -64,7 +64,12 @@ CAPS = {"cre_reduced": 200000, "cre_joint": 10000, "cre_eliminated": 100000, "ei
 
 
 def frame_case(dofs):
-    from benchmarks.bench_core import building_frame, frame_for_dofs, frame_sensors, measured_modes
+    from benchmarks.bench_core import (
+        building_frame,
+        frame_for_dofs,
+        frame_sensors,
+        measured_modes,
+    )
 
     t0 = time.perf_counter()
     nb, ns, nsub = frame_for_dofs(dofs)
@@ -174,7 +179,7 @@ def summary(rows, out_dir):
                 eig.append(float(r["eigsh_seconds"]))
         lines.append(f"| {d} | " + " | ".join(cells) + f" | {np.median(eig):.3f} |" if eig else
                      f"| {d} | " + " | ".join(cells) + " | - |")
-    lines += ["", f"Cells: stage / eigsh ratio (stage seconds, peak resident memory of the run). Caps: "
+    lines += ["", "Cells: stage / eigsh ratio (stage seconds, peak resident memory of the run). Caps: "
               + ", ".join(f"{f} <= {c} DOFs" for f, c in CAPS.items())
               + f". Full-field selection timed up to {SELECT_LIMIT} DOFs."]
     return "\n".join(lines)

@@ -6,7 +6,7 @@ import pytest
 
 from cre_nlp import InputError
 from cre_nlp.localize import localize
-from cre_nlp.strategy import update
+from cre_nlp.strategy import Staged, update
 from cre_nlp.testdata import simulate_test
 from formulations import Correction, get, names
 
@@ -16,7 +16,8 @@ SHARED = pathlib.Path(__file__).resolve().parents[2] / "shared" / "data"
 
 @pytest.fixture(scope="module")
 def exact(request):
-    from conftest import A, E, I, L_BEAM, N_EL, RHO, SENSORS
+    from conftest import L_BEAM, N_EL, RHO, SENSORS, A, E, I
+
     from cre_nlp import Frame2D
 
     beam = Frame2D.beam(L_BEAM, N_EL, E, A, I, RHO, clamp=0)
@@ -77,7 +78,6 @@ def test_cre_joint_formulation_object_reproduces_the_built_in_joint_nlp(exact):
 
 def test_formulation_hook_rejects_sparse_selection_and_reduced_with_extensions(exact):
     from cre_nlp.errors import InputError
-    from cre_nlp.strategy import Staged
 
     beam, _, test, _ = exact
     with pytest.raises(InputError, match="cre_joint formulation only"):
@@ -153,24 +153,29 @@ def test_reduced_error_map_agrees_with_the_full_field_map_truss():
 
     case = load_case(str(pathlib.Path(__file__).resolve().parents[1] / "cases" / "garteur_truss.py"))
     pm = case.model.parametric()
-    d, L, Lr, size = _map_difference(pm, case.test)
-    assert d < 2e-3  # seen 6.7e-4 (basis 98 of 216 DOFs, 78 of them the sensors)
+    d, L, Lr, _ = _map_difference(pm, case.test)
+    assert d < 2e-3  # seen 8.8e-7 (basis 164 of 216 DOFs); 6.7e-4 before the block Krylov enrichment
     assert list(Lr.ranking()[:5]) == list(L.ranking()[:5])
 
 
 def test_reduced_on_a_larger_frame_matches_full_field_and_recovers_the_change():
     """~5,000-DOF building frame, one base column's I halved, 10 modes, 40 sensors."""
-    from benchmarks.bench_core import building_frame, frame_for_dofs, frame_sensors, measured_modes
+    from benchmarks.bench_core import (
+        building_frame,
+        frame_for_dofs,
+        frame_sensors,
+        measured_modes,
+    )
 
     nb, ns, nsub = frame_for_dofs(5000)
     frame, info = building_frame(nb, ns, nsub)
     pm = frame.parametric()
     real = frame.with_factors({(info["base_column"], "I"): 0.5}).parametric(parameters=[])
     test = measured_modes(real, frame_sensors(info, nb, ns, 40), 10)
-    d, L, Lr, size = _map_difference(pm, test)
+    d, _, _, size = _map_difference(pm, test)
     assert d < 2e-3 and size < 200
     res = update(frame, test, formulation=get("cre_reduced"), noise_floor_draws=0,
-                        strategy=__import__("cre_nlp.strategy", fromlist=["Staged"]).Staged(max_stages=2))
+                 strategy=Staged(max_stages=2))
     found = res.findings()
     assert found and (found[0]["element"], found[0]["type"]) == (info["base_column"], "I")
     assert found[0]["factor"] == pytest.approx(0.5, rel=5e-3)
@@ -181,7 +186,8 @@ def test_cre_joint_analytic_hessian_equals_casadi_ad(measurement):
     """The written-out Lagrangian Hessian (default) against CasADi's AD one, at a random
     point, multipliers and NLP parameters: I and A (stiffness and mass) free,
     orthogonality constraints on, both measurement norms."""
-    from conftest import A, E, I, L_BEAM, N_EL, RHO, SENSORS
+    from conftest import L_BEAM, N_EL, RHO, SENSORS, A, E, I
+
     from cre_nlp import Frame2D
     from formulations.cre_joint import JointNLP
 
