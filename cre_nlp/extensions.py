@@ -24,11 +24,19 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import InputError
+from .hypotheses import (
+    ELEMENT,
+    HINGE_SPRING,
+    KINDS,
+    POINT_MASS,
+    SUPPORT_SPRING,
+    FrameEdits,
+    kind,
+)
 
 #: "rigid" = this many times the DOF's own diagonal stiffness (frequencies within
 #: ~5e-8 of the rigid model on the cantilever; 1e8 already hits round-off)
 RIGID = 1e6
-KINDS = ("element", "point_mass", "support_spring", "hinge_spring")
 
 
 def _diag_stiffness(frame):
@@ -59,12 +67,13 @@ def extend(frame, kinds=KINDS, element_types=("I", "A"), nodes=None, rigid=RIGID
     missing = sel - set(frame.nodes)
     if missing:
         raise InputError(f"{frame.source}: hypotheses at unknown node {min(missing)}")
+    chosen = {kind(k) for k in kinds}
     cands = []
-    if "element" in kinds:
+    if ELEMENT in chosen:
         cands += [(e.id, t) for e in frame.elements for t in element_types]
     ext = frame
     kd = _diag_stiffness(frame)
-    if "support_spring" in kinds:
+    if SUPPORT_SPRING in chosen:
         supports = {n: tuple(d) for n, d in frame.supports.items()}
         springs = []
         for nid, dofs in frame.supports.items():
@@ -74,12 +83,12 @@ def extend(frame, kinds=KINDS, element_types=("I", "A"), nodes=None, rigid=RIGID
             for d in dofs:
                 if kd.get((nid, d), 0.0) > 0:
                     springs.append((nid, d, rigid * kd[(nid, d)]))
-                    cands.append(("spring", nid, d))
+                    cands.append((SUPPORT_SPRING.tag, nid, d))
                 else:
                     keep.append(d)
             supports[nid] = tuple(keep)
         ext = ext.with_supports({n: d for n, d in supports.items() if d}).with_springs(springs)
-    if "hinge_spring" in kinds:
+    if HINGE_SPRING in chosen:
         hinges = []
         by_node = {}
         for e in frame.elements:
@@ -97,12 +106,12 @@ def extend(frame, kinds=KINDS, element_types=("I", "A"), nodes=None, rigid=RIGID
                 _, kb, _ = frame_parts_of(frame, e)
                 end = 2 if e.nodes[0] == nid else 5
                 hinges.append((nid, e.id, rigid * float(kb[end, end])))
-                cands.append(("hinge", nid, e.id))
+                cands.append((HINGE_SPRING.tag, nid, e.id))
         ext = ext.with_hinges(hinges)
-    if "point_mass" in kinds:
+    if POINT_MASS in chosen:
         for nid in frame.nodes:
             if nid in sel and not {"ux", "uy"} <= set(frame.supports.get(nid, ())):
-                cands.append(("mass", nid))
+                cands.append((POINT_MASS.tag, nid))
     return ext, cands
 
 
@@ -132,28 +141,16 @@ def apply(frame, pm, p, keep=None):
     flexible.  Extensions left at their nominal stay rigid (the original model).
     """
     keep = [int(j) for j in np.flatnonzero(p)] if keep is None else [int(j) for j in keep]
-    factors, masses, springs, hinges = {}, {}, [], []
-    release = {}
+    ed = FrameEdits()
     for j in keep:
         par = pm.parameters[j]
-        v = par.value(p[j])
-        if par.kind == "element":
-            factors[par.key] = factors.get(par.key, 1.0) * v
-        elif par.kind == "point_mass":
-            masses[par.node] = masses.get(par.node, 0.0) + v
-        elif par.kind == "support_spring":
-            release.setdefault(par.node, set()).add(par.dof)
-            springs.append((par.node, par.dof, v))
-        elif par.kind == "hinge_spring":
-            hinges.append((par.node, par.element, v))
-        else:
-            raise InputError(f"cannot write parameter {par.key!r} of kind {par.kind!r} into a frame model")
-    out = frame.with_factors(factors) if factors else frame
-    if masses:
-        out = out.with_point_masses(masses)
-    if release:
-        sup = {n: tuple(d for d in dofs if d not in release.get(n, ())) for n, dofs in out.supports.items()}
-        out = out.with_supports({n: d for n, d in sup.items() if d}).with_springs(springs)
-    if hinges:
-        out = out.with_hinges(hinges)
+        par.hyp.write(par, par.value(p[j]), ed)
+    out = frame.with_factors(ed.factors) if ed.factors else frame
+    if ed.masses:
+        out = out.with_point_masses(ed.masses)
+    if ed.release:
+        sup = {n: tuple(d for d in dofs if d not in ed.release.get(n, ())) for n, dofs in out.supports.items()}
+        out = out.with_supports({n: d for n, d in sup.items() if d}).with_springs(ed.springs)
+    if ed.hinges:
+        out = out.with_hinges(ed.hinges)
     return out

@@ -17,13 +17,20 @@ import numpy as np
 import scipy.sparse as sp
 
 from .errors import InputError
+from .hypotheses import (
+    ELEMENT_TYPES,
+    EXTENSIONS,
+    HINGE_SPRING,
+    POINT_MASS,
+    SUPPORT_SPRING,
+)
 
 DOF_NAMES = ("ux", "uy", "rz")
 #: keys of model-extension parameters: ("mass", node), ("spring", node, dof), ("hinge", node, element)
-EXTENSION_KINDS = ("mass", "spring", "hinge")
+EXTENSION_KINDS = tuple(EXTENSIONS)
 #: factor bounds of a spring parameter relative to its stiffness in the model (softening only)
 SPRING_FACTOR_BOUNDS = (1e-9, 1.0)
-ELEMENT_PARAMETER_TYPES = ("I", "A", "E", "rho")
+ELEMENT_PARAMETER_TYPES = ELEMENT_TYPES
 PARAMETER_WORDS = {
     "I": "bending stiffness EI",
     "A": "cross-section area A (axial stiffness EA and mass)",
@@ -202,8 +209,8 @@ class Frame2D:
     def _extension_parameter(self, key, index, springs_by_key, adjacent, me):
         from .parametric import Parameter
 
-        kind = key[0]
-        if kind == "mass":
+        kind = EXTENSIONS.get(key[0])
+        if kind is POINT_MASS:
             if len(key) != 2 or key[1] not in self.nodes:
                 raise InputError(f"{self.source}: parameter {key!r}: a point mass needs a known node, e.g. ('mass', 11)")
             nid = key[1]
@@ -212,24 +219,24 @@ class Frame2D:
                 raise InputError(f"{self.source}: parameter {key!r}: both translations of node {nid} are fixed")
             m_ref = self.mass_scale()
             return Parameter(key=key, zone=adjacent.get(nid), dofs=dofs, dK=np.zeros((len(dofs), len(dofs))),
-                             dM=m_ref * np.eye(len(dofs)), bounds=(1.0, 21.0), kind="point_mass", node=nid,
+                             dM=m_ref * np.eye(len(dofs)), bounds=(1.0, 21.0), kind=POINT_MASS.name, node=nid,
                              scale=m_ref, text=f"point mass at node {nid}")
-        if kind in ("spring", "hinge"):
+        if kind is not None and kind.is_spring:
             if key not in springs_by_key:
-                what = "spring (node, dof)" if kind == "spring" else "hinge (node, element)"
+                what = "spring (node, dof)" if kind is SUPPORT_SPRING else "hinge (node, element)"
                 raise InputError(f"{self.source}: parameter {key!r}: the model has no such {what}")
             dofs, blk = springs_by_key[key]
             nid = key[1]
             k0 = float(abs(blk[0, 0]))
-            if kind == "spring":
+            if kind is SUPPORT_SPRING:
                 return Parameter(key=key, zone=adjacent.get(nid), dofs=dofs, dK=blk.copy(), dM=np.zeros_like(blk),
-                                 bounds=SPRING_FACTOR_BOUNDS, kind="support_spring", node=nid, dof=key[2],
+                                 bounds=SPRING_FACTOR_BOUNDS, kind=SUPPORT_SPRING.name, node=nid, dof=key[2],
                                  scale=k0, rebase=True, text=f"spring at node {nid} {key[2]}")
             return Parameter(key=key, zone=key[2], dofs=dofs, dK=blk.copy(), dM=np.zeros_like(blk),
-                             bounds=SPRING_FACTOR_BOUNDS, kind="hinge_spring", node=nid, dof="rz",
+                             bounds=SPRING_FACTOR_BOUNDS, kind=HINGE_SPRING.name, node=nid, dof="rz",
                              element=key[2], scale=k0, rebase=True,
                              text=f"joint of element {key[2]} at node {nid}")
-        raise InputError(f"{self.source}: unknown parameter kind {kind!r}; choose from {', '.join(EXTENSION_KINDS)}")
+        raise InputError(f"{self.source}: unknown parameter kind {key[0]!r}; choose from {', '.join(EXTENSION_KINDS)}")
 
     # ------------------------------------------------------------- validate
     def validate(self):
@@ -421,10 +428,10 @@ class Frame2D:
             i = index.get((nid, d))
             if i is None:
                 raise InputError(f"{self.source}: spring at node {nid} {d}: that DOF is fixed by a support")
-            spring_blocks.append((("spring", nid, d), np.array([i]), np.array([[kval]])))
+            spring_blocks.append(((SUPPORT_SPRING.tag, nid, d), np.array([i]), np.array([[kval]])))
         for nid, eid, kval in self.hinges:
             a, b = index[(nid, "rz")], index[(nid, f"rz@{eid}")]
-            spring_blocks.append((("hinge", nid, eid), np.array([a, b]), kval * np.array([[1.0, -1.0], [-1.0, 1.0]])))
+            spring_blocks.append(((HINGE_SPRING.tag, nid, eid), np.array([a, b]), kval * np.array([[1.0, -1.0], [-1.0, 1.0]])))
         pm_rows = []
         for nid, mval in self.point_masses.items():
             for d in ("ux", "uy"):

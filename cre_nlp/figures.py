@@ -31,6 +31,7 @@ import os
 import numpy as np
 
 from .errors import InputError
+from .hypotheses import ELEMENT, SUBSTRUCTURE, kind
 
 DPI = 120
 TOP = 10  # rows of the ranked error table
@@ -65,16 +66,7 @@ def _save(plt, fig, path, crop=False):
 
 def param_label(item):
     """'element 8: I', 'substructure K3', 'point mass at node 11', ... from a describe() dict."""
-    kind = item.get("kind", "element" if "element" in item else "substructure")
-    if kind == "point_mass":
-        return f"point mass at node {item['node']}"
-    if kind == "support_spring":
-        return f"support spring at node {item['node']} {item['dof']}"
-    if kind == "hinge_spring":
-        return f"joint of element {item['element']} at node {item['node']}"
-    if kind == "element":
-        return f"element {item['element']}: {item['type']}"
-    return f"substructure {item['name']}"
+    return kind(item.get("kind", ELEMENT.name if "element" in item else SUBSTRUCTURE.name)).label(item)
 
 
 def param_zone(item, zones):
@@ -111,7 +103,7 @@ def final_corrections(d):
     """{element id: [(type, factor), ...]} of the findings (final factors > 1% off)."""
     out = {}
     for f in d.get("findings", []):
-        if f.get("kind", "element") == "element" and "element" in f and "type" in f:
+        if kind(f.get("kind", ELEMENT.name)) is ELEMENT and "element" in f and "type" in f:
             out.setdefault(f["element"], []).append((f["type"], float(f.get("factor", f.get("value")))))
     return out
 
@@ -487,7 +479,7 @@ def markdown(d, figures, structure_note=None):
                    f"{_g(sv.get('orthogonality_residual'), '.2g')}."), ""]
         if st["corrections"] and sv is not None:
             L += ["Values after the stage: " + "; ".join(
-                f"{_esc(param_label(c))} " + (f"x{c['factor']:.4f}" if c.get("kind", "element") in ("element", "substructure")
+                f"{_esc(param_label(c))} " + (f"x{c['factor']:.4f}" if kind(c.get("kind", ELEMENT.name)).is_factor
                                               else f"{c['value']:.4g}") for c in st["corrections"]) + ".", ""]
     L += ["## MAC", ""]
     if "mac" in figures:

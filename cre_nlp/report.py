@@ -75,19 +75,19 @@ def summary_text(res):
             out.append("  candidates by CRE removed if freed alone:")
             for s in st.scores[:5]:
                 par = pm.parameters[s.index]
-                val = (f"factor {s.factor_alone:.3f}" if par.kind in ("element", "substructure")
+                val = (f"factor {s.factor_alone:.3f}" if par.hyp.is_factor
                        else f"value {s.value_alone:.3g} {par.unit}")
                 out.append(f"    {_key_label(pm, s.key):<60} {100 * s.removal:6.1f}%  {val}")
         for s in st.selected:
             out.append(f"  selected: {_key_label(pm, s.key)} -- {s.reason}")
         if st.solver is not None:
             sv = st.solver
-            out.append(f"  joint NLP (IPOPT/MUMPS): {sv.status}, {sv.iterations} iterations, {sv.seconds:.3f} s "
+            out.append(f"  correction ({res.formulation}): {sv.status}, {sv.iterations} iterations, {sv.seconds:.3f} s "
                        f"(build {sv.build_seconds:.3f} s); equilibrium residual {st.equilibrium_residual:.1e}, "
                        f"orthogonality residual {st.orthogonality_residual:.1e}")
             for j in st.active:
                 par = pm.parameters[j]
-                if par.kind in ("element", "substructure"):
+                if par.hyp.is_factor:
                     out.append(f"    {par.text}: factor {1 + st.p_before[j]:.4f} -> {1 + st.p_after[j]:.4f}")
                 else:
                     out.append(f"    {par.text}: {par.value(st.p_before[j]):.4g} -> {par.value(st.p_after[j]):.4g} {par.unit}")
@@ -147,6 +147,8 @@ def result_dict(res):
         "pairing": {"initial_fe_modes": (res.initial_pairing.fe + 1).tolist(),
                     "updated_fe_modes": (res.updated_pairing.fe + 1).tolist(),
                     "messages": list(res.initial_pairing.messages)},
+        "formulation": res.formulation,
+        "selection": res.selection,
         "stages": stages,
         "findings": res.findings(),
         "stop_reason": res.stop_reason,
