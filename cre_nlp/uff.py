@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
+from .files import read_bytes
 from .testdata import TestData
 
 __all__ = ["UFFWarning", "load_test_uff", "save_test_uff"]
@@ -87,7 +88,6 @@ def _pyuff():
 # --------------------------------------------------------------------------
 def _open(path):
     """(name, list of (type, number among its type, dset)) of the datasets we use."""
-    from .io import read_bytes
 
     p = Path(path)
     head, name = read_bytes(p, limit=1 << 16)
