@@ -12,8 +12,10 @@ states what a diagnosis must report: kind, location and value.
 """
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
+from .errors import InputError
 from .fe import Element, Frame2D
 
 # ---------------------------------------------------------------- cantilever
@@ -129,3 +131,110 @@ def simulated(effect, noise=(0.0, 0.0), seed=0):
     build, sensors, n_modes = STRUCTURES[effect.structure]
     model = build()
     return model, simulate_test(effect.real(model), sensors=list(sensors), n_modes=n_modes, noise=noise, seed=seed)
+
+
+# ---------------------------------------------------------------- building frames
+#: steel, and the sections of the building frames: HEB 300 columns, IPE 400 beams (strong axis;
+#: A and I_y from the standard section tables)
+STEEL = {"E": 2.1e11, "rho": 7850.0}
+HEB300 = {"A": 149.1e-4, "I": 25170e-8}
+IPE400 = {"A": 84.46e-4, "I": 23130e-8}
+BUILDING_MODES = 6
+#: (bays, storeys) of the scaling frames (split = 2): 48, 153, 357, 759, 3000 and 9990 free DOFs
+BUILDING_SIZES = ((2, 2), (5, 3), (5, 7), (7, 11), (16, 20), (24, 45))
+#: stiffness of the hidden flexible joint in units of the beam's EI / L (EN 1993-1-8, 5.2.2.5:
+#: rigid above 25 EI/L in an unbraced frame, nominally pinned below 0.5 EI/L)
+JOINT_STIFFNESS = 1.0
+
+
+def building_dofs(bays, storeys, split=2):
+    """Free DOFs of ``building(bays, storeys, split)``: 3 per node above the clamped bases."""
+    members = (2 * bays + 1) * storeys
+    return 3 * ((bays + 1) * storeys + (split - 1) * members)
+
+
+def building_joint(bays, i, j):
+    """Node at column line ``i`` (0 .. bays, from the left) and floor ``j`` (0 = base)."""
+    return j * (bays + 1) + i
+
+
+def _beam_member(bays, storeys, i, j):
+    """Member number (0-based, columns first) of the beam of bay ``i`` at floor ``j``."""
+    return (bays + 1) * storeys + (j - 1) * bays + i
+
+
+def building_beam_elements(bays, storeys, split, i, j):
+    """Element ids of the beam of bay ``i`` (0 .. bays - 1) at floor ``j`` (1 .. storeys), left to right."""
+    m = _beam_member(bays, storeys, i, j)
+    return tuple(range(m * split + 1, m * split + split + 1))
+
+
+def building_midspan(bays, storeys, split, i, j):
+    """Node at (or, for an odd ``split``, just left of) mid-span of the beam of bay ``i``, floor ``j``."""
+    if split == 1:
+        raise InputError("building: a beam of one element has no mid-span node; use split >= 2")
+    m = _beam_member(bays, storeys, i, j)
+    first = (bays + 1) * (storeys + 1) + m * (split - 1)  # its first internal node
+    return first + split // 2 - 1
+
+
+def building(bays, storeys, split=2, bay=6.0, storey=3.5, column=HEB300, beam=IPE400, E=STEEL["E"],
+             rho=STEEL["rho"], name=None):
+    """Plane steel frame of ``bays`` x ``storeys``, bases clamped, every member in ``split`` elements.
+
+    ``column`` and ``beam`` give each member type's section ({"A": m^2, "I": m^4}).  Numbering:
+    the joints first, node ``building_joint(bays, i, j)`` at column line i, floor j; then each
+    member's internal nodes in member order.  Members: the columns storey by storey (left to
+    right within a storey), then the beams floor by floor (left to right); each member's
+    elements are numbered consecutively from its bottom or left end, from 1.
+    """
+    if not (isinstance(bays, int) and isinstance(storeys, int) and isinstance(split, int)):
+        raise InputError("building: bays, storeys and split must be integers")
+    if bays < 1 or storeys < 1 or split < 1:
+        raise InputError(f"building: bays, storeys and split must be >= 1, got {bays}, {storeys}, {split}")
+    nodes = {building_joint(bays, i, j): (i * bay, j * storey)
+             for j in range(storeys + 1) for i in range(bays + 1)}
+    members = [(building_joint(bays, i, j - 1), building_joint(bays, i, j), column)
+               for j in range(1, storeys + 1) for i in range(bays + 1)]
+    members += [(building_joint(bays, i, j), building_joint(bays, i + 1, j), beam)
+                for j in range(1, storeys + 1) for i in range(bays)]
+    elements = []
+    next_node = len(nodes)
+    for a, b, sec in members:
+        (xa, ya), (xb, yb) = nodes[a], nodes[b]
+        chain = [a]
+        for k in range(1, split):
+            nodes[next_node] = (xa + (xb - xa) * k / split, ya + (yb - ya) * k / split)
+            chain.append(next_node)
+            next_node += 1
+        chain.append(b)
+        for n1, n2 in itertools.pairwise(chain):
+            elements.append(Element(len(elements) + 1, (n1, n2), E, sec["A"], sec["I"], rho))
+    supports = {building_joint(bays, i, 0): ("ux", "uy", "rz") for i in range(bays + 1)}
+    return Frame2D(nodes=nodes, elements=tuple(elements), supports=supports,
+                   name=name or f"steel building frame, {bays} bays x {storeys} storeys (HEB 300 / IPE 400)")
+
+
+def building_sensors(bays, storeys, split=2):
+    """ux at every floor of both outer column lines, uy at every beam's mid-span."""
+    out = []
+    for j in range(1, storeys + 1):
+        out += [(building_joint(bays, 0, j), "ux"), (building_joint(bays, bays, j), "ux")]
+        out += [(building_midspan(bays, storeys, split, i, j), "uy") for i in range(bays)]
+    return tuple(out)
+
+
+def building_joint_effect(bays, storeys, split=2, stiffness=JOINT_STIFFNESS, bay=6.0, beam=IPE400, E=STEEL["E"]):
+    """A flexible beam-to-column joint hidden in the "real" building.
+
+    The left end of the beam right of column line ``max(1, bays // 2)`` (an interior column when
+    ``bays`` >= 2) at the middle floor ``(storeys + 1) // 2`` is joined to the column by a
+    rotational spring of ``stiffness`` x EI / L of the beam (L the bay), i.e. a semi-rigid joint
+    (default 1 EI/L: between EN 1993-1-8's pinned, 0.5, and rigid, 25, limits).
+    """
+    i = min(max(1, bays // 2), bays - 1) if bays >= 2 else 0
+    j = (storeys + 1) // 2
+    node = building_joint(bays, i, j)
+    element = building_beam_elements(bays, storeys, split, i, j)[0]
+    k = stiffness * E * beam["I"] / bay
+    return Effect(f"flexible joint at node {node}", f"building {bays}x{storeys}", hinges=((node, element, k),))
