@@ -36,8 +36,6 @@ matrix row k - 1.
 
 Run:  cre-nlp run cases/footbridge.py   (or python cases/footbridge.py)
 """
-import contextlib
-import ctypes
 import math
 import os
 import pathlib
@@ -47,13 +45,11 @@ import warnings
 import numpy as np
 import scipy.io as sio
 import scipy.sparse as sp
+from threadpoolctl import threadpool_limits
 
-from cre_nlp import strategy as _strategy_module
+from cre_nlp import ParametricModel, Staged, TestData, update
 from cre_nlp.errors import InputError
-from cre_nlp.parametric import ParametricModel
-from cre_nlp.screening import Screener
-from cre_nlp.strategy import Staged, update
-from cre_nlp.testdata import PairingWarning, TestData, pair_modes
+from cre_nlp.testdata import PairingWarning, pair_modes
 
 ENV_VAR = "CRE_NLP_SMU_DATA"
 DEFAULT_DATA = (pathlib.Path(__file__).resolve().parents[1].parent / "shared" / "data"
@@ -155,7 +151,7 @@ pm, test = load_footbridge()
 # - max_stages = 3: every stage costs a joint NLP of 9460 field unknowns
 #   (10-40 s here, see the notes at the end); with all 5 modes the update
 #   stops after one correction anyway (stage 2 is below the noise floor).
-strategy = Staged(r=0.1, max_stages=3, max_per_stage=1)
+strategy = Staged(r=0.1, max_stages=3, max_per_stage=1, selection="greedy")
 # MUMPS ordering METIS (also the library default now; measured about 2x faster than QAMD here)
 IPOPT_OPTIONS = {"mumps_pivot_order": 5}
 
@@ -176,8 +172,9 @@ IPOPT_OPTIONS = {"mumps_pivot_order": 5}
 
 
 def update_footbridge(model, data, strategy=strategy, progress=None):
-    """``update`` with this case's solver settings and the speed workarounds below."""
-    with speedups():
+    """``update`` with this case's settings (dense LAPACK on one BLAS thread: on a shared
+    2-core machine the multi-threaded dense eigen-solutions were 10-30 times slower)."""
+    with threadpool_limits(limits=1, user_api="blas"):
         return update(model, data, strategy=strategy, progress=progress, ipopt_options=IPOPT_OPTIONS)
 
 
@@ -186,215 +183,11 @@ def run(progress=None, data_dir=None, strategy=strategy):
     model, data = (pm, test) if data_dir is None else load_footbridge(data_dir)
     say = progress or (lambda s: None)
     t0 = time.perf_counter()
-    with speedups():
+    with threadpool_limits(limits=1, user_api="blas"):
         for line in nominal_lines(model, data):
             say(line)
     say(f"(nominal modes {time.perf_counter() - t0:.2f} s)")
     return update_footbridge(model, data, strategy=strategy, progress=progress)
-
-
-# %% Speed workarounds still outside the library (see the README notes)
-# With the library alone one update of this 946-DOF model takes about an hour:
-# 1. screening.Screener forms a dense KKT inverse (2 x 946)^2 per mode and, per
-#    candidate and mode, a non-symmetric eigen-decomposition of size
-#    2 rank(dK_j) -- 1620 for the steel frame -- recomputed at each of the 5
-#    refinement levels of best(): 290 s for the frame alone, 216-650 s per
-#    screening (1-2 BLAS threads), 9 screenings per update (8 for the noise
-#    floor).  FastScreener below gives the same numbers (to 1e-10) in 2-3 s.
-# 2. (fixed in the library) localize.solve_pairs factorized the KKT with SuperLU
-#    MMD_AT_PLUS_A: 0.8 s per mode here (fill 1.8e6); it now uses COLAMD: 0.12 s.
-# 3. OpenBLAS threads: on this shared 2-core machine multi-threaded dense
-#    LAPACK is 10-30x slower than single-threaded (Cholesky of K, 946: 1.6 s
-#    vs 0.03 s; the dense generalized eigh of pm.modes: 8 s vs 0.3 s).
-def _psd_factors(model):
-    """Per parameter: (dofs, B) with dK_j = B B^T on its DOFs (stiffness parts are PSD)."""
-    got = model._cache.get("footbridge_psd_factors")
-    if got is None:
-        tk = model.triplets("K")
-        got = []
-        for j in range(model.n_params):
-            mk = tk.owner == j
-            dofs = np.unique(np.concatenate([tk.rows[mk], tk.cols[mk]]))
-            dk = np.zeros((len(dofs), len(dofs)))
-            np.add.at(dk, (np.searchsorted(dofs, tk.rows[mk]), np.searchsorted(dofs, tk.cols[mk])), tk.vals[mk])
-            s, u = np.linalg.eigh(0.5 * (dk + dk.T))
-            top = max(float(s.max()), 0.0)
-            if s.min() < -1e-9 * top:
-                return None  # not PSD: the library's screener is used
-            keep = s > 1e-12 * top
-            got.append((dofs, u[:, keep] * np.sqrt(s[keep])))
-        model._cache["footbridge_psd_factors"] = got
-    return got
-
-
-class FastScreener:
-    """Drop-in for ``cre_nlp.screening.Screener`` (same ``best``) for stiffness-only,
-    positive semi-definite parameters; exact up to round-off.
-
-    Eliminating w from the localization KKT system gives, per mode,
-    E^2 = um^T (C^-1 + F)^-1 um with C = c G, Z = K - lam M and
-    F = Pi Z^-1 K Z^-1 Pi^T = Pi Z^-1 Pi^T + lam X^T M X, X = Z^-1 Pi^T.
-    For p_j + d with dK_j = B B^T: N = B^T Z^-1 B = V diag(nu) V^T, and
-    Z(d)^-1 = Z^-1 - Z^-1 B V diag(w) V^T B^T Z^-1, w = d / (1 + d nu), so
-    with Bx = V^T B^T X and Y = M^1/2 Z^-1 B V (mass DOFs only)
-        F(d) = Pi Z^-1 Pi^T - Bx^T diag(w) Bx + lam R^T R,  R = M^1/2 X - Y diag(w) Bx.
-    One symmetric eigen-decomposition per candidate and mode (cached over the
-    refinement levels of best()), then O(n_mass rank(B) n_sensors) per trial d.
-    """
-
-    best = Screener.best  # the library's 1-D search, unchanged
-
-    def __init__(self, model, test, L, p, factors):
-        self.pm, self.test, self.L = model, test, L
-        self.p = np.asarray(p, float)
-        c = L.r / (1 - L.r)
-        K, M = model.K(self.p), model.M(self.p)
-        Kd, Md = K.toarray(), M.toarray()
-        idx = L.sensor_idx
-        mdiag = np.diag(Md)
-        if np.count_nonzero(Md - np.diag(mdiag)) or np.any(mdiag < 0):
-            raise np.linalg.LinAlgError("FastScreener needs a diagonal mass matrix")
-        self.mass = np.flatnonzero(mdiag)
-        self.sqm = np.sqrt(mdiag[self.mass])
-        self.um = L.um
-        self.Cinv = np.linalg.inv(L.G) / c
-        self.factors = factors
-        self.Zinv, self.X0, self.H0, self.Xm = [], [], [], []
-        for lam in test.lam:
-            Zi = np.linalg.inv(Kd - lam * Md)
-            Zi = _sym(Zi)
-            X0 = Zi[:, idx]
-            self.Zinv.append(Zi)
-            self.X0.append(X0)
-            self.H0.append(_sym(X0[idx]))
-            self.Xm.append(self.sqm[:, None] * X0[self.mass])
-        self.base = np.array([self._energy(i, self._F(i, np.zeros(1), None))[0] for i in range(test.n_modes)])
-        self._dec = {}
-
-    def _F(self, i, deltas, dec):
-        """F(d) of mode i for every d in ``deltas``: (n_trials, m, m)."""
-        lam = self.test.lam[i]
-        if dec is None:
-            R = self.Xm[i][None]
-            F = self.H0[i][None] + lam * (R.transpose(0, 2, 1) @ R)
-            return F
-        nu, Bx, Y, YtY, XtY = dec
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            w = deltas[:, None] / (1.0 + deltas[:, None] * nu[None, :])  # (nd, rho)
-        T = w[:, :, None] * Bx[None, :, :]  # diag(w) Bx, (nd, rho, m)
-        Tt = T.transpose(0, 2, 1)
-        if Y is None:  # low rank: R^T R = Xm^T Xm - 2 sym(Xm^T Y T) + T^T (Y^T Y) T
-            XYT = XtY[None] @ T
-            RtR = (self.Xm[i].T @ self.Xm[i])[None] - XYT - XYT.transpose(0, 2, 1) + Tt @ (YtY[None] @ T)
-        else:
-            R = self.Xm[i][None] - Y[None] @ T
-            RtR = R.transpose(0, 2, 1) @ R
-        F = self.H0[i][None] - Bx.T[None] @ T + lam * RtR
-        return 0.5 * (F + F.transpose(0, 2, 1))
-
-    def _energy(self, i, F):
-        """um^T (C^-1 + F_k)^-1 um for a stack F (n_trials, m, m); inf where not finite/singular."""
-        u = self.um[:, i]
-        out = np.full(len(F), np.inf)
-        ok = np.all(np.isfinite(F), axis=(1, 2))
-        if ok.any():
-            A = self.Cinv[None] + F[ok]
-            try:
-                out[ok] = np.einsum("m,km->k", u, np.linalg.solve(A, np.broadcast_to(u, (len(A), len(u)))[..., None])[..., 0])
-            except np.linalg.LinAlgError:  # one singular trial: take them one by one
-                vals = []
-                for a in A:
-                    try:
-                        vals.append(float(u @ np.linalg.solve(a, u)))
-                    except np.linalg.LinAlgError:
-                        vals.append(np.inf)
-                out[ok] = vals
-        return out
-
-    def _decomposition(self, j):
-        dec = self._dec.get(j)
-        if dec is None:
-            dofs, B = self.factors[j]
-            dec = []
-            for i in range(self.test.n_modes):
-                Zi = self.Zinv[i]
-                nu, V = np.linalg.eigh(_sym(B.T @ Zi[np.ix_(dofs, dofs)] @ B))
-                BV = B @ V
-                Bx = BV.T @ self.X0[i][dofs]
-                Y = self.sqm[:, None] * (Zi[np.ix_(self.mass, dofs)] @ BV)
-                if len(nu) < len(self.mass) // 2:  # Gram form is cheaper per trial
-                    dec.append((nu, Bx, None, Y.T @ Y, self.Xm[i].T @ Y))
-                else:
-                    dec.append((nu, Bx, Y, None, None))
-            self._dec[j] = dec
-        return dec
-
-    def objective(self, j, deltas):
-        """Sum over modes of E_i^2 with p_j changed by each of ``deltas``."""
-        deltas = np.atleast_1d(np.asarray(deltas, float))
-        total = np.zeros(len(deltas))
-        for i, dec in enumerate(self._decomposition(j)):
-            total += self._energy(i, self._F(i, deltas, dec))
-        return total
-
-
-def _sym(a):
-    return 0.5 * (a + a.T)
-
-
-def _screener(model, test, L, p):
-    """What ``strategy.select_candidates`` constructs: FastScreener when it applies."""
-    factors = None if model.triplets("M").vals.size else _psd_factors(model)
-    if factors is not None:
-        try:
-            return FastScreener(model, test, L, p, factors)
-        except np.linalg.LinAlgError:  # lam_i exactly an eigenvalue of the model: Z singular
-            pass
-    return Screener(model, test, L, p)
-
-
-def _openblas_handles():
-    """(set, get) thread functions of every OpenBLAS loaded in this process (Linux; else none)."""
-    try:
-        with open("/proc/self/maps") as fh:
-            paths = sorted({ln.split()[-1] for ln in fh if "openblas" in ln.lower() and ln.split()[-1].startswith("/")})
-    except OSError:
-        return []
-    out = []
-    for path in paths:
-        try:
-            lib = ctypes.CDLL(path)
-        except OSError:
-            continue
-        for suffix in ("64_", "", "_64_"):
-            for stem in ("scipy_openblas", "openblas"):
-                try:
-                    s, g = getattr(lib, f"{stem}_set_num_threads{suffix}"), getattr(lib, f"{stem}_get_num_threads{suffix}")
-                except AttributeError:
-                    continue
-                out.append((s, g))
-                break
-            else:
-                continue
-            break
-    return out
-
-
-@contextlib.contextmanager
-def speedups(blas_threads=1):
-    """Within: FastScreener, OpenBLAS on ``blas_threads`` threads."""
-    old = _strategy_module.Screener
-    handles = _openblas_handles() if blas_threads else []
-    before = [g() for _, g in handles]
-    _strategy_module.Screener = _screener
-    for s, _ in handles:
-        s(blas_threads)
-    try:
-        yield
-    finally:
-        _strategy_module.Screener = old
-        for (s, _), n in zip(handles, before):
-            s(n)
 
 
 if __name__ == "__main__":

@@ -54,15 +54,59 @@ def _write_json(path, data):
         raise InputError(f"{path}: cannot write the JSON report: {exc.strerror}") from None
 
 
-def _staged_from_args(args):
+def _staged_from_args(args, **defaults):
     from .strategy import Staged
 
-    kw = {}
-    if args.r:
+    kw = dict(defaults)
+    if getattr(args, "r", None):
         kw["r"] = tuple(args.r)
     if args.max_stages is not None:
         kw["max_stages"] = args.max_stages
+    kw["selection"] = args.selection
     return Staged(**kw)
+
+
+def _ipopt_value(text):
+    for conv in (int, float):
+        try:
+            return conv(text)
+        except ValueError:
+            pass
+    return text
+
+
+def ipopt_options(items):
+    """{key: value} from ``--ipopt KEY=VALUE`` items (ints and floats converted), or None."""
+    if not items:
+        return None
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip() or not value.strip():
+            raise InputError(f"--ipopt: expected KEY=VALUE (e.g. max_iter=200), got {item!r}")
+        out[key.strip()] = _ipopt_value(value.strip())
+    return out
+
+
+def _formulation_from_args(args):
+    from formulations import get, names
+
+    if args.formulation is None:
+        return None
+    if args.formulation not in names():
+        raise InputError(f"--formulation: unknown formulation {args.formulation!r}; choose from {', '.join(names())}")
+    return get(args.formulation)
+
+
+def _add_solver_arguments(p):
+    p.add_argument("--selection", choices=("auto", "greedy", "sparse"), default="auto",
+                   help="how a stage picks the parameters it frees (default auto: the sparse joint fit, "
+                        "greedy when the candidates include springs)")
+    p.add_argument("--formulation", metavar="NAME", default=None,
+                   help="the correction formulation (default cre_joint; also cre_reduced, cre_eliminated, "
+                        "eigensensitivity)")
+    p.add_argument("--ipopt", metavar="KEY=VALUE", action="append", default=None,
+                   help="an IPOPT option for the NLP formulations (repeatable), e.g. --ipopt max_iter=200")
 
 
 def main(argv=None):
@@ -79,6 +123,7 @@ def main(argv=None):
     p_upd.add_argument("--updated-model", metavar="OUT", help="write the updated model (same JSON format)")
     p_upd.add_argument("--node-tol", type=float, metavar="METRES", help="UFF test: map test nodes to the nearest "
                        "model node within this distance (default: by id, else 1%% of the model's size)")
+    _add_solver_arguments(p_upd)
     p_dia = sub.add_parser("diagnose", help="what the model gets wrong, the cause in words, the model "
                            "extended, and the gain (MODEL JSON, TEST JSON or UFF)")
     p_dia.add_argument("model")
@@ -97,6 +142,7 @@ def main(argv=None):
                        help="write the corrected and extended model (same JSON format)")
     p_dia.add_argument("--node-tol", type=float, metavar="METRES", help="UFF test: map test nodes to the nearest "
                        "model node within this distance")
+    _add_solver_arguments(p_dia)
     p_std = sub.add_parser("study", help="run a study script (studies/*.py): a grid of runs, resumable, "
                            "on a local or remote Dask cluster")
     from .study import add_arguments as _study_arguments
@@ -123,7 +169,8 @@ def main(argv=None):
 
                 frame, candidates = io.load_model(args.model)
                 test = io.load_test(args.test, model=frame, tol=args.node_tol)
-                result = update(frame, test, _staged_from_args(args), candidates=candidates, progress=progress)
+                result = update(frame, test, _staged_from_args(args), candidates=candidates, progress=progress,
+                                formulation=_formulation_from_args(args), ipopt_options=ipopt_options(args.ipopt))
                 if args.updated_model:
                     io.save_model(args.updated_model, updated_frame(frame, result), candidates)
         if args.json:  # results first, so that nothing is lost if printing fails
@@ -153,8 +200,7 @@ def main(argv=None):
 def _diagnose_from_args(args, progress):
     from . import io
     from .diagnose import diagnose
-    from .extensions import KINDS
-    from .strategy import Staged
+    from .hypotheses import KINDS
 
     frame, candidates = io.load_model(args.model)
     if candidates is not None:
@@ -168,9 +214,10 @@ def _diagnose_from_args(args, progress):
     held = "auto" if args.held_out is None else (args.held_out or None)
     if args.draws < 0:
         raise InputError(f"--draws must be >= 0, got {args.draws}")
-    strategy = Staged(max_stages=args.max_stages or 4, noise_floor_draws=12, floor_rule="z99")
+    strategy = _staged_from_args(args, max_stages=4, noise_floor_draws=12, floor_rule="z99")
     dg = diagnose(frame, test, kinds=kinds, strategy=strategy, noise=args.noise, held_out=held,
-                  draws=args.draws, n_modes=args.n_modes, progress=progress)
+                  draws=args.draws, n_modes=args.n_modes, progress=progress,
+                  formulation=_formulation_from_args(args), ipopt_options=ipopt_options(args.ipopt))
     if args.updated_model and dg.updated_model is not None:
         io.save_model(args.updated_model, dg.updated_model)
     return dg
@@ -179,8 +226,8 @@ def _diagnose_from_args(args, progress):
 def updated_frame(frame, result):
     """The Frame2D with the update's factors applied (element parameters only)."""
     factors = {}
-    for _, key, fac in result.corrections():
-        if len(key) == 2:
+    for j, key, fac in result.corrections():
+        if result.model.parameters[j].hyp.is_factor:
             factors[key] = factors.get(key, 1.0) * fac
     return frame.with_factors(factors)
 

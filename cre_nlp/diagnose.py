@@ -38,9 +38,11 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .errors import InputError
-from .extensions import KINDS, apply, extend
+from .extensions import apply, extend
+from .hypotheses import ELEMENT, KINDS, kind
 from .localize import localize
-from .strategy import Staged, localize_working, update, working
+from .localizer.noise import resampled
+from .strategy import Staged, update
 from .testdata import PairingWarning, TestData, mac, pair_modes
 
 #: relative (frequency, shape) std assumed when the test states none: 0.5 % and 3 %
@@ -49,7 +51,7 @@ DEFAULT_NOISE = (0.005, 0.03)
 
 @dataclass(frozen=True)
 class Hypothesis:
-    kind: str  # "element" | "point_mass" | "support_spring" | "hinge_spring" | "substructure"
+    kind: str  # the name of a cre_nlp.hypotheses kind
     key: tuple
     value: float  # factor (element), kg, N/m or N m/rad
     unit: str
@@ -58,6 +60,10 @@ class Hypothesis:
     accepted: bool
     text: str
     location: dict  # element/type or node/dof (describe())
+
+    @property
+    def kind_type(self):
+        return kind(self.kind)
 
     def to_dict(self):
         d = {**self.location, "kind": self.kind, "value": _num(self.value), "unit": self.unit,
@@ -140,36 +146,25 @@ def compare(pm, test, n_fe=None, p=None):
     return f, _pct(f, test.freq), m, pr
 
 
-def _perturbed(test, noise, rng):
-    """A draw of the noise around the measured data (multiplicative, like simulate_test)."""
-    sf, ss = noise
-    f = test.freq * (1 + sf * rng.standard_normal(test.n_modes))
-    s = test.shapes * (1 + ss * rng.standard_normal(test.shapes.shape))
-    return TestData(test.sensors, f, s, test.freq_std, test.shape_std, source="resampled test")
+def _refit(res, test, p_start, free, r, form=None):
+    """The update's formulation over the parameters ``free`` on ``test``, from ``p_start``
+    (the working model of the result, ``UpdateResult.working``); returns p or None."""
+    from formulations import resolve
 
-
-def _refit(res, test, p_start, free, r):
-    """Joint NLP over the parameters ``free`` on ``test``, from ``p_start``; returns p or None."""
-    from formulations.cre_joint import JointNLP
-
-    pm = res.model
-    w = working(pm, free)
-    pos = {int(j): k for k, j in enumerate(w.keep_p)}
-    act = [pos[j] for j in free]
+    form = form or resolve(res.formulation)
+    w = res.working(free)
+    act = w.indices(free)
+    q0 = w.p(p_start)
     idx = w.model.sensor_index(test.sensors, test.source)
-    L = localize_working(pm, test, r, p_start, free, weighting=res.settings.weighting)
+    L = localize(w.model, test, r=r, p=q0, sensor_idx=idx, weighting=res.settings.weighting)
     if L.eps < 1e-6:  # already at round-off: nothing to refit
-        return p_start.copy()
-    nlp = JointNLP(w.model, test, act, w.p(p_start), idx,
-                   measurement="guyan" if L.weighting == "guyan" else "matrix")
-    fb = pm.factor_bounds(res.settings.bounds)
-    sol = nlp.solve(p_start[free], L.U, L.V, L.um, L.G, r, lb=fb[free, 0] - 1.0, ub=fb[free, 1] - 1.0,
-                    jscale=L.objective, Kc=w.model.K(w.p(p_start)))
+        return np.array(p_start, float)
+    sol = form.correct(w.model, test, act, q0, r, w.bounds(res.settings.bounds)[act], L=L)
     if not sol.stats.success:
         return None
-    out = p_start.copy()
-    out[free] = sol.p_active
-    return out
+    q = q0.copy()
+    q[act] = sol.p_active
+    return w.full(q, p_start)
 
 
 def resample_std(res, noise, draws=8, seed=1):
@@ -181,7 +176,7 @@ def resample_std(res, noise, draws=8, seed=1):
     r = res.stages[-1].r if res.stages else res.settings.r_at(0)
     vals = {j: [] for j in free}
     for _ in range(draws):
-        p = _refit(res, _perturbed(res.test, noise, rng), res.p.copy(), free, r)
+        p = _refit(res, resampled(res.test, noise, rng), res.p.copy(), free, r)
         if p is None:
             continue
         for j in free:
@@ -210,7 +205,7 @@ def _held_out(frame_or_pm, res, keep, modes, r):
             if hasattr(frame_or_pm, "parametric"):
                 _, e1, m1, _ = compare(apply(frame_or_pm, res.model, p, keep).parametric(), test)
             else:
-                w = working(res.model, keep)
+                w = res.working(keep)
                 _, e1, m1, _ = compare(w.model, test, p=w.p(p))
             refit = True
         out.append({"mode": k + 1, "frequency_error_pct": [float(e0[k]), float(e1[k])],
@@ -221,68 +216,33 @@ def _held_out(frame_or_pm, res, keep, modes, r):
 # --------------------------------------------------------------------------
 # the command
 # --------------------------------------------------------------------------
-def diagnose(model, test, kinds=KINDS, strategy=None, noise=None, held_out="auto", draws=8, n_modes=None,
-             progress=None):
-    """Diagnose ``model`` (Frame2D; a ParametricModel gets element/substructure
-    hypotheses only) against ``test``.
-
-    ``kinds``: hypothesis kinds (default all: element, point_mass,
-    support_spring, hinge_spring).  ``noise``: (frequency, shape) relative std
-    for the noise floor and the uncertainties when the test states no std
-    (default ``DEFAULT_NOISE``; (0, 0) treats the data as exact).
-    ``held_out``: test modes (1-based) to hold out for the gain check, "auto"
-    (the highest mode when there are at least 4) or None.  ``draws``: noise
-    resampling draws for the uncertainties.  ``n_modes``: use only the first
-    n test modes.  Returns a ``Diagnosis``.
-    """
-    t0 = time.perf_counter()
-    say = progress or (lambda s: None)
-    if not isinstance(test, TestData):
-        raise InputError(f"test must be TestData, got {type(test).__name__}")
-    if n_modes is not None:
-        if not isinstance(n_modes, (int, np.integer)) or n_modes < 1:
-            raise InputError(f"{test.source}: the number of modes must be a positive integer, got {n_modes!r}")
-        if n_modes > test.n_modes:
-            raise InputError(f"{test.source}: {n_modes} modes asked for but the test has {test.n_modes}")
-        test = test.subset(range(n_modes))
-    is_frame = hasattr(model, "parametric")
-    if not is_frame:
-        bad = [k for k in kinds if k != "element"]
-        if bad:
-            kinds = ("element",)
-            say(f"the model is given as matrices: only its own parameters are hypotheses ({', '.join(bad)} need a Frame2D)")
-    # noise: stated by the test, or assumed
+def _noise_used(test, noise):
+    """(frequency, shape) relative std of the noise floor and the uncertainties, and where it comes from."""
     if test.freq_std is not None or test.shape_std is not None:
         fs = float(np.median(test.freq_std / test.freq)) if test.freq_std is not None else 0.0
         ss = (float(np.median(test.shape_std / np.maximum(np.abs(test.shapes), 1e-300)))
               if test.shape_std is not None else 0.0)
-        noise_used, source = (fs, ss), "stated"
-    else:
-        noise_used = tuple(DEFAULT_NOISE if noise is None else noise)
-        if len(noise_used) != 2 or any(not (math.isfinite(v) and v >= 0) for v in noise_used):
-            raise InputError(f"noise must be two relative std values >= 0 (frequency, shape), got {noise!r}")
-        source = "assumed" if any(noise_used) else "none"
-    settings = strategy or Staged(max_stages=4, noise_floor_draws=12, floor_rule="z99")
-    if not isinstance(settings, Staged):
-        raise InputError(f"strategy must be a Staged(...) object, got {type(settings).__name__}")
-    if source == "assumed":
-        settings = replace(settings, assumed_noise=noise_used)
-    # hypotheses: the extended model
-    if is_frame:
-        ext, cands = extend(model, kinds=kinds)
-        pm = ext.parametric(cands)
-        say(f"hypotheses: {len(cands)} candidates ({', '.join(kinds)}) on {model.name}")
-    else:
-        pm = model
-    res = update(pm, test, settings, progress=say)
-    floor = res.noise_floor
-    keep = res.changed()
-    r = res.stages[-1].r if res.stages else res.settings.r_at(0)
+        return (fs, ss), "stated"
+    used = tuple(DEFAULT_NOISE if noise is None else noise)
+    if len(used) != 2 or any(not (math.isfinite(v) and v >= 0) for v in used):
+        raise InputError(f"noise must be two relative std values >= 0 (frequency, shape), got {noise!r}")
+    return used, ("assumed" if any(used) else "none")
 
-    # uncertainties by noise resampling
-    std = resample_std(res, noise_used if source != "none" else (0.0, 0.0), draws=draws) if keep else {}
 
-    # the hypotheses, accepted first
+def _checked_test(test, n_modes):
+    if not isinstance(test, TestData):
+        raise InputError(f"test must be TestData, got {type(test).__name__}")
+    if n_modes is None:
+        return test
+    if not isinstance(n_modes, (int, np.integer)) or n_modes < 1:
+        raise InputError(f"{test.source}: the number of modes must be a positive integer, got {n_modes!r}")
+    if n_modes > test.n_modes:
+        raise InputError(f"{test.source}: {n_modes} modes asked for but the test has {test.n_modes}")
+    return test.subset(range(n_modes))
+
+
+def _hypotheses(res, keep, std, threshold):
+    """The accepted hypotheses (what the update changed), then the stage-1 runners-up rejected."""
     picked_at = {}
     for st in res.stages:
         for s in st.selected:
@@ -291,52 +251,57 @@ def diagnose(model, test, kinds=KINDS, strategy=None, noise=None, held_out="auto
     for j in keep:
         par = res.model.parameters[j]
         v = par.value(res.p[j])
-        if par.kind in ("element", "substructure") and abs(v - 1.0) < 0.01:
+        if par.hyp.is_factor and abs(v - 1.0) < 0.01:
             continue
         hyps.append(Hypothesis(kind=par.kind, key=par.key, value=v, unit=par.unit, std=std.get(j, float("nan")),
                                error_removed=float(picked_at.get(j, float("nan"))), accepted=True,
                                text=par.sentence(res.p[j], std.get(j)), location=_location(par)))
     taken = {h.key for h in hyps}
-    threshold = max(settings.min_gain, floor.removal) if floor is not None else settings.min_gain
-    if res.stages and res.stages[0].scores:
-        for s in res.stages[0].scores[:10]:
-            par = res.model.parameters[s.index]
-            if par.key in taken:
-                continue
-            text = _rejected_text(par, s)
-            hyps.append(Hypothesis(kind=par.kind, key=par.key, value=float(s.value_alone), unit=par.unit,
-                                   std=float("nan"), error_removed=float(s.removal), accepted=False,
-                                   text=text + f"; not accepted (removes {100 * s.removal:.1f}% of the CRE alone"
-                                   + (", below the noise test's " + f"{100 * threshold:.1f}%" if s.removal < threshold
-                                      else ", but is not needed once the accepted ones are fitted") + ")",
-                                   location=_location(par)))
-    accepted = [h for h in hyps if h.accepted]
+    for s in (res.stages[0].scores[:10] if res.stages else ()):
+        par = res.model.parameters[s.index]
+        if par.key in taken:
+            continue
+        why = (f", below the noise test's {100 * threshold:.1f}%" if s.removal < threshold
+               else ", but is not needed once the accepted ones are fitted")
+        hyps.append(Hypothesis(kind=par.kind, key=par.key, value=float(s.value_alone), unit=par.unit,
+                               std=float("nan"), error_removed=float(s.removal), accepted=False,
+                               text=_rejected_text(par, s) + f"; not accepted (removes {100 * s.removal:.1f}% "
+                               f"of the CRE alone{why})", location=_location(par)))
+    return hyps
 
-    # the updated model and the gain
+
+def _held_out_modes(held_out, test):
+    if held_out == "auto":
+        return [test.n_modes - 1] if test.n_modes >= 4 else []
+    if held_out is None:
+        return []
+    out = []
+    for k in held_out:
+        if not isinstance(k, (int, np.integer)) or not 1 <= k <= test.n_modes:
+            raise InputError(f"held_out: mode {k!r} is not a test mode (1..{test.n_modes})")
+        out.append(int(k) - 1)
+    return out
+
+
+def _gain(model, res, keep, accepted, held_out, r):
+    """The gain: eps^q, frequency errors and MAC before / after (the written-out model
+    itself for a frame), and the held-out modes refitted and predicted."""
+    test, is_frame = res.test, hasattr(model, "parametric")
     updated = apply(model, res.model, res.p, keep) if is_frame else None
     pm_before = model.parametric() if is_frame else model
     f0, e0, m0, _ = compare(pm_before, test)
-    if is_frame:  # the gain of the written-out model itself
+    if is_frame:
         pm_after = updated.parametric()
         f1, e1, m1, _ = compare(pm_after, test)
         eps_after = localize(pm_after, test, r=r, weighting=res.settings.weighting).eps
     else:
-        w = working(res.model, keep)
+        w = res.working(keep)
         f1, e1, m1, _ = compare(w.model, test, p=w.p(res.p))
         eps_after = res.global_error_final
     eps_before = localize(pm_before, test, r=res.stages[0].r if res.stages else r,
                           weighting=res.settings.weighting).eps
-    if held_out == "auto":
-        ho = [test.n_modes - 1] if test.n_modes >= 4 else []
-    elif held_out is None:
-        ho = []
-    else:
-        ho = []
-        for k in held_out:
-            if not isinstance(k, (int, np.integer)) or not 1 <= k <= test.n_modes:
-                raise InputError(f"held_out: mode {k!r} is not a test mode (1..{test.n_modes})")
-            ho.append(int(k) - 1)
-    held = _held_out(model if is_frame else pm, res, keep, ho, r) if ho and accepted else [
+    ho = _held_out_modes(held_out, test)
+    held = _held_out(model if is_frame else res.model, res, keep, ho, r) if ho and accepted else [
         {"mode": k + 1, "frequency_error_pct": [float(e0[k]), float(e0[k])], "mac": [float(m0[k]), float(m0[k])],
          "refit_converged": True} for k in ho]
     gain = {
@@ -352,32 +317,75 @@ def diagnose(model, test, kinds=KINDS, strategy=None, noise=None, held_out="auto
                                  if held else None),
                      "per_mode": held},
     }
+    return gain, updated
 
-    # the verdict
+
+def _verdict(accepted, floor, source, gain):
+    """(verdict, its text) from the accepted hypotheses and the error against the noise floor."""
+    eps_before, eps_after = gain["global_error"]
     floor_max = floor.eps_threshold if floor is not None else 0.0
-    within = floor is not None and eps_before <= floor_max
     if not accepted:
-        if within or eps_before <= 1e-6:
-            verdict = "adequate"
+        if (floor is not None and eps_before <= floor_max) or eps_before <= 1e-6:
             vt = (f"The model is adequate within the {source} noise: eps^q = {eps_before:.3g}, while noise alone "
                   f"gives {floor.eps:.3g} (median; {floor_max:.3g} at its 99 % level)" if floor is not None else
                   f"The model reproduces the data: eps^q = {eps_before:.3g}")
-            vt += "; no hypothesis beats the noise."
-        else:
-            verdict = "model-form error"
-            vt = (f"The error (eps^q = {eps_before:.3g}"
-                  + (f", noise alone gives {floor.eps:.3g}" if floor is not None else "")
-                  + ") is above the noise, but no candidate hypothesis explains it: the model's form is wrong "
-                    "in a way not among the candidates (check geometry, boundary conditions, mass distribution).")
+            return "adequate", vt + "; no hypothesis beats the noise."
+        return "model-form error", (
+            f"The error (eps^q = {eps_before:.3g}" + (f", noise alone gives {floor.eps:.3g}" if floor is not None else "")
+            + ") is above the noise, but no candidate hypothesis explains it: the model's form is wrong "
+              "in a way not among the candidates (check geometry, boundary conditions, mass distribution).")
+    verdict = "parameter error" if all(h.kind_type.is_factor for h in accepted) else "model-form error"
+    what = "; ".join(h.text for h in accepted)
+    return verdict, (f"{'Parameter' if verdict == 'parameter error' else 'Model-form'} error: {what}. "
+                     f"eps^q {eps_before:.3g} -> {eps_after:.3g}"
+                     + (f" (noise alone: {floor.eps:.3g})" if floor is not None else "")
+                     + f"; largest frequency error {gain['max_abs_frequency_error_pct'][0]:.2f}% -> "
+                       f"{gain['max_abs_frequency_error_pct'][1]:.2f}%.")
+
+
+def diagnose(model, test, kinds=KINDS, strategy=None, noise=None, held_out="auto", draws=8, n_modes=None,
+             progress=None, formulation=None, ipopt_options=None):
+    """Diagnose ``model`` (Frame2D; a ParametricModel gets element/substructure
+    hypotheses only) against ``test``.
+
+    ``kinds``: hypothesis kinds (default all: element, point_mass,
+    support_spring, hinge_spring).  ``noise``: (frequency, shape) relative std
+    for the noise floor and the uncertainties when the test states no std
+    (default ``DEFAULT_NOISE``; (0, 0) treats the data as exact).
+    ``held_out``: test modes (1-based) to hold out for the gain check, "auto"
+    (the highest mode when there are at least 4) or None.  ``draws``: noise
+    resampling draws for the uncertainties.  ``n_modes``: use only the first
+    n test modes.  ``formulation``, ``ipopt_options``: the correction of every
+    stage and refit (``formulations.resolve``).  Returns a ``Diagnosis``.
+    """
+    t0 = time.perf_counter()
+    say = progress or (lambda s: None)
+    test = _checked_test(test, n_modes)
+    is_frame = hasattr(model, "parametric")
+    if not is_frame and any(k != ELEMENT.name for k in kinds):
+        say(f"the model is given as matrices: only its own parameters are hypotheses "
+            f"({', '.join(k for k in kinds if k != ELEMENT.name)} need a Frame2D)")
+    noise_used, source = _noise_used(test, noise)
+    settings = strategy or Staged(max_stages=4, noise_floor_draws=12, floor_rule="z99")
+    if not isinstance(settings, Staged):
+        raise InputError(f"strategy must be a Staged(...) object, got {type(settings).__name__}")
+    if source == "assumed":
+        settings = replace(settings, assumed_noise=noise_used)
+    if is_frame:  # the hypotheses: the extended model
+        ext, cands = extend(model, kinds=kinds)
+        pm = ext.parametric(cands)
+        say(f"hypotheses: {len(cands)} candidates ({', '.join(kinds)}) on {model.name}")
     else:
-        kinds_acc = {h.kind for h in accepted}
-        verdict = "parameter error" if kinds_acc <= {"element", "substructure"} else "model-form error"
-        what = "; ".join(h.text for h in accepted)
-        vt = (f"{'Parameter' if verdict == 'parameter error' else 'Model-form'} error: {what}. "
-              f"eps^q {eps_before:.3g} -> {eps_after:.3g}"
-              + (f" (noise alone: {floor.eps:.3g})" if floor is not None else "")
-              + f"; largest frequency error {gain['max_abs_frequency_error_pct'][0]:.2f}% -> "
-                f"{gain['max_abs_frequency_error_pct'][1]:.2f}%.")
+        pm = model
+    res = update(pm, test, settings, progress=say, formulation=formulation, ipopt_options=ipopt_options)
+    floor, keep = res.noise_floor, res.changed()
+    r = res.stages[-1].r if res.stages else res.settings.r_at(0)
+    std = resample_std(res, noise_used if source != "none" else (0.0, 0.0), draws=draws) if keep else {}
+    threshold = max(settings.min_gain, floor.removal) if floor is not None else settings.min_gain
+    hyps = _hypotheses(res, keep, std, threshold)
+    accepted = [h for h in hyps if h.accepted]
+    gain, updated = _gain(model, res, keep, accepted, held_out, r)
+    verdict, vt = _verdict(accepted, floor, source, gain)
     say(f"verdict: {verdict}")
     return Diagnosis(model=model, test=test, result=res, noise=noise_used, noise_source=source, noise_floor=floor,
                      verdict=verdict, verdict_text=vt, hypotheses=tuple(hyps), gain=gain, updated_model=updated,
@@ -391,19 +399,9 @@ def _location(par):
 
 
 def _rejected_text(par, s):
-    if par.kind in ("element", "substructure"):
+    if par.hyp.is_factor:
         return f"{par.text} at {s.factor_alone:.3g} times the model's"
-    return _sentence_at(par, s.value_alone)
-
-
-def _sentence_at(par, value):
-    if par.kind == "point_mass":
-        return f"a mass of {value:.3g} kg missing at node {par.node}"
-    if par.kind == "support_spring":
-        return f"the support at node {par.node} flexible in {par.dof}: stiffness {value:.3g} {par.unit}"
-    if par.kind == "hinge_spring":
-        return f"the joint at node {par.node} flexible (element {par.element}): {value:.3g} N m/rad"
-    return par.text
+    return par.hyp.candidate_sentence(par, s.value_alone)
 
 
 # --------------------------------------------------------------------------

@@ -19,16 +19,12 @@ a dense inverse of K.  Global and local errors are eqs. 10-11 and eta^q(s).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
-from .errors import InputError, SolverError
-
-DIRECT_LIMIT = 2000  # DOFs below which the KKT system is factorized directly (PCG above: see krylov)
-DENSE_LIMIT = 400  # DOFs below which the KKT systems of all modes are solved densely, batched
+from .errors import InputError
+from .kkt import DIRECT_LIMIT, CRESystem
 
 
 def check_r(r):
@@ -63,6 +59,7 @@ class Localization:
     E2: np.ndarray
     seconds: float
     weighting: str = "guyan"  # what G is: "guyan" (K_r of K(p)) or "std"
+    system: object = field(default=None, compare=False, repr=False)  # the kkt.CRESystem at p (reusable)
 
     @property
     def objective(self):
@@ -117,66 +114,14 @@ def normalise_shapes(shapes, G):
 
 
 def solve_pairs(K, M, lam, idx, G, um, c, method="auto", lu=None):
-    """Admissible pairs for every mode: returns (U, W) with W = U - V."""
-    n = K.shape[0]
-    q = len(lam)
-    if method == "auto":
-        method = "dense" if n <= DENSE_LIMIT else "direct" if n <= DIRECT_LIMIT else "pcg"
-    if method == "dense":
-        return _solve_pairs_dense(K, M, lam, idx, G, um, c)
-    if method == "pcg":
-        from .krylov import solve_pairs_pcg
-        return solve_pairs_pcg(K, M, lam, idx, G, um, c, lu=lu)
-    m = len(idx)
-    Pt = sp.csc_matrix((np.ones(m), (idx, np.arange(m))), shape=(n, m))
-    A11 = (Pt @ sp.csc_matrix(c * G) @ Pt.T).tocsc()
-    U = np.empty((n, q))
-    W = np.empty((n, q))
-    for i in range(q):
-        Z = (K - lam[i] * M).tocsc()
-        kkt = sp.bmat([[A11, Z], [Z, -K]], format="csc")
-        kkt.sort_indices()
-        rhs = np.zeros(2 * n)
-        rhs[idx] = c * (G @ um[:, i])
-        try:
-            sol = spla.splu(kkt, permc_spec="COLAMD").solve(rhs)
-        except RuntimeError as exc:
-            raise SolverError(f"CRE localization: KKT system of mode {i + 1} is singular ({exc})") from None
-        if not np.all(np.isfinite(sol)):
-            raise SolverError(f"CRE localization: KKT solve of mode {i + 1} gave non-finite values")
-        U[:, i], W[:, i] = sol[:n], sol[n:]
-    return U, W
-
-
-def _dense(a):
-    return a.toarray() if hasattr(a, "toarray") else np.asarray(a)
-
-
-def _solve_pairs_dense(K, M, lam, idx, G, um, c):
-    """All modes' KKT systems at once, dense and batched (small models)."""
-    K, M = _dense(K), _dense(M)
-    n, q = K.shape[0], len(lam)
-    kkt = np.zeros((q, 2 * n, 2 * n))
-    Z = K[None, :, :] - lam[:, None, None] * M[None, :, :]
-    kkt[:, :n, n:] = Z
-    kkt[:, n:, :n] = Z
-    kkt[:, n:, n:] = -K
-    kkt[:, idx[:, None], idx[None, :]] += c * G
-    rhs = np.zeros((q, 2 * n))
-    rhs[:, idx] = c * (um.T @ G)
-    try:
-        sol = np.linalg.solve(kkt, rhs[:, :, None])[:, :, 0]
-    except np.linalg.LinAlgError:
-        raise SolverError("CRE localization: a KKT system is singular") from None
-    return sol[:, :n].T.copy(), sol[:, n:].T.copy()
+    """Admissible pairs for every mode: returns (U, W) with W = U - V (``kkt.CRESystem``)."""
+    return CRESystem(K, M, lam, idx, G, c, method=method, lu_K=lu).pairs(um)
 
 
 def objective_from(K, M, lam, idx, G, um, c, method="auto", lu=None):
     """Sum of E_i^2 (eq. 12) for given matrices (measured shapes ``um`` already normalised)."""
-    U, W = solve_pairs(K, M, lam, idx, G, um, c, method=method, lu=lu)
-    ew = np.einsum("ij,ij->j", W, K @ W)
-    res = U[idx, :] - um
-    return float(np.sum(ew + c * np.einsum("ij,ik,kj->j", res, G, res)))
+    system = CRESystem(K, M, lam, idx, G, c, method=method, lu_K=lu)
+    return system.objective(*system.pairs(um), um)
 
 
 def localize(pm, test, r=0.1, p=None, sensor_idx=None, method="auto", G=None, weighting="auto"):
@@ -198,7 +143,8 @@ def localize(pm, test, r=0.1, p=None, sensor_idx=None, method="auto", G=None, we
         G = measurement_norm(lu, n, idx, test, weighting)
     used = "std" if (weighting == "std" or (weighting == "auto" and test.shape_std is not None)) else "guyan"
     um = normalise_shapes(test.shapes, G)
-    U, W = solve_pairs(K, M, test.lam, idx, G, um, c, method=method, lu=lu)
+    system = CRESystem(K, M, test.lam, idx, G, c, method=method, lu_K=lu)
+    U, W = system.pairs(um)
     V = U - W
     eu = np.einsum("ij,ij->j", U, K @ U)
     ev = np.einsum("ij,ij->j", V, K @ V)
@@ -216,7 +162,8 @@ def localize(pm, test, r=0.1, p=None, sensor_idx=None, method="auto", G=None, we
     zone_eta = np.sqrt(loc.sum(axis=1))
     return Localization(p=p, r=r, U=U, V=V, um=um, G=G, sensor_idx=idx, eps_modes=eps_modes,
                         eps=float(math.sqrt(np.sum(eps_modes**2))), zone_eps=zone_eps, zone_eta=zone_eta,
-                        zone_names=tuple(pm.zones.names), E2=E2, seconds=time.perf_counter() - t0, weighting=used)
+                        zone_names=tuple(pm.zones.names), E2=E2, seconds=time.perf_counter() - t0, weighting=used,
+                        system=system)
 
 
 def objective_at(pm, test, p, r, idx, G, method="auto"):

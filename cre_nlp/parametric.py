@@ -22,6 +22,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .errors import InputError, SolverError
+from .hypotheses import kind_of
 
 DENSE_LIMIT = 1500  # below this many DOFs eigenproblems are solved densely
 
@@ -102,10 +103,11 @@ class Parameter:
     dK_sparse: sp.spmatrix | None = None
     dM_sparse: sp.spmatrix | None = None
     bounds: tuple | None = None  # (low, high) factor bounds; None: the strategy's
-    # model extensions (cre_nlp.extensions): "element" | "substructure" | "point_mass" |
-    # "support_spring" | "hinge_spring"; ``scale``: kg per unit p (point mass, nominal 0) or the
-    # spring's stiffness at p = 0 (N/m or N m/rad); ``rebase``: the strategy may move the nominal
-    # value to the screened one before the NLP, so that p stays O(1) (springs span decades)
+    # ``kind``: name of the parameter's kind (cre_nlp.hypotheses; the kind itself is ``hyp``):
+    # "element" | "substructure" | "point_mass" | "support_spring" | "hinge_spring"; ``scale``: kg
+    # per unit p (point mass, nominal 0) or the spring's stiffness at p = 0 (N/m or N m/rad);
+    # ``rebase``: the strategy may move the nominal value to the screened one before the NLP,
+    # so that p stays O(1) (springs span decades)
     kind: str = "element"
     node: object = None
     dof: str | None = None
@@ -125,49 +127,26 @@ class Parameter:
         keep = c.data != 0
         return c.row[keep].astype(np.int64), c.col[keep].astype(np.int64), c.data[keep]
 
+    @property
+    def hyp(self):
+        """The parameter's kind (``cre_nlp.hypotheses``): ``ELEMENT``, ``POINT_MASS``, ..."""
+        return kind_of(self)
+
     def value(self, p):
         """The physical value at p: a factor (element, substructure), kg (point
         mass) or N/m, N m/rad (springs)."""
-        if self.kind == "point_mass":
-            return self.scale * float(p)
-        if self.kind in ("support_spring", "hinge_spring"):
-            return self.scale * (1.0 + float(p))
-        return 1.0 + float(p)
+        return self.hyp.value(self, p)
 
     @property
     def unit(self):
-        if self.kind == "point_mass":
-            return "kg"
-        if self.kind in ("support_spring", "hinge_spring"):
-            return "N m/rad" if self.dof == "rz" else "N/m"
-        return "x"
+        return self.hyp.unit(self)
 
     def describe(self):
-        if self.kind == "point_mass":
-            return {"kind": "point_mass", "node": self.node}
-        if self.kind == "support_spring":
-            return {"kind": "support_spring", "node": self.node, "dof": self.dof}
-        if self.kind == "hinge_spring":
-            return {"kind": "hinge_spring", "node": self.node, "dof": "rz", "element": self.element}
-        if len(self.key) == 2 and self.key[1] in ("I", "A", "E", "rho"):
-            return {"kind": "element", "element": self.key[0], "type": self.key[1]}
-        return {"kind": "substructure", "name": str(self.key[0]), "type": "factor"}
+        return self.hyp.describe(self)
 
     def sentence(self, p, std=None):
         """The finding in words, e.g. "a mass of 0.120 kg is missing at node 11"."""
-        v = self.value(p)
-        unit = "" if self.unit == "x" else " " + self.unit
-        pm_ = "" if std is None or not math.isfinite(std) else f" (std {std:.2g}{unit})"
-        if self.kind == "point_mass":
-            return f"a mass of {v:.3g} kg is missing at node {self.node}" + pm_
-        if self.kind == "support_spring":
-            what = "rotational" if self.dof == "rz" else "translational"
-            return (f"the support at node {self.node} is not rigid in {self.dof}: {what} stiffness "
-                    f"{v:.3g} {self.unit}" + pm_)
-        if self.kind == "hinge_spring":
-            return (f"the joint at node {self.node} is flexible (connection of element {self.element}): "
-                    f"rotational stiffness {v:.3g} N m/rad" + pm_)
-        return f"{self.text} is {v:.3g} times the model's" + pm_
+        return self.hyp.sentence(self, p, std)
 
     def rebased(self, p):
         """This parameter with its nominal moved to p (spring kinds): (new parameter, scale ratio)."""
@@ -307,33 +286,17 @@ class ParametricModel:
         """Indices of spring extensions still at their rigid nominal (not rebased), not in ``exclude``."""
         ex = {int(j) for j in exclude}
         return [j for j, par in enumerate(self.parameters)
-                if j not in ex and par.kind in ("support_spring", "hinge_spring")
+                if j not in ex and par.hyp.is_spring
                 and par.bounds is not None and par.bounds[1] <= 1.0]
 
-    def tied(self, rigid):
-        """This model with the rigid spring extensions ``rigid`` made exactly rigid.
-
-        A support spring's DOF is removed (fixed again); a hinge's element-end
-        rotation is tied to the node's rotation.  The stiff nominal springs
-        then vanish from K (their energy is zero on the tied DOFs), which keeps
-        the joint NLP well conditioned.  Returns ``(model, keep_params,
-        keep_dofs)``: the new model's parameter j is this model's
-        ``keep_params[j]``; its DOF i was DOF ``keep_dofs[i]`` here.
-        """
-        rigid = sorted({int(j) for j in rigid})
-        if not rigid:
-            return self, np.arange(self.n_params), np.arange(self.n_dofs)
+    def tie_map(self, rigid):
+        """(mapping, keep_dofs) of tying the spring extensions ``rigid`` (see ``tied``):
+        ``mapping[i]`` is the tied model's DOF of this model's DOF i (-1: removed)."""
         n = self.n_dofs
         target = np.arange(n)  # DOF -> DOF it is merged into (-1: removed)
         for j in rigid:
             par = self.parameters[j]
-            if par.kind == "support_spring":
-                target[par.dofs[0]] = -1
-            elif par.kind == "hinge_spring":
-                a, b = par.dofs
-                target[b] = a
-            else:
-                raise InputError(f"parameter {par.key!r} is not a spring extension")
+            par.hyp.tie(par, target)
         # resolve chains (b -> a where a is itself merged or removed)
         for _ in range(n):
             nxt = np.where(target >= 0, target[np.maximum(target, 0)], -1)
@@ -343,7 +306,24 @@ class ParametricModel:
         keep_dofs = np.flatnonzero(target == np.arange(n))
         new_index = np.full(n, -1, dtype=np.int64)
         new_index[keep_dofs] = np.arange(len(keep_dofs))
-        mapping = np.where(target >= 0, new_index[np.maximum(target, 0)], -1)
+        return np.where(target >= 0, new_index[np.maximum(target, 0)], -1), keep_dofs
+
+    def tied(self, rigid):
+        """This model with the rigid spring extensions ``rigid`` made exactly rigid.
+
+        A support spring's DOF is removed (fixed again); a hinge's element-end
+        rotation is tied to the node's rotation.  The stiff nominal springs
+        then vanish from K (their energy is zero on the tied DOFs), which keeps
+        the joint NLP well conditioned.  Returns ``(model, keep_params,
+        keep_dofs)``: the new model's parameter j is this model's
+        ``keep_params[j]``; its DOF i was DOF ``keep_dofs[i]`` here
+        (``tie_map`` gives the whole DOF map).
+        """
+        rigid = sorted({int(j) for j in rigid})
+        if not rigid:
+            return self, np.arange(self.n_params), np.arange(self.n_dofs)
+        n = self.n_dofs
+        mapping, keep_dofs = self.tie_map(rigid)
         m = len(keep_dofs)
         rows = np.flatnonzero(mapping >= 0)
         T = sp.csc_matrix((np.ones(len(rows)), (rows, mapping[rows])), shape=(n, m))
@@ -359,11 +339,9 @@ class ParametricModel:
                 params.append(replace(par, dK_sparse=None if par.dK_sparse is None else (T.T @ par.dK_sparse @ T).tocsc(),
                                       dM_sparse=None if par.dM_sparse is None else (T.T @ par.dM_sparse @ T).tocsc()))
         # remove the rigid springs' own stiffness before tying (their energy is zero once tied)
-        Kfull = self.K0.copy()
-        for j in rigid:
-            r_, c_, v_ = self.parameters[j].triplets("K")
-            Kfull = Kfull - sp.csc_matrix((v_, (r_, c_)), shape=(n, n))
-        K0 = (T.T @ Kfull @ T).tocsc()
+        w = np.zeros(self.n_params)
+        w[rigid] = 1.0
+        K0 = (T.T @ (self.K0 - self.triplets("K").matrix(n, weights=w)) @ T).tocsc()
         M0 = (T.T @ self.M0 @ T).tocsc()
         K0.eliminate_zeros()
         zt = self.zones.trip
@@ -524,6 +502,13 @@ class ParametricModel:
         big = np.argmax(np.abs(y), axis=0)
         y = y * np.sign(y[big, np.arange(y.shape[1])])
         return Modes(lam=lam, phi=y)
+
+    def memo(self, key, make):
+        """The value cached under ``key`` on this model, made by ``make()`` on first use
+        (derived data only: working models, factorizations, operators)."""
+        if key not in self._cache:
+            self._cache[key] = make()
+        return self._cache[key]
 
     def factor_K(self, p=None):
         """Sparse LU of K(p) (symmetric ordering); raises InputError for a mechanism."""

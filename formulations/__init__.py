@@ -23,8 +23,12 @@ formulation that needs it computes it when not given.  It returns a
 * ``eigensensitivity``: classical inverse eigensensitivity (frequencies and
   paired mode shapes, Tikhonov regularization, MAC re-pairing each iteration).
 
-``cre_nlp.strategy.update(model, test, formulation=...)`` runs the staged
-strategy (localize -> select -> correct) with any of them.
+``resolve`` is the one door: None (the default, ``cre_joint``), a name or a
+formulation object gives the object that corrects every stage of
+``cre_nlp.update(model, test, formulation=...)`` and every refit of
+``cre_nlp.diagnose``.  A formulation that localizes in its own basis sets
+``own_localization = True`` and provides ``localize`` and ``score``
+(``cre_nlp.localizer.Localizer`` calls them with the same arguments).
 """
 from __future__ import annotations
 
@@ -33,6 +37,9 @@ from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
 import numpy as np
+
+#: the formulation used when none is named
+DEFAULT = "cre_joint"
 
 #: name -> module; each module defines ``Formulation`` (the class) and ``NAME``
 REGISTRY = {
@@ -74,15 +81,28 @@ class Correction:
 
 @runtime_checkable
 class Formulation(Protocol):
-    """The common interface.  Optional hooks a formulation may define:
-    ``localize(pm, test, r, p, idx, weighting, G=None)`` -> Localization and
-    ``select(pm, test, L, p, active, settings)`` -> scores (best first), used by
-    ``cre_nlp.strategy.update`` instead of the full-field ones."""
+    """The common interface.  ``L``: the stage's localization (its norm G, shapes
+    and sensors; a formulation relocalizes at p for its start when L is at other
+    parameters); ``scale``: the stage's E^2, the objective's scale (default
+    L.objective); ``near_solution``: the start is already a refit of the stage
+    (sparse selection), so the solver may start close to its optimum.
+    With ``own_localization`` True, also ``localize(pm, test, p, r, *, idx,
+    weighting, G=None)`` -> Localization and ``score(pm, test, L, p, active,
+    settings)`` -> Selection records, best first."""
 
     name: str
+    own_localization: bool
 
-    def correct(self, pm, test, active, p, r, bounds, *, L=None, ipopt_options=None):
+    def correct(self, pm, test, active, p, r, bounds, *, L=None, ipopt_options=None, near_solution=False,
+                scale=None):
         ...
+
+
+class Base:
+    """What every formulation shares: a name and no localization of its own."""
+
+    name = "base"
+    own_localization = False
 
 
 def names():
@@ -92,15 +112,25 @@ def names():
 
 def get(name, **options):
     """A new instance of the formulation registered as ``name``."""
-    if isinstance(name, Formulation) and not isinstance(name, str):
-        return name
-    try:
-        module = importlib.import_module(REGISTRY[name])
-    except KeyError:
+    if name not in REGISTRY:
         from cre_nlp.errors import InputError
 
-        raise InputError(f"unknown formulation {name!r}; known: {', '.join(REGISTRY)}") from None
-    return module.Formulation(**options)
+        raise InputError(f"unknown formulation {name!r}; choose from {', '.join(REGISTRY)}")
+    return importlib.import_module(REGISTRY[name]).Formulation(**options)
+
+
+def resolve(formulation=None):
+    """The formulation object for None (``DEFAULT``), a registered name or an object."""
+    if formulation is None:
+        return get(DEFAULT)
+    if isinstance(formulation, str):
+        return get(formulation)
+    if isinstance(formulation, Formulation):
+        return formulation
+    from cre_nlp.errors import InputError
+
+    raise InputError(f"formulation must be None, a name ({', '.join(REGISTRY)}) or an object with "
+                     f"name, own_localization and correct(), got {type(formulation).__name__}")
 
 
 def stage_localization(pm, test, p, r, L=None, weighting="auto"):

@@ -23,14 +23,14 @@ import time
 import numpy as np
 from scipy.optimize import minimize
 
-from cre_nlp.localize import DIRECT_LIMIT, solve_pairs
+from cre_nlp.kkt import CRESystem
 
-from . import Correction, Stats, stage_localization, with_values
+from . import Base, Correction, Stats, stage_localization, with_values
 
 NAME = "cre_eliminated"
 
 
-class Formulation:
+class Formulation(Base):
     name = NAME
 
     def __init__(self, max_iter=200, gtol=1e-12, ftol=1e-16, method="L-BFGS-B"):
@@ -42,14 +42,13 @@ class Formulation:
         lam = test.lam
         dK = [pm.triplets("K").matrix(pm.n_dofs, select=[j]) for j in active]
         dM = [pm.triplets("M").matrix(pm.n_dofs, select=[j]) for j in active]
-        big = pm.n_dofs > DIRECT_LIMIT
         self.evaluations = 0
 
         def f(x):
             self.evaluations += 1
             pf = with_values(p, active, x)
             K, M = pm.K(pf), pm.M(pf)
-            U, W = solve_pairs(K, M, lam, idx, G, um, c, lu=pm.factor_K(pf) if big else None)
+            U, W = CRESystem(K, M, lam, idx, G, c, lu_K=pm.factor_K(pf)).pairs(um)
             V = U - W
             res = U[idx, :] - um
             J = float(np.einsum("ij,ij->", W, K @ W) + c * np.einsum("ij,ik,kj->", res, G, res))
@@ -63,13 +62,14 @@ class Formulation:
 
         return f
 
-    def correct(self, pm, test, active, p, r, bounds, *, L=None, ipopt_options=None):
+    def correct(self, pm, test, active, p, r, bounds, *, L=None, ipopt_options=None, near_solution=False,
+                scale=None):
         t0 = time.perf_counter()
         active = list(active)
         p = np.asarray(p, float)
         L = stage_localization(pm, test, p, r, L)
         f = self.objective_and_gradient(pm, test, active, p, r, L.G, L.um, L.sensor_idx)
-        scale = max(L.objective, 1e-300)
+        scale = max(scale or L.objective, 1e-300)
 
         def fs(x):
             J, g = f(x)

@@ -27,6 +27,9 @@ import scipy.sparse.linalg as spla
 
 from cre_nlp.errors import SolverError
 
+from . import Base, Correction, Stats, stage_localization, with_values
+from .casadi_tools import Blocks, dm_sparse, ipopt_stats, nonzero_map, sparse_keys
+
 NAME = "cre_joint"
 
 IPOPT_DEFAULTS = {
@@ -50,67 +53,16 @@ WARM_OPTIONS = {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-8, "
 
 
 @dataclass(frozen=True)
-class SolverStats:
-    status: str
-    success: bool
-    iterations: int
-    seconds: float
-    build_seconds: float
-    objective: float
-
-    def to_dict(self):
-        return {"status": self.status, "success": self.success, "iterations": self.iterations,
-                "seconds": round(self.seconds, 4), "build_seconds": round(self.build_seconds, 4),
-                "objective": self.objective}
-
-
-@dataclass(frozen=True)
 class JointSolution:
     p_active: np.ndarray
     U: np.ndarray
     V: np.ndarray
-    stats: SolverStats
+    stats: Stats
     equilibrium_residual: float  # max_i ||K v_i - lam_i M u_i|| / ||K v_i||
     orthogonality_residual: float  # max_{i<j} |u_i^T M u_j| / sqrt(m_ii m_jj)
     x: np.ndarray | None = None  # the NLP's primal solution (all variables, for a warm start)
     lam_x: np.ndarray | None = None  # bound multipliers
     lam_g: np.ndarray | None = None  # constraint multipliers
-
-
-def _keys(mat):
-    c = sp.coo_matrix(mat)
-    return c.col.astype(np.int64) * mat.shape[0] + c.row.astype(np.int64), c.data
-
-
-def _nonzero_map(base, parts):
-    """Union pattern (casadi Sparsity), base nonzeros, B (nnz x n_parts), and the union's keys."""
-    n = base.shape[0]
-    kb, vb = _keys(base)
-    all_keys = [kb] + [_keys(d)[0] for d in parts]
-    union = np.unique(np.concatenate(all_keys))
-    base_nz = np.zeros(len(union))
-    np.add.at(base_nz, np.searchsorted(union, kb), vb)
-    rows, cols, vals = [], [], []
-    for j, d in enumerate(parts):
-        k, v = _keys(d)
-        rows.append(np.searchsorted(union, k))
-        cols.append(np.full(len(k), j))
-        vals.append(v)
-    B = sp.csc_matrix((np.concatenate(vals) if vals else [],
-                       (np.concatenate(rows) if rows else [], np.concatenate(cols) if cols else [])),
-                      shape=(len(union), len(parts)))
-    col = union // n
-    row = union % n
-    indptr = np.searchsorted(col, np.arange(n + 1))
-    spars = ca.Sparsity(n, n, indptr.astype(np.int64).tolist(), row.astype(np.int64).tolist())
-    return spars, base_nz, B, union
-
-
-def _dm_sparse(B):
-    B = sp.csc_matrix(B)
-    B.sort_indices()
-    s = ca.Sparsity(B.shape[0], B.shape[1], B.indptr.astype(np.int64).tolist(), B.indices.astype(np.int64).tolist())
-    return ca.DM(s, B.data)
 
 
 class JointNLP:
@@ -156,13 +108,13 @@ class JointNLP:
         n_pairs = q * (q - 1) // 2
         ospar = X.sym("oscale", max(n_pairs, 1))
 
-        sK, kb_nz, BK, self._kkeys = _nonzero_map(Kb, dK)
-        Kp = X(sK, ca.DM(kb_nz) + ca.mtimes(_dm_sparse(BK), p))
+        sK, kb_nz, BK, self._kkeys = nonzero_map(Kb, dK)
+        Kp = X(sK, ca.DM(kb_nz) + ca.mtimes(dm_sparse(BK), p))
         if mass_free:
-            sM, mb_nz, BM, _ = _nonzero_map(Mb, dM)
-            Mp = X(sM, ca.DM(mb_nz) + ca.mtimes(_dm_sparse(BM), p))
+            sM, mb_nz, BM, _ = nonzero_map(Mb, dM)
+            Mp = X(sM, ca.DM(mb_nz) + ca.mtimes(dm_sparse(BM), p))
         else:
-            Mp = _dm_sparse(Mb)
+            Mp = dm_sparse(Mb)
 
         W = U - V
         cre = ca.sum1(ca.sum2(W * ca.mtimes(Kp, W)))
@@ -196,7 +148,13 @@ class JointNLP:
             g.append(ca.vertcat(*[ca.dot(U[:, i], MU[:, j]) for i in range(q) for j in range(i + 1, q)]) * ospar)
         x = ca.vertcat(ca.vec(U), ca.vec(V), p, *zvars)
         par = ca.vertcat(ca.vec(um), *mpar, inv_j, ospar)
-        ip = {**IPOPT_DEFAULTS, **(WARM_OPTIONS if warm_start else {}), **(ipopt_options or {})}
+        # the same layouts, by name, for packing and unpacking numbers
+        self.xb = Blocks([("U", (n, q)), ("V", (n, q)), ("p", (na,))] + ([("Z", (n, q))] if zvars else []))
+        self.pb = Blocks([("um", (m, q))]
+                         + ([("Kc_nz", (sK.nnz(),)), ("c_over_jscale", (1,))] if measurement == "guyan"
+                            else [("Gs", (m, m))])
+                         + [("inv_jscale", (1,)), ("oscale", (max(n_pairs, 1),))])
+        ip = {**IPOPT_DEFAULTS, **(ipopt_options or {})}
         opts = {"ipopt": ip, "print_time": False, "error_on_fail": False}
         self.warm_start = warm_start
         gg = ca.vertcat(*g)
@@ -206,12 +164,18 @@ class JointNLP:
             # 18 s of the build at 4,746 DOFs, 7 minutes at 18,966
             Kc_m = X(sK, kc_nz) if measurement == "guyan" else None
             opts["hess_lag"] = self._lagrangian_hessian(
-                X, x, par, int(gg.numel()), U, V, Kp, Mp, [_dm_sparse(d) for d in dK],
-                [_dm_sparse(d) for d in dM] if mass_free else None, inv_j, rs, ospar,
+                X, x, par, int(gg.numel()), U, V, Kp, Mp, [dm_sparse(d) for d in dK],
+                [dm_sparse(d) for d in dM] if mass_free else None, inv_j, rs, ospar,
                 Kc_m, cz if measurement == "guyan" else None, Gs if measurement == "matrix" else None)
         elif hessian != "casadi":
             raise ValueError(f"hessian must be 'analytic' or 'casadi', got {hessian!r}")
-        self.solver = ca.nlpsol("cre_joint", "ipopt", {"x": x, "f": J, "g": gg, "p": par}, opts)
+        # a cold solver (IPOPT's own barrier start) and, for dual warm starts, a second one on the
+        # same expressions (made on first use): IPOPT's options are fixed when a solver is made,
+        # and a small barrier start without multipliers failed (Error_In_Step_Computation)
+        self._problem = {"x": x, "f": J, "g": gg, "p": par}
+        self._warm_opts = {**opts, "ipopt": {**IPOPT_DEFAULTS, **WARM_OPTIONS, **(ipopt_options or {})}}
+        self._warm_solver = None
+        self.solver = ca.nlpsol("cre_joint", "ipopt", self._problem, opts)
         self.n_g = int(gg.numel())
         self.Kb, self.Mb, self.dK, self.dM = Kb, Mb, dK, dM
         self.build_seconds = time.perf_counter() - t0
@@ -278,9 +242,9 @@ class JointNLP:
                            ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
 
     def _orth_residual(self, x):
-        n, q, na = self.n, self.q, self.na
-        U = x[: n * q].reshape(q, n).T
-        _, M = self.matrices(x[2 * n * q: 2 * n * q + na])
+        q = self.q
+        U = self.xb.unpack(x, "U")
+        _, M = self.matrices(self.xb.unpack(x, "p"))
         MU = M @ U
         d = np.sqrt(np.einsum("ij,ij->j", U, MU))
         O = (U.T @ MU) / np.outer(d, d)
@@ -309,50 +273,39 @@ class JointNLP:
         MU = M0 @ U0
         mu = np.einsum("ij,ij->j", U0, MU)
         osc = [1.0 / np.sqrt(mu[i] * mu[j]) for i in range(q) for j in range(i + 1, q)] or [1.0]
-        na = self.na
         if self.measurement == "guyan":
             Kc = K0 if Kc is None else sp.csc_matrix(Kc)
-            keys, vals = _keys(Kc)
+            keys, vals = sparse_keys(Kc)
             pos = np.searchsorted(self._kkeys, keys)
             if np.any(pos >= len(self._kkeys)) or np.any(self._kkeys[np.minimum(pos, len(self._kkeys) - 1)] != keys):
                 raise ValueError("Kc has nonzeros outside the NLP's stiffness pattern")
             kc_nz = np.zeros(len(self._kkeys))
             np.add.at(kc_nz, pos, vals)
-            mpar = [kc_nz, [c / jscale]]
+            meas = {"Kc_nz": kc_nz, "c_over_jscale": c / jscale}
             # warm start of z: the minimal-energy extension of each residual
             rhs = np.zeros((n, q))
             rhs[self.idx, :] = G @ res0
             Kc.sort_indices()
-            Z0 = spla.splu(Kc.tocsc(), permc_spec="MMD_AT_PLUS_A").solve(rhs)
-            z0 = [Z0.T.reshape(-1)]
+            start = {"Z": spla.splu(Kc.tocsc(), permc_spec="MMD_AT_PLUS_A").solve(rhs)}
         else:
-            mpar = [(c / jscale) * 0.5 * (G + G.T).T.reshape(-1)]
-            z0 = []
-        fixed = np.concatenate([um.T.reshape(-1), *mpar, [1.0 / jscale], osc])
-        free = np.full(2 * n * q, np.inf)
-        fz = np.full(sum(len(z) for z in z0), np.inf)
-        lbx = np.concatenate([-free, np.broadcast_to(lb, na), -fz])
-        ubx = np.concatenate([free, np.broadcast_to(ub, na), fz])
-        x0 = np.concatenate([U0.T.reshape(-1), V0.T.reshape(-1), p0, *z0])
-        t0 = time.perf_counter()
-        call = {"x0": x0, "p": fixed, "lbx": lbx, "ubx": ubx, "lbg": 0, "ubg": 0}
+            meas, start = {"Gs": (c / jscale) * 0.5 * (G + G.T)}, {}
+        fixed = self.pb.pack({"um": um, **meas, "inv_jscale": 1.0 / jscale, "oscale": osc})
+        call = {"x0": self.xb.pack({"U": U0, "V": V0, "p": p0, **start}), "p": fixed, "lbg": 0, "ubg": 0,
+                "lbx": self.xb.pack({"p": lb}, fill=-np.inf), "ubx": self.xb.pack({"p": ub}, fill=np.inf)}
+        solver = self.solver
         if warm is not None and warm.lam_g is not None and self.warm_start:
             call["lam_g0"] = warm.lam_g
             call["lam_x0"] = warm.lam_x
-        sol = self.solver(**call)
-        st = self.solver.stats()
-        wall = time.perf_counter() - t0
-        status = str(st.get("return_status", "unknown"))
+            if self._warm_solver is None:
+                self._warm_solver = ca.nlpsol("cre_joint_warm", "ipopt", self._problem, self._warm_opts)
+            solver = self._warm_solver
+        t0 = time.perf_counter()
+        sol = solver(**call)
+        stats = ipopt_stats(solver, sol["f"], jscale, time.perf_counter() - t0, self.build_seconds)
         xs = np.asarray(sol["x"]).ravel()
-        U = xs[: n * q].reshape(q, n).T
-        V = xs[n * q: 2 * n * q].reshape(q, n).T
-        pa = xs[2 * n * q: 2 * n * q + na]
-        ok = bool(st.get("success", False)) or status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-        stats = SolverStats(status=status, success=ok, iterations=int(st.get("iter_count", -1)),
-                            seconds=float(st.get("t_wall_total", wall)), build_seconds=self.build_seconds,
-                            objective=float(sol["f"]) * jscale)
+        U, V, pa = (self.xb.unpack(xs, k) for k in ("U", "V", "p"))
         if not np.all(np.isfinite(xs)):
-            raise SolverError("joint CRE NLP returned non-finite values", status)
+            raise SolverError("joint CRE NLP returned non-finite values", stats.status)
         K, M = self.matrices(pa)
         KV = K @ V
         rres = KV - (M @ U) * self.lam[None, :]
@@ -363,7 +316,7 @@ class JointNLP:
                              lam_g=np.asarray(sol["lam_g"]).ravel())
 
 
-class Formulation:
+class Formulation(Base):
     """``cre_joint`` behind the common interface of ``formulations``.
 
     ``reuse=True`` (default): ONE ``JointNLP`` over all candidate parameters
@@ -372,7 +325,12 @@ class Formulation:
     are fixed through their bounds (lb = ub, removed by IPOPT).  With
     ``dual_warm_start`` (default) the previous stage's multipliers start the
     next stage's solve (IPOPT warm_start_init_point, mu_init 1e-6).
-    ``reuse=False``: one NLP per active set (as ``cre_nlp.strategy.update``).
+    ``reuse=False``: one NLP per active set.  ``near_solution`` (the start is
+    the sparse selection's refit): the objective is scaled by the modal energy
+    sum_i (||u_i||_K^2 + ||v_i||_K^2) / 2 at the start instead of the stage's
+    E^2 -- scaled by E^2, started at an (already optimal) exact-data refit,
+    IPOPT needed Hessian regularization 1e-2 at every iteration and stalled at
+    a dual infeasibility of 1e-8 (truss, I_70 x 0.7: 16 iterations instead of 3).
 
     Measured on the HYPOTHETICAL truss (3 greedy stages of up to 4
     parameters, exact data, load average ~5): IPOPT 16 / 9 / 62 iterations,
@@ -392,10 +350,9 @@ class Formulation:
         self._last = None
         self.builds = 0
 
-    def correct(self, pm, test, active, p, r, bounds, *, L=None, ipopt_options=None):
+    def correct(self, pm, test, active, p, r, bounds, *, L=None, ipopt_options=None, near_solution=False,
+                scale=None):
         from cre_nlp.localize import localize
-
-        from . import Correction, Stats, stage_localization, with_values
 
         active = list(active)
         p = np.asarray(p, float)
@@ -425,14 +382,17 @@ class Formulation:
         for k, j in enumerate(active):
             lb[pos[j]], ub[pos[j]] = b[k, 0] - 1.0, b[k, 1] - 1.0
         warm = self._last if self.dual_warm_start else None
-        sol = nlp.solve(p[params], L0.U, L0.V, L.um, L.G, r, lb=lb, ub=ub, jscale=L.objective, Kc=pm.K(L.p),
+        jscale = modal_energy(pm.K(L0.p), L0.U, L0.V) if near_solution else (scale or L.objective)
+        sol = nlp.solve(p[params], L0.U, L0.V, L.um, L.G, r, lb=lb, ub=ub, jscale=jscale, Kc=pm.K(L.p),
                         warm=warm)
         self._last = sol
-        st = sol.stats
-        stats = Stats(status=st.status, success=st.success, iterations=st.iterations, seconds=st.seconds,
-                      build_seconds=st.build_seconds, objective=st.objective)
         pa = sol.p_active[[pos[j] for j in active]]
-        return Correction(p_active=pa, stats=stats, objective=st.objective,
+        return Correction(p_active=pa, stats=sol.stats, objective=sol.stats.objective,
                           equilibrium_residual=sol.equilibrium_residual,
                           orthogonality_residual=sol.orthogonality_residual,
                           info={"U": sol.U, "V": sol.V, "builds": self.builds, "nlp_parameters": len(params)})
+
+
+def modal_energy(K, U, V):
+    """sum_i (||u_i||_K^2 + ||v_i||_K^2) / 2, the denominator of eps^q."""
+    return float(0.5 * (np.einsum("ij,ij->", U, K @ U) + np.einsum("ij,ij->", V, K @ V)))

@@ -35,31 +35,18 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 
 from cre_nlp.localize import localize
+from cre_nlp.localizer.scoring import Screener, ZoneMap, owner_slices, shortlist
 from cre_nlp.parametric import Parameter, ParametricModel, ZoneSet
-from cre_nlp.screening import Screener
-from cre_nlp.strategy import Selection
 
-from . import Correction, Stats, with_values
+from . import Base, Correction, Stats, with_values
+from .casadi_tools import ipopt_stats
 
 NAME = "cre_reduced"
 
 
-def _owner_slices(pm, which):
-    """Triplets of pm sorted by owner, and each owner's slice (cached on pm)."""
-    key = ("owner_sorted", which)
-    hit = pm._cache.get(key)
-    if hit is None:
-        t = pm.triplets(which)
-        order = np.argsort(t.owner, kind="stable")
-        starts = np.searchsorted(t.owner[order], np.arange(t.n_owners + 1))
-        hit = (t.rows[order], t.cols[order], t.vals[order], starts)
-        pm._cache[key] = hit
-    return hit
-
-
 def _reduce(pm, which, T, select):
     """T^T A_j T for every j in ``select`` (A = dK_j or dM_j): list of dense (nr, nr) or None."""
-    rows, cols, vals, starts = _owner_slices(pm, which)
+    rows, cols, vals, starts = owner_slices(pm, which)
     out = []
     for j in select:
         a, b = starts[j], starts[j + 1]
@@ -227,22 +214,6 @@ def reduced_model(pm, basis, select=()):
     return pmr, np.array(p[select], float)
 
 
-def first_order_gain(pm, L, lam, chunk=1 << 20):
-    """dJ/dp_j at L for every parameter (the pre-ranking of ``select_candidates``,
-    summed over modes triplet by triplet, in chunks)."""
-    W = L.U - L.V
-    X = W + 2 * L.V
-    g = np.zeros(pm.n_params)
-    for which, A, B, wts in (("K", W, X, None), ("M", W, L.U, -2 * np.asarray(lam))):
-        t = pm.triplets(which)
-        for a in range(0, t.vals.size, chunk):
-            r, c = t.rows[a:a + chunk], t.cols[a:a + chunk]
-            prod = A[r, :] * B[c, :]
-            d = prod.sum(axis=1) if wts is None else prod @ wts
-            g += np.bincount(t.owner[a:a + chunk], weights=t.vals[a:a + chunk] * d, minlength=pm.n_params)
-    return g
-
-
 class ReducedNLP:
     """The joint CRE NLP over the reduced coordinates and p, for a reduced model.
 
@@ -357,14 +328,11 @@ class ReducedNLP:
         ubx = np.concatenate([inf, np.broadcast_to(ub, na), np.full(n_aux, np.inf)])
         t0 = time.perf_counter()
         sol = self.solver(x0=x0, p=fixed, lbx=lbx, ubx=ubx, lbg=0, ubg=0)
-        st = self.solver.stats()
-        wall = time.perf_counter() - t0
+        stats = ipopt_stats(self.solver, sol["f"], jscale, time.perf_counter() - t0, self.build_seconds)
         xs = np.asarray(sol["x"]).ravel()
         al = xs[: nr * q].reshape(q, nr).T
         be = xs[nr * q: 2 * nr * q].reshape(q, nr).T
         pa = xs[2 * nr * q: 2 * nr * q + na]
-        status = str(st.get("return_status", "unknown"))
-        ok = bool(st.get("success", False)) or status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
         KB = self._stiff(pa, be)
         MA = self._mass(pa, al)
         eq = float(np.max(np.linalg.norm(KB - MA * self.lam[None, :], axis=0)
@@ -372,13 +340,10 @@ class ReducedNLP:
         d = np.sqrt(np.einsum("ij,ij->j", al, MA))
         O = (al.T @ MA) / np.outer(d, d)
         orth = float(np.max(np.abs(O - np.diag(np.diag(O))))) if q > 1 else 0.0
-        stats = Stats(status=status, success=ok, iterations=int(st.get("iter_count", -1)),
-                      seconds=float(st.get("t_wall_total", wall)), build_seconds=self.build_seconds,
-                      objective=float(sol["f"]) * jscale)
         return pa, self.Q @ al, self.Q @ be, stats, eq, orth
 
 
-class Formulation:
+class Formulation(Base):
     """``cre_reduced``: options ``n_modes`` (modal part of the basis; default
     2 q; 0: no eigen-solution, a block-Krylov basis of depth
     ``mass_enrichment`` on Psi instead, which needed depth 3 (160 vectors) for
@@ -390,6 +355,7 @@ class Formulation:
     exact-data solution satisfies it anyway)."""
 
     name = NAME
+    own_localization = True
 
     def __init__(self, n_modes=None, mass_enrichment=1, refresh=3, orthogonality=False, tol=1e-6):
         self.n_modes, self.mass_enrichment, self.refresh = n_modes, mass_enrichment, refresh
@@ -420,7 +386,7 @@ class Formulation:
         return b
 
     # ------------------------------------------------------------ localization
-    def localize(self, pm, test, r, p, idx, weighting="auto", G=None):
+    def localize(self, pm, test, p, r, *, idx, weighting="auto", G=None):
         """The localization stage in the reduced basis at p, expanded to the full
         model for the error map (a full ``Localization``)."""
         t0 = time.perf_counter()
@@ -449,42 +415,31 @@ class Formulation:
                                    zone_eta=np.sqrt(loc.sum(axis=1)), zone_names=tuple(pm.zones.names))
 
     # ------------------------------------------------------------ selection
-    def select(self, pm, test, L, p, active, settings):
-        """``select_candidates`` with the exact 1-D removal scores computed by the
-        Woodbury screening of the reduced model (pre-ranking as there)."""
-        zone_rank = np.empty(len(L.zone_names), dtype=int)
-        zone_rank[L.ranking()] = np.arange(1, len(L.zone_names) + 1)
-        share = L.zone_eps**2 / max(L.eps**2, 1e-300)
-        pz = pm.param_zones()
-        cand = [j for j in range(pm.n_params) if j not in active]
-        if len(cand) > settings.screen:
-            g = np.abs(first_order_gain(pm, L, test.lam))
-            by_g = sorted(cand, key=lambda j: -g[j])[: settings.screen // 2]
-            by_map = sorted(cand, key=lambda j: zone_rank[pz[j]] if pz[j] >= 0 else 10**9)[: settings.screen // 2]
-            cand = list(dict.fromkeys(by_g + by_map))
+    def score(self, pm, test, L, p, active, settings):
+        """The candidates scored like ``cre_nlp.localizer.greedy.score_candidates`` (same
+        shortlist), with the exact 1-D removal scores of the Woodbury screening of the
+        reduced model."""
+        zones = ZoneMap(pm, L)
+        cand = shortlist(pm, L, test.lam, [j for j in range(pm.n_params) if j not in set(active)],
+                         settings.screen, zones)
         b = self.basis(pm, test, p, L.sensor_idx)
         pmr, pr = reduced_model(pm, b, cand)
         Lr = localize(pmr, test, r=L.r, p=pr, sensor_idx=np.arange(b.m), G=L.G)
         scr = Screener(pmr, test, Lr, pr)  # caches each candidate's eigen-decomposition
         fb = pm.factor_bounds(settings.bounds)
-        scores = []
-        for k, j in enumerate(cand):
-            rem, fac = scr.best(k, tuple(fb[j]))
-            z = pz[j]
-            scores.append(Selection(index=j, key=pm.parameters[j].key, removal=rem, factor_alone=fac,
-                                    zone_rank=int(zone_rank[z]) if z >= 0 else -1,
-                                    zone_share=float(share[z]) if z >= 0 else 0.0, reason=""))
+        scores = [zones.record(pm, j, *scr.best(k, tuple(fb[j]))) for k, j in enumerate(cand)]
         scores.sort(key=lambda s: -s.removal)
         return scores
 
     # ------------------------------------------------------------ correction
-    def correct(self, pm, test, active, p, r, bounds, *, L=None, ipopt_options=None):
+    def correct(self, pm, test, active, p, r, bounds, *, L=None, ipopt_options=None, near_solution=False,
+                scale=None):
         t0 = time.perf_counter()
         active = list(active)
         p = np.asarray(p, float)
         idx = L.sensor_idx if L is not None else pm.sensor_index(test.sensors, test.source)
         if L is None:
-            L = self.localize(pm, test, r, p, idx)
+            L = self.localize(pm, test, p, r, idx=idx)
         bnd = np.asarray(bounds, float).reshape(len(active), 2) - 1.0
         x = p[active].copy()
         its, build, solve, sizes, status, ok, J = 0, 0.0, 0.0, [], "not run", False, float("nan")

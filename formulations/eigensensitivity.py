@@ -31,13 +31,13 @@ import scipy.sparse.linalg as spla
 
 from cre_nlp.testdata import pair_modes
 
-from . import Correction, Stats, with_values
+from . import Base, Correction, Stats, with_values
 
 NAME = "eigensensitivity"
 DENSE_LIMIT = 1500
 
 
-class Formulation:
+class Formulation(Base):
     name = NAME
 
     def __init__(self, shape_weight=1.0, tikhonov=1e-8, max_iter=50, tol=1e-9, extra_modes=4):
@@ -125,7 +125,8 @@ class Formulation:
         return V + np.outer(phi, c)
 
     # ------------------------------------------------------------------ solve
-    def correct(self, pm, test, active, p, r=None, bounds=None, *, L=None, ipopt_options=None):
+    def correct(self, pm, test, active, p, r=None, bounds=None, *, L=None, ipopt_options=None,
+                near_solution=False, scale=None):
         t0 = time.perf_counter()
         active = list(active)
         p = np.asarray(p, float)

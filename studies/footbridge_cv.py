@@ -60,9 +60,8 @@ def held_out(case, pm, test, k, strategy, progress=None):
     keep = [i for i in range(test.n_modes) if i != k]
     t0 = time.perf_counter()
     res = case.update_footbridge(pm, test.subset(keep), strategy=strategy, progress=progress)
-    with case.speedups():
-        f0, mac0, fe0 = paired(pm, test, None)
-        f1, mac1, fe1 = paired(pm, test, res.p)
+    f0, mac0, fe0 = paired(pm, test, None)
+    f1, mac1, fe1 = paired(pm, test, res.p)
     fm, sd = test.freq[k], test.freq_std[k]
     return {"mode": k + 1, "f": fm, "std": sd, "fe_before": fe0[k] + 1, "fe_after": fe1[k] + 1,
             "err_before": 100 * (f0[k] - fm) / fm, "err_after": 100 * (f1[k] - fm) / fm,
@@ -124,9 +123,8 @@ def main(argv=None):
     if not args.no_full:
         t0 = time.perf_counter()
         res = case.update_footbridge(pm, test, strategy=strategy, progress=say)
-        with case.speedups():
-            f0, mac0, fe0 = paired(pm, test, None)
-            f1, mac1, fe1 = paired(pm, test, res.p)
+        f0, mac0, fe0 = paired(pm, test, None)
+        f1, mac1, fe1 = paired(pm, test, res.p)
         full = [{"mode": k + 1, "f": test.freq[k], "std": test.freq_std[k], "fe_before": fe0[k] + 1,
                  "fe_after": fe1[k] + 1, "err_before": 100 * (f0[k] - test.freq[k]) / test.freq[k],
                  "err_after": 100 * (f1[k] - test.freq[k]) / test.freq[k],

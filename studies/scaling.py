@@ -18,7 +18,7 @@ factorization) timed in the same run:
   pick (one basis pass: ``refresh=1``).
 * ``cre_joint``, ``cre_eliminated``, ``eigensensitivity``: the full-field
   localization of ``cre_nlp.localize`` (dense / direct / deflated PCG by
-  size), the full-field selection (``select_candidates``) up to
+  size), the full-field selection (``localizer.greedy.score_candidates``) up to
   SELECT_LIMIT DOFs, and their correction of the pick (above SELECT_LIMIT:
   of the true parameter from p = 0, and the selection is not timed: the
   full-field screening factorizes one 2n x 2n KKT matrix per mode).
@@ -101,7 +101,8 @@ def time_eigsh(pm):
 
 def run(dofs, formulation, seed=0):
     from cre_nlp.localize import localize
-    from cre_nlp.strategy import Staged, select_candidates
+    from cre_nlp.localizer.greedy import score_candidates
+    from cre_nlp.strategy import Staged
     from formulations import get
 
     if dofs > CAPS[formulation]:
@@ -121,7 +122,7 @@ def run(dofs, formulation, seed=0):
         warnings.simplefilter("ignore")
         t0 = time.perf_counter()
         if formulation == "cre_reduced":
-            L = form.localize(pm, test, 0.1, p, idx)
+            L = form.localize(pm, test, p, 0.1, idx=idx)
             b = form.last["basis"]
             out.update({"basis_size": b.size, "basis_seconds": b.seconds,
                         "basis_modes_seconds": b.info["seconds_modes"], "basis_static_seconds": b.info["seconds_static"]})
@@ -129,9 +130,9 @@ def run(dofs, formulation, seed=0):
             L = localize(pm, test, r=0.1, p=p, sensor_idx=idx)
         t1 = time.perf_counter()
         if formulation == "cre_reduced":
-            scores = form.select(pm, test, L, p, [], settings)
+            scores = form.score(pm, test, L, p, [], settings)
         elif pm.n_dofs <= SELECT_LIMIT:
-            scores = select_candidates(pm, test, L, p, [], settings, test.lam)
+            scores = score_candidates(pm, test, L, p, (), {}, settings)
         else:
             scores = None
         t2 = time.perf_counter()

@@ -1,5 +1,5 @@
 """SMU steel pedestrian bridge (cases/footbridge.py): data loading, nominal model, pairing,
-the case's speed workarounds, and one held-out-mode rotation of the cross-validation.
+the library's scorer for substructures, and one held-out-mode rotation of the cross-validation.
 
 The data (GPL-3.0) are not in the repository; they are read from
 ../shared/data/smu-ywang-structures/steel_pedestrian_bridge or $CRE_NLP_SMU_DATA.
@@ -19,7 +19,6 @@ if not all((DATA / f).is_file() for f in ("SteelPedestrianBridgeExp.mat", "ExpMo
     pytest.skip(f"SMU footbridge data not found in {DATA} (set CRE_NLP_SMU_DATA)", allow_module_level=True)
 
 from cre_nlp.localize import localize
-from cre_nlp.screening import Screener
 from cre_nlp.testdata import PairingWarning, pair_modes
 
 # README of the data (../shared/data/smu-ywang-structures/README.md), "Our check"
@@ -38,8 +37,7 @@ def case():
 
 @pytest.fixture(scope="module")
 def nominal(case):
-    with case.speedups():
-        return case.pm.modes(10)
+    return case.pm.modes(10)
 
 
 def test_case_loads_946_dofs_474_massless(case, nominal):
@@ -87,23 +85,16 @@ def test_pairing_finds_test_modes_1_2_swapped(case, nominal):
     assert pr.mac == pytest.approx(PAIRED_MAC, abs=0.02)
 
 
-def test_fast_screener_equals_the_librarys(case):
-    """Workaround 1: the closed-form screener gives the library's 1-D objective."""
+def test_the_library_picks_the_symmetric_screener_for_the_substructures(case):
+    """The substructure parameters are stiffness-only and PSD with a diagonal mass: the
+    library scores them with its symmetric screener (tests/test_symmetric_screener.py: the
+    same numbers as the Woodbury screener)."""
+    from cre_nlp.localizer.greedy import make_scorer
+    from cre_nlp.localizer.symmetric import SymmetricScreener
+
     pm, test = case.pm, case.test.subset([0, 3])
-    idx = pm.sensor_index(test.sensors)
-    with case.speedups():
-        L = localize(pm, test, r=0.1, sensor_idx=idx)
-        fast = case._screener(pm, test, L, np.zeros(17))
-        lib = Screener(pm, test, L, np.zeros(17))
-    assert isinstance(fast, case.FastScreener)
-    assert fast.base == pytest.approx(lib.base, rel=1e-9)
-    deltas = np.array([-0.15, -0.05, 0.03, 0.3, 2.0])
-    for name in ("Truss", "Conc1", "y1", "z1"):  # the frame (rank 810) is too slow for the library's screener
-        j = pm.param_index((name,))
-        assert fast.objective(j, deltas) == pytest.approx(lib.objective(j, deltas), rel=1e-8), name
-    fb = pm.factor_bounds((0.05, 10.0))
-    j = pm.param_index(("y1",))
-    assert fast.best(j, tuple(fb[j])) == pytest.approx(lib.best(j, tuple(fb[j])), rel=1e-8)
+    L = localize(pm, test, r=0.1, sensor_idx=pm.sensor_index(test.sensors))
+    assert isinstance(make_scorer(pm, test, L, np.zeros(17)), SymmetricScreener)
 
 
 def test_held_out_mode_5_is_not_predicted_worse(case):
@@ -117,11 +108,10 @@ def test_held_out_mode_5_is_not_predicted_worse(case):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", PairingWarning)
         res = case.update_footbridge(pm, test.subset([0, 1, 2, 3]))
-        with case.speedups():
-            idx = pm.sensor_index(test.sensors)
-            before, after = pm.modes(10), pm.modes(10, p=res.p)
-            pb = pair_modes(test.shapes, before.phi[idx, :], warn=False)
-            pa = pair_modes(test.shapes, after.phi[idx, :], warn=False)
+        idx = pm.sensor_index(test.sensors)
+        before, after = pm.modes(10), pm.modes(10, p=res.p)
+        pb = pair_modes(test.shapes, before.phi[idx, :], warn=False)
+        pa = pair_modes(test.shapes, after.phi[idx, :], warn=False)
     err_before = np.abs(before.freq[pb.fe] - test.freq)
     err_after = np.abs(after.freq[pa.fe] - test.freq)
     # the held-out frequency is not predicted worse by more than its measurement std

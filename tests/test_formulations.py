@@ -41,7 +41,7 @@ def test_each_recovers_the_cantilever_factor_from_the_nominal_model(exact, name)
     c = get(name).correct(pm, test, [j], np.zeros(pm.n_params), 0.1, [[0.05, 10.0]], L=L)
     assert isinstance(c, Correction)
     assert c.stats.success, c.stats.status
-    assert 1 + c.p_active[0] == pytest.approx(2.0, rel=5e-3)  # the issue's bound; seen: < 1e-5
+    assert 1 + c.p_active[0] == pytest.approx(2.0, rel=5e-3)  # required: 0.5 %; seen: < 1e-5
     assert c.stats.iterations > 0 and c.stats.seconds > 0
 
 
@@ -65,9 +65,9 @@ def test_staged_update_with_each_formulation_finds_element_8(exact, name):
     assert found[0]["factor"] == pytest.approx(2.0, rel=5e-3)
 
 
-def test_cre_joint_formulation_object_reproduces_the_built_in_joint_nlp(exact):
-    """The formulation hook (a Formulation object: reused NLP, dual warm start)
-    against update's own joint NLP per active set: same stages, same result."""
+def test_cre_joint_formulation_object_reproduces_the_default(exact):
+    """A cre_joint object given by the caller (reused NLP, dual warm start) and the
+    default: same stages, same result (tests/test_pipeline.py: the same code)."""
     beam, _, test, _ = exact
     a = update(beam, test)
     b = update(beam, test, formulation=get("cre_joint"))
@@ -76,12 +76,21 @@ def test_cre_joint_formulation_object_reproduces_the_built_in_joint_nlp(exact):
     assert all(s.solver.iterations > 0 for s in b.stages if s.solver is not None)
 
 
-def test_formulation_hook_rejects_sparse_selection_and_reduced_with_extensions(exact):
+@pytest.mark.parametrize("name", ["cre_eliminated", "eigensensitivity"])
+def test_sparse_selection_corrects_with_any_full_field_formulation(exact, name):
+    beam, _, test, _ = exact
+    res = update(beam, test, strategy=Staged(selection="sparse"), formulation=name)
+    found = res.findings()
+    assert [(f["element"], f["type"]) for f in found] == [(8, "I")]
+    assert found[0]["factor"] == pytest.approx(2.0, rel=5e-3)
+
+
+def test_reduced_formulation_rejects_sparse_selection_and_extensions(exact):
     from cre_nlp.errors import InputError
 
     beam, _, test, _ = exact
-    with pytest.raises(InputError, match="cre_joint formulation only"):
-        update(beam, test, strategy=Staged(selection="sparse"), formulation="cre_eliminated")
+    with pytest.raises(InputError, match="greedy selection"):
+        update(beam, test, strategy=Staged(selection="sparse"), formulation="cre_reduced")
     from cre_nlp.extensions import hypothesis_model
 
     with pytest.raises(InputError, match="extension hypotheses"):
@@ -132,7 +141,7 @@ def test_cre_joint_formulation_reuses_its_compiled_nlp(exact):
 def _map_difference(pm, test, r=0.1):
     L = localize(pm, test, r=r)
     red = get("cre_reduced")
-    Lr = red.localize(pm, test, r, np.zeros(pm.n_params), L.sensor_idx)
+    Lr = red.localize(pm, test, np.zeros(pm.n_params), r, idx=L.sensor_idx)
     return (float(np.max(np.abs(Lr.zone_eps - L.zone_eps)) / L.zone_eps.max()), L, Lr,
             red.last["basis"].size)
 

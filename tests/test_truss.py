@@ -71,3 +71,23 @@ def test_sparse_selection_frees_nothing_from_noise_alone(cantilever, sensors, se
                  Staged(selection="sparse"))
     assert res.findings() == []
     assert "noise alone" in res.stop_reason
+
+
+def test_table_1_is_recovered_from_the_command_line_with_defaults(case, tmp_path, capsys):
+    """``cre-nlp update MODEL TEST`` with no option: the default selection ("auto" -> sparse)
+    recovers Table 1 (HYPOTHETICAL geometry): every factor within 1 %, nothing else beyond 2 %."""
+    import json
+
+    from cre_nlp import io
+    from cre_nlp.cli import main
+
+    model, test, out = tmp_path / "truss.json", tmp_path / "truss_test.json", tmp_path / "report.json"
+    io.save_model(model, case.model)
+    io.save_test(test, simulate_test(case.model.with_factors(case.TABLE_1), sensors=case.SENSORS, n_modes=10))
+    assert main(["update", str(model), str(test), "--json", str(out), "--quiet"]) == 0
+    capsys.readouterr()
+    found = {(f["element"], f["type"]): f["factor"] for f in json.loads(out.read_text())["findings"]}
+    assert set(found) >= set(case.TABLE_1)
+    for key, f in case.TABLE_1.items():
+        assert found[key] == pytest.approx(f, rel=0.01), key
+    assert {k: f for k, f in found.items() if k not in case.TABLE_1 and abs(f - 1) > 0.02} == {}

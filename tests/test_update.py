@@ -26,7 +26,7 @@ def test_noise_free_hidden_modification_is_found(cantilever, sensors, key, facto
     res = update(cantilever, test)
     found = res.findings()
     assert [(f["element"], f["type"]) for f in found] == [key]
-    # exact data: the joint NLP recovers the factor to 0.5% (the bound); we see ~1e-5
+    # exact data: the joint NLP recovers the factor to 0.5% (the required accuracy); we see ~1e-5
     assert found[0]["factor"] == pytest.approx(factor, rel=5e-3)
     f_meas, _, f_upd = res.frequencies()
     assert np.max(np.abs(f_upd - f_meas) / f_meas) < 1e-4  # < 0.01%

@@ -1,0 +1,126 @@
+"""The localizer: one entry point per stage -- the error map and the scored candidates.
+
+``Localizer(pm, test, settings, formulation)`` works on the working model of
+each stage (``working.py``: spring extensions not in play tied rigid, free
+springs rebased).  ``localize`` is the localization stage (eqs. 10-16);
+``score`` ranks every candidate by the CRE it removes if freed alone
+(``scoring``); ``plan`` is one stage's selection: greedy (``greedy``) or by
+the sparse joint fit (``sparse``); ``noise_floor`` is what the stated noise
+alone produces on the model (``noise``), the threshold a finding must beat.
+
+A formulation that localizes in its own basis (``own_localization``, e.g.
+``cre_reduced``) provides ``localize`` and ``score`` with the same arguments.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import InputError
+from ..localize import localize
+from .greedy import greedy_picks, score_candidates
+from .noise import NoiseFloor, has_std, null_draws, upper
+from .sparse import sparse_stage
+from .working import working
+
+#: the selection methods: "auto" resolves to one of the others (``resolve_selection``)
+SELECTIONS = ("auto", "greedy", "sparse")
+
+
+def resolve_selection(selection, pm, formulation):
+    """"auto": the sparse joint fit (measured best: the truss's Table 1 and the
+    cantilever's two simultaneous effects, where greedy picks mimics), except for
+    models with spring extensions (their factors span decades: an L1 weight on
+    them means nothing) and formulations that localize in their own basis."""
+    if selection not in SELECTIONS:
+        raise InputError(f"selection must be one of {', '.join(SELECTIONS)}, got {selection!r}")
+    if selection != "auto":
+        return selection
+    has_springs = any(par.hyp.is_spring for par in pm.parameters)
+    return "greedy" if has_springs or formulation.own_localization else "sparse"
+
+
+@dataclass(frozen=True)
+class Plan:
+    """One stage's selection: what the correction frees and where it starts."""
+
+    L: object  # the stage's Localization (working model)
+    scores: tuple  # scored candidates, best first (greedy)
+    picked: tuple  # Selection records of the parameters new in this stage
+    active: tuple  # parameters free in the stage's correction (user's numbering)
+    p_start: np.ndarray  # the correction's start (user's numbering)
+    refs: dict = field(default_factory=dict)  # spring nominals of the working model
+    near_solution: bool = False  # the start is already a refit (sparse): start IPOPT's barrier small
+    stop: str | None = None  # why nothing is corrected, or None
+
+
+class Localizer:
+    """Localization, scoring and selection for one model and one test."""
+
+    def __init__(self, pm, test, settings, formulation):
+        self.pm, self.test, self.settings, self.form = pm, test, settings, formulation
+        self.selection = resolve_selection(settings.selection, pm, formulation)
+        if formulation.own_localization and (self.selection != "greedy" or any(p.hyp.is_spring for p in pm.parameters)):
+            raise InputError(f"formulation {formulation.name!r} localizes in its own basis: it runs with the greedy "
+                             f"selection and without extension hypotheses (masses, springs, hinges); use cre_joint")
+
+    # ------------------------------------------------------------ the pieces
+    def working(self, active, refs):
+        return working(self.pm, active, refs)
+
+    def localize(self, p, active, refs, r, G=None):
+        """The localization of the working model at p (U, V on its DOFs)."""
+        w = self.working(active, refs)
+        idx = w.model.sensor_index(self.test.sensors, self.test.source)
+        if self.form.own_localization:
+            return self.form.localize(w.model, self.test, w.p(p), r, idx=idx, weighting=self.settings.weighting, G=G)
+        return localize(w.model, self.test, r=r, p=w.p(p), sensor_idx=idx, G=G, weighting=self.settings.weighting)
+
+    def score(self, L, p, active, refs):
+        """Every candidate scored by the CRE it removes if freed alone, best first."""
+        if self.form.own_localization:
+            w = self.working(active, refs)
+            return self.form.score(w.model, self.test, L, w.p(p), w.indices(active), self.settings)
+        return score_candidates(self.pm, self.test, L, p, active, refs, self.settings)
+
+    # ------------------------------------------------------------ one stage
+    def plan(self, L, p, active, refs, need, eps_tol, say):
+        """The stage's selection at localization L (greedy or sparse), as a ``Plan``."""
+        if self.selection == "sparse":
+            sp_ = sparse_stage(self.working(active, refs), self.test, L, p, active, self.settings, eps_tol, say)
+            if not sp_.proceed:
+                return Plan(L, (), (), tuple(active), np.array(p, float), dict(refs), stop=sp_.stop_reason)
+            return Plan(L, (), sp_.picked, tuple(sp_.support), sp_.p, dict(refs), near_solution=True)
+        scores, picked, p_start, refs2 = greedy_picks(self, L, p, active, refs, need)
+        if not picked:
+            best = scores[0] if scores else None
+            floor = self.settings.min_gain < need
+            why = f"{100 * need:.1f}%, what the best candidate removes from noise alone" if floor else \
+                f"{100 * self.settings.min_gain:.0f}%"
+            stop = ("nothing more can be explained: the best candidate "
+                    + (f"({self.pm.parameters[best.index].text}) removes {100 * best.removal:.1f}% "
+                       f"of the CRE (< {why})" if best else "set is empty"))
+            return Plan(L, tuple(scores), (), tuple(active), np.array(p, float), dict(refs), stop=stop)
+        return Plan(L, tuple(scores), tuple(picked), tuple(active) + tuple(s.index for s in picked), p_start, refs2)
+
+    # ------------------------------------------------------------ the noise floor
+    def noise_floor(self, test, p, r, G=None, weighting=None):
+        """Monte Carlo null on the nominal model: its own modes perturbed with the
+        (stated or assumed) std of ``test``, localized and screened like real data.
+        None if ``test`` states no std."""
+        if not has_std(test) or self.settings.noise_floor_draws < 1:
+            return None
+        w = self.working((), {})
+        wm, q = w.model, w.p(p)
+        idx = wm.sensor_index(test.sensors, test.source)
+        G = G if w.is_plain else None
+        eps, rem = [], []
+        for t in null_draws(wm, test, q, idx, self.settings.noise_floor_draws, self.settings.seed):
+            L = localize(wm, t, r=r, p=q, sensor_idx=idx, G=G, weighting=weighting or "auto")
+            eps.append(L.eps)
+            sc = score_candidates(self.pm, t, L, p, (), {}, self.settings)
+            rem.append(sc[0].removal if sc else 0.0)
+        rule = self.settings.floor_rule
+        return NoiseFloor(eps=float(np.median(eps)), eps_draws=tuple(eps),
+                          removal=upper(rem, rule) if rem else float("nan"), removal_draws=tuple(rem), rule=rule)

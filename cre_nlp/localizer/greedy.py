@@ -1,0 +1,113 @@
+"""Greedy selection: free, one at a time, the candidate that alone removes most of the CRE.
+
+Every candidate is scored by the share of the stage's CRE it removes if
+freed alone (``scoring``): the leading ones by the first-order gain and the
+error map are screened exactly.  Spring extensions still rigid are screened
+one by one, each in the working model where only it is released, from
+SPRING_SCREEN_REF times its rigid nominal (a stiff nominal spring would
+swamp the Woodbury update's precision).
+
+With ``max_per_stage`` > 1 the later picks of a stage are conditional: each
+pick is set to its 1-D optimum, the model relocalized and the candidates
+screened again, so that a parameter merely mimicking one already picked is
+not taken as well.
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from .scoring import Screener, SpringScorer, ZoneMap, shortlist
+from .symmetric import SymmetricScreener
+from .working import working
+
+#: a released spring is screened around this factor of its rigid nominal (1e-3 to 1e6 times it)
+SPRING_SCREEN_REF = 1e-6
+
+
+#: DOFs up to which the symmetric screener (dense inverses of K - lam_i M) is used
+SYMMETRIC_LIMIT = 3000
+
+
+def make_scorer(pm, test, L, p):
+    """The scorer for this model: the symmetric screener where it applies, else Woodbury."""
+    try:
+        if pm.n_dofs <= SYMMETRIC_LIMIT and SymmetricScreener.applies(pm):
+            return SymmetricScreener(pm, test, L, p)
+    except np.linalg.LinAlgError:  # lam_i exactly an eigenvalue of the model: K - lam_i M singular
+        pass
+    return Screener(pm, test, L, p)
+
+
+def score_candidates(pm, test, L, p, active, refs, settings):
+    """Selection records of every candidate not in ``active``, best first.
+    ``L``: the localization at p of ``working(pm, active, refs)``."""
+    w = working(pm, active, refs)
+    if L.U.shape[0] != w.model.n_dofs:
+        raise ValueError("score_candidates: L must be localized on the working model")
+    wm, q = w.model, w.p(p)
+    zones = ZoneMap(wm, L)
+    on = set(w.indices(active))
+    cand = shortlist(wm, L, test.lam, [k for k in range(wm.n_params) if k not in on], settings.screen, zones)
+    scorer = make_scorer(wm, test, L, q)
+    fb = w.bounds(settings.bounds)
+    scores = []
+    for k in cand:
+        rem, fac = scorer.best(k, tuple(fb[k]))
+        s = zones.record(wm, k, rem, fac)
+        scores.append(replace(s, index=int(w.keep_p[k]), factor_alone=float(fac * w.ref[k])))
+    scores += _score_rigid_springs(pm, test, L, p, active, refs, settings, w)
+    scores.sort(key=lambda s: -s.removal)
+    return scores
+
+
+def _score_rigid_springs(pm, test, L, p, active, refs, settings, w):
+    """Selection records of the rigid spring extensions: all ranked by the first-order
+    decrease and by the map, the leading ones scored exactly by bordering (``SpringScorer``)."""
+    if not w.rigid:
+        return []
+    zones = ZoneMap(pm, L)
+    scorer = SpringScorer(pm, w, test, L, p)
+    limit = settings.screen // 2
+    rigid = list(w.rigid)
+    if len(rigid) > limit:
+        g = scorer.first_order()
+        by_g = [rigid[k] for k in np.argsort(-np.abs(g))[: limit // 2]]
+        rigid = list(dict.fromkeys(by_g + zones.order(rigid)[: limit - len(by_g)]))
+    out = []
+    for j in rigid:
+        rem, fac = scorer.best(j, pm.parameters[j].bounds or settings.bounds, SPRING_SCREEN_REF)
+        out.append(zones.record(pm, j, rem, fac))
+    return out
+
+
+def reason(s, n_screened, par, conditional=False):
+    """Why a candidate was picked, in words."""
+    where = (f"its zone ranks {s.zone_rank} in the error map with {100 * s.zone_share:.1f}% of eps^2"
+             if s.zone_rank > 0 else "its zone is not in the error map")
+    best = (f"best factor {s.factor_alone:.3f}" if par.hyp.is_factor else f"best value {s.value_alone:.3g} {par.unit}")
+    of = "of the CRE left once the stage's earlier picks are set" if conditional else "of the stage's CRE"
+    return (f"freeing it alone removes {100 * s.removal:.1f}% {of} ({best}), "
+            f"best of {n_screened} candidates; {where}")
+
+
+def greedy_picks(loc, L, p, active, refs, need):
+    """The stage's conditional picks: (scores, picked, p_start, refs) with the picks at
+    their 1-D optima in p_start (springs also as the nominal of the working model)."""
+    settings, pm = loc.settings, loc.pm
+    scores = loc.score(L, p, active, refs)
+    picked, p_try, refs_try = [], np.array(p, float), dict(refs)
+    more = scores
+    while more and more[0].removal >= need and len(picked) < settings.max_per_stage:
+        s = more[0]
+        par = pm.parameters[s.index]
+        picked.append(replace(s, reason=reason(s, len(more), par, conditional=bool(picked))))
+        p_try[s.index] = s.factor_alone - 1.0
+        if par.hyp.is_spring:
+            refs_try[s.index] = s.factor_alone
+        if len(picked) >= settings.max_per_stage:
+            break
+        on = list(active) + [q.index for q in picked]
+        more = loc.score(loc.localize(p_try, on, refs_try, L.r, G=L.G), p_try, on, refs_try)
+    return scores, picked, p_try, refs_try

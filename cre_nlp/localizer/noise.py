@@ -1,0 +1,102 @@
+"""Noise draws: one function behind every Monte Carlo loop.
+
+* ``null_draws``: the model's own modes at p (paired to the test) at the
+  sensors, perturbed with the test's stated ``frequency_std`` and
+  ``shape_std`` -- what the data would be if the model were exact.  The noise
+  floor of the staged update and the L1 weight of the sparse selection are
+  measured on them.
+* ``resampled``: draws around the measured data (multiplicative relative
+  noise), for the uncertainties of diagnose.
+
+``NoiseFloor`` is what the null draws give; ``upper`` is the decision
+threshold taken from them.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..testdata import TestData, pair_modes
+
+#: one-sided normal quantile of the noise-floor thresholds (99 %)
+FLOOR_QUANTILE_Z = 2.33
+
+
+def own_modes(pm, test, p, idx):
+    """The model's own modes at p paired to the test: (frequencies, shapes at the sensors)."""
+    n_mass = int(np.count_nonzero(abs(pm.M0).sum(axis=0)))
+    modes = pm.modes(min(test.n_modes + 4, n_mass), p=p)
+    pr = pair_modes(test.shapes, modes.phi[idx, :], warn=False)
+    return modes.freq[pr.fe], modes.phi[np.ix_(idx, pr.fe)]
+
+
+def has_std(test):
+    return test.freq_std is not None or test.shape_std is not None
+
+
+def null_draws(pm, test, p, idx, draws, seed):
+    """``draws`` TestData: the model's own modes at p with the test's stated noise
+    (frequency std relative, shape std rescaled to the model's shape units)."""
+    f_model, s_model = own_modes(pm, test, p, idx)
+    rel_f = np.zeros(test.n_modes) if test.freq_std is None else test.freq_std / test.freq
+    if test.shape_std is None:
+        sd = np.zeros_like(test.shapes)
+    else:
+        sd = test.shape_std * (np.linalg.norm(s_model, axis=0) / np.linalg.norm(test.shapes, axis=0))[None, :]
+    rng = np.random.default_rng(seed)
+    for _ in range(draws):
+        f = f_model * (1 + rel_f * rng.standard_normal(test.n_modes))
+        s = s_model + sd * rng.standard_normal(s_model.shape)
+        yield TestData(test.sensors, f, s, freq_std=test.freq_std, shape_std=sd, source="noise draw")
+
+
+def resampled(test, noise, rng):
+    """A draw around the measured data: relative std ``noise`` = (frequency, shape)."""
+    sf, ss = noise
+    f = test.freq * (1 + sf * rng.standard_normal(test.n_modes))
+    s = test.shapes * (1 + ss * rng.standard_normal(test.shapes.shape))
+    return TestData(test.sensors, f, s, test.freq_std, test.shape_std, source="resampled test")
+
+
+def with_relative_std(test, freq_rel, shape_rel):
+    """``test`` with stated std: ``freq_rel`` x frequency, ``shape_rel`` x |shape component|."""
+    return TestData(test.sensors, test.freq, test.shapes, freq_std=freq_rel * np.abs(test.freq),
+                    shape_std=shape_rel * np.abs(test.shapes), source=test.source)
+
+
+def upper(draws, rule="z99"):
+    """The threshold of the draws: their maximum ("max"), or ("z99") mean +
+    2.33 std (the 99 % one-sided normal quantile), never below the maximum.
+
+    The maximum of a dozen draws alone is a noisy estimate of a high quantile:
+    measured on 24 null tests of the portal frame, 25 % exceeded the maximum
+    of one fixed set of 12 draws."""
+    d = np.asarray(draws, float)
+    if d.size == 0:
+        return float("nan")
+    if rule == "max" or d.size < 2:
+        return float(d.max())
+    return float(max(d.max(), d.mean() + FLOOR_QUANTILE_Z * d.std(ddof=1)))
+
+
+@dataclass(frozen=True)
+class NoiseFloor:
+    """What the stated measurement noise alone produces on the (exact) model.
+
+    ``eps``: median eps^q over the draws; ``removal``: the share of the CRE
+    that the best single candidate removes from pure noise -- the largest
+    draw (rule "max", ``update``'s default) or mean + 2.33 std, not below it
+    (rule "z99", ``diagnose``'s) -- the threshold a real finding must beat.
+    """
+
+    eps: float
+    eps_draws: tuple
+    removal: float
+    removal_draws: tuple
+    rule: str = "max"
+
+    @property
+    def eps_threshold(self):
+        """eps^q that noise alone exceeds rarely (by ``rule``, see ``upper``)."""
+        return upper(self.eps_draws, self.rule)

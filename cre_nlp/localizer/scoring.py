@@ -1,0 +1,357 @@
+"""Candidate scoring: the CRE each parameter would remove if freed alone.
+
+At the localization optimum the modified error of a mode has the closed form
+(from eq. 15, as the paper's e^2 expression after it)
+
+    E_i^2 = c um_i^T G (um_i - Pi u_i),      c = r/(1-r)
+
+so only the measured part of u_i is needed.  Freeing parameter j by d
+changes the KKT matrix A_i of mode i (``cre_nlp.kkt``) by a low-rank term
+supported on the parameter's DOFs e (both the u and the w blocks):
+
+    dA_i = d U_e D_ij U_e^T,   D_ij = [[0, dK_j - lam_i dM_j], [dK_j - lam_i dM_j, -dK_j]]
+
+and Woodbury's identity gives Pi u_i(d) from the one factorization of A_i
+(the localization's, reused for every candidate and every trial d): with
+Q = U_e^T A^-1 U_e, S = Pi A^-1 U_e,
+
+    Pi u(d) = Pi u(0) - S (I + d D Q)^-1 d D x_e(0).
+
+Each trial costs a (2k x 2k) solve (k = rank of the parameter); the 1-D
+minimization over d is a batched grid search on log(factor), refined
+(``search_1d``).
+
+Scorers share one interface: ``scorer(pm, test, L, p)`` with ``base`` (E_i^2
+at p), ``objective(j, deltas)`` and ``best(j, bounds)``.  ``greedy.make_scorer``
+chooses: the symmetric screener (``symmetric.py``) for stiffness-only PSD
+parameters with a diagonal mass (substructure models: its cost does not grow
+with the rank of dK_j the way the eigen-decomposition below does), else the
+Woodbury screener.
+
+All candidates are first ranked by the first-order (adjoint) decrease of the
+CRE, ``first_order_gain``, and by the error map; only the leading ones are
+screened exactly.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..kkt import CRESystem
+
+
+@dataclass(frozen=True)
+class Selection:
+    """A scored candidate (and, once picked, why)."""
+
+    index: int
+    key: tuple
+    removal: float  # share of the stage objective removed when freed alone
+    factor_alone: float  # its best factor when freed alone
+    zone_rank: int  # rank (1 = worst) of its zone in the eps^q(s) map
+    zone_share: float  # eps^q(s)^2 / (eps^q)^2 of its zone
+    reason: str
+    value_alone: float = float("nan")  # physical value at factor_alone (factor, kg, N/m, N m/rad)
+
+
+class ZoneMap:
+    """The error map's ranks and shares, per zone and per parameter."""
+
+    def __init__(self, pm, L):
+        n = len(L.zone_names)
+        self.rank = np.empty(n, dtype=int)
+        self.rank[L.ranking()] = np.arange(1, n + 1)
+        self.share = L.zone_eps**2 / max(L.eps**2, 1e-300)
+        self.pz = pm.param_zones()
+
+    def of(self, j):
+        """(zone rank, zone share) of parameter j; (-1, 0) if its zone is not in the map."""
+        z = self.pz[j]
+        return (int(self.rank[z]), float(self.share[z])) if z >= 0 else (-1, 0.0)
+
+    def order(self, cands):
+        """``cands`` by their zone's rank (worst first)."""
+        return sorted(cands, key=lambda j: self.rank[self.pz[j]] if self.pz[j] >= 0 else 10**9)
+
+    def record(self, pm, j, removal, factor, reason=""):
+        rank, share = self.of(j)
+        return Selection(index=int(j), key=pm.parameters[j].key, removal=float(removal), factor_alone=float(factor),
+                         zone_rank=rank, zone_share=share, reason=reason,
+                         value_alone=pm.parameters[j].value(factor - 1.0))
+
+
+def owner_slices(pm, which):
+    """Triplets of pm sorted by owner, and each owner's slice: (rows, cols, vals, starts)."""
+    def make():
+        t = pm.triplets(which)
+        order = np.argsort(t.owner, kind="stable")
+        starts = np.searchsorted(t.owner[order], np.arange(t.n_owners + 1))
+        return t.rows[order], t.cols[order], t.vals[order], starts
+
+    return pm.memo(("owner_sorted", which), make)
+
+
+def local_blocks(pm, j):
+    """(dofs, dK_loc, dM_loc) of parameter j, dense on its own DOFs."""
+    parts = []
+    for which in ("K", "M"):
+        rows, cols, vals, starts = owner_slices(pm, which)
+        a, b = starts[j], starts[j + 1]
+        parts.append((rows[a:b], cols[a:b], vals[a:b]))
+    dofs = np.unique(np.concatenate([np.concatenate([r, c]) for r, c, _ in parts]))
+    out = []
+    for r, c, v in parts:
+        blk = np.zeros((len(dofs), len(dofs)))
+        np.add.at(blk, (np.searchsorted(dofs, r), np.searchsorted(dofs, c)), v)
+        out.append(blk)
+    return dofs, out[0], out[1]
+
+
+def first_order_gain(pm, L, lam, chunk=1 << 20):
+    """dE^2/dp_j at L for every parameter, summed over modes (adjoint: the
+    multiplier of K v = lam M u is w itself), triplet by triplet in chunks:
+    dE^2/dp_j = sum_i w_i^T dK_j (w_i + 2 v_i) - 2 lam_i w_i^T dM_j u_i."""
+    W = L.U - L.V
+    X = W + 2 * L.V
+    g = np.zeros(pm.n_params)
+    for which, A, B, wts in (("K", W, X, None), ("M", W, L.U, -2 * np.asarray(lam))):
+        t = pm.triplets(which)
+        for a in range(0, t.vals.size, chunk):
+            r, c = t.rows[a:a + chunk], t.cols[a:a + chunk]
+            prod = A[r, :] * B[c, :]
+            d = prod.sum(axis=1) if wts is None else prod @ wts
+            g += np.bincount(t.owner[a:a + chunk], weights=t.vals[a:a + chunk] * d, minlength=pm.n_params)
+    return g
+
+
+def shortlist(pm, L, lam, cands, limit, zones=None):
+    """At most ``limit`` of ``cands`` for the exact scores: half by |first-order gain|,
+    half by the error map (all of them if few)."""
+    if len(cands) <= limit:
+        return list(cands)
+    zones = zones or ZoneMap(pm, L)
+    g = np.abs(first_order_gain(pm, L, lam))
+    by_g = sorted(cands, key=lambda j: -g[j])[: limit // 2]
+    return list(dict.fromkeys(by_g + zones.order(cands)[: limit // 2]))
+
+
+def search_1d(objective, base, f0, bounds, levels=5, points=13):
+    """(share removed, best factor) of a 1-D objective E^2(delta) over factors in ``bounds``:
+    a grid on log(factor), refined ``levels`` times around the best point."""
+    lo, hi = math.log(bounds[0] / f0), math.log(bounds[1] / f0)
+    best_val, best_x = base, 0.0
+    for _ in range(levels):
+        xs = np.linspace(lo, hi, points)
+        vals = objective(f0 * (np.exp(xs) - 1.0))
+        # E^2 >= 0: a negative value is a Woodbury breakdown (near-singular update), not a fit
+        vals = np.where(np.isfinite(vals) & (vals >= -1e-9 * max(base, 1e-300)), vals, np.inf)
+        a = int(np.argmin(vals))
+        if vals[a] < best_val:
+            best_val, best_x = float(vals[a]), float(xs[a])
+        step = xs[1] - xs[0]
+        lo, hi = max(best_x - step, lo), min(best_x + step, hi)
+    removal = max(0.0, (base - best_val) / base) if base > 0 else 0.0
+    return removal, f0 * math.exp(best_x)
+
+
+def stage_system(pm, test, L, p):
+    """The KKT systems at L (reused from the localization when it matches p and the test)."""
+    s = L.system
+    if s is not None and np.array_equal(L.p, p) and np.array_equal(s.lam, test.lam):
+        return s
+    return CRESystem(pm.K(p), pm.M(p), test.lam, L.sensor_idx, L.G, L.r / (1 - L.r))
+
+
+class Screener:
+    """Woodbury screening at one localization point (model at p, one r)."""
+
+    def __init__(self, pm, test, L, p):
+        self.pm, self.test, self.L = pm, test, L
+        self.c = L.r / (1 - L.r)
+        self.p = np.asarray(p, float)
+        self.system = stage_system(pm, test, L, self.p)
+        self.n = pm.n_dofs
+        self.idx = L.sensor_idx
+        self.x0 = [np.concatenate([L.U[:, i], L.U[:, i] - L.V[:, i]]) for i in range(test.n_modes)]
+        self.Gum = [L.G @ L.um[:, i] for i in range(test.n_modes)]
+        self.base = np.array([self.c * self.Gum[i] @ (L.um[:, i] - L.U[self.idx, i]) for i in range(test.n_modes)])
+        self._blocks = {}
+        self._eig = {}
+
+    def _columns(self, i, basis_cols, basis):
+        """A_i^-1 U for U = basis placed on ``basis_cols``: rows at those columns and at the sensors."""
+        rhs = np.zeros((2 * self.n, basis.shape[1]))
+        rhs[basis_cols, :] = basis
+        X = self.system.solve(i, rhs)
+        return basis.T @ X[basis_cols, :], X[self.idx, :]
+
+    def _reduced(self, j):
+        """Parameter j's DOFs and an orthonormal basis R of range([dK dM]) (rank rho <= k)."""
+        cached = self._blocks.get(j)
+        if cached is None:
+            dofs, dk, dm = local_blocks(self.pm, j)
+            parts = [a / np.abs(a).max() for a in (dk, dm) if np.abs(a).max() > 0]
+            u, sv, _ = np.linalg.svd(np.hstack(parts) if parts else np.zeros((len(dofs), 1)))
+            R = u[:, sv > 1e-10 * max(sv.max(), 1e-300)]
+            cached = (dofs, R, R.T @ dk @ R, R.T @ dm @ R)
+            self._blocks[j] = cached
+        return cached
+
+    def objective(self, j, deltas):
+        """Sum over modes of E_i^2 when p_j is changed by each of ``deltas``.
+
+        With D~ Q = V diag(mu) V^-1 (eigen-decomposition, once per mode and
+        candidate), (I + d D~ Q)^-1 d D~ x~ = V diag(d / (1 + d mu)) V^-1 D~ x~,
+        so every trial d costs O(n_sensors * rho).
+        """
+        deltas = np.asarray(deltas, float)
+        total = np.zeros(len(deltas))
+        for mu, g, SVG, base_i in self._decomposed(j):
+            with np.errstate(divide="ignore", invalid="ignore"):
+                wts = deltas[:, None] / (1.0 + deltas[:, None] * mu[None, :])
+            # c (um - Pi u(d))^T G um  with  Pi u(d) = Pi u(0) - S V (wts * g)
+            total += base_i + self.c * np.real((wts * g[None, :]) @ SVG)
+        return total
+
+    def _decomposed(self, j):
+        """Per mode: eigenvalues mu, coefficients g, (S V)^T G um and the base E_i^2 (cached per candidate)."""
+        out = self._eig.get(j)
+        if out is not None:
+            return out
+        dofs, R, dkr, dmr = self._reduced(j)
+        n, rho = self.n, R.shape[1]
+        cols = np.concatenate([dofs, n + dofs])
+        basis = np.zeros((2 * len(dofs), 2 * rho))
+        basis[: len(dofs), :rho] = R
+        basis[len(dofs):, rho:] = R
+        out = []
+        D = np.zeros((2 * rho, 2 * rho))
+        for i, lam in enumerate(self.test.lam):
+            Q, S = self._columns(i, cols, basis)
+            dz = dkr - lam * dmr
+            D[:rho, rho:] = dz
+            D[rho:, :rho] = dz
+            D[rho:, rho:] = -dkr
+            xt = basis.T @ self.x0[i][cols]
+            mu, V = np.linalg.eig(D @ Q)
+            g = np.linalg.solve(V, D @ xt)
+            SVG = (S @ V).T @ self.Gum[i]
+            out.append((mu, g, SVG, float(self.base[i])))
+        self._eig[j] = out
+        return out
+
+    def best(self, j, bounds=(0.05, 10.0), levels=5, points=13):
+        """(share of the CRE removed, best factor) when p_j alone is freed."""
+        return search_1d(lambda d: self.objective(j, d), float(self.base.sum()), 1.0 + self.p[j], bounds,
+                         levels, points)
+
+
+class SpringScorer:
+    """Exact 1-D scores of the spring extensions tied rigid in a working model, by
+    bordering its KKT systems: no model and no factorization per candidate.
+
+    Releasing spring j (stiffness k) adds one DOF delta to the working model (a
+    support's DOF, or a joint's relative rotation theta_b - theta_a): with the
+    element stiffness K_e and mass of the user's model, kc = T^T K_e e_d,
+    kdd = e_d^T K_e e_d (mc, mdd from M) and T the tie map, the KKT matrix of
+    mode i is bordered by B = [[0, z], [z, -kc]] (z = kc - lam_i mc) and
+    C(k) = [[0, a + k], [a + k, -(kdd + k)]] (a = kdd - lam_i mdd).  With
+    x0 = A^-1 b the working model's pairs, Y = A^-1 B (two solves, on the
+    localization's factorization) and beta = B^T x0,
+
+        x_delta(k) = -S(k)^-1 beta,   S(k) = C(k) - B^T Y,
+        E_i^2(k) = E_i^2(rigid) + c (G um_i)^T Pi Y_u x_delta(k),
+
+    a 2 x 2 solve per trial k.  As k -> infinity, dE^2/d(1/k) ->
+    -(beta_1^2 + 2 beta_1 beta_2): the first-order (adjoint) ranking, free.
+    """
+
+    def __init__(self, pm, w, test, L, p):
+        self.pm, self.w, self.test, self.L = pm, w, test, L
+        self.c = L.r / (1 - L.r)
+        self.system = stage_system(w.model, test, L, w.p(p))
+        self.idx = L.sensor_idx
+        self.Gum = L.G @ L.um
+        self.base = self.c * np.einsum("ij,ij->j", self.Gum, L.um - L.U[self.idx, :])
+        self.x0 = np.vstack([L.U, L.U - L.V])
+        mapping = pm.memo(("tie_map", w.rigid), lambda: pm.tie_map(w.rigid)[0])
+        self.rigid = list(w.rigid)
+        rows = np.flatnonzero(mapping >= 0)
+        n_pm, self.nt = pm.n_dofs, w.model.n_dofs
+        Tt = _csr_map(mapping[rows], rows, self.nt, n_pm)  # T^T: pm DOFs -> working DOFs
+        d = np.array([_own_dof(pm.parameters[j]) for j in self.rigid], dtype=np.int64)
+        wts = np.zeros(pm.n_params)
+        wts[self.rigid] = 1.0
+        pf = np.array(p, float)
+        Ke = (pm.K(pf) - pm.triplets("K").matrix(n_pm, weights=wts)).tocsc()[:, d]
+        Me = pm.M(pf).tocsc()[:, d]
+        self.kc, self.mc = (Tt @ Ke).toarray(), (Tt @ Me).toarray()
+        self.kdd = np.asarray(Ke[d, np.arange(len(d))]).ravel()
+        self.mdd = np.asarray(Me[d, np.arange(len(d))]).ravel()
+        self.pos = {j: k for k, j in enumerate(self.rigid)}
+        self._cache = {}
+
+    def _beta(self, k, i):
+        lam = self.test.lam[i]
+        nt = self.nt
+        z = self.kc[:, k] - lam * self.mc[:, k]
+        u, w_ = self.x0[:nt, i], self.x0[nt:, i]
+        return z, np.array([z @ w_, z @ u - self.kc[:, k] @ w_])
+
+    def first_order(self):
+        """-dE^2/d(1/k) at the rigid nominal, times the DOF's own element stiffness kdd:
+        the first-order decrease of the CRE for a spring as stiff as its DOF, per spring."""
+        out = np.zeros(len(self.rigid))
+        for k in range(len(self.rigid)):
+            for i in range(self.test.n_modes):
+                b1, b2 = self._beta(k, i)[1]
+                out[k] += b1 * b1 + 2.0 * b1 * b2
+        return out / np.maximum(np.abs(self.kdd), 1e-300)
+
+    def _terms(self, k):
+        got = self._cache.get(k)
+        if got is None:
+            nt, got = self.nt, []
+            for i, lam in enumerate(self.test.lam):
+                z, beta = self._beta(k, i)
+                B = np.zeros((2 * nt, 2))
+                B[nt:, 0] = z
+                B[:nt, 1] = z
+                B[nt:, 1] = -self.kc[:, k]
+                Y = self.system.solve(i, B)
+                got.append((self.kdd[k] - lam * self.mdd[k], B.T @ Y, beta, self.c * (self.Gum[:, i] @ Y[self.idx, :])))
+            self._cache[k] = got
+        return got
+
+    def objective(self, j, deltas, f0):
+        """sum_i E_i^2 with spring j at factor f0 + delta of its rigid nominal, for each delta."""
+        k = self.pos[j]
+        stiff = self.pm.parameters[j].scale * (f0 + np.asarray(deltas, float))
+        total = np.zeros(len(stiff))
+        for (a, BtY, beta, h), base_i in zip(self._terms(k), self.base):
+            s11 = -BtY[0, 0]
+            s12 = (a + stiff) - BtY[0, 1]
+            s22 = -(self.kdd[k] + stiff) - BtY[1, 1]
+            det = s11 * s22 - s12 * s12
+            with np.errstate(divide="ignore", invalid="ignore"):
+                x1 = -(s22 * beta[0] - s12 * beta[1]) / det
+                x2 = -(-s12 * beta[0] + s11 * beta[1]) / det
+            total += base_i + h[0] * x1 + h[1] * x2
+        return total
+
+    def best(self, j, bounds, f0):
+        """(share removed, best factor of the rigid nominal) when spring j alone is released."""
+        return search_1d(lambda d: self.objective(j, d, f0), float(self.base.sum()), f0, bounds)
+
+
+def _own_dof(par):
+    """The DOF a spring extension releases: the support's DOF, or the joint's element-end rotation."""
+    return int(par.dofs[-1])
+
+
+def _csr_map(target, source, n_rows, n_cols):
+    import scipy.sparse as sp
+
+    return sp.csr_matrix((np.ones(len(source)), (target, source)), shape=(n_rows, n_cols))

@@ -1,0 +1,103 @@
+"""CasADi helpers shared by the NLP formulations.
+
+* ``nonzero_map``: K(p) = K_base + sum_j p_j dK_j as one CasADi matrix on the
+  union pattern of |K_base| and every |dK_j| (never a numeric sum, where
+  couplings can cancel), built as ``X(pattern, base_nz + B p)``: a
+  ``K += p_j K_j`` loop grows quadratically with the model.
+* ``Blocks``: the NLP's variable (or parameter) vector as named blocks,
+  packed and unpacked by name (column-major, as ``casadi.vec``).
+* ``ipopt_stats``: IPOPT's return status through one table, as a
+  ``formulations.Stats``.
+"""
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+import scipy.sparse as sp
+
+from . import Stats
+
+#: IPOPT return statuses counted as a solution
+SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
+
+def sparse_keys(mat):
+    """Column-major keys (col * n_rows + row) and values of a sparse matrix's nonzeros."""
+    c = sp.coo_matrix(mat)
+    return c.col.astype(np.int64) * mat.shape[0] + c.row.astype(np.int64), c.data
+
+
+def dm_sparse(B):
+    """A scipy sparse matrix as a casadi DM with the same pattern (indices sorted)."""
+    B = sp.csc_matrix(B)
+    B.sort_indices()
+    s = ca.Sparsity(B.shape[0], B.shape[1], B.indptr.astype(np.int64).tolist(), B.indices.astype(np.int64).tolist())
+    return ca.DM(s, B.data)
+
+
+def nonzero_map(base, parts):
+    """Union pattern (casadi Sparsity), base nonzeros, B (nnz x n_parts) and the union's keys."""
+    n = base.shape[0]
+    kb, vb = sparse_keys(base)
+    union = np.unique(np.concatenate([kb] + [sparse_keys(d)[0] for d in parts]))
+    base_nz = np.zeros(len(union))
+    np.add.at(base_nz, np.searchsorted(union, kb), vb)
+    rows, cols, vals = [], [], []
+    for j, d in enumerate(parts):
+        k, v = sparse_keys(d)
+        rows.append(np.searchsorted(union, k))
+        cols.append(np.full(len(k), j))
+        vals.append(v)
+    B = sp.csc_matrix((np.concatenate(vals) if vals else [],
+                       (np.concatenate(rows) if rows else [], np.concatenate(cols) if cols else [])),
+                      shape=(len(union), len(parts)))
+    col, row = union // n, union % n
+    indptr = np.searchsorted(col, np.arange(n + 1))
+    spars = ca.Sparsity(n, n, indptr.astype(np.int64).tolist(), row.astype(np.int64).tolist())
+    return spars, base_nz, B, union
+
+
+def affine_matrix(X, base, parts, p):
+    """The symbolic base + sum_j p_j parts_j (X = casadi.MX or SX) on the union pattern;
+    returns (matrix, union keys)."""
+    spars, base_nz, B, keys = nonzero_map(base, parts)
+    return X(spars, ca.DM(base_nz) + ca.mtimes(dm_sparse(B), p)), spars, keys
+
+
+class Blocks:
+    """Named blocks of one vector: ``Blocks([("U", (n, q)), ("p", (na,)), ...])``."""
+
+    def __init__(self, spec):
+        self.shapes, self.slices = {}, {}
+        k = 0
+        for name, shape in spec:
+            shape = tuple(shape) if isinstance(shape, (tuple, list)) else (int(shape),)
+            size = math.prod(shape)
+            self.shapes[name], self.slices[name] = shape, slice(k, k + size)
+            k += size
+        self.size = k
+
+    def pack(self, values, fill=0.0):
+        """One vector from {name: array}; blocks not given are ``fill``."""
+        x = np.full(self.size, fill, dtype=float)
+        for name, v in values.items():
+            x[self.slices[name]] = np.broadcast_to(np.asarray(v, float), self.shapes[name]).reshape(-1, order="F")
+        return x
+
+    def unpack(self, x, name):
+        """Block ``name`` of x in its shape."""
+        return np.asarray(x, float).ravel()[self.slices[name]].reshape(self.shapes[name], order="F")
+
+    def __contains__(self, name):
+        return name in self.slices
+
+
+def ipopt_stats(solver, f_value, scale, wall, build_seconds):
+    """``Stats`` of the last solve of a casadi IPOPT solver."""
+    st = solver.stats()
+    status = str(st.get("return_status", "unknown"))
+    return Stats(status=status, success=bool(st.get("success", False)) or status in SUCCESS,
+                 iterations=int(st.get("iter_count", -1)), seconds=float(st.get("t_wall_total", wall)),
+                 build_seconds=build_seconds, objective=float(f_value) * scale)
