@@ -1,4 +1,4 @@
-"""Hit rate of ``diagnose`` over noise seeds, per hidden effect (issue: diagnose).
+"""Hit rate of ``diagnose`` over noise seeds, per hidden effect.
 
 For each hidden effect of ``cre_nlp.benchmarks.EFFECTS`` (cantilever and
 portal frame; stiffness up/down, missing mass, flexible support, flexible
