@@ -12,12 +12,21 @@ weighting).  Eliminating w gives eq. 15.  This module is the only place that
 assembles A_i.  ``CRESystem`` holds A_i of every mode at one parameter point
 and solves with it, by the method chosen by size in ``choose_method``:
 
-* ``"dense"``  (n <= DENSE_LIMIT): LU of the dense A_i, all modes batched for
-  the pairs;
-* ``"direct"`` (n <= DIRECT_LIMIT): sparse LU of A_i (SuperLU, COLAMD);
+* ``"dense"``  (n <= DENSE_LIMIT): the explicit inverse of A_i (candidate
+  scoring then costs matrix products);
+* ``"direct"`` (n <= DIRECT_LIMIT, and a sparse enough norm G): a sparse
+  symmetric factorization of A_i without pivoting, in K's fill-reducing
+  order with each DOF's (w_k, u_k) pair adjacent, w first, and the sensors
+  last.  A_i is then close to quasi-definite (the w block -K is negative
+  definite, the Schur complement on u, c Pi^T G Pi + Z K^-1 Z, positive
+  definite), so the pivots are -k_kk and z_kk^2 / k_kk + ..., and the fill is
+  that of K four times over (measured: 4.0x at 3,000 and 9,990 DOFs with a
+  diagonal G; SuperLU's own COLAMD ordering with pivoting gave 30-130x, 15 s
+  instead of 0.5 s per mode at 9,990 DOFs).  Every solve is checked by its
+  residual, refined once, and redone with a pivoting LU if still inaccurate;
 * ``"pcg"``    (above): the pairs by the deflated PCG of ``krylov`` on one
   factorization of K; solves with other right-hand sides (candidate scoring)
-  still factorize A_i sparsely, once per mode, on first use.
+  factorize A_i as in "direct", once per mode, on first use.
 
 Every consumer (localization, candidate scoring, the eliminated CRE, the
 Monte Carlo loops) goes through one ``CRESystem`` per parameter point, so a
@@ -26,25 +35,45 @@ factorization is made once and reused.
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .errors import SolverError
 
 #: DOFs up to which the KKT systems are solved densely
-DENSE_LIMIT = 400
-#: DOFs up to which the admissible pairs are solved by sparse LU (deflated PCG above)
-DIRECT_LIMIT = 2000
+DENSE_LIMIT = 120
+#: DOFs up to which the admissible pairs are solved by the sparse factorization (deflated PCG above)
+DIRECT_LIMIT = 50000
+#: a dense norm G on more sensors than this makes the factorization's last block too big: PCG pairs
+DENSE_NORM_SENSORS = 300
+#: relative residual of a KKT solve that is accepted (else refined once, then a pivoting LU)
+SOLVE_TOL = 1e-9
 
 
-def choose_method(n, method="auto"):
+def choose_method(n, method="auto", G=None):
     """The solver for a model of ``n`` DOFs: "dense", "direct" or "pcg"."""
     if method != "auto":
         if method not in ("dense", "direct", "pcg"):
             raise ValueError(f"KKT method must be 'auto', 'dense', 'direct' or 'pcg', got {method!r}")
         return method
-    return "dense" if n <= DENSE_LIMIT else "direct" if n <= DIRECT_LIMIT else "pcg"
+    if n <= DENSE_LIMIT:
+        return "dense"
+    G = None if G is None else np.asarray(G)
+    dense_norm = G is not None and np.count_nonzero(G - np.diag(np.diag(G))) and len(G) > DENSE_NORM_SENSORS
+    return "direct" if n <= DIRECT_LIMIT and not dense_norm else "pcg"
+
+
+def kkt_ordering(lu_K, idx, n):
+    """The symmetric ordering of A_i's unknowns [u; w]: K's fill-reducing order (from its
+    factorization ``lu_K``), sensors last, each DOF's w before its u."""
+    order = np.argsort(lu_K.perm_c)
+    sensor = np.zeros(n, dtype=bool)
+    sensor[idx] = True
+    order = np.concatenate([order[~sensor[order]], order[sensor[order]]])
+    perm = np.empty(2 * n, dtype=np.int64)
+    perm[0::2] = n + order
+    perm[1::2] = order
+    return perm
 
 
 def measurement_block(n, idx, G, c):
@@ -75,10 +104,12 @@ class CRESystem:
         self.c = float(c)
         self.n = self.K.shape[0]
         self.q = len(self.lam)
-        self.method = choose_method(self.n, method)
+        self.method = choose_method(self.n, method, self.G)
         self.lu_K = lu_K
         self._fac = [None] * self.q
         self._A11 = None
+        self._checked = [False] * self.q  # the ordered factorization of mode i passed its residual check
+        self._order = self._inverse_order = None
         self.factorizations = 0  # counts the KKT factorizations made (for tests and benchmarks)
 
     # ------------------------------------------------------------ pieces
@@ -93,33 +124,78 @@ class CRESystem:
             self._A11 = measurement_block(self.n, self.idx, self.G, self.c)
         return kkt_matrix(self.K, self.M, self.lam[i], self._A11)
 
-    def factor(self, i):
+    def _perm(self):
+        if self._order is None:
+            if self.lu_K is None:
+                K = self.K.copy()
+                K.sort_indices()
+                self.lu_K = spla.splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                                      options={"SymmetricMode": True})
+            self._order = kkt_ordering(self.lu_K, self.idx, self.n)
+            self._inverse_order = np.argsort(self._order)
+        return self._order
+
+    def factor(self, i, pivoting=False):
         """The factorization of A_i (made on first use, then reused)."""
         f = self._fac[i]
-        if f is None:
+        if f is None or (pivoting and f[0] == "ordered"):
             self.factorizations += 1
             if self.method == "dense":
                 A = self.matrix(i).toarray()
                 try:
-                    f = ("dense", sla.lu_factor(A, check_finite=False))
-                except (ValueError, sla.LinAlgError):
+                    inv = np.linalg.inv(A)
+                except np.linalg.LinAlgError:
                     raise SolverError(f"CRE localization: KKT system of mode {i + 1} is singular") from None
-                if not np.all(np.isfinite(f[1][0])) or np.min(np.abs(np.diag(f[1][0]))) == 0.0:
+                if not np.all(np.isfinite(inv)):
                     raise SolverError(f"CRE localization: KKT system of mode {i + 1} is singular")
-            else:
+                f = ("inverse", inv)
+            elif pivoting:
                 try:
-                    f = ("sparse", spla.splu(self.matrix(i), permc_spec="COLAMD"))
+                    f = ("pivoting", spla.splu(self.matrix(i), permc_spec="COLAMD"))
                 except RuntimeError as exc:
                     raise SolverError(f"CRE localization: KKT system of mode {i + 1} is singular ({exc})") from None
+            else:
+                perm = self._perm()
+                A = self.matrix(i)[perm][:, perm].tocsc()
+                A.sort_indices()
+                try:
+                    f = ("ordered", spla.splu(A, permc_spec="NATURAL", diag_pivot_thresh=0.0,
+                                              options={"SymmetricMode": True}))
+                except RuntimeError:  # a zero pivot: the pivoting LU
+                    return self.factor(i, pivoting=True)
             self._fac[i] = f
         return f
 
     def solve(self, i, rhs):
-        """A_i^-1 rhs (rhs: (2n,) or (2n, k))."""
+        """A_i^-1 rhs (rhs: (2n,) or (2n, k)), checked by its residual."""
+        rhs = np.asarray(rhs, float)
         kind, f = self.factor(i)
-        x = sla.lu_solve(f, rhs, check_finite=False) if kind == "dense" else f.solve(np.asarray(rhs, float))
+        if kind == "inverse":
+            x = f @ rhs
+        elif kind == "pivoting":
+            x = f.solve(rhs)
+        else:
+            x = self._ordered_solve(i, f, rhs)
         if not np.all(np.isfinite(x)):
             raise SolverError(f"CRE localization: KKT solve of mode {i + 1} gave non-finite values")
+        return x
+
+    def _ordered_solve(self, i, f, rhs):
+        """Solve without pivoting; the first solve of each factorization is checked by its
+        residual (a factorization's backward error does not depend on the right-hand side)."""
+        perm, inv = self._perm(), self._inverse_order
+        x = f.solve(rhs[perm])[inv]
+        if self._checked[i]:
+            return x
+        A = self.matrix(i)
+        scale = max(float(np.abs(rhs).max()), 1e-300)
+        r = rhs - A @ x
+        if np.abs(r).max() > SOLVE_TOL * scale:
+            x = x + f.solve(r[perm])[inv]  # one step of refinement
+            r = rhs - A @ x
+            if np.abs(r).max() > SOLVE_TOL * scale:  # not accurate without pivoting: factorize with it
+                return self.factor(i, pivoting=True)[1].solve(rhs)
+        self._checked[i] = True
         return x
 
     # ------------------------------------------------------------ the pairs
@@ -131,30 +207,9 @@ class CRESystem:
             from .krylov import solve_pairs_pcg
 
             return solve_pairs_pcg(self.K, self.M, self.lam, self.idx, self.G, um, self.c, lu=self.lu_K)
-        if self.method == "dense" and all(f is None for f in self._fac):
-            return self._pairs_batched(um)
         b = self.rhs(um)
         X = np.column_stack([self.solve(i, b[:, i]) for i in range(self.q)])
         return X[:n].copy(), X[n:].copy()
-
-    def _pairs_batched(self, um):
-        """Dense, all modes in one batched solve (no factorization kept)."""
-        K, M = self.K.toarray(), self.M.toarray()
-        n, q = self.n, self.q
-        A = np.zeros((q, 2 * n, 2 * n))
-        Z = K[None, :, :] - self.lam[:, None, None] * M[None, :, :]
-        A[:, :n, n:] = Z
-        A[:, n:, :n] = Z
-        A[:, n:, n:] = -K
-        A[:, self.idx[:, None], self.idx[None, :]] += self.c * self.G
-        b = self.rhs(um).T
-        try:
-            x = np.linalg.solve(A, b[:, :, None])[:, :, 0]
-        except np.linalg.LinAlgError:
-            raise SolverError("CRE localization: a KKT system is singular") from None
-        if not np.all(np.isfinite(x)):
-            raise SolverError("CRE localization: a KKT solve gave non-finite values")
-        return x[:, :n].T.copy(), x[:, n:].T.copy()
 
     def objective(self, U, W, um):
         """sum_i E_i^2 (eq. 12) of the pairs (U, W)."""

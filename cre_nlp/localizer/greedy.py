@@ -51,6 +51,7 @@ def score_candidates(pm, test, L, p, active, refs, settings):
     on = set(w.indices(active))
     cand = shortlist(wm, L, test.lam, [k for k in range(wm.n_params) if k not in on], settings.screen, zones)
     scorer = make_scorer(wm, test, L, q)
+    scorer.prepare(cand)
     fb = w.bounds(settings.bounds)
     scores = []
     for k in cand:
@@ -75,6 +76,7 @@ def _score_rigid_springs(pm, test, L, p, active, refs, settings, w):
         g = scorer.first_order()
         by_g = [rigid[k] for k in np.argsort(-np.abs(g))[: limit // 2]]
         rigid = list(dict.fromkeys(by_g + zones.order(rigid)[: limit - len(by_g)]))
+    scorer.prepare(rigid)
     out = []
     for j in rigid:
         rem, fac = scorer.best(j, pm.parameters[j].bounds or settings.bounds, SPRING_SCREEN_REF)

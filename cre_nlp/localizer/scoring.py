@@ -180,13 +180,6 @@ class Screener:
         self._blocks = {}
         self._eig = {}
 
-    def _columns(self, i, basis_cols, basis):
-        """A_i^-1 U for U = basis placed on ``basis_cols``: rows at those columns and at the sensors."""
-        rhs = np.zeros((2 * self.n, basis.shape[1]))
-        rhs[basis_cols, :] = basis
-        X = self.system.solve(i, rhs)
-        return basis.T @ X[basis_cols, :], X[self.idx, :]
-
     def _reduced(self, j):
         """Parameter j's DOFs and an orthonormal basis R of range([dK dM]) (rank rho <= k)."""
         cached = self._blocks.get(j)
@@ -215,32 +208,47 @@ class Screener:
             total += base_i + self.c * np.real((wts * g[None, :]) @ SVG)
         return total
 
+    def prepare(self, js):
+        """Decompose the candidates ``js`` at once: one solve per mode with all their columns."""
+        todo = [j for j in dict.fromkeys(js) if j not in self._eig]
+        for chunk in range(0, len(todo), 64):
+            self._decompose(todo[chunk:chunk + 64])
+
     def _decomposed(self, j):
-        """Per mode: eigenvalues mu, coefficients g, (S V)^T G um and the base E_i^2 (cached per candidate)."""
-        out = self._eig.get(j)
-        if out is not None:
-            return out
-        dofs, R, dkr, dmr = self._reduced(j)
-        n, rho = self.n, R.shape[1]
-        cols = np.concatenate([dofs, n + dofs])
-        basis = np.zeros((2 * len(dofs), 2 * rho))
-        basis[: len(dofs), :rho] = R
-        basis[len(dofs):, rho:] = R
-        out = []
-        D = np.zeros((2 * rho, 2 * rho))
+        if j not in self._eig:
+            self._decompose([j])
+        return self._eig[j]
+
+    def _decompose(self, js):
+        """Per candidate and mode: eigenvalues mu, coefficients g, (S V)^T G um and the base E_i^2."""
+        n = self.n
+        parts, width = [], 0
+        for j in js:
+            dofs, R, dkr, dmr = self._reduced(j)
+            rho = R.shape[1]
+            basis = np.zeros((2 * len(dofs), 2 * rho))
+            basis[: len(dofs), :rho] = R
+            basis[len(dofs):, rho:] = R
+            parts.append((j, np.concatenate([dofs, n + dofs]), basis, dkr, dmr, rho, width))
+            width += 2 * rho
+        out = {j: [] for j in js}
         for i, lam in enumerate(self.test.lam):
-            Q, S = self._columns(i, cols, basis)
-            dz = dkr - lam * dmr
-            D[:rho, rho:] = dz
-            D[rho:, :rho] = dz
-            D[rho:, rho:] = -dkr
-            xt = basis.T @ self.x0[i][cols]
-            mu, V = np.linalg.eig(D @ Q)
-            g = np.linalg.solve(V, D @ xt)
-            SVG = (S @ V).T @ self.Gum[i]
-            out.append((mu, g, SVG, float(self.base[i])))
-        self._eig[j] = out
-        return out
+            rhs = np.zeros((2 * n, width))
+            for _, cols, basis, _, _, _, at in parts:
+                rhs[cols, at:at + basis.shape[1]] = basis
+            X = self.system.solve(i, rhs)
+            for j, cols, basis, dkr, dmr, rho, at in parts:
+                Xj = X[:, at:at + 2 * rho]
+                Q, S = basis.T @ Xj[cols, :], Xj[self.idx, :]
+                D = np.zeros((2 * rho, 2 * rho))
+                dz = dkr - lam * dmr
+                D[:rho, rho:] = dz
+                D[rho:, :rho] = dz
+                D[rho:, rho:] = -dkr
+                mu, V = np.linalg.eig(D @ Q)
+                g = np.linalg.solve(V, D @ (basis.T @ self.x0[i][cols]))
+                out[j].append((mu, g, (S @ V).T @ self.Gum[i], float(self.base[i])))
+        self._eig.update(out)
 
     def best(self, j, bounds=(0.05, 10.0), levels=5, points=13):
         """(share of the CRE removed, best factor) when p_j alone is freed."""
@@ -310,20 +318,33 @@ class SpringScorer:
                 out[k] += b1 * b1 + 2.0 * b1 * b2
         return out / np.maximum(np.abs(self.kdd), 1e-300)
 
-    def _terms(self, k):
-        got = self._cache.get(k)
-        if got is None:
-            nt, got = self.nt, []
-            for i, lam in enumerate(self.test.lam):
+    def prepare(self, js):
+        """The bordering terms of springs ``js`` at once: one solve per mode with 2 columns each."""
+        ks = [self.pos[j] for j in dict.fromkeys(js) if self.pos[j] not in self._cache]
+        if not ks:
+            return
+        nt = self.nt
+        got = {k: [] for k in ks}
+        for i, lam in enumerate(self.test.lam):
+            B = np.zeros((2 * nt, 2 * len(ks)))
+            betas = []
+            for c, k in enumerate(ks):
                 z, beta = self._beta(k, i)
-                B = np.zeros((2 * nt, 2))
-                B[nt:, 0] = z
-                B[:nt, 1] = z
-                B[nt:, 1] = -self.kc[:, k]
-                Y = self.system.solve(i, B)
-                got.append((self.kdd[k] - lam * self.mdd[k], B.T @ Y, beta, self.c * (self.Gum[:, i] @ Y[self.idx, :])))
-            self._cache[k] = got
-        return got
+                B[nt:, 2 * c] = z
+                B[:nt, 2 * c + 1] = z
+                B[nt:, 2 * c + 1] = -self.kc[:, k]
+                betas.append(beta)
+            Y = self.system.solve(i, B)
+            for c, k in enumerate(ks):
+                Bk, Yk = B[:, 2 * c:2 * c + 2], Y[:, 2 * c:2 * c + 2]
+                got[k].append((self.kdd[k] - lam * self.mdd[k], Bk.T @ Yk, betas[c],
+                               self.c * (self.Gum[:, i] @ Yk[self.idx, :])))
+        self._cache.update(got)
+
+    def _terms(self, k):
+        if k not in self._cache:
+            self.prepare([self.rigid[k]])
+        return self._cache[k]
 
     def objective(self, j, deltas, f0):
         """sum_i E_i^2 with spring j at factor f0 + delta of its rigid nominal, for each delta."""

@@ -199,6 +199,9 @@ class SymmetricScreener:
 
     psd_factors = staticmethod(psd_factors)
 
+    def prepare(self, js):
+        """Nothing to batch: each candidate's decomposition is made on first use."""
+
     @staticmethod
     def applies(pm):
         """True when every parameter is stiffness-only and PSD and M is diagonal."""
