@@ -195,7 +195,7 @@ def bench_frame(dofs, repeat, n_modes=10, n_sensors=40, noise=(0.0, 0.0)):
           f"real structure, with_factors + parametric(parameters=[]) {t_real:.2f} s")
     rows = []
     for _ in range(repeat):
-        pm._cache.clear()  # every run factorizes K itself
+        pm.forget()  # every run factorizes K itself
         t0, c0 = time.perf_counter(), time.process_time()
         spla.eigsh(K, k=n_modes, M=M, sigma=0, which="LM")
         t_eig, c_eig = time.perf_counter() - t0, time.process_time() - c0
@@ -209,7 +209,7 @@ def bench_frame(dofs, repeat, n_modes=10, n_sensors=40, noise=(0.0, 0.0)):
     print(f"  ratio localize / eigsh      {med[2]:8.2f} wall     {med[5]:6.2f} cpu   (per run, wall: "
           f"{', '.join(f'{r[2]:.2f}' for r in rows)})")
     # breakdown of one localization
-    pm._cache.clear()
+    pm.forget()
     t0 = time.perf_counter()
     lu = pm.factor_K()
     t_fac = time.perf_counter() - t0

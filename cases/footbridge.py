@@ -126,10 +126,7 @@ def nominal_lines(pm, test, n_fe=10):
 pm, test = load_footbridge()
 
 # %% What the nominal model gets wrong (printed by run(); the report repeats it)
-# Paired by MAC, the nominal model is 20% too stiff in test mode 1 (FE 2),
-# 14% in test mode 4, 2.4% in mode 2, 2.5% too soft in mode 3 (27, 18, 5 and
-# 5 standard deviations of the identified frequencies) and within its std in
-# mode 5 (-1.0%).  Paired MAC 0.97, 0.99, 0.95, 0.97, 0.90.
+# The figures: studies/results/README.md, "Steel footbridge" (cre-nlp run cases/footbridge.py).
 
 # %% Update settings
 # - r = 0.1.  r is the confidence in the measured shapes; the paper: "a
@@ -137,7 +134,7 @@ pm, test = load_footbridge()
 #   chosen", and it takes 0.1 for its noisy example.  These field shapes are
 #   very noisy (stated std 6-16% of the shape norm for modes 1-4, 79% for mode
 #   5) while the frequencies are good to 0.5-2%, so r = 0.1.  (The library's
-#   default with shape std, 0.5, picks a vertical spring z1 x4.9 first instead
+#   default with shape std, 0.5, picks a vertical spring z1 first instead
 #   of the lateral spring y1; studies/footbridge_cv.py --r 0.5 compares both
 #   on held-out modes.  We looked at the stage-1 screening for r = 0.1 ... 0.8
 #   before fixing r: say so when quoting the result.)
@@ -145,35 +142,23 @@ pm, test = load_footbridge()
 #   channel (the std of the 58 channels differ by more than 5x).
 # - noise floor (8 Monte Carlo draws of the stated std on the nominal model,
 #   the library default): a substructure enters only if it removes more of the
-#   CRE than the best one removes from noise alone (here ~19%), and >= 5%.
+#   CRE than the best one removes from noise alone, and >= 5%.
 # - max_per_stage = 1: forward selection; 5 modes (4 in cross-validation)
 #   cannot identify many of the 17 factors at once.
-# - max_stages = 3: every stage costs a joint NLP of 9460 field unknowns
-#   (10-40 s here, see the notes at the end); with all 5 modes the update
-#   stops after one correction anyway (stage 2 is below the noise floor).
+# - max_stages = 3: every stage costs a joint NLP of 9460 field unknowns;
+#   with all 5 modes the update stops after one correction anyway (stage 2 is
+#   below the noise floor).
 strategy = Staged(r=0.1, max_stages=3, max_per_stage=1, selection="greedy")
-# MUMPS ordering METIS (also the library default now; measured about 2x faster than QAMD here)
+# MUMPS ordering METIS (as the library default; faster than QAMD here, see studies/results/README.md)
 IPOPT_OPTIONS = {"mumps_pivot_order": 5}
 
 
-# %% What comes out (measured, all 5 modes, 45 s)
-# - CRE map (stage 1): Frame 50% of eps^2, Truss 15%, lateral spring y1 13%,
-#   Conc1 4%, z2 3%; the map is the energy of u - v per substructure and
-#   favours the big ones.  Freed alone, y1 removes 21.5% of the CRE (factor
-#   0.38); the next (z1) 4%: y1 is selected (just above the noise floor, 19.4%).
-# - Joint NLP: y1 x0.392; eps^q 0.473 -> 0.286.  Test mode 1 (lateral) now
-#   pairs with FE mode 1: +20.0% -> +8.4%; mode 4 +14.4% -> +6.7%; mode 3
-#   -2.5% -> -4.0% (worse); modes 2 and 5 unchanged; MAC 0.01-0.02 lower.
-# - Stage 2: the best candidate (z1) removes 6.9% < the noise floor: stop.
-# - Held out (studies/footbridge_cv.py): with 4 modes the noise floor is
-#   higher (36-47%) and folds 1-4 change nothing; fold 5 finds y1 x0.32, which
-#   does not act on mode 5.  No held-out gain: the y1 finding rests on the
-#   in-sample modes 1 and 4.
+# %% What comes out: studies/results/README.md, "Steel footbridge" (cre-nlp run cases/footbridge.py)
 
 
 def update_footbridge(model, data, strategy=strategy, progress=None):
     """``update`` with this case's settings (dense LAPACK on one BLAS thread: on a shared
-    2-core machine the multi-threaded dense eigen-solutions were 10-30 times slower)."""
+    machine the multi-threaded dense eigen-solutions were much slower)."""
     with threadpool_limits(limits=1, user_api="blas"):
         return update(model, data, strategy=strategy, progress=progress, ipopt_options=IPOPT_OPTIONS)
 

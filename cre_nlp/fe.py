@@ -217,7 +217,7 @@ class Frame2D:
             dofs = np.array([index[(nid, d)] for d in ("ux", "uy") if (nid, d) in index])
             if not len(dofs):
                 raise InputError(f"{self.source}: parameter {key!r}: both translations of node {nid} are fixed")
-            m_ref = self.mass_scale()
+            m_ref = me
             return Parameter(key=key, zone=adjacent.get(nid), dofs=dofs, dK=np.zeros((len(dofs), len(dofs))),
                              dM=m_ref * np.eye(len(dofs)), bounds=(1.0, 21.0), kind=POINT_MASS.name, node=nid,
                              scale=m_ref, text=f"point mass at node {nid}")
@@ -311,8 +311,12 @@ class Frame2D:
             if (nid, eid) in seen_h:
                 raise InputError(f"{where}: listed twice")
             seen_h.add((nid, eid))
+        by_node = {}
+        for e in self.elements:
+            for nd in e.nodes:
+                by_node.setdefault(nd, []).append(e.id)
         for nid in {n for n, _ in seen_h}:
-            attached = [e.id for e in self.elements if nid in e.nodes]
+            attached = by_node.get(nid, [])
             if all((nid, e) in seen_h for e in attached) and not any(n == nid and d == "rz" for n, d, _ in self.springs):
                 raise InputError(f"{src}: hinges at node {nid}: every element there is hinged, so the node's "
                                  f"rotation has no stiffness; leave one element rigidly connected")
@@ -438,10 +442,11 @@ class Frame2D:
                 i = index.get((nid, d))
                 if i is not None:
                     pm_rows.append((i, mval))
-        for _, dofs, blk in spring_blocks:
-            r = np.repeat(dofs, len(dofs))
-            c = np.tile(dofs, len(dofs))
-            K = K + sp.csc_matrix((blk.reshape(-1), (r, c)), shape=(n, n))
+        if spring_blocks:  # all spring blocks in one sparse sum (one by one grows with their number squared)
+            r = np.concatenate([np.repeat(dofs, len(dofs)) for _, dofs, _ in spring_blocks])
+            c = np.concatenate([np.tile(dofs, len(dofs)) for _, dofs, _ in spring_blocks])
+            v = np.concatenate([blk.reshape(-1) for _, _, blk in spring_blocks])
+            K = (K + sp.csc_matrix((v, (r, c)), shape=(n, n))).tocsc()
         if pm_rows:
             M = M + sp.csc_matrix(([v for _, v in pm_rows], ([i for i, _ in pm_rows], [i for i, _ in pm_rows])), shape=(n, n))
         if not (np.all(np.isfinite(K.data)) and np.all(np.isfinite(M.data))):
@@ -457,13 +462,16 @@ class Frame2D:
                 adjacent.setdefault(nd, e.id)
         params = []
         seen = set()
+        m_ref = None  # the point masses' reference mass (computed once)
         for item in parameters:
             item = tuple(item)
             if item in seen:
                 raise InputError(f"{self.source}: parameter {item!r} is listed twice")
             seen.add(item)
             if item and item[0] in EXTENSION_KINDS:
-                params.append(self._extension_parameter(item, index, springs_by_key, adjacent, me))
+                if m_ref is None:
+                    m_ref = self.mass_scale()
+                params.append(self._extension_parameter(item, index, springs_by_key, adjacent, m_ref))
                 continue
             eid, typ = self._check_parameter(item, eid_pos, "parameter")
             k = eid_pos[eid]

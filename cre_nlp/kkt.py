@@ -20,9 +20,8 @@ and solves with it, by the method chosen by size in ``choose_method``:
   last.  A_i is then close to quasi-definite (the w block -K is negative
   definite, the Schur complement on u, c Pi^T G Pi + Z K^-1 Z, positive
   definite), so the pivots are -k_kk and z_kk^2 / k_kk + ..., and the fill is
-  that of K four times over (measured: 4.0x at 3,000 and 9,990 DOFs with a
-  diagonal G; SuperLU's own COLAMD ordering with pivoting gave 30-130x, 15 s
-  instead of 0.5 s per mode at 9,990 DOFs).  Every solve is checked by its
+  that of K four times over (far below SuperLU's own COLAMD ordering with
+  pivoting; see studies/results/README.md).  Every solve is checked by its
   residual, refined once, and redone with a pivoting LU if still inaccurate;
 * ``"pcg"``    (above): the pairs by the deflated PCG of ``krylov`` on one
   factorization of K; solves with other right-hand sides (candidate scoring)

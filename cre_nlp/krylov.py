@@ -12,7 +12,7 @@ positive definite.  It is solved by preconditioned conjugate gradients with
 a one-level preconditioner S and a coarse-space (deflation) correction, in
 the A-DEF2 form of Tang, Nabben, Vuik & Erlangga (J. Sci. Comput. 2009),
 which stays stable when the coarse matrices are ill-conditioned (the DEF
-form of Saad et al. 2000 diverged here once the residual reached ~1e-7).
+form of Saad et al. 2000 diverged here at small residuals).
 S = K when K_r is the Guyan stiffness, else S = K + c Pi^T K_r Pi (by the
 Woodbury formula; a weighting far from the Guyan stiffness would otherwise
 spread the spectrum).  ONE sparse factorization of K serves every mode and
@@ -25,8 +25,8 @@ Lam_k << lam_i, and in [(1 - lam_i/Lam_{m+1})^2, 1) above the m lowest
 modes.  With K_r the Guyan stiffness Pi^T K_r Pi <= K, so once the low modes
 are deflated the spectrum of S^-1 A (S = K) lies in
 [(1 - lam_i/Lam_{m+1})^2, 1 + c]; with S = K + c Pi^T K_r Pi it lies in
-[(1 - lam_i/Lam_{m+1})^2, 1] for any K_r.  A handful of iterations: 5-8 at
-1e5 and 2e5 DOFs with Lam_{m+1} ~ 3.5 max lam_i.
+[(1 - lam_i/Lam_{m+1})^2, 1] for any K_r: a handful of iterations once
+Lam_{m+1} is a few times max lam_i (studies/results/README.md).
 
 The deflation space W comes from block Lanczos on N = K^-1 M with the same
 factorization (K inner product; it grows until the Ritz pairs below
@@ -50,10 +50,9 @@ c Pi^T K_r Pi u + Z w = b with K w = Z u.  CG stops at ``tol``; the
 recomputed residual must be below max(100 tol, 1e-8), or at the rounding
 level of evaluating A u (estimated from two ways of computing K^-1 Z u,
 capped at 1e-6); otherwise ``SolverError``.  w is a small difference
-(||w|| / ||u|| ~ 1e-4 to 1e-6 for a nearly right model and noise-free data
-at 1e5 DOFs), so its relative accuracy there is limited by rounding to
-~1e-4 whatever the solver (the direct KKT solution and K^-1 Z u computed
-from it differ by 3e-4); u itself agrees with the direct solve to ~1e-9.
+(||w|| << ||u|| for a nearly right model and noise-free data), so its
+relative accuracy is limited by rounding whatever the solver, while u
+itself agrees closely with the direct solve (studies/results/README.md).
 """
 from __future__ import annotations
 
@@ -332,8 +331,8 @@ def solve_pairs_pcg(K, M, lam, idx, G, um, c, lu=None, tol=1e-10, maxiter=500, d
     # One-level preconditioner S: K, or K + c Pi^T K_r Pi when K_r is far from the Guyan
     # stiffness.  If K_r = (Pi K^-1 Pi^T)^-1, then b^T K^-1 b = c^2 um^T K_r um for every mode
     # (and Pi^T K_r Pi <= K, so K is enough); otherwise (e.g. the weighting by the stated
-    # noise, whose eigenvalues relative to the Guyan stiffness spanned 1e-2..1e8 on a 5e3-DOF
-    # frame) the sensor term would spread the spectrum and S = K + c Pi^T K_r Pi is used,
+    # noise, whose eigenvalues relative to the Guyan stiffness span many decades) the
+    # sensor term would spread the spectrum and S = K + c Pi^T K_r Pi is used,
     # applied by the Woodbury formula with X = K^-1 Pi^T (one more block solve of m columns):
     # S^-1 r = K^-1 r - X (I + c K_r F)^-1 c K_r (K^-1 r)[idx],  F = Pi K^-1 Pi^T = X[idx].
     KB = solve(Bv)

@@ -503,6 +503,10 @@ class ParametricModel:
         y = y * np.sign(y[big, np.arange(y.shape[1])])
         return Modes(lam=lam, phi=y)
 
+    def forget(self):
+        """Drop the derived data cached on this model (factorizations, working models)."""
+        self._cache.clear()
+
     def memo(self, key, make):
         """The value cached under ``key`` on this model, made by ``make()`` on first use
         (derived data only: working models, factorizations, operators)."""

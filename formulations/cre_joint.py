@@ -40,9 +40,8 @@ IPOPT_DEFAULTS = {
     "print_level": 0,
     "sb": "yes",
     "mu_strategy": "monotone",
-    # MUMPS ordering: METIS (nested dissection).  Measured (shared machine): 954 DOFs / 5 modes
-    # 0.41 s per IPOPT iteration vs 0.46 s with QAMD; truss (10 modes) 21 s vs 27 s for the same
-    # 40 iterations; MUMPS' "auto" and PORD were 7-100x slower on these KKT systems
+    # MUMPS ordering: METIS (nested dissection): faster than QAMD per IPOPT iteration on every model
+    # measured, and far faster than "auto" and PORD (see studies/results/README.md)
     "mumps_pivot_order": 5,
 }
 
@@ -160,8 +159,8 @@ class JointNLP:
         gg = ca.vertcat(*g)
         if hessian == "analytic":
             # the Lagrangian is at most bilinear: its Hessian written out block by block.  CasADi's
-            # own (sparsity detection + colouring over all n q unknowns) grows like n^2: 16 of the
-            # 18 s of the build at 4,746 DOFs, 7 minutes at 18,966
+            # own (sparsity detection + colouring over all n q unknowns) grows like n^2 and then
+            # dominates the build (see studies/results/README.md)
             Kc_m = X(sK, kc_nz) if measurement == "guyan" else None
             opts["hess_lag"] = self._lagrangian_hessian(
                 X, x, par, int(gg.numel()), U, V, Kp, Mp, [dm_sparse(d) for d in dK],
@@ -330,14 +329,11 @@ class Formulation(Base):
     sum_i (||u_i||_K^2 + ||v_i||_K^2) / 2 at the start instead of the stage's
     E^2 -- scaled by E^2, started at an (already optimal) exact-data refit,
     IPOPT needed Hessian regularization 1e-2 at every iteration and stalled at
-    a dual infeasibility of 1e-8 (truss, I_70 x 0.7: 16 iterations instead of 3).
+    a dual infeasibility of 1e-8.
 
-    Measured on the HYPOTHETICAL truss (3 greedy stages of up to 4
-    parameters, exact data, load average ~5): IPOPT 16 / 9 / 62 iterations,
-    7.6 / 6.1 / 64.5 s with one NLP per stage (the last only "acceptable");
-    5 / 6 / 6 iterations, 2.3 / 2.8 / 3.0 s with the reused NLP and dual warm
-    start, same objective at stages 1-2 and 2.5 % lower at stage 3; one build
-    of 1.1 s instead of three (0.55 + 1.49 + 1.37 s).
+    Reuse with the dual warm start: fewer IPOPT iterations per stage and one
+    build instead of one per stage, for the same or a lower objective (the
+    truss's figures are in studies/results/README.md).
     """
 
     name = NAME

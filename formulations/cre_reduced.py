@@ -230,7 +230,7 @@ class ReducedNLP:
 
     The auxiliary s, ya, yb keep the Hessian sparse (diagonal plus small
     blocks), which is what makes CasADi's exact Hessian cheap to build here
-    (dense reduced matrices took 12 s to build at 96 reduced DOFs, this 0.1 s).
+    (dense reduced matrices made the build far slower, see studies/results/README.md).
     """
 
     def __init__(self, pmr, test, m, ipopt_options=None, orthogonality=True):
@@ -346,13 +346,13 @@ class ReducedNLP:
 class Formulation(Base):
     """``cre_reduced``: options ``n_modes`` (modal part of the basis; default
     2 q; 0: no eigen-solution, a block-Krylov basis of depth
-    ``mass_enrichment`` on Psi instead, which needed depth 3 (160 vectors) for
-    map agreement 1e-3 at 2e4 DOFs and was no faster), ``mass_enrichment``
+    ``mass_enrichment`` on Psi instead, which needed a deeper, larger basis for
+    the same map agreement and was no faster), ``mass_enrichment``
     (depth of the K^-1 M Psi terms), ``refresh`` (basis
     rebuilds per correction), ``orthogonality`` (u_i^T M u_j = 0 in the NLP,
     as in cre_joint; off by default: its Hessian couples every pair of modes
-    and made the NLP 5x slower at 96 reduced DOFs and 10 modes, while the
-    exact-data solution satisfies it anyway)."""
+    and made the NLP several times slower, while the exact-data solution
+    satisfies it anyway; figures in studies/results/README.md)."""
 
     name = NAME
     own_localization = True

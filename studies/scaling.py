@@ -110,7 +110,7 @@ def run(dofs, formulation, seed=0):
     pm, test, true_key, true_factor, assembly = frame_case(dofs)
     j_true = pm.param_index(true_key)
     t_eig = time_eigsh(pm)
-    pm._cache.pop(("luK", None), None)  # the stage factorizes K itself, as eigsh did
+    pm.forget()  # the stage factorizes K itself, as eigsh did
     settings = Staged(r=0.1, max_per_stage=1)
     bounds = pm.factor_bounds(settings.bounds)
     p = np.zeros(pm.n_params)

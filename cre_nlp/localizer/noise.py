@@ -70,8 +70,8 @@ def upper(draws, rule="z99"):
     2.33 std (the 99 % one-sided normal quantile), never below the maximum.
 
     The maximum of a dozen draws alone is a noisy estimate of a high quantile:
-    measured on 24 null tests of the portal frame, 25 % exceeded the maximum
-    of one fixed set of 12 draws."""
+    on null tests of the portal frame it was exceeded too often
+    (studies/results/README.md)."""
     d = np.asarray(draws, float)
     if d.size == 0:
         return float("nan")

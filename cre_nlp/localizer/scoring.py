@@ -295,27 +295,26 @@ class SpringScorer:
         pf = np.array(p, float)
         Ke = (pm.K(pf) - pm.triplets("K").matrix(n_pm, weights=wts)).tocsc()[:, d]
         Me = pm.M(pf).tocsc()[:, d]
-        self.kc, self.mc = (Tt @ Ke).toarray(), (Tt @ Me).toarray()
+        self.kc, self.mc = (Tt @ Ke).tocsc(), (Tt @ Me).tocsc()  # (n_t, n_springs), sparse
         self.kdd = np.asarray(Ke[d, np.arange(len(d))]).ravel()
         self.mdd = np.asarray(Me[d, np.arange(len(d))]).ravel()
         self.pos = {j: k for k, j in enumerate(self.rigid)}
         self._cache = {}
 
-    def _beta(self, k, i):
-        lam = self.test.lam[i]
-        nt = self.nt
-        z = self.kc[:, k] - lam * self.mc[:, k]
+    def _betas(self, i):
+        """(beta_1, beta_2) of every spring for mode i."""
+        nt, lam = self.nt, self.test.lam[i]
         u, w_ = self.x0[:nt, i], self.x0[nt:, i]
-        return z, np.array([z @ w_, z @ u - self.kc[:, k] @ w_])
+        Z = self.kc - lam * self.mc
+        return Z.T @ w_, Z.T @ u - self.kc.T @ w_
 
     def first_order(self):
         """-dE^2/d(1/k) at the rigid nominal, times the DOF's own element stiffness kdd:
         the first-order decrease of the CRE for a spring as stiff as its DOF, per spring."""
         out = np.zeros(len(self.rigid))
-        for k in range(len(self.rigid)):
-            for i in range(self.test.n_modes):
-                b1, b2 = self._beta(k, i)[1]
-                out[k] += b1 * b1 + 2.0 * b1 * b2
+        for i in range(self.test.n_modes):
+            b1, b2 = self._betas(i)
+            out += b1 * b1 + 2.0 * b1 * b2
         return out / np.maximum(np.abs(self.kdd), 1e-300)
 
     def prepare(self, js):
@@ -324,20 +323,19 @@ class SpringScorer:
         if not ks:
             return
         nt = self.nt
+        kc, mc = self.kc[:, ks].toarray(), self.mc[:, ks].toarray()
         got = {k: [] for k in ks}
         for i, lam in enumerate(self.test.lam):
+            b1, b2 = self._betas(i)
+            z = kc - lam * mc
             B = np.zeros((2 * nt, 2 * len(ks)))
-            betas = []
-            for c, k in enumerate(ks):
-                z, beta = self._beta(k, i)
-                B[nt:, 2 * c] = z
-                B[:nt, 2 * c + 1] = z
-                B[nt:, 2 * c + 1] = -self.kc[:, k]
-                betas.append(beta)
+            B[nt:, 0::2] = z
+            B[:nt, 1::2] = z
+            B[nt:, 1::2] = -kc
             Y = self.system.solve(i, B)
             for c, k in enumerate(ks):
                 Bk, Yk = B[:, 2 * c:2 * c + 2], Y[:, 2 * c:2 * c + 2]
-                got[k].append((self.kdd[k] - lam * self.mdd[k], Bk.T @ Yk, betas[c],
+                got[k].append((self.kdd[k] - lam * self.mdd[k], Bk.T @ Yk, np.array([b1[k], b2[k]]),
                                self.c * (self.Gum[:, i] @ Yk[self.idx, :])))
         self._cache.update(got)
 

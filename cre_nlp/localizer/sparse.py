@@ -32,8 +32,8 @@ of the stage's E^2, what noise alone gives the best single parameter.
 Why a penalty is needed even on exact data: when I and A of every element
 are candidates, a common factor on all of them scales K and M together and
 changes no eigenvalue or shape, so the unpenalized fit over all candidates
-has an exact null direction (we measured the truss fit landing on truth
-x 0.94).  The L1 term picks the sparsest point on that line.
+has an exact null direction (on the truss it lands on a common multiple of
+the truth).  The L1 term picks the sparsest point on that line.
 
 Derivatives are exact and cheap.  With A_i(p) the KKT matrix of mode i
 (localize.py), b_i its right-hand side and x_i = A_i^-1 b_i = (u_i, w_i):
@@ -46,12 +46,12 @@ Derivatives are exact and cheap.  With A_i(p) the KKT matrix of mode i
 A_i with as many right-hand sides as candidates, per mode (done in the
 model's modal basis for small models, see eliminated.EliminatedCRE).
 
-Measured (noise-free, HYPOTHETICAL truss of cases/garteur_truss.py, 156
-candidates): the greedy selection takes A_9, A_11 for A_7, A_8 and misses
-Table 1; this selection frees exactly Table 1's 11 parameters in one stage
-(L1 fit 56 Newton iterations, refit 6, 111 KKT solves of all modes, 2.6-6 s
-here), the NLP confirms them (3 IPOPT iterations, about 1 s).  The cantilever's I_2 x 0.7 with A_13 x 1.4, where the greedy
-selection ends on three wrong parameters, is found exactly.
+Why it is used where effects act together: on the noise-free truss of
+cases/garteur_truss.py (HYPOTHETICAL geometry, 156 candidates) the greedy
+selection takes A_9, A_11 for A_7, A_8 and misses Table 1, while this one
+frees exactly Table 1's 11 parameters in one stage; the cantilever's I_2 x 0.7
+with A_13 x 1.4, where the greedy selection ends on three wrong parameters,
+is found exactly (figures in studies/results/README.md).
 """
 from __future__ import annotations
 
@@ -77,7 +77,7 @@ REFIT_ITER = 30
 #: noisy data: refits tried by the backward pruning per stage
 PRUNE_TRIES = 6
 #: IPOPT options of the stage's NLP when it starts from the sparse refit (close to its solution):
-#: the default barrier start mu_init = 0.1 cost 33-49 iterations on the exact truss, 1e-6 cost 3-6
+#: a small barrier start: many times fewer iterations than the default mu_init = 0.1 on the exact truss
 IPOPT_WARM = {"mu_init": 1e-6}
 #: exact data: the L1 weight (relative to the stage's E^2); small, it only breaks ties
 ALPHA_EXACT = 1e-5
@@ -236,7 +236,7 @@ def _penalty(pm, test, L, p, cand, settings, eps_tol, f_start):
     grads = noise_gradients(pm, test, L.r, p, L.sensor_idx, L.G, cand, settings.noise_floor_draws, settings.seed)
     if grads is None:
         # uniform weights: the fewest and smallest relative changes (the Fisher weights below
-        # make insensitive parameters cheap, and on the exact truss the fit then took 20)
+        # make insensitive parameters cheap, and on the exact truss the fit then took too many parameters)
         target = f_start * (eps_tol / max(L.eps, 1e-300)) ** 2
         why = (f"exact data: a tie-breaking L1 weight; support pruned while the refit keeps E^2 below "
                f"(eps_tol / eps^q)^2 = {target / f_start:.1e} of the stage's")
@@ -360,8 +360,8 @@ def sparse_scale(pm, p, L):
     stage's E^2 instead (the greedy path) made the NLP's Hessian 100-10000 x
     larger for small modifications: started at the refit (already optimal on
     exact data), IPOPT then needed Hessian regularization 1e-2 at every
-    iteration and stalled at a dual infeasibility of 1e-8 (truss, I_70 x 0.7:
-    16 iterations, 24 s CPU; with this scale 3 iterations, about 3 s)."""
+    iteration and stalled at a dual infeasibility of 1e-8 (figures in
+    studies/results/README.md)."""
     K = pm.K(p)
     return float(0.5 * (np.einsum("ij,ij->", L.U, K @ L.U) + np.einsum("ij,ij->", L.V, K @ L.V)))
 

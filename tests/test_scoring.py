@@ -1,0 +1,95 @@
+"""Candidate scoring on one factorization per mode: the bordered spring scores equal
+the per-spring models they replace, the first-order ranking is the limit of the exact
+score, and the ordered KKT factorization gives the pivoting LU's solution."""
+import numpy as np
+import pytest
+
+from cre_nlp.benchmarks import EFFECTS, building, building_sensors, simulated
+from cre_nlp.extensions import extend
+from cre_nlp.kkt import CRESystem
+from cre_nlp.localize import localize, measurement_norm
+from cre_nlp.localizer.greedy import SPRING_SCREEN_REF
+from cre_nlp.localizer.scoring import Screener, SpringScorer
+from cre_nlp.localizer.working import working
+from cre_nlp.testdata import MODERATE_NOISE, simulate_test
+
+R = 0.1
+SPRING_EFFECTS = [e for e in EFFECTS if e.structure == "portal" and e.name in ("flexible joint", "flexible support")]
+
+
+def _stage(effect, noise=(0.0, 0.0)):
+    model, test = simulated(effect, noise=noise, seed=0)
+    ext, cands = extend(model)
+    pm = ext.parametric(cands)
+    w = working(pm)
+    p = np.zeros(pm.n_params)
+    L = localize(w.model, test, r=R, p=w.p(p), sensor_idx=w.model.sensor_index(test.sensors))
+    return pm, test, w, p, L
+
+
+def _released_alone(pm, test, L, p, j):
+    """The reference: spring j released in its own working model, localized and screened."""
+    wj = working(pm, [j], {j: SPRING_SCREEN_REF})
+    pj = p.copy()
+    pj[j] = SPRING_SCREEN_REF - 1.0
+    qj = wj.p(pj)
+    Lj = localize(wj.model, test, r=R, p=qj, sensor_idx=wj.model.sensor_index(test.sensors), G=L.G)
+    kj = wj.index(j)
+    scr = Screener(wj.model, test, Lj, qj)
+    rem, fac = scr.best(kj, tuple(wj.bounds((0.05, 10.0))[kj]))
+    c = R / (1 - R)
+    e2 = float(c * np.einsum("ij,ij->", L.G @ L.um, L.um - L.U[L.sensor_idx, :]))
+    return max(0.0, (e2 - float(scr.base.sum()) * (1 - rem)) / e2), fac * SPRING_SCREEN_REF
+
+
+@pytest.mark.parametrize("effect", SPRING_EFFECTS, ids=[e.name for e in SPRING_EFFECTS])
+@pytest.mark.parametrize("noise", [(0.0, 0.0), MODERATE_NOISE], ids=["exact", "noisy"])
+def test_bordered_spring_scores_equal_the_per_spring_models(effect, noise):
+    pm, test, w, p, L = _stage(effect, noise)
+    scorer = SpringScorer(pm, w, test, L, p)
+    scorer.prepare(w.rigid)
+    for j in w.rigid:
+        rem, fac = scorer.best(j, pm.parameters[j].bounds, SPRING_SCREEN_REF)
+        ref_rem, ref_fac = _released_alone(pm, test, L, p, j)
+        assert rem == pytest.approx(ref_rem, abs=1e-8), pm.parameters[j].key
+        if ref_rem > 1e-3:  # a flat objective has no meaningful optimum
+            assert fac == pytest.approx(ref_fac, rel=1e-6), pm.parameters[j].key
+    # the hidden spring is the best one, released alone
+    hidden = effect.expected()[0].location
+    best = max(w.rigid, key=lambda j: scorer.best(j, pm.parameters[j].bounds, SPRING_SCREEN_REF)[0])
+    assert pm.parameters[best].describe().items() >= hidden.items()
+
+
+@pytest.mark.parametrize("effect", SPRING_EFFECTS, ids=[e.name for e in SPRING_EFFECTS])
+def test_first_order_spring_rank_is_the_stiff_limit_of_the_exact_score(effect):
+    """first_order() * kdd = lim k (E^2(rigid) - E^2(k)) as k -> infinity."""
+    pm, test, w, p, L = _stage(effect)
+    scorer = SpringScorer(pm, w, test, L, p)
+    g = scorer.first_order()
+    base = float(scorer.base.sum())
+    for k, j in enumerate(w.rigid):
+        limit = g[k] * scorer.kdd[k]
+        gaps = []
+        for f0 in (1e-3, 1e-2):  # springs 1e3 and 1e4 times their DOF's own stiffness
+            drop = base - float(scorer.objective(j, np.zeros(1), f0)[0])
+            gaps.append(abs(pm.parameters[j].scale * f0 * drop - limit))
+        # first order: the gap shrinks like 1/k (x10 stiffer: about 10x smaller)
+        assert gaps[1] <= 0.2 * gaps[0] + 1e-9 * base * pm.parameters[j].scale, pm.parameters[j].key
+        assert gaps[1] <= 5e-3 * abs(limit) + 1e-9 * base * pm.parameters[j].scale, pm.parameters[j].key
+
+
+@pytest.mark.parametrize("weighting", ["guyan", "std"])
+def test_ordered_factorization_gives_the_pivoting_lu_solution(weighting):
+    model = building(5, 3)  # 153 DOFs: the "direct" method
+    test = simulate_test(model.with_factors({(40, "I"): 0.8}), list(building_sensors(5, 3)), 6,
+                         noise=MODERATE_NOISE, seed=1)
+    pm = model.parametric()
+    idx = pm.sensor_index(test.sensors)
+    G = measurement_norm(pm.factor_K(), pm.n_dofs, idx, test, weighting)
+    ordered = CRESystem(pm.K(), pm.M(), test.lam, idx, G, R / (1 - R), method="direct", lu_K=pm.factor_K())
+    rhs = np.random.default_rng(0).standard_normal((2 * pm.n_dofs, 5))
+    for i in range(test.n_modes):
+        x = ordered.solve(i, rhs)
+        assert ordered._fac[i][0] == "ordered"
+        ref = ordered.factor(i, pivoting=True)[1].solve(rhs)
+        assert np.abs(x - ref).max() <= 1e-9 * np.abs(ref).max()
