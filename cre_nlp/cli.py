@@ -100,8 +100,8 @@ def _formulation_from_args(args):
 
 def _add_solver_arguments(p):
     p.add_argument("--selection", choices=("auto", "greedy", "sparse"), default="auto",
-                   help="how a stage picks the parameters it frees (default auto: the sparse joint fit, "
-                        "greedy when the candidates include springs)")
+                   help="how a stage picks the parameters it frees (default auto: the sparse joint fit for "
+                        "data without std, greedy for data with std and when the candidates include springs)")
     p.add_argument("--formulation", metavar="NAME", default=None,
                    help="the correction formulation (default cre_joint; also cre_reduced, cre_eliminated, "
                         "eigensensitivity)")

@@ -161,3 +161,18 @@ def test_case_scripts_patch_nothing(path):
                for t in (node.targets if isinstance(node, ast.Assign) else [node.target])
                if isinstance(t, ast.Attribute) and isinstance(t.value, ast.Name) and t.value.id in modules]
     assert patched == []
+
+
+def test_auto_selection_is_sparse_for_exact_data_and_greedy_otherwise():
+    from cre_nlp.extensions import hypothesis_model
+    from cre_nlp.localizer import resolve_selection
+
+    model, test = _two_stage_case()
+    noisy = simulate_test(model, list(CANTILEVER_SENSORS), 5, noise=MODERATE_NOISE, seed=0)
+    joint = formulations.get("cre_joint")
+    assert resolve_selection("auto", model.parametric(), joint, test) == "sparse"
+    assert resolve_selection("auto", model.parametric(), joint, noisy) == "greedy"
+    assert resolve_selection("auto", hypothesis_model(model), joint, test) == "greedy"
+    assert resolve_selection("auto", model.parametric(), formulations.get("cre_reduced"), test) == "greedy"
+    assert resolve_selection("greedy", model.parametric(), joint, test) == "greedy"
+    assert update(model, test).selection == "sparse" and update(model, noisy).selection == "greedy"

@@ -28,17 +28,21 @@ from .working import working
 SELECTIONS = ("auto", "greedy", "sparse")
 
 
-def resolve_selection(selection, pm, formulation):
-    """"auto": the sparse joint fit (measured best: the truss's Table 1 and the
-    cantilever's two simultaneous effects, where greedy picks mimics), except for
-    models with spring extensions (their factors span decades: an L1 weight on
-    them means nothing) and formulations that localize in their own basis."""
+def resolve_selection(selection, pm, formulation, test):
+    """"auto": the sparse joint fit for data that state no std (taken as exact), the greedy
+    selection otherwise, and for models with spring extensions (their factors span decades:
+    an L1 weight on them means nothing) or formulations that localize in their own basis.
+
+    Measured (studies/selection_auto.py, studies/results/README.md): on exact data the
+    sparse fit recovers simultaneous effects that greedy picks mimic for (the truss's
+    Table 1, the cantilever's I_2 x 0.7 with A_13 x 1.4); on noisy data with stated std
+    it made more false findings than greedy (cantilever, 20 seeds)."""
     if selection not in SELECTIONS:
         raise InputError(f"selection must be one of {', '.join(SELECTIONS)}, got {selection!r}")
     if selection != "auto":
         return selection
     has_springs = any(par.hyp.is_spring for par in pm.parameters)
-    return "greedy" if has_springs or formulation.own_localization else "sparse"
+    return "greedy" if has_springs or formulation.own_localization or has_std(test) else "sparse"
 
 
 @dataclass(frozen=True)
@@ -60,7 +64,7 @@ class Localizer:
 
     def __init__(self, pm, test, settings, formulation):
         self.pm, self.test, self.settings, self.form = pm, test, settings, formulation
-        self.selection = resolve_selection(settings.selection, pm, formulation)
+        self.selection = resolve_selection(settings.selection, pm, formulation, test)
         if formulation.own_localization and (self.selection != "greedy" or any(p.hyp.is_spring for p in pm.parameters)):
             raise InputError(f"formulation {formulation.name!r} localizes in its own basis: it runs with the greedy "
                              f"selection and without extension hypotheses (masses, springs, hinges); use cre_joint")
