@@ -47,7 +47,7 @@ def _plt():
     try:
         import matplotlib
     except ImportError:
-        raise InputError("--report needs matplotlib: pip install matplotlib") from None
+        raise InputError("--report needs matplotlib: pip install 'cre_nlp[report]' (or pip install matplotlib)") from None
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 

@@ -321,7 +321,7 @@ def make_executor(executor=None, scheduler=None, workers=1, module=None):
     try:
         from distributed import Client, LocalCluster
     except ImportError:
-        raise InputError("the dask executor needs dask[distributed]: pip install 'dask[distributed]'") from None
+        raise InputError("the dask executor needs dask: pip install 'cre_nlp[study]' (or use --executor process)") from None
     if scheduler:
         client = Client(scheduler)
         ex = _DaskExecutor(client, own=True)

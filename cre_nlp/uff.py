@@ -78,8 +78,8 @@ def _xyz(c):
 def _pyuff():
     try:
         import pyuff
-    except ImportError:  # pragma: no cover - pyuff is a dependency
-        raise InputError("reading UFF files needs the pyuff package: pip install pyuff") from None
+    except ImportError:  # pragma: no cover - pyuff is the optional extra [uff]
+        raise InputError("reading or writing UFF files needs pyuff: pip install 'cre_nlp[uff]' (or pip install pyuff)") from None
     return pyuff
 
 

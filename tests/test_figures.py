@@ -142,7 +142,7 @@ def test_missing_matplotlib_is_an_input_error(result, tmp_path, monkeypatch):
         return real_import(name, *args, **kw)
 
     monkeypatch.setattr(builtins, "__import__", fake)
-    with pytest.raises(InputError, match="--report needs matplotlib: pip install matplotlib"):
+    with pytest.raises(InputError, match=r"--report needs matplotlib: pip install 'cre_nlp\[report\]'"):
         figures.write_report(result, tmp_path / "r")
     assert not (tmp_path / "r").exists()
 

@@ -176,3 +176,27 @@ def test_auto_selection_is_sparse_for_exact_data_and_greedy_otherwise():
     assert resolve_selection("auto", model.parametric(), formulations.get("cre_reduced"), test) == "greedy"
     assert resolve_selection("greedy", model.parametric(), joint, test) == "greedy"
     assert update(model, test).selection == "sparse" and update(model, noisy).selection == "greedy"
+
+
+@pytest.mark.parametrize("module,blocked,call", [
+    ("cre_nlp.uff", "pyuff", lambda m: m._pyuff()),
+    ("cre_nlp.study", "distributed", lambda m: m.make_executor("dask")),
+])
+def test_a_missing_extra_is_a_one_line_error_naming_the_install(monkeypatch, module, blocked, call):
+    import builtins
+    import importlib
+
+    from cre_nlp.errors import InputError
+
+    real_import = builtins.__import__
+
+    def fake(name, *args, **kw):
+        if name == blocked or name.startswith(blocked + "."):
+            raise ImportError(name)
+        return real_import(name, *args, **kw)
+
+    mod = importlib.import_module(module)
+    monkeypatch.setattr(builtins, "__import__", fake)
+    with pytest.raises(InputError, match=r"pip install 'cre_nlp\[(uff|study)\]'") as err:
+        call(mod)
+    assert "\n" not in str(err.value)
