@@ -47,6 +47,8 @@ from .testdata import PairingWarning, TestData, mac, pair_modes
 
 #: relative (frequency, shape) std assumed when the test states none: 0.5 % and 3 %
 DEFAULT_NOISE = (0.005, 0.03)
+#: options of the formulation that refits (resampling, held-out modes), by name
+REFIT_OPTIONS = {"cre_joint": {"reuse": False}}
 
 
 @dataclass(frozen=True)
@@ -149,9 +151,11 @@ def compare(pm, test, n_fe=None, p=None):
 def _refit(res, test, p_start, free, r, form=None):
     """The update's formulation over the parameters ``free`` on ``test``, from ``p_start``
     (the working model of the result, ``UpdateResult.working``); returns p or None."""
-    from formulations import resolve
+    from formulations import get
 
-    form = form or resolve(res.formulation)
+    # one NLP per refit over the refitted parameters only: the stage loop's reused NLP over
+    # every parameter would be built for a single solve (each draw is a new test)
+    form = form or get(res.formulation, **REFIT_OPTIONS.get(res.formulation, {}))
     w = res.working(free)
     act = w.indices(free)
     q0 = w.p(p_start)
