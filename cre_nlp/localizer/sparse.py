@@ -76,9 +76,6 @@ NOISE_QUANTILE = 0.9
 REFIT_ITER = 30
 #: noisy data: refits tried by the backward pruning per stage
 PRUNE_TRIES = 6
-#: IPOPT options of the stage's NLP when it starts from the sparse refit (close to its solution):
-#: a small barrier start: many times fewer iterations than the default mu_init = 0.1 on the exact truss
-IPOPT_WARM = {"mu_init": 1e-6}
 #: exact data: the L1 weight (relative to the stage's E^2); small, it only breaks ties
 ALPHA_EXACT = 1e-5
 
@@ -207,30 +204,6 @@ def removal_costs(E, q, support):
     return 0.5 * q[S] ** 2 / Hinv_diag
 
 
-def quadratic_backward(H, x, threshold):
-    """Backward elimination on the quadratic model f(x + d) = f + d^T H d / 2 at a
-    minimum x (gradient 0): repeatedly fix at 0 the parameter whose removal (the
-    others re-optimized) costs least, x_j^2 / (2 [H^-1]_jj), while that cost is
-    below ``threshold``.  Returns (positions kept, total cost)."""
-    keep = list(range(len(x)))
-    x = np.array(x, float)
-    total = 0.0
-    while keep:
-        Hs = H[np.ix_(keep, keep)]
-        lam, V = np.linalg.eigh(Hs)
-        lam = np.maximum(lam, 1e-12 * max(float(np.abs(lam).max()), 1e-300))
-        Hi = (V / lam) @ V.T
-        xs = x[keep]
-        cost = 0.5 * xs**2 / np.diag(Hi)
-        k = int(np.argmin(cost))
-        if cost[k] >= threshold:
-            break
-        total += float(cost[k])
-        x[keep] = xs - Hi[:, k] * (xs[k] / Hi[k, k])  # the others re-optimized, x_k -> 0
-        keep.pop(k)
-    return keep, total
-
-
 def _penalty(pm, test, L, p, cand, settings, eps_tol, f_start):
     """(weights, alpha, target, threshold, why) of the stage's L1 fit (see the module docstring)."""
     grads = noise_gradients(pm, test, L.r, p, L.sensor_idx, L.G, cand, settings.noise_floor_draws, settings.seed)
@@ -351,19 +324,6 @@ class SparseStage:
     proceed: bool  # False: nothing to correct in this stage
     stop_reason: str
     detail: SparseSelection
-
-
-def sparse_scale(pm, p, L):
-    """The NLP's objective scale after a sparse selection: the modal energy
-    sum_i (||u_i||_K^2 + ||v_i||_K^2) / 2 at the stage's start (the denominator
-    of eps^q), so that the scaled objective is about (eps^q)^2.  Scaling by the
-    stage's E^2 instead (the greedy path) made the NLP's Hessian 100-10000 x
-    larger for small modifications: started at the refit (already optimal on
-    exact data), IPOPT then needed Hessian regularization 1e-2 at every
-    iteration and stalled at a dual infeasibility of 1e-8 (figures in
-    studies/results/README.md)."""
-    K = pm.K(p)
-    return float(0.5 * (np.einsum("ij,ij->", L.U, K @ L.U) + np.einsum("ij,ij->", L.V, K @ L.V)))
 
 
 def _stop_reason(sel, support, new, dropped, gain, min_gain):
