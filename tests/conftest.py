@@ -2,12 +2,22 @@ import pathlib
 import sys
 
 import pytest
+from threadpoolctl import threadpool_limits
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from cre_nlp import Frame2D
+
+
+@pytest.fixture(autouse=True, scope="session")
+def one_blas_thread():
+    """The suite's models are small: one BLAS thread each (on a shared 2-core machine the
+    multi-threaded dense LAPACK calls were many times slower, studies/results/README.md)."""
+    with threadpool_limits(limits=1, user_api="blas"):
+        yield
+
 
 # The paper's Fig. 1 cantilever (Ladeveze, Nedjar & Reynier 1994)
 L_BEAM, N_EL, E, A, I, RHO = 1.80, 15, 2e11, 1e-4, 8.33e-10, 7800.0
