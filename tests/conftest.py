@@ -11,12 +11,10 @@ if str(ROOT) not in sys.path:
 from cre_nlp import Frame2D
 
 
-@pytest.fixture(autouse=True, scope="session")
-def one_blas_thread():
-    """The suite's models are small: one BLAS thread each (on a shared 2-core machine the
+def pytest_configure(config):
+    """The suite's models are small: one BLAS thread (on a shared 2-core machine the
     multi-threaded dense LAPACK calls were many times slower, studies/results/README.md)."""
-    with threadpool_limits(limits=1, user_api="blas"):
-        yield
+    threadpool_limits(limits=1, user_api="blas")
 
 
 # The paper's Fig. 1 cantilever (Ladeveze, Nedjar & Reynier 1994)
