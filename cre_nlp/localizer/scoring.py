@@ -197,22 +197,24 @@ class Screener:
 
         With D~ Q = V diag(mu) V^-1 (eigen-decomposition, once per mode and
         candidate), (I + d D~ Q)^-1 d D~ x~ = V diag(d / (1 + d mu)) V^-1 D~ x~,
-        so every trial d costs O(n_sensors * rho).
+        so every trial d costs O(n_modes * rho), all modes at once.
         """
         deltas = np.asarray(deltas, float)
-        total = np.zeros(len(deltas))
-        for mu, g, SVG, base_i in self._decomposed(j):
-            with np.errstate(divide="ignore", invalid="ignore"):
-                wts = deltas[:, None] / (1.0 + deltas[:, None] * mu[None, :])
-            # c (um - Pi u(d))^T G um  with  Pi u(d) = Pi u(0) - S V (wts * g)
-            total += base_i + self.c * np.real((wts * g[None, :]) @ SVG)
-        return total
+        mu, gs, base = self._decomposed(j)  # (q, 2 rho), (q, 2 rho): g times (S V)^T G um, (q,)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            wts = deltas[:, None, None] / (1.0 + deltas[:, None, None] * mu[None, :, :])
+        # c (um - Pi u(d))^T G um  with  Pi u(d) = Pi u(0) - S V (wts * g)
+        return base + self.c * np.real(np.einsum("dqk,qk->d", wts, gs))
 
     def prepare(self, js):
-        """Decompose the candidates ``js`` at once: one solve per mode with all their columns."""
+        """Decompose the candidates ``js`` at once: per mode, one solve with a unit column
+        for each DOF of their union (u and w blocks), shared by every candidate on it."""
         todo = [j for j in dict.fromkeys(js) if j not in self._eig]
-        for chunk in range(0, len(todo), 64):
-            self._decompose(todo[chunk:chunk + 64])
+        for chunk in range(0, len(todo), self.CHUNK):
+            self._decompose(todo[chunk:chunk + self.CHUNK])
+
+    #: candidates decomposed together (their union of DOFs is one block of unit columns)
+    CHUNK = 128
 
     def _decomposed(self, j):
         if j not in self._eig:
@@ -220,35 +222,53 @@ class Screener:
         return self._eig[j]
 
     def _decompose(self, js):
-        """Per candidate and mode: eigenvalues mu, coefficients g, (S V)^T G um and the base E_i^2."""
-        n = self.n
-        parts, width = [], 0
-        for j in js:
-            dofs, R, dkr, dmr = self._reduced(j)
-            rho = R.shape[1]
-            basis = np.zeros((2 * len(dofs), 2 * rho))
-            basis[: len(dofs), :rho] = R
-            basis[len(dofs):, rho:] = R
-            parts.append((j, np.concatenate([dofs, n + dofs]), basis, dkr, dmr, rho, width))
-            width += 2 * rho
-        out = {j: [] for j in js}
+        """Per candidate: eigenvalues mu and the weights g (S V)^T G um of every mode."""
+        n, q = self.n, self.test.n_modes
+        blocks = [(j, *self._reduced(j)) for j in js]
+        union = np.unique(np.concatenate([b[1] for b in blocks]))
+        nu = len(union)
+        rows = np.concatenate([union, n + union, self.idx])  # the rows of A^-1 used below
+        mus = {j: np.zeros((q, 2 * b[2].shape[1]), complex) for j, *b in blocks}
+        gss = {j: np.zeros_like(mus[j]) for j in mus}
         for i, lam in enumerate(self.test.lam):
-            rhs = np.zeros((2 * n, width))
-            for _, cols, basis, _, _, _, at in parts:
-                rhs[cols, at:at + basis.shape[1]] = basis
-            X = self.system.solve(i, rhs)
-            for j, cols, basis, dkr, dmr, rho, at in parts:
-                Xj = X[:, at:at + 2 * rho]
-                Q, S = basis.T @ Xj[cols, :], Xj[self.idx, :]
-                D = np.zeros((2 * rho, 2 * rho))
-                dz = dkr - lam * dmr
-                D[:rho, rho:] = dz
-                D[rho:, :rho] = dz
-                D[rho:, rho:] = -dkr
-                mu, V = np.linalg.eig(D @ Q)
-                g = np.linalg.solve(V, D @ (basis.T @ self.x0[i][cols]))
-                out[j].append((mu, g, (S @ V).T @ self.Gum[i], float(self.base[i])))
-        self._eig.update(out)
+            rhs = np.zeros((2 * n, 2 * nu))
+            rhs[union, np.arange(nu)] = 1.0
+            rhs[n + union, nu + np.arange(nu)] = 1.0
+            X = self.system.solve(i, rhs)[rows]  # (2 nu + m, 2 nu)
+            by_size = {}
+            for j, dofs, R, dkr, dmr in blocks:
+                by_size.setdefault(R.shape[1], []).append((j, dofs, R, dkr, dmr))
+            for rho, group in by_size.items():
+                self._decompose_group(i, lam, X, union, group, rho, mus, gss)
+        for j in mus:
+            self._eig[j] = (mus[j], gss[j], float(self.base.sum()))
+
+    def _decompose_group(self, i, lam, X, union, group, rho, mus, gss):
+        """The candidates of ``group`` (all of rank rho) for mode i, eigen-decomposed as one stack."""
+        nu = len(union)
+        DQ, Dx, SG = [], [], []
+        for j, dofs, R, dkr, dmr in group:
+            pos = np.searchsorted(union, dofs)
+            ru = np.concatenate([pos, nu + pos])  # u then w rows of the candidate's DOFs
+            Rb = np.zeros((2 * len(dofs), 2 * rho))
+            Rb[: len(dofs), :rho] = R
+            Rb[len(dofs):, rho:] = R
+            Xj = np.hstack([X[:, pos] @ R, X[:, nu + pos] @ R])  # A^-1 U_e on the used rows
+            Q, S = Rb.T @ Xj[ru], Xj[2 * nu:]
+            D = np.zeros((2 * rho, 2 * rho))
+            dz = dkr - lam * dmr
+            D[:rho, rho:] = dz
+            D[rho:, :rho] = dz
+            D[rho:, rho:] = -dkr
+            DQ.append(D @ Q)
+            Dx.append(D @ (Rb.T @ self.x0[i][np.concatenate([dofs, self.n + dofs])]))
+            SG.append(S.T @ self.Gum[i])
+        mu, V = np.linalg.eig(np.array(DQ))
+        g = np.linalg.solve(V, np.array(Dx)[:, :, None])[:, :, 0]
+        svg = np.einsum("jak,ja->jk", V, np.array(SG))  # (S V)^T G um
+        for k, (j, *_) in enumerate(group):
+            mus[j][i] = mu[k]
+            gss[j][i] = g[k] * svg[k]
 
     def best(self, j, bounds=(0.05, 10.0), levels=5, points=13):
         """(share of the CRE removed, best factor) when p_j alone is freed."""
@@ -337,7 +357,8 @@ class SpringScorer:
                 Bk, Yk = B[:, 2 * c:2 * c + 2], Y[:, 2 * c:2 * c + 2]
                 got[k].append((self.kdd[k] - lam * self.mdd[k], Bk.T @ Yk, np.array([b1[k], b2[k]]),
                                self.c * (self.Gum[:, i] @ Yk[self.idx, :])))
-        self._cache.update(got)
+        for k, terms in got.items():  # stacked over modes: a (q,), B^T Y (q, 2, 2), beta (q, 2), h (q, 2)
+            self._cache[k] = tuple(np.array(t) for t in zip(*terms))
 
     def _terms(self, k):
         if k not in self._cache:
@@ -347,18 +368,16 @@ class SpringScorer:
     def objective(self, j, deltas, f0):
         """sum_i E_i^2 with spring j at factor f0 + delta of its rigid nominal, for each delta."""
         k = self.pos[j]
-        stiff = self.pm.parameters[j].scale * (f0 + np.asarray(deltas, float))
-        total = np.zeros(len(stiff))
-        for (a, BtY, beta, h), base_i in zip(self._terms(k), self.base):
-            s11 = -BtY[0, 0]
-            s12 = (a + stiff) - BtY[0, 1]
-            s22 = -(self.kdd[k] + stiff) - BtY[1, 1]
-            det = s11 * s22 - s12 * s12
-            with np.errstate(divide="ignore", invalid="ignore"):
-                x1 = -(s22 * beta[0] - s12 * beta[1]) / det
-                x2 = -(-s12 * beta[0] + s11 * beta[1]) / det
-            total += base_i + h[0] * x1 + h[1] * x2
-        return total
+        stiff = self.pm.parameters[j].scale * (f0 + np.asarray(deltas, float))[:, None]
+        a, BtY, beta, h = self._terms(k)
+        s11 = -BtY[:, 0, 0]
+        s12 = (a + stiff) - BtY[:, 0, 1]
+        s22 = -(self.kdd[k] + stiff) - BtY[:, 1, 1]
+        det = s11 * s22 - s12 * s12
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x1 = -(s22 * beta[:, 0] - s12 * beta[:, 1]) / det
+            x2 = -(-s12 * beta[:, 0] + s11 * beta[:, 1]) / det
+        return float(self.base.sum()) + (h[:, 0] * x1 + h[:, 1] * x2).sum(axis=1)
 
     def best(self, j, bounds, f0):
         """(share removed, best factor of the rigid nominal) when spring j alone is released."""
