@@ -145,6 +145,9 @@ class JointNLP:
             # couples every pair of modes at every DOF: the KKT factorization grows like
             # (q x separator)^3, which is what the MUMPS ordering option below is chosen for
             g.append(ca.vertcat(*[ca.dot(U[:, i], MU[:, j]) for i in range(q) for j in range(i + 1, q)]) * ospar)
+        self.rs = np.asarray(rs).ravel()
+        self.gb = Blocks([("eq", (n, q))] + ([("zc", (m, q))] if zcons else [])
+                         + ([("orth", (self.n_orth,))] if self.n_orth else []))
         x = ca.vertcat(ca.vec(U), ca.vec(V), p, *zvars)
         par = ca.vertcat(ca.vec(um), *mpar, inv_j, ospar)
         # the same layouts, by name, for packing and unpacking numbers
@@ -254,14 +257,28 @@ class JointNLP:
         M = self.Mb + sum((pj * d for pj, d in zip(p_active, self.dM)), sp.csc_matrix(self.Mb.shape))
         return sp.csc_matrix(K), sp.csc_matrix(M)
 
-    def solve(self, p0, U0, V0, um, G, r, lb=-0.95, ub=9.0, jscale=None, Kc=None, warm=None):
+    def pair_multipliers(self, U0, V0, um, G, c, jscale):
+        """The constraint multipliers at a start (U0, V0) that are the admissible pairs at p0
+        (eqs. 13-15: the localization's optimum for p fixed), in closed form: stationarity in
+        v_i gives the equilibrium multiplier K (rs y_i) = (2 / jscale) K w_i, in u_i (or z_i)
+        the measurement one, -2 (c / jscale) G (Pi u_i - um_i); orthogonality's are zero."""
+        W0 = U0 - V0
+        duals = {"eq": (2.0 / jscale) * W0 / self.rs[:, None]}
+        if "zc" in self.gb:
+            duals["zc"] = -2.0 * (c / jscale) * (np.asarray(G) @ (U0[self.idx, :] - um))
+        return self.gb.pack(duals)
+
+    def solve(self, p0, U0, V0, um, G, r, lb=-0.95, ub=9.0, jscale=None, Kc=None, warm=None, pairs_start=False):
         """Solve from the warm start (p0, U0, V0); ``jscale`` divides the objective
         (default: its value at the warm start).  With measurement="guyan", ``Kc``
         is the stiffness whose Guyan reduction is ``G`` (default K(p0)).
         Parameters with lb == ub are fixed (IPOPT removes them): one NLP built
         over a superset of parameters serves every stage.  ``warm``: a previous
         ``JointSolution`` of this NLP whose multipliers start the solve (built
-        with ``warm_start=True``); the primal start stays (p0, U0, V0)."""
+        with ``warm_start=True``); the primal start stays (p0, U0, V0).
+        ``pairs_start``: (U0, V0) are the admissible pairs at p0, so the
+        multipliers start in closed form (``pair_multipliers``).  A warm-started
+        solve that fails is redone from IPOPT's cold start."""
         n, q = self.n, self.q
         c = r / (1 - r)
         K0, M0 = self.matrices(p0)
@@ -295,11 +312,20 @@ class JointNLP:
         if warm is not None and warm.lam_g is not None and self.warm_start:
             call["lam_g0"] = warm.lam_g
             call["lam_x0"] = warm.lam_x
+        elif pairs_start and self.warm_start:
+            call["lam_g0"] = self.pair_multipliers(U0, V0, um, G, c, jscale)
+            call["lam_x0"] = np.zeros(self.xb.size)
+        if "lam_g0" in call:
             if self._warm_solver is None:
                 self._warm_solver = ca.nlpsol("cre_joint_warm", "ipopt", self._problem, self._warm_opts)
             solver = self._warm_solver
         t0 = time.perf_counter()
         sol = solver(**call)
+        if solver is not self.solver and not bool(solver.stats().get("success", False)):
+            call.pop("lam_g0")
+            call.pop("lam_x0")
+            solver = self.solver
+            sol = solver(**call)
         stats = ipopt_stats(solver, sol["f"], jscale, time.perf_counter() - t0, self.build_seconds)
         xs = np.asarray(sol["x"]).ravel()
         U, V, pa = (self.xb.unpack(xs, k) for k in ("U", "V", "p"))
@@ -321,27 +347,37 @@ class Formulation(Base):
     ``reuse=True`` (default): ONE ``JointNLP`` over all candidate parameters
     (models with at most ``reuse_limit`` parameters) is built on the first
     correction and serves every later one: the parameters not free in a stage
-    are fixed through their bounds (lb = ub, removed by IPOPT).  With
-    ``dual_warm_start`` (default) the previous stage's multipliers start the
-    next stage's solve (IPOPT warm_start_init_point, mu_init 1e-6).
-    ``reuse=False``: one NLP per active set.  ``near_solution`` (the start is
+    are fixed through their bounds (lb = ub, removed by IPOPT).
+    ``reuse=False``: one NLP per active set.
+
+    ``duals``: how the multipliers start (IPOPT warm_start_init_point,
+    mu_init 1e-6).  "pairs" (default): in closed form from the start, which is
+    the admissible pairs at the stage's p (``JointNLP.pair_multipliers``);
+    "previous": the previous stage's solution (no start for the first stage);
+    "none": IPOPT's own cold start (barrier 0.1).  With "pairs" the building
+    frames' first correction took 3 IPOPT iterations instead of 10-13
+    (studies/results/README.md).  ``near_solution`` (the start is
     the sparse selection's refit): the objective is scaled by the modal energy
     sum_i (||u_i||_K^2 + ||v_i||_K^2) / 2 at the start instead of the stage's
     E^2 -- scaled by E^2, started at an (already optimal) exact-data refit,
     IPOPT needed Hessian regularization 1e-2 at every iteration and stalled at
     a dual infeasibility of 1e-8.
 
-    Reuse with the dual warm start: fewer IPOPT iterations per stage and one
-    build instead of one per stage, for the same or a lower objective (the
-    truss's figures are in studies/results/README.md).
+    Reuse: one build instead of one per stage (the truss's figures are in
+    studies/results/README.md).
     """
+
+    #: the ways the multipliers of a correction start
+    DUALS = ("pairs", "previous", "none")
 
     name = NAME
 
-    def __init__(self, orthogonality=True, symbolic="MX", reuse=True, reuse_limit=400, dual_warm_start=True):
+    def __init__(self, orthogonality=True, symbolic="MX", reuse=True, reuse_limit=400, duals="pairs"):
+        if duals not in self.DUALS:
+            raise ValueError(f"duals must be one of {', '.join(self.DUALS)}, got {duals!r}")
         self.orthogonality = orthogonality
         self.symbolic = symbolic
-        self.reuse, self.reuse_limit, self.dual_warm_start = reuse, reuse_limit, dual_warm_start
+        self.reuse, self.reuse_limit, self.duals = reuse, reuse_limit, duals
         self._nlps = {}
         self._last = None
         self.builds = 0
@@ -366,7 +402,7 @@ class Formulation(Base):
         if nlp is None:
             nlp = JointNLP(pm, test, params, p_base, L.sensor_idx, ipopt_options=ipopt_options,
                            orthogonality=self.orthogonality, measurement=measurement, symbolic=self.symbolic,
-                           warm_start=self.dual_warm_start)
+                           warm_start=self.duals != "none")
             self._nlps = {key: nlp}  # keep the last one only (its pattern fits this model)
             self._last = None
             self.builds += 1
@@ -377,10 +413,10 @@ class Formulation(Base):
         ub = p[params].copy()
         for k, j in enumerate(active):
             lb[pos[j]], ub[pos[j]] = b[k, 0] - 1.0, b[k, 1] - 1.0
-        warm = self._last if self.dual_warm_start else None
+        warm = self._last if self.duals == "previous" else None
         jscale = modal_energy(pm.K(L0.p), L0.U, L0.V) if near_solution else (scale or L.objective)
         sol = nlp.solve(p[params], L0.U, L0.V, L.um, L.G, r, lb=lb, ub=ub, jscale=jscale, Kc=pm.K(L.p),
-                        warm=warm)
+                        warm=warm, pairs_start=self.duals == "pairs")
         self._last = sol
         pa = sol.p_active[[pos[j] for j in active]]
         return Correction(p_active=pa, stats=sol.stats, objective=sol.stats.objective,
