@@ -240,8 +240,8 @@ class Screener:
                 by_size.setdefault(R.shape[1], []).append((j, dofs, R, dkr, dmr))
             for rho, group in by_size.items():
                 self._decompose_group(i, lam, X, union, group, rho, mus, gss)
-        for j in mus:
-            self._eig[j] = (mus[j], gss[j], float(self.base.sum()))
+        for j, mu in mus.items():
+            self._eig[j] = (mu, gss[j], float(self.base.sum()))
 
     def _decompose_group(self, i, lam, X, union, group, rho, mus, gss):
         """The candidates of ``group`` (all of rank rho) for mode i, eigen-decomposed as one stack."""
