@@ -1,14 +1,18 @@
-"""Command line: ``cre-nlp run CASE.py`` and ``cre-nlp update MODEL.json TEST.json``.
+"""Command line: ``cre-nlp run CASE.py``, ``cre-nlp update MODEL.json TEST.json``
+and ``cre-nlp diagnose MODEL.json TEST.json``.
 
-Both print the readable report; ``--json OUT`` also writes the JSON report.
-Errors in the input are one line on stderr (exit status 2); a failed solve
-exits with status 3.
+Each prints the readable report; ``--json OUT`` also writes the JSON report,
+``--updated-model OUT`` the updated model, ``--report DIR`` a Markdown report.
+Every output path is checked before the run (not an input file, not another
+output, in a writable folder); each output is replaced whole or not at all
+(``outputs.atomic_write``), the JSON report first.  Errors in the input or the
+outputs are one line on stderr (exit status 2); a failed solve exits with
+status 3.
 """
 from __future__ import annotations
 
 import argparse
 import importlib.util
-import json
 import os
 import sys
 import warnings
@@ -44,14 +48,6 @@ def run_case(path, progress=None):
     if hasattr(module, "model") and hasattr(module, "test"):
         return update(module.model, module.test, getattr(module, "strategy", None), progress=progress)
     raise InputError(f"{path}: a case script must define run(progress=None), or model and test")
-
-
-def _write_json(path, data):
-    try:
-        with open(path, "w", encoding="utf-8") as fh:
-            json.dump(data, fh, indent=2)
-    except OSError as exc:
-        raise InputError(f"{path}: cannot write the JSON report: {exc.strerror}") from None
 
 
 def _staged_from_args(args, **defaults):
@@ -109,7 +105,8 @@ def _add_solver_arguments(p):
                    help="an IPOPT option for the NLP formulations (repeatable), e.g. --ipopt max_iter=200")
 
 
-def main(argv=None):
+def _parser():
+    """The argument parser of ``cre-nlp`` and its subcommands."""
     parser = argparse.ArgumentParser(prog="cre-nlp", description="FE model updating from modal tests by the "
                                      "error in constitutive relation (joint CasADi/IPOPT NLP).")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -151,40 +148,37 @@ def main(argv=None):
         p.add_argument("--json", metavar="OUT", help="write the JSON report here")
         p.add_argument("--quiet", action="store_true", help="no progress lines")
         p.add_argument("--report", metavar="DIR", help="write a Markdown report with figures and the JSON report here")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv=None):
+    args = _parser().parse_args(argv)
     if args.command == "study":
         from .study import main_from_args
         return main_from_args(args)
     progress = None if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
+    failed = None  # the one-line error of outputs that could not be written
     try:
+        _check_outputs(args)  # before any work: a bad output path must not cost a run
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             if args.command == "run":
-                result = run_case(args.case, progress)
+                result, model = run_case(args.case, progress), None
             elif args.command == "diagnose":
-                result = _diagnose_from_args(args, progress)
+                result, model = _diagnose_from_args(args, progress)
             else:
-                from . import io
-                from .strategy import update
-
-                frame, candidates = io.load_model(args.model)
-                test = io.load_test(args.test, model=frame, tol=args.node_tol)
-                result = update(frame, test, _staged_from_args(args), candidates=candidates, progress=progress,
-                                formulation=_formulation_from_args(args), ipopt_options=ipopt_options(args.ipopt))
-                if args.updated_model:
-                    io.save_model(args.updated_model, updated_frame(frame, result), candidates)
-        if args.json:  # results first, so that nothing is lost if printing fails
-            _write_json(args.json, result.to_dict())
-        if args.report:
-            from .figures import write_report
-            write_report(result, args.report)
+                result, model = _update_from_args(args, progress)
+        problems, written = _write_outputs(args, result, model)  # results first: nothing lost if printing fails
+        if problems:
+            done = "written: " + ", ".join(o for o, _ in written) if written else "no output written"
+            failed = "; ".join(problems) + f" ({done})"
         for w in caught:
             print(f"warning: {w.message}", file=sys.stderr)
         print(result.summary())
-        if args.json:
-            print(f"JSON report written to {args.json}")
-        if args.report:
-            print(f"Report written to {os.path.join(args.report, 'report.md')}")
+        for _, line in written:
+            print(line)
+        if failed:
+            raise InputError(failed)
     except InputError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -192,12 +186,73 @@ def main(argv=None):
         print(f"solver error: {exc}", file=sys.stderr)
         return 3
     except BrokenPipeError:  # output piped into head & co.
+        if failed:
+            print(f"error: {failed}", file=sys.stderr)
         sys.stderr.close()
-        return 0
+        return 2 if failed else 0
     return 0
 
 
+def _update_from_args(args, progress):
+    """(result, model): ``model()`` gives the updated model's JSON structure (``io.model_to_dict``)."""
+    from . import io
+    from .strategy import update
+
+    frame, candidates = io.load_model(args.model)
+    test = io.load_test(args.test, model=frame, tol=args.node_tol)
+    result = update(frame, test, _staged_from_args(args), candidates=candidates, progress=progress,
+                    formulation=_formulation_from_args(args), ipopt_options=ipopt_options(args.ipopt))
+    return result, lambda: io.model_to_dict(updated_frame(frame, result), candidates)
+
+
+def _check_outputs(args):
+    """Every output path against the inputs and the other outputs, and writable (``outputs.check_outputs``)."""
+    from .outputs import check_outputs
+
+    if args.command == "run":
+        inputs = [("the case script", args.case)]
+    else:
+        inputs = [("the model file", args.model), ("the test file", args.test)]
+    files = [(option, path) for option, path in (("--json", args.json),
+                                                 ("--updated-model", getattr(args, "updated_model", None))) if path]
+    check_outputs(inputs, files, ("--report", args.report) if args.report else None)
+
+
+def _write_outputs(args, result, model):
+    """Write the JSON report, then the updated model, then the report folder, each whatever
+    became of the others.  Returns (problems, written): the one-line errors of the outputs
+    that failed, and ``(option, message)`` of those written."""
+    from .outputs import atomic_write_json
+
+    steps = []
+    if args.json:
+        steps.append((f"--json {args.json}", f"JSON report written to {args.json}",
+                      lambda: atomic_write_json(args.json, result.to_dict(), "the JSON report")))
+    if getattr(args, "updated_model", None) and model is not None:
+        steps.append((f"--updated-model {args.updated_model}", f"Updated model written to {args.updated_model}",
+                      lambda: atomic_write_json(args.updated_model, model(), "the updated model",
+                                                indent=1, allow_nan=False)))
+    if args.report:
+        def report():
+            from .figures import write_report
+            write_report(result, args.report)
+        steps.append((f"--report {args.report}",
+                      f"Report written to {os.path.join(args.report, 'report.md')}", report))
+    problems, written = [], []
+    for option, message, write in steps:
+        try:
+            write()
+        except InputError as exc:
+            problems.append(str(exc))
+        except OSError as exc:
+            problems.append(f"{option}: {exc.strerror or exc}")
+        else:
+            written.append((option, message))
+    return problems, written
+
+
 def _diagnose_from_args(args, progress):
+    """(diagnosis, model): ``model()`` gives the corrected and extended model's JSON structure."""
     from . import io
     from .diagnose import diagnose
     from .hypotheses import KINDS
@@ -218,9 +273,9 @@ def _diagnose_from_args(args, progress):
     dg = diagnose(frame, test, kinds=kinds, strategy=strategy, noise=args.noise, held_out=held,
                   draws=args.draws, n_modes=args.n_modes, progress=progress,
                   formulation=_formulation_from_args(args), ipopt_options=ipopt_options(args.ipopt))
-    if args.updated_model and dg.updated_model is not None:
-        io.save_model(args.updated_model, dg.updated_model)
-    return dg
+    if dg.updated_model is None:
+        return dg, None
+    return dg, lambda: io.model_to_dict(dg.updated_model)
 
 
 def updated_frame(frame, result):

@@ -24,7 +24,6 @@ matplotlib is optional (``pip install matplotlib``); without it
 """
 from __future__ import annotations
 
-import json
 import math
 import os
 
@@ -32,6 +31,7 @@ import numpy as np
 
 from .errors import InputError
 from .hypotheses import ELEMENT, SUBSTRUCTURE, kind
+from .outputs import atomic_write, atomic_write_json, atomic_write_text
 
 DPI = 120
 TOP = 10  # rows of the ranked error table
@@ -41,7 +41,7 @@ C_MEASURED, C_INITIAL, C_UPDATED = "#333333", "#dd8452", "#4c72b0"
 
 
 # --------------------------------------------------------------------------
-# helpers
+# small pieces
 # --------------------------------------------------------------------------
 def _plt():
     try:
@@ -55,11 +55,12 @@ def _plt():
 
 
 def _save(plt, fig, path, crop=False):
+    """Write the figure to ``path`` whole or not at all (``outputs.atomic_write``)."""
     fig.tight_layout()
+    fmt = os.path.splitext(os.fspath(path))[1][1:] or "png"
+    kw = {"bbox_inches": "tight", "pad_inches": 0.1} if crop else {}
     try:
-        fig.savefig(path, dpi=DPI, **({"bbox_inches": "tight", "pad_inches": 0.1} if crop else {}))
-    except OSError as exc:
-        raise InputError(f"{path}: cannot write the figure: {exc.strerror}") from None
+        atomic_write(path, lambda fh: fig.savefig(fh, format=fmt, dpi=DPI, **kw), "the figure")
     finally:
         plt.close(fig)
 
@@ -535,8 +536,9 @@ def write_report(result, directory):
 
     ``result``: an UpdateResult, or a Diagnosis (then the report opens with
     the diagnosis and report.json is ``diagnosis.to_dict()`` plus the MAC
-    matrices).  Returns {"markdown": path, "json": path, "figures": {name:
-    path}, "data": {name: plotted data}}.
+    matrices).  Each file is replaced whole or not at all (``outputs.atomic_write``).
+    Returns {"markdown": path, "json": path, "figures": {name: path}, "data":
+    {name: plotted data}}.
     """
     diagnosis = None
     if hasattr(result, "verdict") and hasattr(result, "result"):
@@ -552,11 +554,7 @@ def write_report(result, directory):
         d.update({k: v for k, v in diagnosis.to_dict().items() if k not in d or k in (
             "findings", "noise_floor", "seconds")})
     json_path = os.path.join(directory, "report.json")
-    try:
-        with open(json_path, "w", encoding="utf-8") as fh:
-            json.dump(d, fh, indent=2)
-    except OSError as exc:
-        raise InputError(f"{json_path}: cannot write the JSON report: {exc.strerror}") from None
+    atomic_write_json(json_path, d, "the JSON report")
 
     files, data = {}, {}
 
@@ -578,14 +576,10 @@ def write_report(result, directory):
     fig("mac", plot_mac, d)
 
     md_path = os.path.join(directory, "report.md")
-    try:
-        with open(md_path, "w", encoding="utf-8") as fh:
-            text = markdown(d, files, note)
-            if diagnosis is not None:
-                head, rest = text.split("\n", 1)
-                text = head + "\n\n" + diagnosis_markdown(d) + rest
-            fh.write(text)
-    except OSError as exc:
-        raise InputError(f"{md_path}: cannot write the report: {exc.strerror}") from None
+    text = markdown(d, files, note)
+    if diagnosis is not None:
+        head, rest = text.split("\n", 1)
+        text = head + "\n\n" + diagnosis_markdown(d) + rest
+    atomic_write_text(md_path, text, "the report")
     return {"markdown": md_path, "json": json_path,
             "figures": {k: os.path.join(directory, v) for k, v in files.items()}, "data": data}
