@@ -16,7 +16,10 @@ points not yet in ``OUT/results.jsonl`` (resume: finished runs are never
 recomputed), appends each row as soon as its run finishes (flushed and
 fsynced: an interrupted study loses nothing that had finished), rewrites the
 tidy table ``OUT/results.csv`` and, at the end (also after an interruption),
-``OUT/summary.md`` with its plots.  The runner adds to every row ``key``,
+``OUT/summary.md`` with its plots.  One study at a time writes in a folder:
+``OUT/.lock`` is held for the whole run, a second study on the folder is
+refused at once, and a lock left by a killed study is taken over.  The
+runner adds to every row ``key``,
 ``wall_seconds``, ``peak_rss_mb`` (the largest resident memory of the
 executing process seen while the run ran, sampled every 20 ms; it includes
 what earlier runs left allocated in a long-lived worker: exact per run with
@@ -35,21 +38,32 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import csv
+import errno
+import glob
 import importlib.util
 import itertools
 import json
 import math
 import os
+import signal
 import socket
 import sys
+import tempfile
 import threading
 import time
 import traceback
 from dataclasses import dataclass, field
 
+try:
+    import fcntl
+except ImportError:  # not a POSIX system: the lock falls back to the owner's pid
+    fcntl = None
+
 from .errors import InputError
 
 STANDARD = ("key", "status", "wall_seconds", "peak_rss_mb", "worker", "finished")
+REWRITTEN = ("results.csv", "summary.md", "hit_rate_vs_noise.png", "time_vs_dofs.png")  # via _write_atomically
+CONNECT_TIMEOUT = 10.0  # seconds to wait for a --scheduler to answer
 
 
 @dataclass
@@ -121,6 +135,14 @@ class _PeakRSS:
         self.peak = max(self.peak, self._rss())
 
 
+def _error_text(exc):
+    """``Type: message (file.py:line)``, the line where the exception was raised, on one line."""
+    tb = traceback.extract_tb(exc.__traceback__)
+    where = f" ({os.path.basename(tb[-1].filename)}:{tb[-1].lineno})" if tb else ""
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text}{where}"
+
+
 def execute_point(fn, point, key):
     """Run one point (on the worker); never raises an Exception: errors become rows."""
     t0 = time.perf_counter()
@@ -131,9 +153,7 @@ def execute_point(fn, point, key):
             row.update(out or {})
             row.setdefault("status", "ok")
         except Exception as exc:  # noqa: BLE001 - a failed run is a result too
-            tb = traceback.extract_tb(exc.__traceback__)
-            where = f" ({os.path.basename(tb[-1].filename)}:{tb[-1].lineno})" if tb else ""
-            row["status"] = f"error: {type(exc).__name__}: {exc}{where}"[:500]
+            row["status"] = f"error: {_error_text(exc)}"[:500]
     row.update({k: _plain(v) for k, v in point.items()})
     row.update({"key": key, "wall_seconds": time.perf_counter() - t0, "peak_rss_mb": mem.peak,
                 "worker": f"{socket.gethostname()}:{os.getpid()}:{threading.get_ident() % 10000}",
@@ -165,49 +185,270 @@ def _by_value(fn, module=None):
 
 
 # ---------------------------------------------------------------- storage
-def read_rows(out_dir):
-    """Rows already written (a torn last line from a kill is ignored)."""
+class _BadRow(ValueError):
+    """A line of ``results.jsonl`` that is not a run's row."""
+
+
+class _NotJSON(_BadRow):
+    """A line that does not parse: on the last line without its newline, what a killed append leaves."""
+
+
+_JSON_KINDS = {list: "an array", str: "a string", int: "a number", float: "a number", bool: "a boolean",
+               type(None): "null"}
+
+
+def _row_of(raw):
+    """The row on one line of ``results.jsonl`` (None for a blank line); ValueError says what is wrong."""
+    text = raw.strip()
+    if not text:
+        return None
+    try:
+        row = json.loads(text.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise _NotJSON("not UTF-8 text") from None
+    except json.JSONDecodeError as exc:
+        raise _NotJSON(f"not valid JSON ({exc.msg} at column {exc.colno})") from None
+    if not isinstance(row, dict):
+        raise _BadRow(f"{_JSON_KINDS.get(type(row), 'a JSON value')}, not a run's row (a JSON object)")
+    if not isinstance(row.get("key"), str):
+        raise _BadRow('a JSON object without the run key "key"')
+    return row
+
+
+def read_rows(out_dir, repair=False, stream=None):
+    """The rows of ``OUT/results.jsonl``, in file order.
+
+    A last line without its newline that is not JSON is what a study killed
+    while appending leaves: it is skipped; with ``repair`` (a study holding the
+    folder's lock) it is cut off, with a one-line warning, so that the next row
+    starts on a line of its own, and its run is recomputed.  Any other line that
+    is not a JSON object with the run's ``key`` is an InputError naming the
+    file and the line."""
     path = os.path.join(out_dir, "results.jsonl")
-    rows = []
     if not os.path.exists(path):
-        return rows
-    with open(path, encoding="utf-8") as fh:
-        for line in fh:
-            line = line.strip()
-            if not line:
-                continue
+        return []
+    rows, good, torn, n = [], 0, None, 0
+    with open(path, "rb") as fh:
+        for n, raw in enumerate(fh, 1):
             try:
-                rows.append(json.loads(line))
-            except json.JSONDecodeError:
-                continue
+                row = _row_of(raw)
+            except _NotJSON as exc:
+                if raw.endswith(b"\n"):
+                    raise InputError(f"{path}: line {n} is {exc}; repair or remove that line, "
+                                     f"or choose another --out") from None
+                torn = n
+                break
+            except _BadRow as exc:
+                raise InputError(f"{path}: line {n} is {exc}; repair or remove that line, "
+                                 f"or choose another --out") from None
+            if row is not None:
+                rows.append(row)
+            good += len(raw)
+    if repair:
+        _repair_end(path, good, torn, complete=n == 0 or raw.endswith(b"\n"), stream=stream)
     return rows
 
 
+def _repair_end(path, good, torn, complete, stream=None):
+    """Make ``results.jsonl`` end with a whole line before rows are appended."""
+    if torn is not None:
+        _warn(stream, f"{path}: line {torn} is incomplete (a run interrupted while writing); "
+                      f"it will be recomputed")
+        os.truncate(path, good)
+    elif not complete:  # a whole row, only its newline missing: keep the row
+        fd = os.open(path, os.O_WRONLY | os.O_APPEND)
+        try:
+            os.write(fd, b"\n")
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def _warn(stream, message):
+    out = sys.stderr if stream is None else stream
+    try:
+        out.write(f"warning: {message}\n")
+        out.flush()
+    except (OSError, ValueError):
+        pass
+
+
+def last_per_key(rows):
+    """One row per run key, the last one written (a key appended twice counts once)."""
+    by_key = {}
+    for r in rows:
+        by_key[r.get("key")] = r
+    return list(by_key.values())
+
+
 def _append(out_dir, row):
-    path = os.path.join(out_dir, "results.jsonl")
-    with open(path, "a", encoding="utf-8") as fh:
-        fh.write(json.dumps(row, default=str) + "\n")
-        fh.flush()
-        os.fsync(fh.fileno())
+    """One row as one line, written whole by one write on a file opened O_APPEND, then fsynced:
+    an interrupted append can only leave a torn last line, which ``read_rows`` repairs."""
+    line = (json.dumps(row, default=str) + "\n").encode("utf-8")
+    fd = os.open(os.path.join(out_dir, "results.jsonl"), os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o666)
+    try:
+        done = os.write(fd, line)
+        while done < len(line):  # a short write (a full disk, a signal): finish the line
+            done += os.write(fd, line[done:])
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _umask():
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    return 0o022
+
+
+def _write_atomically(path, write, binary=False):
+    """Write ``path`` through a temporary file of a unique name in its folder, then
+    ``os.replace``: a reader sees the old file or the new one, and two writers never
+    share a temporary file.  ``write(fh)`` writes the content."""
+    folder, name = os.path.split(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=folder or ".")
+    try:
+        with open(fd, "wb") if binary else open(fd, "w", newline="", encoding="utf-8") as fh:
+            write(fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        try:
+            mode = os.stat(path).st_mode & 0o7777
+        except FileNotFoundError:
+            mode = 0o666 & ~_umask()
+        os.chmod(tmp, mode)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+    return path
 
 
 def write_csv(out_dir, rows, axes=()):
     """The tidy table: one row per run, axes first, then metrics, then the runner's columns."""
+    rows = last_per_key(rows)
     cols = list(axes)
     for r in rows:
         for k in r:
             if k not in cols and k not in STANDARD:
                 cols.append(k)
     cols += [k for k in STANDARD if k != "key"] + ["key"]
-    path = os.path.join(out_dir, "results.csv")
-    tmp = path + ".tmp"
-    with open(tmp, "w", newline="", encoding="utf-8") as fh:
+
+    def write(fh):
         w = csv.DictWriter(fh, fieldnames=cols, extrasaction="ignore")
         w.writeheader()
         for r in rows:
             w.writerow({k: (json.dumps(v) if isinstance(v, (list, dict)) else v) for k, v in r.items()})
-    os.replace(tmp, path)
-    return path
+
+    return _write_atomically(os.path.join(out_dir, "results.csv"), write)
+
+
+# ---------------------------------------------------------------- the folder's lock
+_HELD_LOCKS = set()  # descriptors of the locks this process holds (forked workers close them)
+
+
+def _alive(pid):
+    if not isinstance(pid, int) or isinstance(pid, bool) or pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+class OutputLock:
+    """The exclusive lock of a results folder, held while a study writes there.
+
+    ``OUT/.lock`` names its owner (pid, host) and is ``flock``-ed; the kernel
+    drops a flock when its process dies, even by ``kill -9``, so a lock file
+    whose flock can be taken was left by a dead study: it is taken over, with a
+    one-line warning.  A second study on the folder is an InputError at once.
+    (Where flock is not available the owner's pid decides: alive on this host
+    means taken.)"""
+
+    def __init__(self, out_dir, stream=None):
+        self.out_dir, self.path, self.stream, self.fd = out_dir, os.path.join(out_dir, ".lock"), stream, None
+
+    def __enter__(self):
+        while True:  # again if the file was removed or replaced between open and flock
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
+            try:
+                self._take(fd)
+                current = os.path.samestat(os.fstat(fd), os.stat(self.path))
+            except FileNotFoundError:
+                current = False
+            except BaseException:
+                os.close(fd)
+                raise
+            if current:
+                break
+            os.close(fd)
+        previous = _lock_owner(fd)
+        if previous:
+            _warn(self.stream, f"{self.path}: left by a study ({_who(previous)}) that is no longer running; "
+                               f"taken over")
+        me = {"pid": os.getpid(), "host": socket.gethostname(), "started": time.strftime("%Y-%m-%dT%H:%M:%S")}
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, (json.dumps(me) + "\n").encode("utf-8"), 0)
+        self.fd = fd
+        _HELD_LOCKS.add(fd)
+        return self
+
+    def __exit__(self, *exc):
+        fd, self.fd = self.fd, None
+        _HELD_LOCKS.discard(fd)
+        try:
+            if os.path.samestat(os.fstat(fd), os.stat(self.path)):
+                os.unlink(self.path)  # while still flock-ed: an opener waiting on this file sees it is gone
+        except FileNotFoundError:
+            pass
+        finally:
+            os.close(fd)
+
+    def _take(self, fd):
+        """flock ``fd``, or InputError naming the study that holds the folder."""
+        if fcntl is not None:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                return
+            except BlockingIOError:
+                self._refuse(_lock_owner(fd))
+            except OSError as exc:
+                if exc.errno not in (errno.ENOLCK, errno.EOPNOTSUPP, errno.ENOSYS, errno.EINVAL):
+                    raise
+        owner = _lock_owner(fd)  # no flock on this file system: the owner's pid decides
+        if owner and owner.get("host") == socket.gethostname() and _alive(owner.get("pid")):
+            self._refuse(owner)
+
+    def _refuse(self, owner):
+        raise InputError(f"{self.out_dir}: another study ({_who(owner)}) is writing here; "
+                         f"wait for it or choose another --out")
+
+
+def _lock_owner(fd):
+    """The owner a lock file names: a dict, None for an empty file."""
+    try:
+        owner = json.loads(os.pread(fd, 4096, 0).decode("utf-8") or "null")
+    except (ValueError, OSError):
+        return {"pid": "unknown"}
+    return owner if isinstance(owner, dict) or owner is None else {"pid": "unknown"}
+
+
+def _who(owner):
+    owner = owner or {}
+    pid, host = owner.get("pid", "unknown"), owner.get("host")
+    return f"pid {pid}" + (f" on {host}" if host and host != socket.gethostname() else "")
 
 
 # ---------------------------------------------------------------- executors
@@ -223,7 +464,39 @@ class SerialExecutor(cf.Executor):
         return f
 
 
-def _child(conn, fn, args, kwargs):
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
+
+
+def _die_with_parent(parent):
+    """In a forked worker: end when the study process ends, even by ``kill -9``.
+    Linux: the kernel sends SIGKILL when the parent dies (``prctl(PR_SET_PDEATHSIG)``);
+    elsewhere a thread watches the parent's pid."""
+    armed = False
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            armed = ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) == 0
+        except (OSError, AttributeError):
+            armed = False
+    if os.getppid() != parent:  # the parent died before the signal was armed
+        os._exit(1)
+    if not armed:
+        def watch():
+            while os.getppid() == parent:
+                time.sleep(0.5)
+            os._exit(1)
+
+        threading.Thread(target=watch, daemon=True).start()
+
+
+def _child(conn, parent, fn, args, kwargs):
+    _die_with_parent(parent)
+    for fd in list(_HELD_LOCKS):  # the folder's lock stays with the study process alone
+        try:
+            os.close(fd)
+        except OSError:
+            pass
     try:
         conn.send(("ok", fn(*args, **kwargs)))
     except BaseException as exc:  # noqa: BLE001
@@ -234,10 +507,13 @@ def _child(conn, fn, args, kwargs):
 
 class ForkExecutor(cf.Executor):
     """A fresh forked process per submission, at most ``workers`` at a time: the
-    run's peak memory is its own (functions need not be importable by name)."""
+    run's peak memory is its own (functions need not be importable by name).
+    A worker dies with the study process, even when that is killed by ``kill -9``."""
 
     def __init__(self, workers=1):
         import multiprocessing as mp
+
+        _check_workers(workers)
 
         self._ctx = mp.get_context("fork")
         self._slots = threading.Semaphore(workers)
@@ -253,10 +529,10 @@ class ForkExecutor(cf.Executor):
                     return
                 fut.set_running_or_notify_cancel()
                 recv, send = self._ctx.Pipe(duplex=False)
-                proc = self._ctx.Process(target=_child, args=(send, fn, args, kwargs), daemon=True)
+                proc = self._ctx.Process(target=_child, args=(send, os.getpid(), fn, args, kwargs), daemon=True)
                 with self._lock:
                     self._procs.add(proc)
-                proc.start()
+                proc.start()  # this thread outlives the child: PR_SET_PDEATHSIG fires when the forking thread ends
                 send.close()
                 try:
                     kind, val = recv.recv()
@@ -301,30 +577,55 @@ class _DaskExecutor:
                     self.cluster.close()
 
 
+def _check_workers(workers):
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise InputError(f"--workers {workers!r}: the number of runs at a time must be 1 or more")
+
+
+def _check_executor(executor, scheduler, workers):
+    """InputError for settings no executor can run with, before anything starts."""
+    _check_workers(workers)
+    if executor is not None and not isinstance(executor, str):
+        return
+    kind = executor or "dask"
+    if kind not in ("dask", "process", "thread", "serial"):
+        raise InputError(f"unknown executor {kind!r}: use dask, process, thread or serial")
+    if scheduler is not None and kind != "dask":
+        raise InputError(f"--scheduler needs the dask executor, not {kind!r}")
+
+
+def _connect(client_class, scheduler, timeout=None):
+    """A Dask client of the scheduler at ``scheduler``; InputError naming it if none answers."""
+    timeout = CONNECT_TIMEOUT if timeout is None else timeout
+    try:
+        return client_class(scheduler, timeout=timeout)
+    except ValueError as exc:
+        raise InputError(f"--scheduler {scheduler}: not a scheduler address ({' '.join(str(exc).split())})") from None
+    except (OSError, TimeoutError) as exc:
+        raise InputError(f"--scheduler {scheduler}: no Dask scheduler answered within {timeout:g} s "
+                         f"({' '.join(str(exc).split()) or type(exc).__name__})") from None
+
+
 def make_executor(executor=None, scheduler=None, workers=1, module=None):
     """(executor, n_workers, owned).  ``executor``: None/"dask" (local in-process
     Dask cluster, or ``scheduler``'s), "process", "thread", "serial", or an
     Executor object (not shut down here)."""
+    _check_executor(executor, scheduler, workers)
     if executor is not None and not isinstance(executor, str):
         return executor, workers, False
     kind = executor or "dask"
-    if scheduler is not None and kind != "dask":
-        raise InputError(f"--scheduler needs the dask executor, not {kind!r}")
     if kind == "serial":
         return SerialExecutor(), 1, True
     if kind == "thread":
         return cf.ThreadPoolExecutor(max_workers=workers), workers, True
     if kind == "process":
         return ForkExecutor(workers), workers, True
-    if kind != "dask":
-        raise InputError(f"unknown executor {kind!r}: use dask, process, thread or serial")
     try:
         from distributed import Client, LocalCluster
     except ImportError:
         raise InputError("the dask executor needs dask: pip install 'cre_nlp[study]' (or use --executor process)") from None
     if scheduler:
-        client = Client(scheduler)
-        ex = _DaskExecutor(client, own=True)
+        ex = _DaskExecutor(_connect(Client, scheduler), own=True)
         return ex, ex.workers, True
     cluster = LocalCluster(n_workers=1, threads_per_worker=workers, processes=False,
                            dashboard_address="127.0.0.1:0", worker_dashboard_address="127.0.0.1:0")
@@ -380,92 +681,122 @@ class Progress:
 
 def execute(study, out_dir, executor=None, scheduler=None, workers=1, max_runs=None, progress=True,
             retry_errors=False, module=None, summarize=True, stream=None):
-    """Run the study's missing points; returns all rows (old and new).
+    """Run the study's missing points; returns all rows (old and new), one per run key.
 
     ``max_runs``: stop after this many new runs (the rest stay for a later
     call).  ``retry_errors``: rerun points whose row is an error.  A
     KeyboardInterrupt stops submitting, keeps every finished row, writes the
-    table and summary, and is re-raised."""
-    os.makedirs(out_dir, exist_ok=True)
-    if os.path.exists(os.path.join(out_dir, "results.csv")) and not os.path.exists(os.path.join(out_dir, "results.jsonl")):
-        # the table is rewritten from results.jsonl: without it the rows in the table would be lost
-        raise InputError(f"{os.path.join(out_dir, 'results.csv')}: a results table without its run record "
-                         f"results.jsonl; resuming would overwrite it: move it away or choose another --out")
+    table and summary, and is re-raised.  The study holds the folder's lock
+    (``OutputLock``) from its start to its end: a second study on the same
+    folder is an InputError at once."""
+    _check_executor(executor, scheduler, workers)
+    if max_runs is not None and (isinstance(max_runs, bool) or not isinstance(max_runs, int) or max_runs < 0):
+        raise InputError(f"--max-runs {max_runs!r}: must be 0 or more")
     points = study.points()
     keys = [run_key(p) for p in points]
     if len(set(keys)) != len(keys):
         raise InputError(f"study {study.name}: two grid points have the same key")
-    old = read_rows(out_dir)
-    if retry_errors:
-        old = [r for r in old if not str(r.get("status", "")).startswith("error")]
-    done = {r["key"] for r in old if "key" in r}
-    todo = [(k, p) for k, p in zip(keys, points) if k not in done]
-    if max_runs is not None:
-        todo = todo[:max_runs]
-    rows = list(old)
-    prog = Progress(len(points), sum(k in done for k in keys), stream) if progress else None
-    if prog:
-        prog.update(force=not todo)
-    interrupted = None
-    if todo:
-        ex, n_workers, owned = make_executor(executor, scheduler, workers, module)
-        window = max(1, 2 * n_workers)
-        runner, fn = execute_point, study.run
-        if scheduler:  # a remote cluster: the run function travels by value
-            runner, fn = execute_blob, _by_value(study.run, module)
-        pending, meta = set(), {}
-        it = iter(todo)
-
-        def take(f):
-            k, p = meta.pop(f)
+    _make_folder(out_dir)
+    with OutputLock(out_dir, stream):
+        rows = _resume(out_dir, retry_errors, stream)
+        todo = [(k, p) for k, p in zip(keys, points) if k not in rows]
+        if max_runs is not None:
+            todo = todo[:max_runs]
+        prog = Progress(len(points), sum(k in rows for k in keys), stream) if progress else None
+        if prog:
+            prog.update(force=not todo)
+        interrupted = _run(study, out_dir, todo, rows, prog, executor, scheduler, workers, module) if todo else None
+        write_csv(out_dir, list(rows.values()), study.grid)
+        if summarize:
             try:
-                row = f.result()
-            except Exception as exc:  # noqa: BLE001 - the executor lost the run
-                row = {**{a: _plain(v) for a, v in p.items()}, "key": k,
-                       "status": f"error: {type(exc).__name__}: {exc}"[:500],
-                       "finished": time.strftime("%Y-%m-%dT%H:%M:%S")}
-            _append(out_dir, row)
-            rows.append(row)
-            if prog:
-                prog.update(row)
-
-        try:
-            while True:
-                while len(pending) < window:
-                    nxt = next(it, None)
-                    if nxt is None:
-                        break
-                    k, p = nxt
-                    fut = ex.submit(runner, fn, p, k)
-                    meta[fut] = (k, p)
-                    pending.add(fut)
-                if not pending:
-                    break
-                finished, pending = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
-                for f in finished:
-                    take(f)
-                write_csv(out_dir, rows, study.grid)
-        except KeyboardInterrupt as exc:
-            interrupted = exc
-            for f in list(pending):  # keep what finished meanwhile, cancel the rest
-                if f.done() and not f.cancelled():
-                    take(f)
-                else:
-                    f.cancel()
-        finally:
-            if owned:
-                try:
-                    ex.shutdown(wait=interrupted is None, cancel_futures=True)
-                except TypeError:
-                    ex.shutdown(wait=interrupted is None)
-            if prog and interrupted is not None:
-                prog.stream.write("\ninterrupted: finished runs are kept; run the study again to resume\n")
-    write_csv(out_dir, rows, study.grid)
-    if summarize:
-        write_summary(study, rows, out_dir)
+                write_summary(study, list(rows.values()), out_dir)
+            except InputError as exc:
+                if interrupted is None:
+                    raise
+                _warn(stream, str(exc))
     if interrupted is not None:
         raise interrupted
+    return list(rows.values())
+
+
+def _make_folder(out_dir):
+    if os.path.exists(out_dir) and not os.path.isdir(out_dir):
+        raise InputError(f"--out {out_dir}: a file, not a folder; choose a folder for the results")
+    try:
+        os.makedirs(out_dir, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"--out {out_dir}: cannot make the folder ({exc.strerror})") from None
+
+
+def _resume(out_dir, retry_errors, stream):
+    """The finished runs of an earlier study in ``out_dir``: run key -> its last row."""
+    table, record = os.path.join(out_dir, "results.csv"), os.path.join(out_dir, "results.jsonl")
+    if os.path.exists(table) and not os.path.exists(record):
+        # the table is rewritten from results.jsonl: without it the rows in the table would be lost
+        raise InputError(f"{table}: a results table without its run record "
+                         f"results.jsonl; resuming would overwrite it: move it away or choose another --out")
+    for name in REWRITTEN:  # temporary files a killed study left behind (the lock is ours: no writer is busy)
+        for left in glob.glob(os.path.join(glob.escape(out_dir), f".{name}.*.tmp")):
+            os.unlink(left)
+    rows = {r["key"]: r for r in read_rows(out_dir, repair=True, stream=stream)}
+    if retry_errors:
+        rows = {k: r for k, r in rows.items() if not str(r.get("status", "")).startswith("error")}
     return rows
+
+
+def _run(study, out_dir, todo, rows, prog, executor, scheduler, workers, module):
+    """Run ``todo`` (key, point) pairs, appending each row to the record as its run
+    finishes and setting ``rows[key]``; returns the KeyboardInterrupt that stopped it, or None."""
+    ex, n_workers, owned = make_executor(executor, scheduler, workers, module)
+    window = max(1, 2 * n_workers)
+    runner, fn = execute_point, study.run
+    if scheduler:  # a remote cluster: the run function travels by value
+        runner, fn = execute_blob, _by_value(study.run, module)
+    pending, meta, it = set(), {}, iter(todo)
+
+    def take(f):
+        k, p = meta.pop(f)
+        try:
+            row = f.result()
+        except Exception as exc:  # noqa: BLE001 - the executor lost the run
+            row = {**{a: _plain(v) for a, v in p.items()}, "key": k,
+                   "status": f"error: {type(exc).__name__}: {exc}"[:500],
+                   "finished": time.strftime("%Y-%m-%dT%H:%M:%S")}
+        _append(out_dir, row)
+        rows[k] = row
+        if prog:
+            prog.update(row)
+
+    interrupted, clean = None, False
+    try:
+        while True:
+            while len(pending) < window and (nxt := next(it, None)) is not None:
+                fut = ex.submit(runner, fn, nxt[1], nxt[0])
+                meta[fut] = nxt
+                pending.add(fut)
+            if not pending:
+                break
+            finished, pending = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
+            for f in [f for f in meta if f in finished]:  # in the order submitted
+                take(f)
+            write_csv(out_dir, list(rows.values()), study.grid)
+        clean = True
+    except KeyboardInterrupt as exc:
+        interrupted = exc
+        for f in list(pending):  # keep what finished meanwhile, cancel the rest
+            if f.done() and not f.cancelled():
+                take(f)
+            else:
+                f.cancel()
+    finally:
+        if owned:  # after an interruption or an error: end the running workers, do not wait
+            try:
+                ex.shutdown(wait=clean, cancel_futures=True)
+            except TypeError:
+                ex.shutdown(wait=clean)
+        if prog and interrupted is not None:
+            prog.stream.write("\ninterrupted: finished runs are kept; run the study again to resume\n")
+    return interrupted
 
 
 # ---------------------------------------------------------------- summary
@@ -542,21 +873,21 @@ def plot_hit_rate(rows, path, x="noise", series="formulation", panel="case", y="
     rows = [r for r in rows if y in r and x in r]
     if not rows:
         return None
-    panels = sorted({str(r.get(panel)) for r in rows})
+    panels = sorted({str(r.get(panel, "")) for r in rows})  # an axis the grid lacks: one panel
     fig, axes = plt.subplots(1, len(panels), figsize=(4.5 * len(panels), 3.4), squeeze=False)
-    names = sorted({str(r[series]) for r in rows})
+    names = sorted({str(r.get(series, "")) for r in rows})
     span = (max(_num(r[x]) for r in rows) - min(_num(r[x]) for r in rows)) or 1.0
     styles = ["-", "--", "-.", ":"]
     for ax, pn in zip(axes[0], panels):
         for k, s in enumerate(names):
             pts = {}
             for r in rows:
-                if str(r.get(panel)) == pn and str(r[series]) == s:
+                if str(r.get(panel, "")) == pn and str(r.get(series, "")) == s:
                     pts.setdefault(_num(r[x]), []).append(float(bool(r[y])) if isinstance(r[y], bool) else _num(r[y]))
             xs = sorted(pts)
             dx = 0.012 * span * (k - (len(names) - 1) / 2)  # a small offset: coinciding series stay visible
             ax.plot([v + dx for v in xs], [sum(pts[v]) / len(pts[v]) for v in xs], marker="o", ms=4,
-                    ls=styles[k % len(styles)], label=s)
+                    ls=styles[k % len(styles)], label=s or y)
         ax.set_title(pn)
         ax.set_xlabel(x)
         ax.set_ylabel(f"{y} rate")
@@ -564,8 +895,10 @@ def plot_hit_rate(rows, path, x="noise", series="formulation", panel="case", y="
         ax.grid(alpha=0.3)
     axes[0][0].legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    try:
+        _write_atomically(path, lambda fh: fig.savefig(fh, format="png", dpi=110), binary=True)
+    finally:
+        plt.close(fig)
     return path
 
 
@@ -581,13 +914,13 @@ def plot_time_vs_dofs(rows, path, x="dofs", y="wall_seconds", series="formulatio
     if not rows:
         return None
     fig, ax = plt.subplots(figsize=(5.5, 4))
-    for s in sorted({str(r[series]) for r in rows}):
+    for s in sorted({str(r.get(series, "")) for r in rows}):  # an axis the grid lacks: one series
         pts = {}
         for r in rows:
-            if str(r[series]) == s:
+            if str(r.get(series, "")) == s:
                 pts.setdefault(_num(r[x]), []).append(_num(r[y]))
         xs = sorted(pts)
-        ax.loglog(xs, [_median(pts[v]) for v in xs], marker="o", label=s)
+        ax.loglog(xs, [_median(pts[v]) for v in xs], marker="o", label=s or y)
     refs = {}
     for r in rows:
         if math.isfinite(_num(r.get(ref))):
@@ -600,13 +933,19 @@ def plot_time_vs_dofs(rows, path, x="dofs", y="wall_seconds", series="formulatio
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    try:
+        _write_atomically(path, lambda fh: fig.savefig(fh, format="png", dpi=110), binary=True)
+    finally:
+        plt.close(fig)
     return path
 
 
 def write_summary(study, rows, out_dir):
-    """``summary.md``: what ran, a table per group, the plots, and the study's own part."""
+    """``summary.md``: what ran, a table per group, the plots, and the study's own part.
+    Rows are counted once per run key (the last row of a key is the one shown).  If
+    the study's own ``summary`` fails, the file is written without that part and an
+    InputError names the failure."""
+    rows = last_per_key(rows)
     axes = list(study.grid)
     by = [a for a in axes if a not in ("seed",)]
     keys = {run_key(p) for p in study.points()}
@@ -617,25 +956,39 @@ def write_summary(study, rows, out_dir):
              + (f", plus {other} rows from other restrictions of the grid" if other else "")
              + f" ({sum(str(r.get('status', '')).startswith('error') for r in rows)} errors). "
              f"Table: `results.csv` (one row per run).", ""]
+    failure = None
     if rows:
-        parts += ["## Per group (medians over seeds)", "", group_table(rows, by), ""]
-        try:
-            if ("noise" in axes and any("hit" in r for r in rows)
-                    and plot_hit_rate(rows, os.path.join(out_dir, "hit_rate_vs_noise.png"))):
-                parts += ["![hit rate vs noise](hit_rate_vs_noise.png)", ""]
-            if "dofs" in axes:
-                x = "n_dofs" if any("n_dofs" in r for r in rows) else "dofs"
-                y = "stage_seconds" if any("stage_seconds" in r for r in rows) else "wall_seconds"
-                if plot_time_vs_dofs(rows, os.path.join(out_dir, "time_vs_dofs.png"), x=x, y=y):
-                    parts += ["![time vs DOFs](time_vs_dofs.png)", ""]
-        except ImportError:
-            parts += ["(plots need matplotlib)", ""]
+        parts += ["## Per group (medians over seeds)", "", group_table(rows, by), ""] + _plots(rows, axes, out_dir)
         if study.summary is not None:
-            parts += [study.summary(rows, out_dir) or "", ""]
-    path = os.path.join(out_dir, "summary.md")
-    with open(path, "w", encoding="utf-8") as fh:
-        fh.write("\n".join(parts).rstrip() + "\n")
+            try:
+                parts += [study.summary(rows, out_dir) or "", ""]
+            except Exception as exc:  # noqa: BLE001 - the standard part is still written
+                failure = f"study {study.name}: its summary(rows, out_dir) failed: {_error_text(exc)}"
+                if isinstance(exc, KeyError) and exc.args and exc.args[0] not in axes:
+                    failure += f"; {exc.args[0]!r} is not an axis of the grid (axes: {', '.join(axes)})"
+                parts += [f"(The study's own summary failed: {failure}.)", ""]
+    path = _write_atomically(os.path.join(out_dir, "summary.md"),
+                             lambda fh: fh.write("\n".join(parts).rstrip() + "\n"))
+    if failure is not None:
+        raise InputError(f"{failure}; {path} has the standard part only")
     return path
+
+
+def _plots(rows, axes, out_dir):
+    """The standard plots the grid's axes call for, as Markdown lines."""
+    parts = []
+    try:
+        if ("noise" in axes and any("hit" in r for r in rows)
+                and plot_hit_rate(rows, os.path.join(out_dir, "hit_rate_vs_noise.png"))):
+            parts += ["![hit rate vs noise](hit_rate_vs_noise.png)", ""]
+        if "dofs" in axes:
+            x = "n_dofs" if any("n_dofs" in r for r in rows) else "dofs"
+            y = "stage_seconds" if any("stage_seconds" in r for r in rows) else "wall_seconds"
+            if plot_time_vs_dofs(rows, os.path.join(out_dir, "time_vs_dofs.png"), x=x, y=y):
+                parts += ["![time vs DOFs](time_vs_dofs.png)", ""]
+    except ImportError:
+        parts += ["(plots need matplotlib)", ""]
+    return parts
 
 
 # ---------------------------------------------------------------- loading
@@ -672,8 +1025,12 @@ def restrict(study, where):
             raise InputError(f"--where {w!r}: the study has no axis {axis!r}; axes: {', '.join(grid)}")
         want = vals.split(",")
         if axis == "seed" and len(want) == 1 and ":" in want[0]:
-            a, b = want[0].split(":")
-            want = [str(i) for i in range(int(a), int(b))]
+            try:
+                a, b = (int(x) for x in want[0].split(":"))
+            except ValueError:
+                raise InputError(f"--where {w!r}: a seed range is two whole numbers START:STOP, "
+                                 f"e.g. seed=0:5") from None
+            want = [str(i) for i in range(a, b)]
         kept = [v for v in grid[axis] if str(_plain(v)) in want]
         if not kept:
             raise InputError(f"--where {w!r}: none of {vals} is a value of {axis!r}")
@@ -702,12 +1059,10 @@ def _terminate(signum, frame):
 
 
 def main_from_args(args):
-    import signal
-
     try:  # a batch system's SIGTERM stops the study like Ctrl-C: finished runs kept, children ended
-        signal.signal(signal.SIGTERM, _terminate)
+        previous = signal.signal(signal.SIGTERM, _terminate)
     except ValueError:  # not in the main thread
-        pass
+        previous = None
     try:
         module, st = load_study(args.study)
         st = restrict(st, args.where)
@@ -721,6 +1076,12 @@ def main_from_args(args):
     except KeyboardInterrupt:
         print("interrupted; finished runs are in the results folder", file=sys.stderr)
         return 130
+    except OSError as exc:  # a full disk, a folder made read-only meanwhile: one line, not a traceback
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
     n_err = sum(str(r.get("status", "")).startswith("error") for r in rows)
     print(f"{len(rows)} runs in {os.path.join(out, 'results.csv')} ({n_err} errors); "
           f"summary: {os.path.join(out, 'summary.md')}")
