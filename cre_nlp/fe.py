@@ -38,6 +38,49 @@ PARAMETER_WORDS = {
     "rho": "density rho (mass)",
 }
 
+#: Admissible values of a frame model (SI units), checked by ``Frame2D.validate``
+#: (so by every constructor) and, naming the material or section, when a model
+#: file is read (``cre_nlp.io``).  Each property is finite and within:
+#:
+#: * E 1e-3 ... 1e13 Pa, rho 1e-3 ... 1e5 kg/m^3, A 1e-14 ... 1e4 m^2,
+#:   I 1e-30 ... 1e6 m^4: wide around physical values (gels to diamond at
+#:   1.2e12 Pa, aerogels to osmium at 22,590 kg/m^3, a 100 nm wire to a dam),
+#:   with 1 inside every range so that a nondimensional model is accepted;
+#: * node coordinates within +-1e6 m; the model's size (the diagonal of the
+#:   box around its nodes) at least 1e-6 m, every element at least
+#:   ``MIN_LENGTH_FRACTION`` of that size long.
+#:
+#: Beyond these, products such as E I / L^3 or rho A L^3 overflow or fall out
+#: of double precision.  The ratios within a model are bounded too (the ``MAX_*``
+#: constants): a factor 1e10 leaves about 6 of the 16 digits of a double to the
+#: smaller stiffness once it is added to the larger one.
+PROPERTY_LIMITS = {"E": (1e-3, 1e13, "Pa"), "rho": (1e-3, 1e5, "kg/m^3"),
+                   "A": (1e-14, 1e4, "m^2"), "I": (1e-30, 1e6, "m^4")}
+MAX_COORDINATE = 1e6  # m, |x| and |y|
+MIN_MODEL_SIZE = 1e-6  # m, diagonal of the nodes' bounding box
+MIN_LENGTH_FRACTION = 1e-6  # shortest element / model size
+#: largest / smallest element stiffness k_e = max(EA/L, 12 EI/L^3) (N/m)
+MAX_STIFFNESS_SPREAD = 1e10
+#: a spring to ground or a hinge / the largest element stiffness of its kind:
+#: N/m (ux, uy) against k_e, N m/rad (rz, hinges) against 4 EI/L
+MAX_SPRING_RATIO = 1e10
+#: a point mass / the mass of all elements
+MAX_MASS_RATIO = 1e10
+#: a pivot of K below this fraction of its diagonal entry counts as zero
+PIVOT_TOLERANCE = 1e-12
+
+
+def property_problem(name, value):
+    """Why ``value`` is not admissible for property ``name`` (E, rho, A, I), or None.
+
+    The text continues a sentence that names the item: ``E = 1e-300 Pa is below ...``."""
+    lo, hi, unit = PROPERTY_LIMITS[name]
+    if value < lo:
+        return f"{name} = {value:.6g} {unit} is below the admissible {lo:g} {unit} (SI units)"
+    if value > hi:
+        return f"{name} = {value:.6g} {unit} is above the admissible {hi:g} {unit} (SI units)"
+    return None
+
 
 # --------------------------------------------------------------------------
 # Element matrices, local axes: [u1, v1, th1, u2, v2, th2]
@@ -110,6 +153,105 @@ def frame_element_parts(E, A, I, rho, L, c, s, mass="lumped", rotary=True):
     return ka, kb, m
 
 
+def _is_number(v):
+    """A real number, not a bool (``True`` is an int in Python)."""
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+
+
+def _finite(v):
+    """``v`` converts to a finite float (a huge int overflows: not finite)."""
+    try:
+        return math.isfinite(float(v))
+    except (OverflowError, TypeError, ValueError):
+        return False
+
+
+def element_stiffness_scales(elements, L):
+    """Per element (k_t, k_r): the largest translational stiffness max(EA/L, 12 EI/L^3)
+    (N/m) and the rotational stiffness 4 EI/L (N m/rad) it gives its nodes."""
+    E = np.array([e.E for e in elements], float)
+    A = np.array([e.A for e in elements], float)
+    I = np.array([e.I for e in elements], float)
+    return np.maximum(E * A / L, 12 * E * I / L**3), 4 * E * I / L
+
+
+_BENDING_DOFS = (1, 2, 4, 5)
+_L_POWERS = ((0, 1, 0, 1), (1, 2, 1, 2), (0, 1, 0, 1), (1, 2, 1, 2))  # powers of L in the bending blocks
+
+
+def _rotations(c, s):
+    """(n_el, 6, 6) local-to-global transformations of elements with direction cosines (c, s)."""
+    T = np.zeros((len(c), 6, 6))
+    for o in (0, 3):
+        T[:, o, o] = T[:, o + 1, o + 1] = c
+        T[:, o, o + 1] = s
+        T[:, o + 1, o] = -s
+        T[:, o + 2, o + 2] = 1.0
+    return T
+
+
+def _rotate(T, k):
+    """T^T k T for every element."""
+    return np.einsum("eji,ejk,ekl->eil", T, k, T)
+
+
+def _stiffness_blocks(ea, ei, L, T):
+    """Global (k_axial, k_bending), each (n_el, 6, 6), from EA/L and EI/L^3 per element."""
+    n = len(L)
+    ka = np.zeros((n, 6, 6))
+    for (i, j), v in {(0, 0): 1, (0, 3): -1, (3, 0): -1, (3, 3): 1}.items():
+        ka[:, i, j] = v * ea
+    kb = np.zeros((n, 6, 6))
+    bend = [[12, 6, -12, 6], [6, 4, -6, 2], [-12, -6, 12, -6], [6, 2, -6, 4]]
+    for a_, i in enumerate(_BENDING_DOFS):
+        for b_, j in enumerate(_BENDING_DOFS):
+            kb[:, i, j] = bend[a_][b_] * ei * L ** _L_POWERS[a_][b_]
+    return _rotate(T, ka), _rotate(T, kb)
+
+
+def _with_unit_springs(frame, edofs, blocks, index, n):
+    """K of element ``blocks`` plus every spring and hinge of ``frame`` at its DOF's diagonal
+    entry (the unit-value model of ``Frame2D.singular_stiffness_message``)."""
+    from .parametric import coo_from_blocks
+
+    K = coo_from_blocks(edofs, blocks, n).tolil()
+    diag = K.diagonal()
+    for nid, d, _ in frame.springs:
+        i = index.get((nid, d))
+        if i is not None:
+            K[i, i] += diag[i] if diag[i] > 0 else 1.0
+    for nid, eid, _ in frame.hinges:
+        a, b = index[(nid, "rz")], index[(nid, f"rz@{eid}")]
+        k = max(diag[b], 1e-300)
+        K[a, a] += k
+        K[b, b] += k
+        K[a, b] -= k
+        K[b, a] -= k
+    return K.tocsc()
+
+
+def _weak_pivot(K):
+    """None if every pivot of K, scaled to a unit diagonal and factorised by sparse LU in a
+    symmetric ordering, is above ``PIVOT_TOLERANCE``; else the smallest pivot (0.0 for an
+    exactly singular K or a zero diagonal entry)."""
+    import scipy.sparse.linalg as spla
+
+    K = sp.csc_matrix(K)
+    K.sort_indices()
+    d = np.abs(K.diagonal())
+    if not np.all(d > 0):
+        return 0.0
+    scale = sp.diags(1 / np.sqrt(d))
+    Ks = (scale @ K @ scale).tocsc()
+    Ks.sort_indices()
+    try:
+        lu = spla.splu(Ks, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+    except RuntimeError:
+        return 0.0
+    ratio = float(np.min(np.abs(lu.U.diagonal())))
+    return ratio if ratio < PIVOT_TOLERANCE else None
+
+
 # --------------------------------------------------------------------------
 # The model
 # --------------------------------------------------------------------------
@@ -156,8 +298,10 @@ class Frame2D:
     def beam(cls, length, n_elements, E, A, I, rho, clamp=0, mass="lumped",
              rotary_inertia=True, name="beam"):
         """Straight beam along x, nodes 0..n, element k joins nodes k-1 and k."""
-        if n_elements < 1:
-            raise InputError(f"beam: n_elements must be >= 1, got {n_elements}")
+        if isinstance(n_elements, (bool, np.bool_)) or not isinstance(n_elements, (int, np.integer)) or n_elements < 1:
+            raise InputError(f"beam: n_elements must be an integer >= 1, got {n_elements!r}")
+        if not (_is_number(length) and _finite(length) and length > 0):
+            raise InputError(f"beam: length must be a finite positive number of metres, got {length!r}")
         nodes = {i: (length * i / n_elements, 0.0) for i in range(n_elements + 1)}
         elements = tuple(Element(k, (k - 1, k), E, A, I, rho) for k in range(1, n_elements + 1))
         supports = {} if clamp is None else {clamp: DOF_NAMES}
@@ -170,11 +314,15 @@ class Frame2D:
         new = dict(by_id)
         for key, f in factors.items():
             eid, typ = self._check_parameter(key, by_id, "with_factors")
+            if not (_is_number(f) and _finite(f)):
+                raise InputError(f"{self.source}: with_factors: the factor of {key!r} must be a finite number, got {f!r}")
             e = new[eid]
             new[eid] = dataclasses.replace(e, **{typ: getattr(e, typ) * float(f)})
         return dataclasses.replace(self, elements=tuple(new[e.id] for e in self.elements))
 
     def _check_parameter(self, key, known, where):
+        if not isinstance(key, tuple) or len(key) != 2:
+            raise InputError(f"{self.source}: {where}: a parameter is an (element id, type) pair, got {key!r}")
         eid, typ = key
         if eid not in known:
             raise InputError(f"{self.source}: {where}: unknown element {eid}")
@@ -240,12 +388,25 @@ class Frame2D:
 
     # ------------------------------------------------------------- validate
     def validate(self):
+        """Check the model: a problem is an InputError naming the item and the value.
+
+        Beyond types and references, the values must lie in the admissible
+        ranges of ``PROPERTY_LIMITS`` and the ``MAX_*`` ratios (module
+        docstring of the constants): they keep K and M finite and solvable in
+        double precision."""
+        self._validate_kinds()
+        self._validate_elements()
+        self._validate_attachments()
+        self._validate_hinges()
+        self._validate_scales()
+
+    def _validate_kinds(self):
         src = self.source
         if not self.elements:
             raise InputError(f"{src}: the model has no elements")
         for what, items in (("point mass", self.point_masses.values()), ("spring", [k for *_, k in self.springs])):
             for v in items:
-                if not isinstance(v, (int, float, np.floating)) or isinstance(v, bool):
+                if not _is_number(v):
                     raise InputError(f"{src}: {what}: value must be a number, got {v!r}")
         for nid, dofs in self.supports.items():
             if isinstance(dofs, str):
@@ -253,9 +414,15 @@ class Frame2D:
         if self.mass not in ("lumped", "consistent"):
             raise InputError(f"{src}: mass must be 'lumped' or 'consistent', got {self.mass!r}")
         for nid, xy in self.nodes.items():
-            if (len(xy) != 2 or not all(isinstance(v, (int, float, np.floating)) and not isinstance(v, bool)
-                                        for v in xy) or not all(math.isfinite(float(v)) for v in xy)):
+            if len(xy) != 2 or not all(_is_number(v) for v in xy) or not all(_finite(v) for v in xy):
                 raise InputError(f"{src}: node {nid}: coordinates must be two finite numbers, got {xy!r}")
+            for axis, v in zip("xy", xy):
+                if abs(float(v)) > MAX_COORDINATE:
+                    raise InputError(f"{src}: node {nid}: {axis} = {float(v):.6g} m is beyond the admissible "
+                                     f"+-{MAX_COORDINATE:g} m (SI units: metres)")
+
+    def _validate_elements(self):
+        src = self.source
         seen = set()
         for e in self.elements:
             if e.id in seen:
@@ -270,11 +437,17 @@ class Frame2D:
                 raise InputError(f"{src}: element {e.id}: both ends are node {e.nodes[0]}")
             for name in ("E", "A", "I", "rho"):
                 v = getattr(e, name)
-                if not (isinstance(v, (int, float, np.floating)) and math.isfinite(v) and v > 0):
+                if not (_is_number(v) and _finite(v) and v > 0):
                     raise InputError(f"{src}: element {e.id}: {name} must be a finite positive number, got {v!r}")
+                problem = property_problem(name, float(v))
+                if problem:
+                    raise InputError(f"{src}: element {e.id}: {problem}")
             (x1, y1), (x2, y2) = self.nodes[e.nodes[0]], self.nodes[e.nodes[1]]
             if math.hypot(x2 - x1, y2 - y1) <= 0:
                 raise InputError(f"{src}: element {e.id}: zero length (nodes {e.nodes[0]} and {e.nodes[1]} coincide)")
+
+    def _validate_attachments(self):
+        src = self.source
         for nid, dofs in self.supports.items():
             if nid not in self.nodes:
                 raise InputError(f"{src}: support: unknown node {nid}")
@@ -284,16 +457,18 @@ class Frame2D:
         for nid, m in self.point_masses.items():
             if nid not in self.nodes:
                 raise InputError(f"{src}: point mass: unknown node {nid}")
-            if not (math.isfinite(m) and m >= 0):
+            if not (_finite(m) and m >= 0):
                 raise InputError(f"{src}: point mass at node {nid}: must be finite and >= 0, got {m!r}")
         for (nid, d, k) in self.springs:
             if nid not in self.nodes:
                 raise InputError(f"{src}: spring: unknown node {nid}")
             if d not in DOF_NAMES:
                 raise InputError(f"{src}: spring at node {nid}: unknown dof {d!r}; choose from ux, uy, rz")
-            if not (math.isfinite(k) and k > 0):
+            if not (_finite(k) and k > 0):
                 raise InputError(f"{src}: spring at node {nid} {d}: k must be finite and > 0, got {k!r}")
 
+    def _validate_hinges(self):
+        src = self.source
         by_id = {e.id: e for e in self.elements}
         seen_h = set()
         for (nid, eid, k) in self.hinges:
@@ -304,7 +479,7 @@ class Frame2D:
                 raise InputError(f"{where}: unknown element {eid}")
             if nid not in by_id[eid].nodes:
                 raise InputError(f"{where}: element {eid} does not end at node {nid} (its nodes are {by_id[eid].nodes})")
-            if not (isinstance(k, (int, float, np.floating)) and math.isfinite(k) and k > 0):
+            if not (_is_number(k) and _finite(k) and k > 0):
                 raise InputError(f"{where}: k_rot must be finite and > 0, got {k!r}")
             if "rz" in self.supports.get(nid, ()):
                 raise InputError(f"{where}: the node's rotation is fixed by a support; use a support spring instead")
@@ -320,6 +495,49 @@ class Frame2D:
             if all((nid, e) in seen_h for e in attached) and not any(n == nid and d == "rz" for n, d, _ in self.springs):
                 raise InputError(f"{src}: hinges at node {nid}: every element there is hinged, so the node's "
                                  f"rotation has no stiffness; leave one element rigidly connected")
+
+    def _validate_scales(self):
+        """The model's size, element lengths and the ratios of stiffnesses and masses."""
+        src = self.source
+        xy = np.array([self.nodes[n] for e in self.elements for n in e.nodes], float)
+        size = float(np.hypot(*(xy.max(axis=0) - xy.min(axis=0))))
+        if size < MIN_MODEL_SIZE:
+            raise InputError(f"{src}: the model's size (the diagonal of the box around its nodes) is {size:.3g} m, "
+                             f"below the admissible {MIN_MODEL_SIZE:g} m (SI units: metres)")
+        L, _, _ = self.element_geometry()
+        k = int(np.argmin(L))
+        if L[k] < MIN_LENGTH_FRACTION * size:
+            raise InputError(f"{src}: element {self.elements[k].id}: length {L[k]:.3g} m is below "
+                             f"{MIN_LENGTH_FRACTION:g} of the model's size ({size:.3g} m); merge its nodes "
+                             f"or check the coordinates")
+        kt, kr = element_stiffness_scales(self.elements, L)
+        lo, hi = int(np.argmin(kt)), int(np.argmax(kt))
+        if kt[hi] > MAX_STIFFNESS_SPREAD * kt[lo]:
+            med = np.median(np.log(kt))
+            odd, other = (hi, lo) if np.log(kt[hi]) - med >= med - np.log(kt[lo]) else (lo, hi)
+            raise InputError(f"{src}: element {self.elements[odd].id}: stiffness {kt[odd]:.3g} N/m is "
+                             f"{kt[odd] / kt[other]:.3g} x that of element {self.elements[other].id} "
+                             f"({kt[other]:.3g} N/m); element stiffnesses max(EA/L, 12EI/L^3) must lie within a "
+                             f"factor {MAX_STIFFNESS_SPREAD:g} for the model to be solved in double precision")
+        self._validate_springs(float(kt.max()), float(kr.max()))
+        total = float(sum(e.rho * e.A * l for e, l in zip(self.elements, L)))
+        for nid, m in self.point_masses.items():
+            if m > MAX_MASS_RATIO * total:
+                raise InputError(f"{src}: point mass at node {nid}: {m:.3g} kg is {m / total:.3g} x the mass of "
+                                 f"the model's elements ({total:.3g} kg); at most {MAX_MASS_RATIO:g} x can be "
+                                 f"solved in double precision")
+
+    def _validate_springs(self, kt_max, kr_max):
+        src = self.source
+        items = [(f"spring at node {n} {d}", k, kr_max if d == "rz" else kt_max, "N m/rad" if d == "rz" else "N/m")
+                 for n, d, k in self.springs]
+        items += [(f"hinge at node {n}, element {e}", k, kr_max, "N m/rad") for n, e, k in self.hinges]
+        for what, k, ref, unit in items:
+            if k > MAX_SPRING_RATIO * ref:
+                kind = "rotational stiffness 4EI/L" if unit == "N m/rad" else "element stiffness"
+                raise InputError(f"{src}: {what}: stiffness {k:.3g} {unit} is {k / ref:.3g} x the model's largest "
+                                 f"{kind} ({ref:.3g} {unit}); the model cannot be solved in double precision "
+                                 f"(at most {MAX_SPRING_RATIO:g} x)")
 
     # ----------------------------------------------------------------- dofs
     def dof_map(self):
@@ -370,45 +588,60 @@ class Frame2D:
         A = np.array([e.A for e in self.elements], float)
         I = np.array([e.I for e in self.elements], float)
         rho = np.array([e.rho for e in self.elements], float)
+        T = _rotations(c, s)
+        ka, kb = _stiffness_blocks(E * A / L, E * I / L**3, L, T)
         n = len(L)
-        T = np.zeros((n, 6, 6))
-        for o in (0, 3):
-            T[:, o, o] = T[:, o + 1, o + 1] = c
-            T[:, o, o + 1] = s
-            T[:, o + 1, o] = -s
-            T[:, o + 2, o + 2] = 1.0
-        ka = np.zeros((n, 6, 6))
-        ea = E * A / L
-        for (i, j), v in {(0, 0): 1, (0, 3): -1, (3, 0): -1, (3, 3): 1}.items():
-            ka[:, i, j] = v * ea
-        kb = np.zeros((n, 6, 6))
-        ei = E * I / L**3
-        bend = [[12, 6, -12, 6], [6, 4, -6, 2], [-12, -6, 12, -6], [6, 2, -6, 4]]
-        powers = [[0, 1, 0, 1], [1, 2, 1, 2], [0, 1, 0, 1], [1, 2, 1, 2]]  # powers of L
-        dofs = [1, 2, 4, 5]
-        for a_, i in enumerate(dofs):
-            for b_, j in enumerate(dofs):
-                kb[:, i, j] = bend[a_][b_] * ei * L ** powers[a_][b_]
-        def rot(k):  # T^T k T for every element
-            return np.einsum("eji,ejk,ekl->eil", T, k, T)
-
-        ka, kb = rot(ka), rot(kb)
         m = np.zeros((n, 6, 6))
         ral = rho * A * L
         if self.mass == "consistent":
             for (i, j), v in {(0, 0): 2, (0, 3): 1, (3, 0): 1, (3, 3): 2}.items():
                 m[:, i, j] = v * ral / 6
             cm = [[156, 22, 54, -13], [22, 4, 13, -3], [54, 13, 156, -22], [-13, -3, -22, 4]]
-            for a_, i in enumerate(dofs):
-                for b_, j in enumerate(dofs):
-                    m[:, i, j] = cm[a_][b_] * ral / 420 * L ** powers[a_][b_]
-            m = rot(m)
+            for a_, i in enumerate(_BENDING_DOFS):
+                for b_, j in enumerate(_BENDING_DOFS):
+                    m[:, i, j] = cm[a_][b_] * ral / 420 * L ** _L_POWERS[a_][b_]
+            m = _rotate(T, m)
         else:  # lumped: invariant under rotation
             for i in (0, 1, 3, 4):
                 m[:, i, i] = ral / 2
             if self.rotary_inertia:
                 m[:, 2, 2] = m[:, 5, 5] = ral * L**2 / 78
         return ka, kb, m
+
+    def singular_stiffness_message(self):
+        """Why this model's K failed its pivot check, in one line.
+
+        A mechanism moves without strain whatever the stiffness values: the
+        same connectivity, supports, springs and hinges with every element's
+        EA/L = 12 EI/L^3 and every spring at its DOF's diagonal entry is
+        singular too.  Otherwise the values are out of range for double
+        precision, and the message names the extreme ones."""
+        src = self.source
+        index, labels = self.dof_map()
+        L, c, s = self.element_geometry()
+        ka, kb = _stiffness_blocks(np.ones_like(L), np.full_like(L, 1 / 12), L, _rotations(c, s))
+        n = len(labels)
+        K = _with_unit_springs(self, self.element_dofs(index), ka + kb, index, n)
+        if _weak_pivot(K) is not None:
+            return (f"{src}: the stiffness matrix is singular: the structure is a mechanism "
+                    f"(add supports or check connectivity)")
+        kt, kr = element_stiffness_scales(self.elements, L)
+        lo, hi = int(np.argmin(kt)), int(np.argmax(kt))
+        what = []
+        if kt[hi] > 1e3 * kt[lo]:
+            what.append(f"element stiffnesses max(EA/L, 12EI/L^3) span {kt[lo]:.3g} N/m (element "
+                        f"{self.elements[lo].id}) to {kt[hi]:.3g} N/m (element {self.elements[hi].id})")
+        unit = {"rz": "N m/rad"}
+        soft = [(k / (kr.max() if d == "rz" else kt[hi]), f"spring at node {nd} {d} ({k:.3g} {unit.get(d, 'N/m')})")
+                for nd, d, k in self.springs]
+        soft += [(k / kr.max(), f"hinge at node {nd}, element {e} ({k:.3g} N m/rad)") for nd, e, k in self.hinges]
+        if soft and min(soft)[0] < 1e-6:
+            ratio, name = min(soft)
+            what.append(f"the {name} is {ratio:.3g} x the largest element stiffness of its kind")
+        if not what:
+            what.append("a part of the structure is held by stiffnesses far below those of the rest")
+        return (f"{src}: the stiffness matrix is singular in double precision, although the structure is not a "
+                f"mechanism: the stiffness values are out of range ({'; '.join(what)}); bring them closer together")
 
     def parametric(self, parameters=None):
         """The affine parametric model K(p) = K0 + sum p_j dK_j, M(p) likewise.

@@ -24,7 +24,11 @@ Test files named ``*.uff`` / ``*.unv`` are universal files instead (see ``cre_nl
 
 Every object may also hold a ``"comment"`` key, which is ignored.  Anything
 wrong in a file raises ``InputError`` with a one-line message naming the file,
-the item and the problem.  Floats are written with ``repr`` precision, so a
+the item and the problem.  Values must also be admissible: the model's as
+``cre_nlp.fe.PROPERTY_LIMITS`` and the ratios after it state, the test's as
+``FREQUENCY_RANGE`` and the constants after it state; integer literals longer
+than ``MAX_INTEGER_DIGITS`` and ids longer than ``MAX_ID_DIGITS`` are refused
+unconverted.  Shapes of an extreme scale are rescaled exactly (a power of two).  Floats are written with ``repr`` precision, so a
 saved model loads back exactly.
 """
 from __future__ import annotations
@@ -37,7 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
-from .fe import DOF_NAMES, ELEMENT_PARAMETER_TYPES, Element, Frame2D
+from .fe import DOF_NAMES, ELEMENT_PARAMETER_TYPES, Element, Frame2D, property_problem
 from .files import read_bytes
 from .testdata import TestData
 
@@ -71,18 +75,40 @@ class _Constant:
         return self.token
 
 
-# A JSON string, or a NaN / Infinity / -Infinity token outside strings.
-_TOKENS = re.compile(r'"(?:[^"\\]|\\.)*"|(-?Infinity|NaN)')
+class _HugeInteger(_Constant):
+    """An integer literal too long to be a number here (``MAX_INTEGER_DIGITS``); remembers
+    its digit count and where it was, and is never converted (Python limits int parsing
+    to 4300 digits, and a float overflows beyond 308)."""
+
+    def __init__(self, token, line=None, col=None):
+        super().__init__(token, line, col)
+        self.digits = len(token.lstrip("-"))
+
+    def __repr__(self):
+        return f"an integer of {self.digits} digits{self.where()}"
 
 
-def _constant_positions(text):
-    out = []
+#: integer literals with more digits than this are never converted (1e300 is beyond
+#: every admissible value, and a float overflows past 308 digits)
+MAX_INTEGER_DIGITS = 300
+#: ids (nodes, elements) are integers of at most this many digits (exact as floats and int64)
+MAX_ID_DIGITS = 15
+
+# A JSON string, a NaN / Infinity / -Infinity token, or a long integer literal outside strings.
+_TOKENS = re.compile(r'"(?:[^"\\]|\\.)*"|(-?Infinity|NaN)|(?<![\w.+-])(-?\d{' + str(MAX_INTEGER_DIGITS + 1)
+                     + r',})(?![\d.eE])')
+
+
+def _token_positions(text):
+    """Positions (line, column) of the NaN / Infinity tokens and of the long integers, in order."""
+    constants, integers = [], []
     for m in _TOKENS.finditer(text):
-        if m.group(1):
+        group = 1 if m.group(1) else 2 if m.group(2) else 0
+        if group:
             line = text.count("\n", 0, m.start()) + 1
             col = m.start() - (text.rfind("\n", 0, m.start()) + 1) + 1
-            out.append((line, col))
-    return out
+            (constants if group == 1 else integers).append((line, col))
+    return constants, integers
 
 
 class _DuplicateKey(Exception):
@@ -107,8 +133,8 @@ def _read_json(path):
         raise InputError(f"{name}: not UTF-8 text (byte {exc.start}); is this a JSON file?") from None
     if not text.strip():
         raise InputError(f"{name}: the file is empty")
-    positions = _constant_positions(text)
-    seen = []
+    positions, int_positions = _token_positions(text)
+    seen, seen_int = [], []
 
     def constant(token):
         k = len(seen)
@@ -117,8 +143,17 @@ def _read_json(path):
         seen.append(c)
         return c
 
+    def integer(token):
+        if len(token.lstrip("-")) <= MAX_INTEGER_DIGITS:
+            return int(token)
+        k = len(seen_int)
+        line, col = int_positions[k] if k < len(int_positions) else (None, None)
+        c = _HugeInteger(token, line, col)
+        seen_int.append(c)
+        return c
+
     try:
-        data = json.loads(text, parse_constant=constant, object_pairs_hook=_no_duplicates)
+        data = json.loads(text, parse_constant=constant, parse_int=integer, object_pairs_hook=_no_duplicates)
     except json.JSONDecodeError as exc:
         raise InputError(f"{name}: not valid JSON: {exc.msg} (line {exc.lineno}, column {exc.colno})") from None
     except _DuplicateKey as exc:
@@ -138,8 +173,12 @@ def _write_json(path, data):
 # Checking values
 # --------------------------------------------------------------------------
 def _describe(v):
+    if isinstance(v, _HugeInteger):
+        return repr(v)
     if isinstance(v, _Constant):
         return f"{v.token}{v.where()}"
+    if isinstance(v, int) and not isinstance(v, bool) and abs(v) >= 10**20:
+        return f"an integer of about {int(v.bit_length() * math.log10(2)) + 1} digits"  # str() fails past 4300
     if isinstance(v, bool):
         return "true" if v else "false"
     if v is None:
@@ -188,23 +227,38 @@ class _Checker:
         return v
 
     def number(self, v, where, positive=False, nonnegative=False):
+        if isinstance(v, _HugeInteger):
+            self.bad(where, f"is {v!r}, too large to be a number here")
         if isinstance(v, _Constant):
             self.bad(where, f"is {v.token}{v.where()}; numbers must be finite")
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             self.bad(where, f"must be a number, got {_describe(v)}")
-        x = float(v)
+        try:
+            x = float(v)
+        except OverflowError:  # an int beyond the largest float
+            x = math.inf if v > 0 else -math.inf
         if not math.isfinite(x):
             self.bad(where, f"is too large to be a finite number (overflows to {x})")
         if positive and not x > 0:
-            self.bad(where, f"must be a positive number, got {v!r}")
+            self.bad(where, f"must be a positive number, got {_describe(v)}")
         if nonnegative and not x >= 0:
-            self.bad(where, f"must be >= 0, got {v!r}")
+            self.bad(where, f"must be >= 0, got {_describe(v)}")
         return x
 
     def integer(self, v, where):
+        if isinstance(v, _HugeInteger) or (isinstance(v, int) and not isinstance(v, bool)
+                                           and abs(v) >= 10**MAX_ID_DIGITS):
+            self.bad(where, f"must be an integer of at most {MAX_ID_DIGITS} digits, got {_describe(v)}")
         if isinstance(v, bool) or not isinstance(v, int):
             self.bad(where, f"must be an integer, got {_describe(v)}")
         return v
+
+    def in_range(self, value, where, lo, hi, unit):
+        """``value`` within [lo, hi] (``unit``), else an error naming ``where``."""
+        if value < lo or value > hi:
+            side = "below" if value < lo else "above"
+            self.bad(where, f"= {value:.6g} {unit} is {side} the admissible {lo if value < lo else hi:g} {unit}")
+        return value
 
     def string(self, v, where):
         if not isinstance(v, str):
@@ -289,6 +343,10 @@ def model_from_dict(data, source="model", default_name="frame"):
                 continue
             ck.obj(props, f"{what} {nm!r}", fields)
             out[nm] = {f: ck.number(props[f], f"{what} {nm!r}: {f}", positive=True) for f in fields}
+            for f, v in out[nm].items():
+                problem = property_problem(f, v)
+                if problem:
+                    ck.fail(f"{what} {nm!r}", problem)
         return out
 
     materials = table("materials", ("E", "rho"))
@@ -498,16 +556,37 @@ def save_model(path, frame, candidates=None):
 # --------------------------------------------------------------------------
 # Test data
 # --------------------------------------------------------------------------
+#: Admissible test data.  Frequencies: 1e-6 Hz (a period of 11 days) to 1e9 Hz.
+#: A frequency_std at most 0.2 x its frequency: the noise draws of the update
+#: scale the frequency by 1 + (std / f) z with z standard normal, and at 0.2 a
+#: draw is <= 0 with probability 3e-7; modal identification states a few
+#: percent at most.  A shape_std at most 10 x the largest shape component of
+#: its mode (beyond, the data say nothing about the shape).
+FREQUENCY_RANGE = (1e-6, 1e9)
+MAX_FREQUENCY_STD_FRACTION = 0.2
+MAX_SHAPE_STD_RATIO = 10.0
+#: Shapes may have any scale: a mode whose largest component lies outside this
+#: band is rescaled (with its shape_std) by a power of two, which is exact, so
+#: that squares and products of components stay finite; within the band the
+#: values are kept as they are.  Below ``MIN_SHAPE_SCALE`` the components fall
+#: into the subnormal floats and lose their digits: an error.
+SHAPE_SCALE_BAND = (1e-30, 1e30)
+MIN_SHAPE_SCALE = 1e-290
+
+
 def load_test(path, model=None, tol=None):
     """Read a test file: ``TestData`` (frequencies in Hz, shapes per sensor).
 
     ``.uff`` / ``.unv`` files are universal files (``cre_nlp.uff.load_test_uff``):
     ``model`` (a ``Frame2D``) maps their nodes to the model's, by id or by
     coordinates within ``tol`` metres.  Other files are JSON (``model`` unused).
+    Either is checked against ``FREQUENCY_RANGE`` and ``MIN_SHAPE_SCALE``, and
+    shapes of an extreme scale are rescaled exactly (``SHAPE_SCALE_BAND``).
     """
     if Path(path).suffix.lower() in (".uff", ".unv"):
         from .uff import load_test_uff
-        return load_test_uff(path, model=model, tol=tol)
+        test = load_test_uff(path, model=model, tol=tol)
+        return _admissible_modes(test, test.source)
     data, name = _read_json(path)
     if tol is not None:
         raise InputError(f"{name}: a node tolerance applies to UFF test files (.uff, .unv) only; "
@@ -515,41 +594,40 @@ def load_test(path, model=None, tol=None):
     return test_from_dict(data, source=name)
 
 
+def _admissible_modes(test, name):
+    """``test`` (read from a universal file) checked against ``FREQUENCY_RANGE`` and
+    ``MIN_SHAPE_SCALE``, its shapes rescaled as in JSON files (``SHAPE_SCALE_BAND``)."""
+    ck = _Checker(name)
+    factor = np.ones(test.n_modes)
+    for k in range(test.n_modes):
+        ck.in_range(float(test.freq[k]), f"mode {k + 1}: frequency", *FREQUENCY_RANGE, "Hz")
+        peak = float(np.max(np.abs(test.shapes[:, k])))
+        if peak < MIN_SHAPE_SCALE:
+            ck.bad(f"mode {k + 1}: shape", f"has no component above {MIN_SHAPE_SCALE:g} in magnitude (largest "
+                                           f"{peak:.3g}): too small to keep its digits in double precision")
+        if not SHAPE_SCALE_BAND[0] <= peak <= SHAPE_SCALE_BAND[1]:
+            factor[k] = 2.0 ** -math.frexp(peak)[1]  # exact: only the exponent changes
+    if np.all(factor == 1.0):
+        return test
+    std = None if test.shape_std is None else test.shape_std * factor
+    return TestData(test.sensors, test.freq, test.shapes * factor, test.freq_std, std, source=test.source)
+
+
 def test_from_dict(data, source="test data"):
-    """``TestData`` from the parsed JSON structure of a test file."""
+    """``TestData`` from the parsed JSON structure of a test file (admissible values:
+    ``FREQUENCY_RANGE`` and the constants after it)."""
     ck = _Checker(source)
     ck.obj(data, "", ("sensors", "modes"))
-    sensors = []
-    first = {}
-    for k, item in enumerate(ck.lst(data["sensors"], "sensors", nonempty=True)):
-        where = f"sensor {k + 1}"
-        ck.obj(item, where, ("node", "dof"))
-        node = ck.integer(item["node"], f"{where}: node")
-        dof = ck.dof(item["dof"], f"{where} (node {node})")
-        if (node, dof) in first:
-            ck.fail(where, f"node {node} {dof} is listed twice (also sensor {first[(node, dof)] + 1})")
-        first[(node, dof)] = k
-        sensors.append((node, dof))
+    sensors = _parse_sensors(ck, data["sensors"])
     n = len(sensors)
     count = f"there {'is' if n == 1 else 'are'} {n} sensor{'' if n == 1 else 's'}"
-
-    modes = ck.lst(data["modes"], "modes", nonempty=True)
     freq, shapes, fstd, sstd = [], [], [], []
-    for k, item in enumerate(modes):
-        where = f"mode {k + 1}"
-        ck.obj(item, where, ("frequency", "shape"), ("frequency_std", "shape_std"))
-        f = ck.number(item["frequency"], f"{where}: frequency")
-        if not f > 0:
-            ck.bad(f"{where}: frequency", f"must be > 0 Hz, got {item['frequency']!r}")
+    for k, item in enumerate(ck.lst(data["modes"], "modes", nonempty=True)):
+        f, shape, f_std, s_std = _parse_mode(ck, item, f"mode {k + 1}", n, count)
         freq.append(f)
-        shape = ck.numbers(item["shape"], f"{where}: shape", n, "values", count)
-        if not any(shape):
-            ck.bad(f"{where}: shape", "is all zeros")
         shapes.append(shape)
-        fstd.append(ck.number(item["frequency_std"], f"{where}: frequency_std", nonnegative=True)
-                    if "frequency_std" in item else None)
-        sstd.append(ck.numbers(item["shape_std"], f"{where}: shape_std", n, "values", count, nonnegative=True)
-                    if "shape_std" in item else None)
+        fstd.append(f_std)
+        sstd.append(s_std)
     for key, vals in (("frequency_std", fstd), ("shape_std", sstd)):
         have = [v is not None for v in vals]
         if any(have) and not all(have):
@@ -559,6 +637,56 @@ def test_from_dict(data, source="test data"):
     return TestData(tuple(sensors), np.array(freq), np.array(shapes).T,
                     np.array(fstd) if fstd[0] is not None else None,
                     np.array(sstd).T if sstd[0] is not None else None, source=source)
+
+
+def _parse_sensors(ck, items):
+    sensors = []
+    first = {}
+    for k, item in enumerate(ck.lst(items, "sensors", nonempty=True)):
+        where = f"sensor {k + 1}"
+        ck.obj(item, where, ("node", "dof"))
+        node = ck.integer(item["node"], f"{where}: node")
+        dof = ck.dof(item["dof"], f"{where} (node {node})")
+        if (node, dof) in first:
+            ck.fail(where, f"node {node} {dof} is listed twice (also sensor {first[(node, dof)] + 1})")
+        first[(node, dof)] = k
+        sensors.append((node, dof))
+    return sensors
+
+
+def _parse_mode(ck, item, where, n, count):
+    """(frequency, shape, frequency_std or None, shape_std or None) of one mode, checked
+    and, when its scale is extreme, rescaled (``SHAPE_SCALE_BAND``)."""
+    ck.obj(item, where, ("frequency", "shape"), ("frequency_std", "shape_std"))
+    f = ck.number(item["frequency"], f"{where}: frequency")
+    if not f > 0:
+        ck.bad(f"{where}: frequency", f"must be > 0 Hz, got {_describe(item['frequency'])}")
+    ck.in_range(f, f"{where}: frequency", *FREQUENCY_RANGE, "Hz")
+    shape = ck.numbers(item["shape"], f"{where}: shape", n, "values", count)
+    if not any(shape):
+        ck.bad(f"{where}: shape", "is all zeros")
+    f_std = s_std = None
+    if "frequency_std" in item:
+        f_std = ck.number(item["frequency_std"], f"{where}: frequency_std", nonnegative=True)
+        if f_std > MAX_FREQUENCY_STD_FRACTION * f:
+            ck.bad(f"{where}: frequency_std", f"= {f_std:.6g} Hz is {f_std / f:.3g} x the frequency {f:.6g} Hz; "
+                                              f"at most {MAX_FREQUENCY_STD_FRACTION:g} x is admissible")
+    peak = max(abs(v) for v in shape)
+    if "shape_std" in item:
+        s_std = ck.numbers(item["shape_std"], f"{where}: shape_std", n, "values", count, nonnegative=True)
+        k = int(np.argmax(s_std))
+        if s_std[k] > MAX_SHAPE_STD_RATIO * peak:
+            ck.bad(f"{where}: shape_std value {k + 1}", f"= {s_std[k]:.6g} is {s_std[k] / peak:.3g} x the largest "
+                                                       f"shape component of the mode ({peak:.6g}); at most "
+                                                       f"{MAX_SHAPE_STD_RATIO:g} x is admissible")
+    if peak < MIN_SHAPE_SCALE:
+        ck.bad(f"{where}: shape", f"has no component above {MIN_SHAPE_SCALE:g} in magnitude (largest "
+                                  f"{peak:.3g}): too small to keep its digits in double precision; rescale it")
+    if not SHAPE_SCALE_BAND[0] <= peak <= SHAPE_SCALE_BAND[1]:
+        factor = 2.0 ** -math.frexp(peak)[1]  # exact: only the exponent changes
+        shape = [v * factor for v in shape]
+        s_std = None if s_std is None else [v * factor for v in s_std]
+    return f, shape, f_std, s_std
 
 
 test_from_dict.__test__ = False  # not a pytest test

@@ -473,14 +473,12 @@ class ParametricModel:
                 # M x = mu K x with K positive definite; lam = 1/mu.  Works for singular M.
                 c = sla.cholesky(Kd, lower=True)
             except sla.LinAlgError:
-                raise InputError(f"{self.source}: the stiffness matrix is singular: the structure is a "
-                                 f"mechanism (add supports or check connectivity)") from None
+                raise self._singular_error() from None
             dk = np.diag(Kd)
             # each pivot against its own diagonal (stiff springs of model extensions make the
             # largest diagonal entry a poor yardstick)
             if np.min(np.abs(np.diag(c)) ** 2 / np.maximum(np.abs(dk), 1e-300)) < 1e-12:
-                raise InputError(f"{self.source}: the stiffness matrix is singular: the structure is a "
-                                 f"mechanism (add supports or check connectivity)")
+                raise self._singular_error()
             mu, y = sla.eigh(Md, Kd, subset_by_index=[n - n_modes, n - 1], driver="gvx")
             mu, y = mu[::-1], y[:, ::-1]
             lam = 1.0 / mu
@@ -502,6 +500,14 @@ class ParametricModel:
         big = np.argmax(np.abs(y), axis=0)
         y = y * np.sign(y[big, np.arange(y.shape[1])])
         return Modes(lam=lam, phi=y)
+
+    def _singular_error(self):
+        """The InputError of a K that failed its pivot check: a mechanism or, for a frame,
+        possibly stiffness values out of range (``Frame2D.singular_stiffness_message``)."""
+        if self.frame is not None:
+            return InputError(self.frame.singular_stiffness_message())
+        return InputError(f"{self.source}: the stiffness matrix is singular: the structure is a "
+                          f"mechanism (add supports or check connectivity)")
 
     def forget(self):
         """Drop the derived data cached on this model (factorizations, working models)."""
@@ -525,12 +531,11 @@ class ParametricModel:
                 lu = spla.splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                                options={"SymmetricMode": True})
             except RuntimeError:
-                raise InputError(f"{self.source}: the stiffness matrix is singular: the structure is a "
-                                 f"mechanism (add supports or check connectivity)") from None
-            d = np.abs(lu.U.diagonal()) / np.maximum(np.abs(K.diagonal()[lu.perm_c]), 1e-300)
+                raise self._singular_error() from None
+            # pivot j belongs to column argsort(perm_c)[j] of K (SuperLU: Pr K Pc = L U, Pc[i, perm_c[i]] = 1)
+            d = np.abs(lu.U.diagonal()) / np.maximum(np.abs(K.diagonal()[np.argsort(lu.perm_c)]), 1e-300)
             if d.min() < 1e-13:
-                raise InputError(f"{self.source}: the stiffness matrix is singular: the structure is a "
-                                 f"mechanism (add supports or check connectivity)")
+                raise self._singular_error()
             for old in [k for k in self._cache if isinstance(k, tuple)][:-2]:
                 del self._cache[old]  # keep the last few factorizations only
             self._cache[key] = lu
