@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import math
 import os
 import sys
 import warnings
@@ -55,19 +56,34 @@ def _staged_from_args(args, **defaults):
 
     kw = dict(defaults)
     if getattr(args, "r", None):
+        bad = [r for r in args.r if not 0.0 < r < 1.0]
+        if bad:
+            raise InputError(f"--r: the confidence r is between 0 and 1 (exclusive), got {bad[0]!r}")
         kw["r"] = tuple(args.r)
     if args.max_stages is not None:
+        if args.max_stages < 1:
+            raise InputError(f"--max-stages must be >= 1, got {args.max_stages}")
         kw["max_stages"] = args.max_stages
     kw["selection"] = args.selection
     return Staged(**kw)
 
 
-def _ipopt_value(text):
+class _Parser(argparse.ArgumentParser):
+    """argparse with the package's one-line errors: ``error: cre-nlp update: PROBLEM`` (exit 2)."""
+
+    def error(self, message):
+        self.exit(2, f"error: {self.prog}: {message} (see {self.prog} --help)\n")
+
+
+def _ipopt_value(key, text):
     for conv in (int, float):
         try:
-            return conv(text)
+            v = conv(text)
         except ValueError:
-            pass
+            continue
+        if isinstance(v, float) and not math.isfinite(v):
+            raise InputError(f"--ipopt {key}={text}: the value must be a finite number")
+        return v
     return text
 
 
@@ -80,7 +96,7 @@ def ipopt_options(items):
         key, sep, value = item.partition("=")
         if not sep or not key.strip() or not value.strip():
             raise InputError(f"--ipopt: expected KEY=VALUE (e.g. max_iter=200), got {item!r}")
-        out[key.strip()] = _ipopt_value(value.strip())
+        out[key.strip()] = _ipopt_value(key.strip(), value.strip())
     return out
 
 
@@ -107,7 +123,7 @@ def _add_solver_arguments(p):
 
 def _parser():
     """The argument parser of ``cre-nlp`` and its subcommands."""
-    parser = argparse.ArgumentParser(prog="cre-nlp", description="FE model updating from modal tests by the "
+    parser = _Parser(prog="cre-nlp", description="FE model updating from modal tests by the "
                                      "error in constitutive relation (joint CasADi/IPOPT NLP).")
     sub = parser.add_subparsers(dest="command", required=True)
     p_run = sub.add_parser("run", help="run a case script (cases/*.py) and print the report")
@@ -267,8 +283,7 @@ def _diagnose_from_args(args, progress):
             raise InputError(f"--kinds: unknown hypothesis kind {k!r}; choose from {', '.join(KINDS)}")
     test = io.load_test(args.test, model=frame, tol=args.node_tol)
     held = "auto" if args.held_out is None else (args.held_out or None)
-    if args.draws < 0:
-        raise InputError(f"--draws must be >= 0, got {args.draws}")
+    _check_diagnose_options(args)
     strategy = _staged_from_args(args, max_stages=4, noise_floor_draws=12, floor_rule="z99")
     dg = diagnose(frame, test, kinds=kinds, strategy=strategy, noise=args.noise, held_out=held,
                   draws=args.draws, n_modes=args.n_modes, progress=progress,
@@ -276,6 +291,24 @@ def _diagnose_from_args(args, progress):
     if dg.updated_model is None:
         return dg, None
     return dg, lambda: io.model_to_dict(dg.updated_model)
+
+
+#: the most noise-resampling draws ``--draws`` takes (each is one refit)
+MAX_DRAWS = 1000
+
+
+def _check_diagnose_options(args):
+    """The diagnose options' ranges, before any solve: one line naming the option."""
+    if not 0 <= args.draws <= MAX_DRAWS:
+        raise InputError(f"--draws must be between 0 and {MAX_DRAWS}, got {args.draws}")
+    if args.noise is not None:
+        for name, v in zip(("FREQ", "SHAPE"), args.noise):
+            if not (math.isfinite(v) and 0.0 <= v <= 0.5):
+                raise InputError(f"--noise {name}: a relative std between 0 and 0.5 (e.g. 0.005 0.03), got {v!r}")
+    if args.held_out and any(m < 1 for m in args.held_out):
+        raise InputError(f"--held-out: test modes are numbered from 1, got {min(args.held_out)}")
+    if args.n_modes is not None and args.n_modes < 1:
+        raise InputError(f"--n-modes must be >= 1, got {args.n_modes}")
 
 
 def updated_frame(frame, result):
