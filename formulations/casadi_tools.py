@@ -101,3 +101,26 @@ def ipopt_stats(solver, f_value, scale, wall, build_seconds):
     return Stats(status=status, success=bool(st.get("success", False)) or status in SUCCESS,
                  iterations=int(st.get("iter_count", -1)), seconds=float(st.get("t_wall_total", wall)),
                  build_seconds=build_seconds, objective=float(f_value) * scale)
+
+
+def ipopt_solver(name, problem, opts):
+    """``casadi.nlpsol(name, "ipopt", problem, opts)``; options IPOPT or CasADi reject (an
+    unknown name, a value of the wrong type) are an ``InputError`` naming them."""
+    from cre_nlp.errors import InputError
+
+    try:
+        return ca.nlpsol(name, "ipopt", problem, opts)
+    except RuntimeError as exc:
+        lines = [s.strip() for s in str(exc).splitlines() if s.strip()]
+        why = lines[-1] if lines else "rejected"
+        why = why.split(": ", 1)[-1] if ".cpp:" in why else why
+        raise InputError(f"--ipopt: IPOPT rejected the options: {why}") from None
+
+
+def check_status(status, options):
+    """An IPOPT status that means the options themselves were invalid -> ``InputError``."""
+    from cre_nlp.errors import InputError
+
+    if status in ("Invalid_Option", "Invalid_Problem_Definition") and options:
+        given = ", ".join(f"{k}={v}" for k, v in sorted(options.items()))
+        raise InputError(f"--ipopt {given}: IPOPT rejected the options ({status}); see IPOPT's option list")

@@ -28,7 +28,15 @@ import scipy.sparse.linalg as spla
 from cre_nlp.errors import SolverError
 
 from . import Base, Correction, Stats, stage_localization, with_values
-from .casadi_tools import Blocks, dm_sparse, ipopt_stats, nonzero_map, sparse_keys
+from .casadi_tools import (
+    Blocks,
+    check_status,
+    dm_sparse,
+    ipopt_solver,
+    ipopt_stats,
+    nonzero_map,
+    sparse_keys,
+)
 
 NAME = "cre_joint"
 
@@ -156,7 +164,8 @@ class JointNLP:
                          + ([("Kc_nz", (sK.nnz(),)), ("c_over_jscale", (1,))] if measurement == "guyan"
                             else [("Gs", (m, m))])
                          + [("inv_jscale", (1,)), ("oscale", (max(n_pairs, 1),))])
-        ip = {**IPOPT_DEFAULTS, **(ipopt_options or {})}
+        self.ipopt_options = dict(ipopt_options or {})
+        ip = {**IPOPT_DEFAULTS, **self.ipopt_options}
         opts = {"ipopt": ip, "print_time": False, "error_on_fail": False}
         self.warm_start = warm_start
         gg = ca.vertcat(*g)
@@ -177,7 +186,7 @@ class JointNLP:
         self._problem = {"x": x, "f": J, "g": gg, "p": par}
         self._warm_opts = {**opts, "ipopt": {**IPOPT_DEFAULTS, **WARM_OPTIONS, **(ipopt_options or {})}}
         self._warm_solver = None
-        self.solver = ca.nlpsol("cre_joint", "ipopt", self._problem, opts)
+        self.solver = ipopt_solver("cre_joint", self._problem, opts)
         self.n_g = int(gg.numel())
         self.Kb, self.Mb, self.dK, self.dM = Kb, Mb, dK, dM
         self.build_seconds = time.perf_counter() - t0
@@ -317,7 +326,7 @@ class JointNLP:
             call["lam_x0"] = np.zeros(self.xb.size)
         if "lam_g0" in call:
             if self._warm_solver is None:
-                self._warm_solver = ca.nlpsol("cre_joint_warm", "ipopt", self._problem, self._warm_opts)
+                self._warm_solver = ipopt_solver("cre_joint_warm", self._problem, self._warm_opts)
             solver = self._warm_solver
         t0 = time.perf_counter()
         sol = solver(**call)
@@ -327,6 +336,7 @@ class JointNLP:
             solver = self.solver
             sol = solver(**call)
         stats = ipopt_stats(solver, sol["f"], jscale, time.perf_counter() - t0, self.build_seconds)
+        check_status(stats.status, self.ipopt_options)
         xs = np.asarray(sol["x"]).ravel()
         U, V, pa = (self.xb.unpack(xs, k) for k in ("U", "V", "p"))
         if not np.all(np.isfinite(xs)):

@@ -39,7 +39,7 @@ from cre_nlp.localizer.scoring import Screener, ZoneMap, owner_slices, shortlist
 from cre_nlp.parametric import Parameter, ParametricModel, ZoneSet
 
 from . import Base, Correction, Stats, with_values
-from .casadi_tools import ipopt_stats
+from .casadi_tools import check_status, ipopt_solver, ipopt_stats
 
 NAME = "cre_reduced"
 
@@ -290,7 +290,8 @@ class ReducedNLP:
         x = ca.vertcat(ca.vec(al), ca.vec(be), p, ca.vec(s), *[ca.vec(v) for v in ya], *[ca.vec(v) for v in yb])
         par = ca.vertcat(ca.vec(um), ca.vec(Gs), inv_j, osc)
         opts = {"ipopt": {**IPOPT_DEFAULTS, **(ipopt_options or {})}, "print_time": False, "error_on_fail": False}
-        self.solver = ca.nlpsol("cre_reduced", "ipopt", {"x": x, "f": J, "g": ca.vertcat(*g), "p": par}, opts)
+        self.solver = ipopt_solver("cre_reduced", {"x": x, "f": J, "g": ca.vertcat(*g), "p": par}, opts)
+        self.ipopt_options = dict(ipopt_options or {})
         self.C = C
         self.build_seconds = time.perf_counter() - t0
 
@@ -329,6 +330,7 @@ class ReducedNLP:
         t0 = time.perf_counter()
         sol = self.solver(x0=x0, p=fixed, lbx=lbx, ubx=ubx, lbg=0, ubg=0)
         stats = ipopt_stats(self.solver, sol["f"], jscale, time.perf_counter() - t0, self.build_seconds)
+        check_status(stats.status, self.ipopt_options)
         xs = np.asarray(sol["x"]).ravel()
         al = xs[: nr * q].reshape(q, nr).T
         be = xs[nr * q: 2 * nr * q].reshape(q, nr).T

@@ -59,11 +59,8 @@ N_MODEL, N_TEST, N_UFF, N_CLI = 190, 110, 45, 40  # generated cases per kind (pl
 SENSORS = [(n, "uy") for n in (2, 3, 4, 5, 6)]
 FAILURES = ("unclear", "traceback", "hang", "silent")
 
-#: cases whose failure lives outside the files this suite guards: name -> where
-OUTSIDE = {
-    "cli --ipopt unknown key": "formulations / cli.py: IPOPT rejects the option only when the NLP is built",
-    "cli --ipopt max_iter=text": "formulations / cli.py: IPOPT rejects the option only when the NLP is built",
-}
+#: cases whose failure is known and printed rather than asserted: name -> where (none today)
+OUTSIDE = {}
 
 HUGE = ("1" + "0" * 400, "-" + "9" * 400, "1" + "0" * 5000)
 NONFINITE = ("NaN", "Infinity", "-Infinity", "1e999")
