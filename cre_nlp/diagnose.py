@@ -23,10 +23,17 @@
    written-out model, and on held-out modes: the accepted set refitted
    without a mode predicts it.
 
+A hypothesis is a finding only if its refit lowers the error it was chosen
+to lower: every stage of the update is judged after its correction (eps^q
+lowered, the stage's CRE lowered beyond the noise, frequency errors and MAC
+not clearly worse; ``cre_nlp.strategy``), and the accepted set as a whole
+must improve the written-out model's fit (``_no_gain``), or none is accepted.
+
 The verdict is ``"adequate"`` (within the noise, nothing accepted),
-``"parameter error"`` (only element parameters accepted) or ``"model-form
+``"parameter error"`` (only element parameters accepted), ``"model-form
 error"`` (an extension accepted, or an error above the noise no candidate
-explains).
+explains) or ``"no match"`` (the test does not belong to the model:
+``testdata.mismatch``; nothing is fitted).
 """
 from __future__ import annotations
 
@@ -42,7 +49,7 @@ from .extensions import apply, extend
 from .hypotheses import ELEMENT, KINDS, kind
 from .localize import localize
 from .localizer.noise import resampled
-from .strategy import Staged, update
+from .strategy import Fit, Staged, update
 from .testdata import PairingWarning, TestData, mac, pair_modes
 
 #: relative (frequency, shape) std assumed when the test states none: 0.5 % and 3 %
@@ -261,12 +268,19 @@ def _hypotheses(res, keep, std, threshold):
                                error_removed=float(picked_at.get(j, float("nan"))), accepted=True,
                                text=par.sentence(res.p[j], std.get(j)), location=_location(par)))
     taken = {h.key for h in hyps}
+    tried = {s.index: st.rejected for st in res.stages if st.rejected for s in st.selected}
     for s in (res.stages[0].scores[:10] if res.stages else ()):
         par = res.model.parameters[s.index]
         if par.key in taken:
             continue
-        why = (f", below the noise test's {100 * threshold:.1f}%" if s.removal < threshold
-               else ", but is not needed once the accepted ones are fitted")
+        if s.index in tried:
+            why = f", but its refit was rejected: {tried[s.index]}"
+        elif s.removal < threshold:
+            why = f", below the noise test's {100 * threshold:.1f}%"
+        elif keep:
+            why = ", but is not needed once the accepted ones are fitted"
+        else:
+            why = ", but was not tried: the stage's refit was rejected"
         hyps.append(Hypothesis(kind=par.kind, key=par.key, value=float(s.value_alone), unit=par.unit,
                                std=float("nan"), error_removed=float(s.removal), accepted=False,
                                text=_rejected_text(par, s) + f"; not accepted (removes {100 * s.removal:.1f}% "
@@ -324,20 +338,39 @@ def _gain(model, res, keep, accepted, held_out, r):
     return gain, updated
 
 
-def _verdict(accepted, floor, source, gain):
-    """(verdict, its text) from the accepted hypotheses and the error against the noise floor."""
+def _no_gain(gain, freq_std):
+    """Why the accepted set does not improve the written-out model's fit (a phrase), or None:
+    eps^q must fall, and the frequency errors and MAC must not get clearly worse (``Fit.worse``)."""
+    (e0, e1), (f0, f1), (m0, m1) = gain["global_error"], gain["max_abs_frequency_error_pct"], gain["min_mac"]
+    if not e1 < e0:
+        return f"the corrected model's eps^q is {e1:.4g}, not below the model's {e0:.4g}"
+    return Fit(f0, m0).worse(Fit(f1, m1), freq_std)
+
+
+def _verdict(accepted, floor, source, gain, res, why=None):
+    """(verdict, its text) from the accepted hypotheses and the error against the noise floor;
+    ``why``: why the accepted set was dropped (``_no_gain``), if it was."""
     eps_before, eps_after = gain["global_error"]
     floor_max = floor.eps_threshold if floor is not None else 0.0
+    if res.mismatch is not None:
+        return "no match", f"{res.mismatch[0].upper()}{res.mismatch[1:]}; no hypothesis was fitted."
+    rejected = any(st.rejected for st in res.stages)
     if not accepted:
-        if (floor is not None and eps_before <= floor_max) or eps_before <= 1e-6:
+        if not (rejected or why) and ((floor is not None and eps_before <= floor_max) or eps_before <= 1e-6):
             vt = (f"The model is adequate within the {source} noise: eps^q = {eps_before:.3g}, while noise alone "
                   f"gives {floor.eps:.3g} (median; {floor_max:.3g} at its 99 % level)" if floor is not None else
                   f"The model reproduces the data: eps^q = {eps_before:.3g}")
             return "adequate", vt + "; no hypothesis beats the noise."
+        noise = f", noise alone gives {floor.eps:.3g}" if floor is not None else ""
+        if why or rejected:
+            reason = f"the fitted hypotheses were dropped: {why}" if why else res.stop_reason
+            return "model-form error", (
+                f"No hypothesis is accepted: {reason}. The error (eps^q = {eps_before:.3g}{noise}) is not explained "
+                f"by the candidates (check geometry, boundary conditions, mass distribution).")
         return "model-form error", (
-            f"The error (eps^q = {eps_before:.3g}" + (f", noise alone gives {floor.eps:.3g}" if floor is not None else "")
-            + ") is above the noise, but no candidate hypothesis explains it: the model's form is wrong "
-              "in a way not among the candidates (check geometry, boundary conditions, mass distribution).")
+            f"The error (eps^q = {eps_before:.3g}{noise}) is above the noise, but no candidate hypothesis explains it: "
+            f"the model's form is wrong in a way not among the candidates (check geometry, boundary conditions, "
+            f"mass distribution).")
     verdict = "parameter error" if all(h.kind_type.is_factor for h in accepted) else "model-form error"
     what = "; ".join(h.text for h in accepted)
     return verdict, (f"{'Parameter' if verdict == 'parameter error' else 'Model-form'} error: {what}. "
@@ -389,7 +422,13 @@ def diagnose(model, test, kinds=KINDS, strategy=None, noise=None, held_out="auto
     hyps = _hypotheses(res, keep, std, threshold)
     accepted = [h for h in hyps if h.accepted]
     gain, updated = _gain(model, res, keep, accepted, held_out, r)
-    verdict, vt = _verdict(accepted, floor, source, gain)
+    why = _no_gain(gain, noise_used[0]) if accepted else None
+    if why is not None:  # the accepted set does not improve the fit: no finding
+        say(f"the accepted hypotheses are dropped: {why}")
+        hyps = [replace(h, accepted=False, text=f"{h.text}; not accepted: {why}") if h.accepted else h for h in hyps]
+        accepted = []
+        gain, updated = _gain(model, res, [], accepted, held_out, r)
+    verdict, vt = _verdict(accepted, floor, source, gain, res, why)
     say(f"verdict: {verdict}")
     return Diagnosis(model=model, test=test, result=res, noise=noise_used, noise_source=source, noise_floor=floor,
                      verdict=verdict, verdict_text=vt, hypotheses=tuple(hyps), gain=gain, updated_model=updated,

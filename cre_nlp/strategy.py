@@ -8,8 +8,19 @@ Each stage (paper, "Updating Finite Element Models"):
 3. correction: ``formulation.correct`` of a registered formulation
    (``formulations``; default the joint CasADi/IPOPT NLP over (u_i, v_i, p),
    ``cre_joint``) with every parameter selected so far free;
-4. stop when eps^q is below the data's accuracy, when no candidate removes
+4. relocalize and judge the stage (``_judge``): its correction is kept only if
+   it lowers eps^q, removes from the stage objective E^2 what the selection
+   expected of it (``KEEP_SHARE``; always beyond the noise floor on noisy
+   data) and makes neither the paired frequency errors nor the paired MAC
+   clearly worse; otherwise its parameters are reverted and the loop stops
+   saying why;
+5. stop when eps^q is below the data's accuracy, when no candidate removes
    more than the noise alone would (noise floor), or after max_stages.
+
+Before any stage, the test is checked against itself and the model
+(``testdata.check_modes``, ``check_order``, ``mismatch``): a test that does
+not belong to the model is said so, and nothing is fitted.  A correction that
+fails (solver status, non-finite values) raises ``SolverError``.
 """
 from __future__ import annotations
 
@@ -20,11 +31,39 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import InputError
+from .errors import InputError, SolverError
 from .localize import check_r, measurement_norm
 from .localizer import SELECTIONS, Localizer
 from .localizer.noise import NoiseFloor, with_relative_std
-from .testdata import PairingWarning, TestData, pair_modes
+from .testdata import (
+    PairingWarning,
+    TestData,
+    check_modes,
+    check_order,
+    mac,
+    mismatch,
+    pair_modes,
+)
+
+#: A stage's correction is kept only if the share of the stage objective E^2 it removes (at
+#: the stage's measurement norm, as the selection scored it) is at least this fraction of
+#: what the selection expects of the stage: the share removed at the correction's start (the
+#: picks at their best factors alone, or the sparse refit), and never less than the
+#: selection's bar (``min_gain``, or what the best candidate removes from noise alone).  The
+#: correction starts there, so it removes at least as much, up to what the selection ignores
+#: (the orthogonality constraints, the solver's tolerance): measured on the hidden-effect
+#: benchmarks (cantilever and portal, exact and 0.5 % / 3 % noise) the removal was 1.00 to
+#: 1.02 times the greedy pick's score.  A correction far below it is not the one that was
+#: selected (a solve that stopped early or on a wrong optimum).
+KEEP_SHARE = 0.9
+#: ... and if the largest paired |frequency error| grows by no more than the largest of
+#: FREQUENCY_SLACK percentage points, 3 frequency std (stated or assumed) and FREQUENCY_GROWTH
+#: of its value (on the same benchmarks no kept stage raised it)
+FREQUENCY_SLACK = 1.0
+FREQUENCY_GROWTH = 0.1
+#: ... and if the lowest paired MAC falls by no more than this (the largest fall measured on
+#: the same benchmarks was 0.013, portal with two effects, its first stage)
+MAC_SLACK = 0.05
 
 
 @dataclass(frozen=True)
@@ -116,6 +155,7 @@ class Stage:
     solver: object  # formulations.Stats or None
     equilibrium_residual: float
     orthogonality_residual: float
+    rejected: str | None = None  # why the correction was reverted (then p_after is p_before), or None
 
 
 @dataclass(frozen=True)
@@ -138,6 +178,7 @@ class UpdateResult:
     refs: dict = field(default_factory=dict)  # spring nominals of the last working model (localizer.working)
     formulation: str = "cre_joint"
     selection: str = "greedy"  # the selection the stages ran ("auto" resolved)
+    mismatch: str | None = None  # why the test does not belong to the model (nothing fitted), or None
 
     # ------------------------------------------------------------ numbers
     @property
@@ -246,7 +287,10 @@ def _noise_floor(loc, pm, test, settings, say):
 
 
 def _correct(loc, form, plan, r, settings, ipopt_options, t, say):
-    """The stage's correction through ``form.correct``: (p after, stats, residuals)."""
+    """The stage's correction through ``form.correct``: (p after, the Correction).
+    A failed solve or non-finite parameters raise ``SolverError``."""
+    from formulations import failure_hint
+
     pm, test = loc.pm, loc.test
     w = loc.working(plan.active, plan.refs)
     act_w = w.indices(plan.active)
@@ -257,16 +301,148 @@ def _correct(loc, form, plan, r, settings, ipopt_options, t, say):
     sol = form.correct(w.model, test, act_w, q0, r, w.bounds(settings.bounds)[act_w], L=L,
                        ipopt_options=ipopt_options, near_solution=plan.near_solution, scale=plan.L.objective)
     st = sol.stats
+    values = (1 + np.asarray(sol.p_active, float)) * w.ref[act_w] - 1
     say(f"  {form.name}: {st.status}, {st.iterations} iterations, {st.seconds:.2f} s; "
         + ", ".join(f"{pm.parameters[j].key}: {_value_text(pm.parameters[j], 1 + v)}"
-                    for j, v in zip(plan.active, (1 + sol.p_active) * w.ref[act_w] - 1)))
+                    for j, v in zip(plan.active, values)))
     if not st.success:
-        warnings.warn(f"stage {t + 1}: {form.name} did not converge ({st.status}); the stage's "
-                      f"parameters are kept from the selection", RuntimeWarning, stacklevel=3)
-        return np.array(plan.p_start, float), sol
+        raise SolverError(f"stage {t + 1}: the correction ({form.name}) failed after {st.iterations} iterations: "
+                          f"{failure_hint(st.status)}; no finding is drawn from it", st.status)
+    if not np.all(np.isfinite(values)):
+        raise SolverError(f"stage {t + 1}: the correction ({form.name}) returned non-finite parameters: "
+                          f"{failure_hint('Invalid_Number_Detected')}", st.status)
     q = q0.copy()
     q[act_w] = sol.p_active
     return w.full(q, plan.p_start), sol
+
+
+@dataclass(frozen=True)
+class Fit:
+    """How the model at some parameters fits the test: the largest paired |frequency
+    error| (%) and the lowest paired MAC."""
+
+    max_error: float
+    min_mac: float
+
+    @classmethod
+    def of(cls, test, modes, sensor_idx, what):
+        """The fit of ``modes`` (``what`` names them in a ``SolverError`` if non-finite)."""
+        f, phi = modes.freq, modes.phi[sensor_idx, :]
+        if not (np.all(np.isfinite(f)) and np.all(np.isfinite(phi))):
+            from formulations import failure_hint
+
+            raise SolverError(f"{what}: non-finite frequencies or shapes: {failure_hint('Invalid_Number_Detected')}",
+                              "non-finite modes")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", PairingWarning)
+            pr = pair_modes(test.shapes, phi, warn=False)
+        err = 100.0 * (f[pr.fe] - test.freq) / test.freq
+        return cls(float(np.max(np.abs(err))), float(np.min(np.diag(mac(test.shapes, phi[:, pr.fe])))))
+
+    def worse(self, after, freq_std):
+        """Why ``after`` fits clearly worse than this fit (a phrase), or None."""
+        slack = max(FREQUENCY_SLACK, 300.0 * freq_std, FREQUENCY_GROWTH * self.max_error)
+        if after.max_error > self.max_error + slack:
+            return (f"it raised the largest frequency error from {self.max_error:.3g}% to {after.max_error:.3g}% "
+                    f"(by more than {slack:.2g} points)")
+        if after.min_mac < self.min_mac - MAC_SLACK:
+            return f"it lowered the lowest MAC from {self.min_mac:.4f} to {after.min_mac:.4f}"
+        return None
+
+
+def _freq_std(test, settings):
+    """Relative frequency std of the data: stated, else assumed, else 0."""
+    if test.freq_std is not None:
+        return float(np.median(test.freq_std / test.freq))
+    return float(settings.assumed_noise[0]) if settings.assumed_noise else 0.0
+
+
+def _judge(loc, L, fit, p, active, plan, r, need, n_fe, t, say):
+    """Relocalize after stage t's correction and judge it: (localization, fit, why it is
+    rejected or None).  It must remove at least ``KEEP_SHARE`` of what the selection
+    expects (the stage objective E^2 at the stage's measurement norm, removed at the
+    correction's start ``plan.p_start``, and never less than ``need``), must not raise
+    eps^q, and must not make the frequency errors or the MAC clearly worse (``Fit.worse``)."""
+    refs = plan.refs
+    start = loc.localize(plan.p_start, plan.active, refs, r, G=L.G)
+    bar = min(max(need, 1.0 - start.objective / L.objective), 1.0)
+    L1 = loc.localize(p, active, refs, r)
+    same_norm = loc.localize(p, active, refs, r, G=L.G)
+    w = loc.working(active, refs)
+    fit1 = Fit.of(loc.test, w.model.modes(n_fe, p=w.p(p)), L1.sensor_idx, f"stage {t + 1}: the corrected model")
+    removal = 1.0 - same_norm.objective / L.objective
+    removal = removal if np.isfinite(removal) and np.isfinite(L1.eps) else -np.inf
+    say(f"  check: E^2 {L.objective:.4g} -> {same_norm.objective:.4g} ({100 * removal:.1f}% removed, "
+        f"{100 * bar:.1f}% selected for); eps^q {L.eps:.4g} -> {L1.eps:.4g}; largest frequency error "
+        f"{fit.max_error:.3g}% -> {fit1.max_error:.3g}%; lowest MAC {fit.min_mac:.4f} -> {fit1.min_mac:.4f}")
+    why = fit.worse(fit1, _freq_std(loc.test, loc.settings))
+    if not L1.eps < L.eps:
+        why = f"it raised eps^q from {L.eps:.4g} to {L1.eps:.4g}"
+    elif not removal >= KEEP_SHARE * bar:
+        why = (f"it removed {100 * removal:.1f}% of the stage's error E^2, where the selection required "
+               f"{100 * bar:.1f}% (beyond the noise; at least {100 * KEEP_SHARE:.0f}% of that must be realized)")
+    return L1, fit1, why
+
+
+@dataclass
+class _Loop:
+    """The state of the staged loop: parameters, their working model, the stages so far."""
+
+    p: np.ndarray
+    fit: Fit
+    active: tuple = ()
+    refs: dict = field(default_factory=dict)
+    stages: list = field(default_factory=list)
+    ahead: object = None  # the localization at p (at the r it was made with), or None
+
+    def localization(self, loc, r):
+        L, self.ahead = self.ahead, None
+        return L if L is not None and L.r == r else loc.localize(self.p, self.active, self.refs, r)
+
+    def halt(self, t, r, L, scores=()):
+        """Record a stage that corrects nothing."""
+        self.stages.append(Stage(t + 1, r, L, tuple(scores), (), self.active, self.p.copy(), self.p.copy(), None,
+                                 float("nan"), float("nan")))
+
+
+def _stages(loc, form, run, need, ipopt_options, n_fe, say):
+    """The staged cycle on ``run`` (a ``_Loop``, advanced in place); returns the stop reason."""
+    settings, pm = loc.settings, loc.pm
+    eps_tol = settings.eps_tol
+    for t in range(settings.max_stages):
+        r = settings.r_at(t)
+        L = run.localization(loc, r)
+        say(f"stage {t + 1}: r = {r:g}, eps^q = {L.eps:.4g} (localization {L.seconds:.2f} s)")
+        if not np.isfinite(L.eps):
+            from formulations import failure_hint
+
+            raise SolverError(f"stage {t + 1}: the localization gave eps^q = {L.eps}: "
+                              f"{failure_hint('Invalid_Number_Detected')}", "non-finite localization")
+        eps_tol = max(1e-3 * L.eps, 1e-12) if eps_tol is None else eps_tol  # exact data: round-off
+        if L.eps <= eps_tol:
+            run.halt(t, r, L)
+            return f"eps^q = {L.eps:.3g} is below the data's accuracy ({eps_tol:.3g})"
+        plan = loc.plan(L, run.p, run.active, run.refs, need, eps_tol, say)
+        if plan.stop is not None:
+            run.halt(t, r, L, plan.scores)
+            return plan.stop
+        for s in plan.picked:
+            say(f"  selected {pm.parameters[s.index].text}: {s.reason}")
+        p, sol = _correct(loc, form, plan, r, settings, ipopt_options, t, say)
+        # a parameter the correction left unchanged explains nothing: free it no more
+        dropped = [j for j in plan.active if abs(p[j]) < 1e-4 and not pm.parameters[j].hyp.is_spring]
+        p[dropped] = 0.0
+        active = tuple(j for j in plan.active if j not in dropped)
+        L1, fit, why = _judge(loc, L, run.fit, p, active, plan, r, need, n_fe, t, say)
+        stage = Stage(t + 1, r, L, plan.scores, plan.picked, active, run.p.copy(), p.copy(), sol.stats,
+                      sol.equilibrium_residual, sol.orthogonality_residual)
+        if why is not None:
+            names = ", ".join(pm.parameters[s.index].text for s in plan.picked) or "no new parameter"
+            run.stages.append(dataclasses.replace(stage, p_after=run.p.copy(), rejected=why))
+            return f"stage {t + 1}'s correction (freeing {names}) was rejected and reverted: {why}"
+        run.stages.append(stage)
+        run.p, run.active, run.refs, run.fit, run.ahead = p, active, plan.refs, fit, L1
+    return f"reached max_stages = {settings.max_stages}"
 
 
 def update(model, test, strategy=None, candidates=None, progress=None, ipopt_options=None, formulation=None,
@@ -279,6 +455,10 @@ def update(model, test, strategy=None, candidates=None, progress=None, ipopt_opt
     registry's default, ``cre_joint``), a registered name or a formulation
     object (``formulations.resolve``); it corrects every stage.
     ``noise_floor_draws`` overrides ``strategy.noise_floor_draws`` (0: no noise floor).
+    Test data that are not internally consistent raise ``InputError``
+    (``testdata.check_modes``, ``check_order``); a test that does not belong to
+    the model (``testdata.mismatch``) is fitted not at all and says so in
+    ``stop_reason`` and ``mismatch``; a failed correction raises ``SolverError``.
     """
     from formulations import resolve
 
@@ -289,46 +469,31 @@ def update(model, test, strategy=None, candidates=None, progress=None, ipopt_opt
     say = progress or (lambda s: None)
     loc = Localizer(pm, test, settings, form)
     n_fe = _n_fe(pm, test)
+    check_modes(test)
     w0 = loc.working((), {})
     idx_w0 = w0.model.sensor_index(test.sensors, test.source)
     initial_modes = w0.model.modes(n_fe)
+    fit = Fit.of(test, initial_modes, idx_w0, "the initial model")
     initial_pairing = pair_modes(test.shapes, initial_modes.phi[idx_w0, :])
-    floor = _noise_floor(loc, pm, test, settings, say)
-    need = settings.min_gain if floor is None else max(settings.min_gain, floor.removal)
-    p, active, refs, stages = np.zeros(pm.n_params), (), {}, []
-    eps_tol, stop = settings.eps_tol, f"reached max_stages = {settings.max_stages}"
-    for t in range(settings.max_stages):
-        r = settings.r_at(t)
-        L = loc.localize(p, active, refs, r)
-        say(f"stage {t + 1}: r = {r:g}, eps^q = {L.eps:.4g} (localization {L.seconds:.2f} s)")
-        eps_tol = max(1e-3 * L.eps, 1e-12) if eps_tol is None else eps_tol  # exact data: round-off
-        if L.eps <= eps_tol:
-            stop = f"eps^q = {L.eps:.3g} is below the data's accuracy ({eps_tol:.3g})"
-            stages.append(Stage(t + 1, r, L, (), (), active, p.copy(), p.copy(), None, float("nan"), float("nan")))
-            break
-        plan = loc.plan(L, p, active, refs, need, eps_tol, say)
-        if plan.stop is not None:
-            stop = plan.stop
-            stages.append(Stage(t + 1, r, L, plan.scores, (), active, p.copy(), p.copy(), None,
-                                float("nan"), float("nan")))
-            break
-        for s in plan.picked:
-            say(f"  selected {pm.parameters[s.index].text}: {s.reason}")
-        p_before, refs = p.copy(), plan.refs
-        p, sol = _correct(loc, form, plan, r, settings, ipopt_options, t, say)
-        # a parameter the correction left unchanged explains nothing: free it no more
-        dropped = [j for j in plan.active if abs(p[j]) < 1e-4 and not pm.parameters[j].hyp.is_spring]
-        p[dropped] = 0.0
-        active = tuple(j for j in plan.active if j not in dropped)
-        stages.append(Stage(t + 1, r, L, plan.scores, plan.picked, active, p_before, p.copy(), sol.stats,
-                            sol.equilibrium_residual, sol.orthogonality_residual))
-    return _result(loc, form, stages, p, active, refs, floor, stop, n_fe, initial_modes, initial_pairing, idx_w0,
-                   t_start, say)
+    check_order(test, initial_pairing)
+    run = _Loop(p=np.zeros(pm.n_params), fit=fit)
+    why = mismatch(test, initial_modes.freq[initial_pairing.fe], initial_pairing)
+    if why is not None:
+        say(why)
+        run.halt(0, settings.r_at(0), loc.localize(run.p, (), {}, settings.r_at(0)))
+        floor, stop = None, why
+    else:
+        floor = _noise_floor(loc, pm, test, settings, say)
+        need = settings.min_gain if floor is None else max(settings.min_gain, floor.removal)
+        stop = _stages(loc, form, run, need, ipopt_options, n_fe, say)
+    return _result(loc, form, run, floor, stop, n_fe, initial_modes, initial_pairing, idx_w0, t_start, say,
+                   mismatch=why)
 
 
-def _result(loc, form, stages, p, active, refs, floor, stop, n_fe, initial_modes, initial_pairing, idx_w0,
-            t_start, say):
+def _result(loc, form, run, floor, stop, n_fe, initial_modes, initial_pairing, idx_w0, t_start, say,
+            mismatch=None):
     pm, test, settings = loc.pm, loc.test, loc.settings
+    stages, p, active, refs = run.stages, run.p, run.active, run.refs
     final = loc.localize(p, active, refs, stages[-1].r if stages else settings.r_at(0))
     wf = loc.working(active, refs)
     updated_modes = wf.model.modes(n_fe, p=wf.p(p))
@@ -341,7 +506,7 @@ def _result(loc, form, stages, p, active, refs, floor, stop, n_fe, initial_modes
                         initial_pairing=initial_pairing, updated_pairing=updated_pairing,
                         noise_floor=floor, stop_reason=stop, seconds=time.perf_counter() - t_start,
                         initial_sensor_idx=idx_w0, active=tuple(active), refs=dict(refs), formulation=form.name,
-                        selection=loc.selection)
+                        selection=loc.selection, mismatch=mismatch)
 
 
 def _value_text(par, factor):

@@ -4,6 +4,12 @@ Shapes are arrays ``(n_sensors, n_modes)`` in any scale and sign.  MAC,
 frequency errors and the pairing of test modes to FE modes live here too, as
 does ``simulate_test`` (the "measured" modes of a simulated real structure,
 with the paper's multiplicative noise).
+
+Before anything is fitted the test is checked against itself (``check_modes``:
+distinct modes, enough sensors to tell them apart) and against the model
+(``check_order``: frequencies in the order the shapes pair; ``mismatch``: the
+test belongs to this model at all).  The thresholds are stated where they are
+defined.
 """
 from __future__ import annotations
 
@@ -21,6 +27,36 @@ from .errors import InputError
 #: standard deviations 0.02 and 0.10, independent per frequency / component.
 PAPER_NOISE = (0.02, 0.10)
 MODERATE_NOISE = (0.005, 0.03)
+
+#: Two test modes apart in frequency (by more than ``ORDER_RATIO``) whose shapes have a MAC
+#: above this at the sensors cannot be told apart: it is 1 - ``pair_modes``' ambiguity gap
+#: (0.1), so either could pair with the same FE mode.  Distinct modes stay well below it: the
+#: largest off-diagonal auto-MAC measured was 0.20 on the cantilever (7 sensors, 5 modes,
+#: 2 % / 10 % noise, 5 seeds), 0.11 on the portal frame and 0.52 on the measured footbridge.
+#: Close modes (within ``ORDER_RATIO``) are a nearly repeated pair whose shapes mix with any
+#: change of the structure: the truss's modes 8 and 9, 0.4 % apart, reach a MAC of 0.94 (78
+#: sensors, an element's I halved, 2 % / 10 % noise, largest of 150 seeds), and are valid
+#: data.  Above SAME_SHAPE_MAC any two modes are one shape given twice.
+DISTINCT_MAC = 0.9
+SAME_SHAPE_MAC = 0.99
+#: Two test frequencies closer than this (relative) are one value given twice: identified
+#: frequencies of distinct modes differ in far more digits than that.
+SAME_FREQUENCY = 1e-6
+#: Test frequencies out of increasing order while the shapes pair with the model's modes in
+#: order: a warning within this ratio (noise can reorder close modes: at 2 % noise the
+#: portal frame's modes 3 and 4, 4 to 18 % apart with its hidden effects, came within 0.1 %
+#: of each other), an error beyond it (the frequencies were given to the wrong shapes).
+ORDER_RATIO = 1.05
+#: The test does not belong to the model when every paired frequency is off by more than
+#: this factor: a factor 3 in frequency is 9 in the stiffness-to-mass ratio of the whole
+#: structure, about the default upper factor bound (10) applied everywhere -- no local
+#: correction, but units (rad/s given as Hz is 6.3), the material or another structure.
+FREQUENCY_RATIO = 3.0
+#: ... or when more than half of the test modes pair with no model mode at a MAC of at least
+#: this (``pair_modes``' low-MAC level) within that factor in frequency: the shapes then do
+#: not describe this model's modes (random shapes at 7 sensors still reach a MAC of 0.5 with
+#: some of 10 FE modes, but at the frequency of another mode).
+LOW_MAC = 0.5
 
 
 class PairingWarning(UserWarning):
@@ -153,6 +189,99 @@ def pair_modes(test_shapes, fe_shapes, ambiguous_gap=0.1, low_mac=0.5, warn=True
         for s in msgs:
             warnings.warn(s, PairingWarning, stacklevel=2)
     return Pairing(fe=fe, mac=paired, mac_matrix=m, messages=tuple(msgs))
+
+
+def _pairs(n):
+    return [(i, j) for i in range(n) for j in range(i + 1, n)]
+
+
+def check_modes(test):
+    """Raise ``InputError`` naming the modes if the test's modes are not distinct.
+
+    Fewer sensors than modes (the shapes' rank is below the number of modes),
+    two modes with the same frequency (``SAME_FREQUENCY``), or with the same
+    shape (MAC above ``SAME_SHAPE_MAC``), or apart in frequency with shapes the
+    sensors cannot tell apart (MAC above ``DISTINCT_MAC``).  Shapes linearly
+    dependent at the sensors although pairwise distinct only warn
+    (``PairingWarning``): each mode is fitted on its own and pairs by its own
+    MAC; the cantilever's 20 modes at 20 sensors (15 of them uy, for 17 bending
+    modes) are dependent and are updated exactly."""
+    src, n, n_s, f = test.source, test.n_modes, len(test.sensors), test.freq
+    if n > 1 and n_s < n:
+        raise InputError(f"{src}: {n} modes but {n_s} sensor{'s' if n_s > 1 else ''}: the shapes cannot tell modes "
+                         f"1-{n} apart (their rank is at most {n_s}); give at least {n} sensors or fewer modes")
+    auto = mac(test.shapes, test.shapes)
+    for i, j in _pairs(n):
+        same_f = abs(f[i] - f[j]) <= SAME_FREQUENCY * max(f[i], f[j])
+        apart = max(f[i], f[j]) > ORDER_RATIO * min(f[i], f[j])
+        if same_f or auto[i, j] > (DISTINCT_MAC if apart else SAME_SHAPE_MAC):
+            raise InputError(f"{src}: " + _not_distinct(i, j, f, auto[i, j], same_f))
+    u = test.shapes / np.linalg.norm(test.shapes, axis=0)
+    _, sv, vt = np.linalg.svd(u, full_matrices=False)
+    if sv[-1] < 1e-8 * sv[0]:  # pairwise distinct, so MAC pairing still works: a warning
+        dep = [str(k + 1) for k in np.flatnonzero(np.abs(vt[-1]) > 0.1)]
+        warnings.warn(f"{src}: the shapes of modes {', '.join(dep)} are linearly dependent at the sensors (each "
+                      f"pair is distinct); more sensors would tell these modes apart better", PairingWarning,
+                      stacklevel=2)
+
+
+def _not_distinct(i, j, f, m, same_f):
+    modes = f"modes {i + 1} and {j + 1}"
+    if same_f and m > SAME_SHAPE_MAC:
+        return f"mode {j + 1} repeats mode {i + 1} (same frequency {f[i]:.6g} Hz, shape MAC {m:.4f}): a mode given twice"
+    if same_f:
+        return (f"{modes} have the same frequency ({f[i]:.6g} Hz): a frequency given to two modes; each mode needs "
+                f"its own identified frequency")
+    if m > SAME_SHAPE_MAC:
+        return (f"{modes} have the same shape at the sensors (MAC {m:.4f}, frequencies {f[i]:.6g} and {f[j]:.6g} Hz): "
+                f"a shape given to two modes")
+    return (f"the sensors cannot tell {modes} apart ({f[i]:.6g} and {f[j]:.6g} Hz; MAC {m:.3f} between their shapes, "
+            f"above {DISTINCT_MAC}); add sensors where the two differ, or drop one of them")
+
+
+def check_order(test, pairing):
+    """Frequencies against the shapes' order: for test modes i < j with f_i > f_j whose
+    shapes pair with FE modes in the order i, j (both at MAC >= ``LOW_MAC``), the
+    frequencies were given to the wrong shapes.  ``InputError`` naming the modes when
+    f_i / f_j > ``ORDER_RATIO``, else a ``PairingWarning``."""
+    f, fe, ok = test.freq, pairing.fe, pairing.mac >= LOW_MAC
+    for i, j in _pairs(test.n_modes):
+        if f[i] > f[j] and fe[i] < fe[j] and ok[i] and ok[j]:
+            msg = (f"test modes {i + 1} and {j + 1}: frequency {f[i]:.6g} Hz before {f[j]:.6g} Hz, while their "
+                   f"shapes pair with FE modes {fe[i] + 1} and {fe[j] + 1} in that order: frequencies swapped "
+                   f"between the modes? List the modes by increasing frequency, each with its own shape")
+            if f[i] > ORDER_RATIO * f[j]:
+                raise InputError(f"{test.source}: {msg}")
+            warnings.warn(msg, PairingWarning, stacklevel=2)
+
+
+def mismatch(test, f_model, pairing):
+    """Why the test does not belong to the model (one sentence with the checks), or None.
+
+    ``f_model``: the model's frequencies of the paired FE modes.  A test mode
+    *matches* when it pairs at a MAC of at least ``LOW_MAC`` with a model mode
+    whose frequency is within a factor ``FREQUENCY_RATIO`` of its own.  The test
+    does not belong to the model when every frequency ratio is outside that
+    range, or when more than half of its modes match nothing."""
+    f_model = np.asarray(f_model, float)
+    ratio = test.freq / f_model
+    far = (ratio > FREQUENCY_RATIO) | (ratio < 1.0 / FREQUENCY_RATIO)
+    unmatched = far | (pairing.mac < LOW_MAC)
+    checks = (f"checks: test/model frequency ratio {ratio.min():.3g} to {ratio.max():.3g} (outside 1/{FREQUENCY_RATIO:g}"
+              f" to {FREQUENCY_RATIO:g} for {int(far.sum())} of {test.n_modes} modes), paired MAC "
+              f"{pairing.mac.min():.2f} to {pairing.mac.max():.2f} (below {LOW_MAC:g} for "
+              f"{int(np.sum(pairing.mac < LOW_MAC))})")
+    if far.all():
+        return (f"the test does not match this model: the test frequencies are {np.median(ratio):.3g}x the model's "
+                f"(mode 1: {test.freq[0]:.4g} Hz against {f_model[0]:.4g} Hz), which no local correction explains "
+                f"(check the units, the material, the structure); {checks}")
+    if unmatched.sum() > test.n_modes / 2:
+        k = int(np.flatnonzero(unmatched)[0])
+        return (f"the test does not match this model: {int(unmatched.sum())} of its {test.n_modes} modes pair with no "
+                f"model mode at MAC >= {LOW_MAC:g} within a factor {FREQUENCY_RATIO:g} in frequency (mode {k + 1}, "
+                f"{test.freq[k]:.4g} Hz: FE mode {pairing.fe[k] + 1} at {f_model[k]:.4g} Hz, MAC {pairing.mac[k]:.2f}); "
+                f"check the sensors' nodes and directions, and that the test is of this structure; {checks}")
+    return None
 
 
 def simulate_test(model, sensors, n_modes, noise=(0.0, 0.0), seed=0, p=None, mode_list=None):

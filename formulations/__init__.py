@@ -61,10 +61,35 @@ class Stats:
     build_seconds: float = 0.0
     objective: float = float("nan")
 
+    @property
+    def hint(self):
+        """What to check if the correction failed (``failure_hint``), or None."""
+        return None if self.success else failure_hint(self.status)
+
     def to_dict(self):
         return {"status": self.status, "success": self.success, "iterations": self.iterations,
                 "seconds": round(self.seconds, 4), "build_seconds": round(self.build_seconds, 4),
                 "objective": self.objective}
+
+
+#: what to check when a correction ends with one of these statuses (IPOPT's names)
+HINTS = {
+    "Invalid_Number_Detected": "non-finite values in the model or data: check the input's magnitudes",
+    "Maximum_Iterations_Exceeded": ("too many modes for the data, or a poorly scaled model: try fewer modes or "
+                                    "--ipopt max_iter=..."),
+    "Maximum_CpuTime_Exceeded": "the solve ran out of time: try fewer modes or --ipopt max_cpu_time=...",
+    "Restoration_Failed": "check the parameter bounds",
+    "Infeasible_Problem_Detected": "check the parameter bounds",
+    "Diverging_Iterates": "a poorly scaled model, or parameters running to their bounds: check the parameter bounds",
+    "Not_Enough_Degrees_Of_Freedom": "more constraints than unknowns: try fewer modes",
+}
+#: the hint of a status not in HINTS (the other formulations' own statuses among them)
+DEFAULT_HINT = "the correction did not converge: try fewer modes, other parameter bounds or --ipopt options"
+
+
+def failure_hint(status):
+    """What to check after a correction that ended with ``status``."""
+    return HINTS.get(str(status), DEFAULT_HINT)
 
 
 @dataclass(frozen=True)
