@@ -41,6 +41,7 @@ import csv
 import errno
 import glob
 import importlib.util
+import io
 import itertools
 import json
 import math
@@ -48,7 +49,6 @@ import os
 import signal
 import socket
 import sys
-import tempfile
 import threading
 import time
 import traceback
@@ -295,41 +295,20 @@ def _append(out_dir, row):
         os.close(fd)
 
 
-def _umask():
-    try:
-        with open("/proc/self/status", encoding="ascii") as fh:
-            for line in fh:
-                if line.startswith("Umask:"):
-                    return int(line.split()[1], 8)
-    except (OSError, ValueError):
-        pass
-    return 0o022
-
-
 def _write_atomically(path, write, binary=False):
-    """Write ``path`` through a temporary file of a unique name in its folder, then
-    ``os.replace``: a reader sees the old file or the new one, and two writers never
-    share a temporary file.  ``write(fh)`` writes the content."""
-    folder, name = os.path.split(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=folder or ".")
-    try:
-        with open(fd, "wb") if binary else open(fd, "w", newline="", encoding="utf-8") as fh:
-            write(fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        try:
-            mode = os.stat(path).st_mode & 0o7777
-        except FileNotFoundError:
-            mode = 0o666 & ~_umask()
-        os.chmod(tmp, mode)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-    return path
+    """Write ``path`` whole or not at all (``outputs.atomic_write``: a temporary file of a
+    unique name in its folder, then ``os.replace``): a reader sees the old file or the new
+    one, and two writers never share a temporary file.  ``write(fh)`` writes the content,
+    to a text file (UTF-8, newlines as written) unless ``binary``."""
+    from .outputs import atomic_write
+
+    def text(fh):
+        wrapper = io.TextIOWrapper(fh, encoding="utf-8", newline="")
+        write(wrapper)
+        wrapper.flush()
+        wrapper.detach()
+
+    return atomic_write(path, write if binary else text, os.path.basename(path))
 
 
 def write_csv(out_dir, rows, axes=()):

@@ -442,7 +442,7 @@ def test_a_failed_rewrite_keeps_the_old_table(tmp_path, monkeypatch):
             raise OSError(28, "No space left on device")
 
     monkeypatch.setattr(csv, "DictWriter", Full)
-    with pytest.raises(OSError, match="No space left"):
+    with pytest.raises(InputError, match=r"results\.csv: cannot write results\.csv: No space left"):
         write_csv(str(tmp_path), [{"key": "k2", "a": 2}], ["a"])
     assert (tmp_path / "results.csv").read_bytes() == before and os.listdir(tmp_path) == ["results.csv"]
 
