@@ -49,7 +49,7 @@ from .extensions import apply, extend
 from .hypotheses import ELEMENT, KINDS, kind
 from .localize import localize
 from .localizer.noise import resampled
-from .strategy import Fit, Staged, update
+from .strategy import EPS_SLACK, Fit, Staged, update
 from .testdata import PairingWarning, TestData, mac, pair_modes
 
 #: relative (frequency, shape) std assumed when the test states none: 0.5 % and 3 %
@@ -340,10 +340,11 @@ def _gain(model, res, keep, accepted, held_out, r):
 
 def _no_gain(gain, freq_std):
     """Why the accepted set does not improve the written-out model's fit (a phrase), or None:
-    eps^q must fall, and the frequency errors and MAC must not get clearly worse (``Fit.worse``)."""
+    eps^q must not rise (beyond ``strategy.EPS_SLACK`` of it, as for a stage), and the
+    frequency errors and MAC must not get clearly worse (``Fit.worse``)."""
     (e0, e1), (f0, f1), (m0, m1) = gain["global_error"], gain["max_abs_frequency_error_pct"], gain["min_mac"]
-    if not e1 < e0:
-        return f"the corrected model's eps^q is {e1:.4g}, not below the model's {e0:.4g}"
+    if not e1 < e0 * (1.0 + EPS_SLACK):
+        return f"the corrected model's eps^q is {e1:.4g}, above the model's {e0:.4g}"
     return Fit(f0, m0).worse(Fit(f1, m1), freq_std)
 
 

@@ -9,7 +9,7 @@ Each stage (paper, "Updating Finite Element Models"):
    (``formulations``; default the joint CasADi/IPOPT NLP over (u_i, v_i, p),
    ``cre_joint``) with every parameter selected so far free;
 4. relocalize and judge the stage (``_judge``): its correction is kept only if
-   it lowers eps^q, removes from the stage objective E^2 what the selection
+   it does not raise eps^q (beyond ``EPS_SLACK``), removes from the stage objective E^2 what the selection
    expected of it (``KEEP_SHARE``; always beyond the noise floor on noisy
    data) and makes neither the paired frequency errors nor the paired MAC
    clearly worse; otherwise its parameters are reverted and the loop stops
@@ -61,6 +61,11 @@ KEEP_SHARE = 0.9
 #: of its value (on the same benchmarks no kept stage raised it)
 FREQUENCY_SLACK = 1.0
 FREQUENCY_GROWTH = 0.1
+#: ... and if eps^q does not rise by more than this share of its value.  eps^q is not the
+#: objective the correction minimizes (E^2 also weighs the measured residuals): on noisy data
+#: a right correction may raise it a little, e.g. +1.6 % for the cantilever's I_8 x 2 found at
+#: 2.62 (0.5 % / 3 % noise, seed 26), while removing most of the stage objective
+EPS_SLACK = 0.05
 #: ... and if the lowest paired MAC falls by no more than this (the largest fall measured on
 #: the same benchmarks was 0.013, portal with two effects, its first stage)
 MAC_SLACK = 0.05
@@ -362,7 +367,7 @@ def _judge(loc, L, fit, p, active, plan, r, need, n_fe, t, say):
     rejected or None).  It must remove at least ``KEEP_SHARE`` of what the selection
     expects (the stage objective E^2 at the stage's measurement norm, removed at the
     correction's start ``plan.p_start``, and never less than ``need``), must not raise
-    eps^q, and must not make the frequency errors or the MAC clearly worse (``Fit.worse``)."""
+    eps^q by more than ``EPS_SLACK`` of it, and must not make the frequency errors or the MAC clearly worse (``Fit.worse``)."""
     refs = plan.refs
     start = loc.localize(plan.p_start, plan.active, refs, r, G=L.G)
     bar = min(max(need, 1.0 - start.objective / L.objective), 1.0)
@@ -376,7 +381,7 @@ def _judge(loc, L, fit, p, active, plan, r, need, n_fe, t, say):
         f"{100 * bar:.1f}% selected for); eps^q {L.eps:.4g} -> {L1.eps:.4g}; largest frequency error "
         f"{fit.max_error:.3g}% -> {fit1.max_error:.3g}%; lowest MAC {fit.min_mac:.4f} -> {fit1.min_mac:.4f}")
     why = fit.worse(fit1, _freq_std(loc.test, loc.settings))
-    if not L1.eps < L.eps:
+    if not L1.eps < L.eps * (1.0 + EPS_SLACK):
         why = f"it raised eps^q from {L.eps:.4g} to {L1.eps:.4g}"
     elif not removal >= KEEP_SHARE * bar:
         why = (f"it removed {100 * removal:.1f}% of the stage's error E^2, where the selection required "

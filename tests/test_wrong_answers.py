@@ -137,7 +137,9 @@ def test_diagnose_accepts_no_hypothesis_whose_refit_is_rejected(wrong_correction
 
 def test_an_accepted_set_that_does_not_improve_the_fit_is_dropped():
     gain = {"global_error": [0.5, 0.6], "max_abs_frequency_error_pct": [3.0, 2.0], "min_mac": [0.99, 0.99]}
-    assert "not below" in _no_gain(gain, 0.0)
+    assert "eps^q is 0.6, above the model's 0.5" in _no_gain(gain, 0.0)
+    gain = {"global_error": [0.5, 0.51], "max_abs_frequency_error_pct": [3.0, 2.0], "min_mac": [0.99, 0.99]}
+    assert _no_gain(gain, 0.0) is None  # within EPS_SLACK: eps^q is not the objective the refit minimizes
     gain = {"global_error": [0.5, 0.2], "max_abs_frequency_error_pct": [3.0, 40.0], "min_mac": [0.99, 0.99]}
     assert "largest frequency error from 3% to 40%" in _no_gain(gain, 0.0)
     gain = {"global_error": [3.162, 3.161], "max_abs_frequency_error_pct": [3.0, 2.0], "min_mac": [0.9987, 0.6836]}
