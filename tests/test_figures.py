@@ -155,3 +155,14 @@ def test_cli_report(tmp_path, capsys):
         assert (out / name).stat().st_size > 0, name
     assert (out / "error_map_stage1.png").read_bytes()[:8] == PNG
     assert "mac_matrix" in json.loads((out / "report.json").read_text(encoding="utf-8"))
+
+
+def test_the_output_checks_know_every_file_the_report_writes(report):
+    """``outputs.REPORT_FILES`` repeats the report's file names for the clash checks made
+    before a run: every file written must be one of them (or a stage's error map)."""
+    from cre_nlp.outputs import REPORT_FILES, REPORT_STAGE_FIGURE
+
+    out, _ = report
+    written = sorted(p.name for p in out.iterdir())
+    unknown = [n for n in written if n not in REPORT_FILES and not REPORT_STAGE_FIGURE.fullmatch(n)]
+    assert written and not unknown, unknown
