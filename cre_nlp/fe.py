@@ -20,6 +20,8 @@ from .errors import InputError
 from .hypotheses import (
     ELEMENT_TYPES,
     EXTENSIONS,
+    GROUP,
+    GROUP_TAG,
     HINGE_SPRING,
     POINT_MASS,
     SUPPORT_SPRING,
@@ -277,6 +279,11 @@ class Frame2D:
     spring k_rot (N m/rad) -- a semi-rigid (flexible) joint.  ``mass`` is ``"lumped"`` or
     ``"consistent"``; ``rotary_inertia`` selects rhoAL^3/78 (True) or zero
     rotary inertia (False) for lumped mass.
+
+    ``groups`` maps a group name to a tuple of element ids: the parameter
+    ``("group", name, type)`` is one factor on that property of all of them
+    (deck, piers, ...).  ``bounds`` maps parameter keys to their own factor
+    bounds ``(low, high)``, 0 <= low < 1 < high (default: the strategy's).
     """
 
     nodes: dict
@@ -288,7 +295,15 @@ class Frame2D:
     mass: str = "lumped"
     rotary_inertia: bool = True
     name: str = "frame"
+    groups: dict = field(default_factory=dict)
+    bounds: dict = field(default_factory=dict)
     source: str = "model"  # used in error messages (a file name or "model")
+    #: the plane frame's DOFs, translations, rotations and element parameter types
+    dim = 2
+    dof_names = DOF_NAMES
+    translations = ("ux", "uy")
+    rotations = ("rz",)
+    element_types = ELEMENT_PARAMETER_TYPES
 
     def __post_init__(self):
         self.validate()
@@ -309,16 +324,30 @@ class Frame2D:
                    rotary_inertia=rotary_inertia, name=name)
 
     def with_factors(self, factors):
-        """A copy with element properties multiplied: ``{(8, "I"): 2.0}``."""
+        """A copy with element properties multiplied: ``{(8, "I"): 2.0}``; a group's
+        key ``("group", name, type)`` multiplies that property of each of its elements."""
         by_id = {e.id: e for e in self.elements}
         new = dict(by_id)
         for key, f in factors.items():
-            eid, typ = self._check_parameter(key, by_id, "with_factors")
             if not (_is_number(f) and _finite(f)):
                 raise InputError(f"{self.source}: with_factors: the factor of {key!r} must be a finite number, got {f!r}")
-            e = new[eid]
-            new[eid] = dataclasses.replace(e, **{typ: getattr(e, typ) * float(f)})
+            for eid, typ in self._element_keys(key, by_id, "with_factors"):
+                e = new[eid]
+                new[eid] = dataclasses.replace(e, **{typ: getattr(e, typ) * float(f)})
         return dataclasses.replace(self, elements=tuple(new[e.id] for e in self.elements))
+
+    def _element_keys(self, key, known, where):
+        """The (element, type) keys a parameter key acts on: itself, or a group's members."""
+        if isinstance(key, tuple) and len(key) == 3 and key[0] == GROUP_TAG:
+            _, name, typ = key
+            if name not in self.groups:
+                known_groups = ", ".join(map(str, self.groups)) or "none"
+                raise InputError(f"{self.source}: {where}: unknown group {name!r} (groups: {known_groups})")
+            if typ not in self.element_types:
+                raise InputError(f"{self.source}: unknown parameter type {typ!r} for group {name!r}; "
+                                 f"choose from {', '.join(self.element_types)}")
+            return [(eid, typ) for eid in self.groups[name]]
+        return [self._check_parameter(key, known, where)]
 
     def _check_parameter(self, key, known, where):
         if not isinstance(key, tuple) or len(key) != 2:
@@ -326,9 +355,9 @@ class Frame2D:
         eid, typ = key
         if eid not in known:
             raise InputError(f"{self.source}: {where}: unknown element {eid}")
-        if typ not in ELEMENT_PARAMETER_TYPES:
+        if typ not in self.element_types:
             raise InputError(f"{self.source}: unknown parameter type {typ!r} for element {eid}; "
-                             f"choose from {', '.join(ELEMENT_PARAMETER_TYPES)}")
+                             f"choose from {', '.join(self.element_types)}")
         return eid, typ
 
     def with_point_masses(self, masses):
@@ -399,6 +428,7 @@ class Frame2D:
         self._validate_attachments()
         self._validate_hinges()
         self._validate_scales()
+        validate_groups(self)
 
     def _validate_kinds(self):
         src = self.source
@@ -706,12 +736,19 @@ class Frame2D:
                     m_ref = self.mass_scale()
                 params.append(self._extension_parameter(item, index, springs_by_key, adjacent, m_ref))
                 continue
-            eid, typ = self._check_parameter(item, eid_pos, "parameter")
-            k = eid_pos[eid]
+            members = self._element_keys(item, eid_pos, "parameter")
             zero = np.zeros((6, 6))
-            dk = {"I": kb[k], "A": ka[k], "E": ka[k] + kb[k], "rho": zero}[typ]
-            dm = {"I": zero, "A": me[k], "E": zero, "rho": me[k]}[typ]
-            params.append(Parameter(key=(eid, typ), zone=eid, dofs=edofs[k], dK=dk, dM=dm,
+            dk = {"I": kb, "A": ka, "E": ka + kb, "rho": None}
+            dm = {"I": None, "A": me, "E": None, "rho": me}
+            if item[0] == GROUP_TAG:
+                params.append(group_parameter(self, item, members, eid_pos, edofs, dk, dm, n))
+                continue
+            eid, typ = members[0]
+            k = eid_pos[eid]
+            params.append(Parameter(key=(eid, typ), zone=eid, dofs=edofs[k],
+                                    dK=zero if dk[typ] is None else dk[typ][k],
+                                    dM=zero if dm[typ] is None else dm[typ][k],
+                                    bounds=self.bounds.get((eid, typ)),
                                     text=f"element {eid}: {PARAMETER_WORDS[typ]}"))
         zones = ZoneSet.from_blocks([e.id for e in self.elements], edofs, ka + kb, n)
         if spring_blocks:
@@ -722,4 +759,47 @@ class Frame2D:
         coords = np.array([self.nodes[nid] for nid, _ in labels], float)
         return ParametricModel(K0=K.tocsc(), M0=M.tocsc(), parameters=tuple(params), zones=zones,
                                dof_labels=tuple(labels), name=self.name, source=self.source,
-                               dof_coords=coords, frame=self)
+                               dof_coords=coords, frame=self, groups=dict(self.groups))
+
+
+# --------------------------------------------------------------------------
+# Groups of elements and per-parameter bounds (plane and space frames)
+# --------------------------------------------------------------------------
+def validate_groups(frame):
+    """The groups and per-parameter bounds of a frame (``Frame2D``, ``Frame3D``): one-line errors."""
+    src = frame.source
+    ids = {e.id for e in frame.elements}
+    owner = {}
+    for name, members in frame.groups.items():
+        if not isinstance(name, str) or not name:
+            raise InputError(f"{src}: a group name must be a non-empty string, got {name!r}")
+        if isinstance(members, (str, bytes)) or not len(members):
+            raise InputError(f"{src}: group {name!r}: needs a non-empty list of element ids")
+        if len(set(members)) != len(members):
+            raise InputError(f"{src}: group {name!r}: an element is listed twice")
+        for eid in members:
+            if eid not in ids:
+                raise InputError(f"{src}: group {name!r}: unknown element {eid}")
+            owner.setdefault(eid, name)
+    for key, b in frame.bounds.items():
+        ok = (isinstance(b, (tuple, list)) and len(b) == 2 and all(_is_number(v) and _finite(v) for v in b)
+              and 0 <= b[0] < 1 < b[1])
+        if not ok:
+            raise InputError(f"{src}: bounds of parameter {key!r} must be (low, high) factors with "
+                             f"0 <= low < 1 < high, got {b!r}")
+
+
+def group_parameter(frame, key, members, eid_pos, edofs, dk, dm, n):
+    """The ``Parameter`` of group ``key = ("group", name, type)``: the sum of its members'
+    element parts, as sparse matrices on the free DOFs (``members``: its (element, type) keys)."""
+    from .parametric import Parameter, coo_from_blocks
+
+    _, name, typ = key
+    rows = np.array([eid_pos[eid] for eid, _ in members], dtype=np.int64)
+    zero = sp.csc_matrix((n, n))
+    dK = zero if dk[typ] is None else coo_from_blocks(edofs[rows], dk[typ][rows], n)
+    dM = zero if dm[typ] is None else coo_from_blocks(edofs[rows], dm[typ][rows], n)
+    words = getattr(frame, "parameter_words", PARAMETER_WORDS)[typ]
+    return Parameter(key=key, zone=name, dK_sparse=dK.tocsc(), dM_sparse=dM.tocsc(), kind=GROUP.name,
+                     element=tuple(frame.groups[name]), bounds=frame.bounds.get(key),
+                     text=f"group {name} ({len(members)} elements): {words}")

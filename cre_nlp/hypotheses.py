@@ -5,6 +5,8 @@ is of one kind:
 
 * ``ELEMENT``: factor 1 + p_j on an element's I, A, E or rho (key
   ``(element, type)``);
+* ``GROUP``: factor 1 + p_j on one property type of a named group of
+  elements (key ``("group", name, type)``);
 * ``SUBSTRUCTURE``: factor 1 + p_j on a named stiffness or mass matrix
   (``ParametricModel.from_matrices``);
 * ``POINT_MASS``: m = scale p_j kg at a node (nominal 0 kg; key ``("mass", node)``);
@@ -26,8 +28,11 @@ from dataclasses import dataclass, field
 
 from .errors import InputError
 
-#: element property types an element factor may act on
+#: element property types an element factor may act on: plane frames, space frames
 ELEMENT_TYPES = ("I", "A", "E", "rho")
+ELEMENT_TYPES_3D = ("A", "Iy", "Iz", "J", "E", "rho")
+#: tag of a group parameter's key ``("group", name, type)``
+GROUP_TAG = "group"
 
 
 @dataclass
@@ -140,6 +145,27 @@ class SubstructureFactor(Kind):
         return f"substructure {d['name']}"
 
 
+class GroupFactor(Kind):
+    """Factor 1 + p on one property type of a named group of elements (deck, piers, ...);
+    key ``("group", name, type)``, ``par.element`` the group's element ids."""
+
+    __slots__ = ()
+    name = "group"
+    is_factor = True
+
+    def describe(self, par):
+        return {"kind": self.name, "group": str(par.key[1]), "type": par.key[2],
+                "elements": [e.item() if hasattr(e, "item") else e for e in par.element]}
+
+    def label(self, d):
+        return f"group {d['group']}: {d['type']}"
+
+    def write(self, par, value, edits):
+        for eid in par.element:
+            key = (eid, par.key[2])
+            edits.factors[key] = edits.factors.get(key, 1.0) * value
+
+
 class PointMass(Kind):
     """Point mass m = scale p kg at a node (nominal 0 kg); key ``("mass", node)``."""
 
@@ -179,7 +205,7 @@ class Spring(Kind):
     is_spring = True
 
     def unit(self, par):
-        return "N m/rad" if par.dof == "rz" else "N/m"
+        return _spring_unit(par.dof)
 
     def value(self, par, p):
         return par.scale * (1.0 + float(p))
@@ -199,7 +225,7 @@ class SupportSpring(Spring):
         return f"support spring at node {d['node']} {d['dof']}"
 
     def _words(self, par, v):
-        what = "rotational" if par.dof == "rz" else "translational"
+        what = "rotational" if _is_rotation(par.dof) else "translational"
         return (f"the support at node {par.node} is not rigid in {par.dof}: {what} stiffness "
                 f"{v:.3g} {self.unit(par)}")
 
@@ -224,20 +250,24 @@ class HingeSpring(Spring):
     tag = "hinge"
 
     def describe(self, par):
-        return {"kind": self.name, "node": par.node, "dof": "rz", "element": par.element}
+        return {"kind": self.name, "node": par.node, "dof": par.dof or "rz", "element": par.element}
 
     def label(self, d):
-        return f"joint of element {d['element']} at node {d['node']}"
+        about = "" if d.get("dof", "rz") == "rz" else f" about {d['dof']}"
+        return f"joint of element {d['element']} at node {d['node']}{about}"
 
     def _words(self, par, v):
-        return (f"the joint at node {par.node} is flexible (connection of element {par.element}): "
-                f"rotational stiffness {v:.3g} N m/rad")
+        return (f"the joint at node {par.node} is flexible (connection of element {par.element}"
+                f"{_about(par)}): rotational stiffness {v:.3g} N m/rad")
 
     def candidate_sentence(self, par, value):
-        return f"the joint at node {par.node} flexible (element {par.element}): {value:.3g} N m/rad"
+        return f"the joint at node {par.node} flexible (element {par.element}{_about(par)}): {value:.3g} N m/rad"
 
     def write(self, par, value, edits):
-        edits.hinges.append((par.node, par.element, value))
+        if len(par.key) == 4:  # a 3D frame's joint: (node, element, dof, k)
+            edits.hinges.append((par.node, par.element, par.dof, value))
+        else:
+            edits.hinges.append((par.node, par.element, value))
 
     def tie(self, par, target):
         """Rigid: the element-end rotation is merged into the node's rotation."""
@@ -245,15 +275,59 @@ class HingeSpring(Spring):
         target[b] = a
 
 
+class GroundSpring(Kind):
+    """A spring to ground the model does not have, on a DOF of a matrix model:
+    k = scale p N/m or N m/rad (nominal 0, stiffening only); key ``("ground", node, dof)``."""
+
+    __slots__ = ()
+    name = "ground_spring"
+    is_extension = True
+    tag = "ground"
+
+    def unit(self, par):
+        return _spring_unit(par.dof)
+
+    def value(self, par, p):
+        return par.scale * float(p)
+
+    def describe(self, par):
+        return {"kind": self.name, "node": par.node, "dof": par.dof}
+
+    def label(self, d):
+        return f"spring to ground at node {d['node']} {d['dof']}"
+
+    def _words(self, par, v):
+        return f"a spring to ground is missing at node {par.node} {par.dof}: stiffness {v:.3g} {self.unit(par)}"
+
+    def candidate_sentence(self, par, value):
+        return f"a spring to ground of {value:.3g} {self.unit(par)} missing at node {par.node} {par.dof}"
+
+
+def _is_rotation(dof):
+    """A rotation DOF: rz (plane frames), rx, ry, rz (space frames)."""
+    return isinstance(dof, str) and dof[:2] in ("rx", "ry", "rz")
+
+
+def _spring_unit(dof):
+    return "N m/rad" if _is_rotation(dof) else "N/m"
+
+
+def _about(par):
+    """", about ry" for a space frame's joint (key (hinge, node, element, dof)), else ""."""
+    return f", about {par.dof}" if len(par.key) == 4 else ""
+
+
 ELEMENT = ElementFactor()
+GROUP = GroupFactor()
 SUBSTRUCTURE = SubstructureFactor()
 POINT_MASS = PointMass()
 SUPPORT_SPRING = SupportSpring()
 HINGE_SPRING = HingeSpring()
+GROUND_SPRING = GroundSpring()
 
 #: every kind, by name
-ALL = {k.name: k for k in (ELEMENT, SUBSTRUCTURE, POINT_MASS, SUPPORT_SPRING, HINGE_SPRING)}
-#: the model extensions, by key tag ("mass", "spring", "hinge")
+ALL = {k.name: k for k in (ELEMENT, GROUP, SUBSTRUCTURE, POINT_MASS, SUPPORT_SPRING, HINGE_SPRING, GROUND_SPRING)}
+#: the model extensions of frames, by key tag ("mass", "spring", "hinge")
 EXTENSIONS = {k.tag: k for k in (POINT_MASS, SUPPORT_SPRING, HINGE_SPRING)}
 #: names of the hypothesis kinds ``diagnose`` generates (``extensions.extend``), in this order
 KINDS = tuple(k.name for k in (ELEMENT, POINT_MASS, SUPPORT_SPRING, HINGE_SPRING))
@@ -273,7 +347,7 @@ def kind_of(par):
     """The kind of parameter ``par``: ``kind(par.kind)``; a factor is an element's
     if its key is ``(element, type)`` with type in I, A, E, rho, else a substructure's."""
     k = kind(par.kind)
-    if k.is_factor:
+    if k.is_factor and k is not GROUP:
         key = par.key
-        return ELEMENT if len(key) == 2 and key[1] in ELEMENT_TYPES else SUBSTRUCTURE
+        return ELEMENT if len(key) == 2 and key[1] in ELEMENT_TYPES + ELEMENT_TYPES_3D else SUBSTRUCTURE
     return k

@@ -456,36 +456,73 @@ def model_from_dict(data, source="model", default_name="frame"):
                                        f"spring, so the stiffness matrix would be singular")
 
     # candidate parameters
-    candidates = None
+    candidates, groups, bounds = None, {}, {}
     if "parameters" in data:
-        candidates = _parse_parameters(ck, data["parameters"], seen)
+        candidates, groups, bounds = _parse_parameters(ck, data["parameters"], seen)
 
     frame = Frame2D(nodes=nodes, elements=tuple(elements), supports=supports, point_masses=point_masses,
                     springs=tuple(springs), hinges=tuple(hinges), mass=mass, rotary_inertia=rotary, name=name,
-                    source=source)
+                    source=source, groups=groups, bounds=bounds)
     return frame, candidates
 
 
-def _parse_parameters(ck, items, element_ids):
+def _parse_parameters(ck, items, element_ids, types=ELEMENT_PARAMETER_TYPES):
+    """``(candidates, groups, bounds)`` from a model file's ``"parameters"`` list.
+
+    An item is ``{"element": 8, "type": "I"}`` or a group, one factor on the
+    property of all its elements: ``{"group": "deck", "elements": [1, 2, 3],
+    "type": "E"}``; either may carry ``"bounds": [low, high]`` (factors,
+    0 <= low < 1 < high).  A group named in several items (one per type)
+    lists the same elements each time, or lists them once."""
     ck.lst(items, "parameters")
     if not items:
         ck.bad("parameters", "is an empty list; leave the key out to use the default "
                               "(every element's I and A)")
-    out = []
+    out, groups, bounds = [], {}, {}
     for k, item in enumerate(items):
         where = f"parameters[{k}]"
-        ck.obj(item, where, ("element", "type"))
-        eid = ck.integer(item["element"], f"{where}: element")
+        is_group = isinstance(item, dict) and "group" in item
+        if is_group:
+            ck.obj(item, where, ("group", "type"), ("elements", "bounds"))
+            name = ck.string(item["group"], f"{where}: group")
+            if "elements" in item:
+                ids = ck.lst(item["elements"], f"{where}: elements", nonempty=True)
+                ids = tuple(ck.integer(e, f"{where}: elements") for e in ids)
+                for eid in ids:
+                    if eid not in element_ids:
+                        ck.fail(f"group {name!r}", f"unknown element {eid}; known: {_known(sorted(element_ids))}")
+                if len(set(ids)) != len(ids):
+                    ck.fail(f"group {name!r}", "an element is listed twice")
+                if name in groups and groups[name] != ids:
+                    ck.fail(f"group {name!r}", "is listed again with other elements")
+                groups[name] = ids
+            elif name not in groups:
+                ck.fail(f"group {name!r}", "needs \"elements\": a list of element ids (in its first item)")
+            what, key = f"group {name!r}", ("group", name, item["type"])
+        else:
+            ck.obj(item, where, ("element", "type"), ("bounds",))
+            eid = ck.integer(item["element"], f"{where}: element")
+            typ = item["type"]
+            if not isinstance(typ, str) or typ not in types:
+                ck.fail(where, f"unknown parameter type {_describe(typ)} for element {eid}; "
+                               f"choose from {', '.join(types)}")
+            if eid not in element_ids:
+                ck.fail(where, f"parameter {typ} on unknown element {eid}; "
+                               f"known: {_known(sorted(element_ids))}")
+            what, key = f"element {eid}", (eid, item["type"])
         typ = item["type"]
-        if not isinstance(typ, str) or typ not in ELEMENT_PARAMETER_TYPES:
-            ck.fail(where, f"unknown parameter type {_describe(typ)} for element {eid}; "
-                           f"choose from {', '.join(ELEMENT_PARAMETER_TYPES)}")
-        if eid not in element_ids:
-            ck.fail(where, f"parameter {typ} on unknown element {eid}; known: {_known(sorted(element_ids))}")
-        if (eid, typ) in out:
-            ck.fail(where, f"parameter {typ} of element {eid} is listed twice")
-        out.append((eid, typ))
-    return out
+        if not isinstance(typ, str) or typ not in types:
+            ck.fail(where, f"unknown parameter type {_describe(typ)} for {what}; choose from {', '.join(types)}")
+        if key in out:
+            ck.fail(where, f"parameter {typ} of {what} is listed twice")
+        if "bounds" in item:
+            b = ck.lst(item["bounds"], f"{where}: bounds")
+            b = tuple(ck.number(v, f"{where}: bounds") for v in b)
+            if len(b) != 2 or not (0 <= b[0] < 1 < b[1]):
+                ck.bad(f"{what}: bounds", f"must be [low, high] factors with 0 <= low < 1 < high, got {list(b)}")
+            bounds[key] = b
+        out.append(key)
+    return out, groups, bounds
 
 
 def _plain_int(v, what, source):
@@ -535,17 +572,40 @@ def model_to_dict(frame, candidates=None):
         out["hinges"] = [{"node": _plain_int(n, "node id", src), "element": _plain_int(e, "element id", src),
                           "k": float(k)} for n, e, k in frame.hinges]
     if candidates is not None:
-        ids = {e.id for e in frame.elements}
-        params = []
-        for eid, typ in candidates:
+        out["parameters"] = parameters_to_list(frame, candidates)
+    return out
+
+
+def parameters_to_list(frame, candidates):
+    """The ``"parameters"`` list of a model file: element and group items, with their bounds."""
+    src = frame.source
+    ids = {e.id for e in frame.elements}
+    types = frame.element_types
+    params, listed = [], set()
+    for key in candidates:
+        key = tuple(key)
+        if len(key) == 3 and key[0] == "group":
+            _, name, typ = key
+            if name not in frame.groups:
+                raise InputError(f"{src}: parameter {typ} of unknown group {name!r}")
+            item = {"group": str(name), "type": typ}
+            if name not in listed:
+                item["elements"] = [_plain_int(e, "element id", src) for e in frame.groups[name]]
+                listed.add(name)
+        elif len(key) == 2:
+            eid, typ = key
             if eid not in ids:
                 raise InputError(f"{src}: parameter {typ} on unknown element {eid}")
-            if typ not in ELEMENT_PARAMETER_TYPES:
-                raise InputError(f"{src}: unknown parameter type {typ!r} for element {eid}; "
-                                 f"choose from {', '.join(ELEMENT_PARAMETER_TYPES)}")
-            params.append({"element": _plain_int(eid, "element id", src), "type": typ})
-        out["parameters"] = params
-    return out
+            item = {"element": _plain_int(eid, "element id", src), "type": typ}
+        else:
+            raise InputError(f"{src}: parameter {key!r} cannot be written to a model file "
+                             f"(element or group parameters only)")
+        if typ not in types:
+            raise InputError(f"{src}: unknown parameter type {typ!r} in {key!r}; choose from {', '.join(types)}")
+        if key in frame.bounds:
+            item["bounds"] = [float(v) for v in frame.bounds[key]]
+        params.append(item)
+    return params
 
 
 def save_model(path, frame, candidates=None):

@@ -215,6 +215,9 @@ class ParametricModel:
     source: str = "model"
     dof_coords: np.ndarray | None = None
     frame: object = None
+    #: named groups of zones (``{name: zone names}``): group parameters act on them, and the
+    #: error map is also summed per group
+    groups: dict = field(default_factory=dict, compare=False)
     _cache: dict = field(default_factory=dict, compare=False, repr=False)
 
     # ---------------------------------------------------------- building
@@ -396,6 +399,31 @@ class ParametricModel:
             pz = np.array([zidx.get(p.zone, -1) for p in self.parameters], dtype=np.int64)
             self._cache["pzone"] = pz
         return pz
+
+    def param_zone_members(self):
+        """Zone indices of every parameter: its zone, or a group parameter's member zones
+        (an empty array if none is in the map)."""
+        out = self._cache.get("pmembers")
+        if out is None:
+            zidx = {nm: k for k, nm in enumerate(self.zones.names)}
+            pz = self.param_zones()
+            out = []
+            for j, par in enumerate(self.parameters):
+                if pz[j] >= 0:
+                    out.append(np.array([pz[j]]))
+                elif par.zone in self.groups:
+                    out.append(np.array([zidx[z] for z in self.groups[par.zone] if z in zidx], dtype=np.int64))
+                else:
+                    out.append(np.zeros(0, dtype=np.int64))
+            self._cache["pmembers"] = out
+        return out
+
+    def group_errors(self, zone_eps):
+        """{group: eps^q of the group} from the map's eps^q(s) per zone (the square root of
+        the sum of its members' squares)."""
+        zidx = {nm: k for k, nm in enumerate(self.zones.names)}
+        return {g: float(np.sqrt(sum(zone_eps[zidx[z]] ** 2 for z in members if z in zidx)))
+                for g, members in self.groups.items()}
 
     # ---------------------------------------------------------- matrices
     def _p(self, p):

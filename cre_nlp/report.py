@@ -31,7 +31,8 @@ def paired_mac(result, which):
     return np.diag(mac(result.test.shapes, modes.phi[np.ix_(idx, pairing.fe)]))
 
 
-def error_map_lines(L, top=10):
+def error_map_lines(L, top=10, pm=None):
+    """The error map's worst zones, then (if ``pm`` has groups) every group's share."""
     eps2 = max(L.eps**2, 1e-300)
     share = L.zone_eps**2 / eps2
     order = L.ranking()[:top]
@@ -41,6 +42,11 @@ def error_map_lines(L, top=10):
         n = round(BAR * share[z] / big) if big > 0 else 0
         lines.append(f"  {k:>4}  {_zone_label(L.zone_names[z]):<16} {L.zone_eps[z]:>10.4g} "
                      f"{100 * share[z]:>6.1f}% {L.zone_eta[z]:>9.3g}  {'#' * n}")
+    groups = pm.group_errors(L.zone_eps) if pm is not None and pm.groups else {}
+    if groups:
+        lines.append(f"  {'':>4}  {'group':<16} {'eps^q(g)':>10} {'share':>7} {'elements':>9}")
+        for g, e in sorted(groups.items(), key=lambda ge: -ge[1]):
+            lines.append(f"  {'':>4}  {str(g):<16} {e:>10.4g} {100 * e**2 / eps2:>6.1f}% {len(pm.groups[g]):>9}")
     return lines
 
 
@@ -70,7 +76,7 @@ def summary_text(res):
         out.append("")
         out.append(f"Stage {st.number}: r = {st.r:g}, global error eps^q = {L.eps:.4g} "
                    f"(localization {L.seconds:.3f} s)")
-        out.extend(error_map_lines(L))
+        out.extend(error_map_lines(L, pm=pm))
         if st.scores:
             out.append("  candidates by CRE removed if freed alone:")
             for s in st.scores[:5]:
@@ -122,6 +128,7 @@ def result_dict(res):
             "mode_errors": [float(e) for e in L.eps_modes],
             "element_errors": {str(z): float(e) for z, e in zip(L.zone_names, L.zone_eps)},
             "element_eta": {str(z): float(e) for z, e in zip(L.zone_names, L.zone_eta)},
+            "group_errors": pm.group_errors(L.zone_eps),
             "candidate_scores": [{**pm.parameters[s.index].describe(), "error_removed": s.removal,
                                   "factor_alone": s.factor_alone, "value_alone": _num(s.value_alone)}
                                  for s in st.scores[:20]],

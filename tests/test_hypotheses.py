@@ -113,11 +113,12 @@ def test_only_springs_tie(pm):
 
 
 def test_kind_lookup_and_unknown_name():
-    for name in ("element", "substructure", "point_mass", "support_spring", "hinge_spring"):
+    for name in ("element", "group", "substructure", "point_mass", "support_spring", "hinge_spring",
+                 "ground_spring"):
         assert kind(name).name == name and kind(kind(name)) is kind(name)
     assert KINDS == ("element", "point_mass", "support_spring", "hinge_spring")
-    with pytest.raises(InputError, match="unknown hypothesis kind 'crack'; choose from element, substructure, "
-                                         "point_mass, support_spring, hinge_spring"):
+    with pytest.raises(InputError, match="unknown hypothesis kind 'crack'; choose from element, group, substructure, "
+                                         "point_mass, support_spring, hinge_spring, ground_spring"):
         kind("crack")
     with pytest.raises(InputError, match="unknown hypothesis kind None"):
         kind(None)

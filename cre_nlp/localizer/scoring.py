@@ -65,15 +65,25 @@ class ZoneMap:
         self.rank[L.ranking()] = np.arange(1, n + 1)
         self.share = L.zone_eps**2 / max(L.eps**2, 1e-300)
         self.pz = pm.param_zones()
+        self.members = pm.param_zone_members() if pm.groups else None
 
     def of(self, j):
-        """(zone rank, zone share) of parameter j; (-1, 0) if its zone is not in the map."""
+        """(zone rank, zone share) of parameter j; (-1, 0) if its zone is not in the map.
+        A group parameter: its best-ranked member's rank and the sum of its members' shares."""
         z = self.pz[j]
-        return (int(self.rank[z]), float(self.share[z])) if z >= 0 else (-1, 0.0)
+        if z >= 0:
+            return int(self.rank[z]), float(self.share[z])
+        if self.members is not None and len(self.members[j]):
+            m = self.members[j]
+            return int(self.rank[m].min()), float(self.share[m].sum())
+        return -1, 0.0
 
     def order(self, cands):
         """``cands`` by their zone's rank (worst first)."""
-        return sorted(cands, key=lambda j: self.rank[self.pz[j]] if self.pz[j] >= 0 else 10**9)
+        def rank(j):
+            r = self.of(j)[0]
+            return r if r >= 0 else 10**9
+        return sorted(cands, key=rank)
 
     def record(self, pm, j, removal, factor, reason=""):
         rank, share = self.of(j)
