@@ -46,7 +46,7 @@ def error_map_lines(L, top=10, pm=None):
     if groups:
         lines.append(f"  {'':>4}  {'group':<16} {'eps^q(g)':>10} {'share':>7} {'elements':>9}")
         for g, e in sorted(groups.items(), key=lambda ge: -ge[1]):
-            lines.append(f"  {'':>4}  {str(g):<16} {e:>10.4g} {100 * e**2 / eps2:>6.1f}% {len(pm.groups[g]):>9}")
+            lines.append(f"  {'':>4}  {g!s:<16} {e:>10.4g} {100 * e**2 / eps2:>6.1f}% {len(pm.groups[g]):>9}")
     return lines
 
 
