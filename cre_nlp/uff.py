@@ -8,17 +8,29 @@ Read with ``pyuff``.  What is used:
   rad/s, and the complex shape turned into the real one closest to it);
   3 values per node (x, y, z translations) or 6 (and rotations about x, y, z).
   A node missing from a record is zero in that mode (UFF convention).
-* dataset 15 or 2411 (nodes): coordinates, to map test nodes to model nodes;
-* dataset 18 (coordinate systems, cartesian): node coordinates and
-  displacements given in a local system are turned into the global one;
+* dataset 15 or 2411 (nodes): coordinates, to map test nodes to model nodes,
+  and each node's definition and displacement coordinate systems;
+* dataset 18 or 2420 (coordinate systems, cartesian): node coordinates given
+  in a local system, and shape values given in a node's displacement system,
+  are turned into global ones (translations and rotations alike are rotated
+  by the system's axes).  A dataset 18 system may be defined relative to
+  another one (nested, to any depth); a dataset 2420 system is relative to the
+  global one, its transformation matrix holding the local x, y, z axes in
+  global coordinates in rows 1-3 and the origin in row 4.  A node on a
+  cylindrical or spherical system is an error; a system number the file does
+  not define is the global system (with a warning, except 1: I-DEAS's global);
 * dataset 164 (units): coordinates are divided by its length factor (to metres).
 
-The model is a plane frame in the x-y plane: x -> ``ux``, y -> ``uy``,
-rotation about z -> ``rz``.  A component that is zero in every mode was not
-measured and is dropped; non-zero out-of-plane components (z translation,
-rotations about x and y) are ignored with a ``UFFWarning``.  Anything wrong in
-a file raises ``InputError`` with one line naming the file, the item and the
-problem.
+The model sets which components are kept.  A plane frame in the x-y plane (a
+``Frame2D``, or no model): x -> ``ux``, y -> ``uy``, rotation about z -> ``rz``;
+non-zero out-of-plane components (z translation, rotations about x and y),
+after the turn to global axes, are ignored with a ``UFFWarning``.  A 3D model
+(``dim == 3``, or 3 coordinates per node: a ``Frame3D``, or a
+``ParametricModel`` with ``dof_coords`` of 3 columns) keeps all six: ``ux uy
+uz rx ry rz``, those its DOF labels name.  Test nodes map to model nodes in x,
+y, z.  A component that is zero in every mode was not measured and is
+dropped.  Anything wrong in a file raises ``InputError`` with one line naming
+the file, the item and the problem.
 
 A damaged file is refused, not read in part: before pyuff parses it, the file
 is split at its -1 lines as pyuff splits it, and every dataset used is checked
@@ -29,9 +41,11 @@ than its fixed-width field or than 40 characters, or beyond the largest float)
 each raise an ``InputError`` naming the dataset and the line of the file.
 
 ``save_test_uff`` writes dataset 15 (when a model gives the coordinates) and
-one dataset 55 (normal mode) per mode.  pyuff writes record values in the
-standard E13.5 format, i.e. 6 significant digits: a round trip reproduces
-frequencies and every shape component to 5e-6 of its value.
+one dataset 55 (normal mode) per mode, in global axes: 3 values per node (x, y,
+z translations), or 6 when a sensor is a rotation (``rx``, ``ry`` or ``rz``).
+pyuff writes record values in the standard E13.5 format, i.e. 6 significant
+digits: a round trip reproduces frequencies and every shape component to 5e-6
+of its value.
 """
 from __future__ import annotations
 
@@ -54,13 +68,19 @@ __all__ = ["UFFWarning", "load_test_uff", "save_test_uff"]
 #: The six values per node of dataset 55, in their order.
 _COMPONENTS = ("ux", "uy", "uz", "rx", "ry", "rz")
 _IN_PLANE = (0, 1, 5)  # ux, uy, rz: the plane frame's dofs
-_OUT_OF_PLANE = {2: "z translations", 3: "rotations about x", 4: "rotations about y"}
+_PLURAL = ("x translations", "y translations", "z translations",
+           "rotations about x", "rotations about y", "rotations about z")
+_CS_TYPES = {0: "cartesian", 1: "cylindrical", 2: "spherical"}
+#: A value after the turn to global axes at most this fraction of the largest
+#: in its triple is round-off of the turn: it is set to zero (so that a plane
+#: frame's z translations stay zero after a turn about z, say).
+_ROUND_OFF = 1e-12
 _WORDS = {"ux": "x translation", "uy": "y translation", "uz": "z translation",
           "rx": "rotation about x", "ry": "rotation about y", "rz": "rotation about z"}
 _ANALYSIS = {0: "unknown", 1: "static", 2: "normal mode", 3: "complex eigenvalue", 4: "transient",
              5: "frequency response", 6: "buckling", 7: "complex eigenvalue (second order)"}
 _MODAL = (2, 3, 7)
-_WANTED = (15, 18, 55, 164, 2411)  # the datasets we read; others (58 FRFs, ...) are skipped unread
+_WANTED = (15, 18, 55, 164, 2411, 2420)  # the datasets we read; others (58 FRFs, ...) are skipped unread
 #: Default node tolerance for mapping by coordinates: this fraction of the
 #: model's bounding-box diagonal.
 DEFAULT_TOL_FRACTION = 0.01
@@ -327,6 +347,34 @@ def _check_18(lines):
         _fields(r + 3, lines[r + 3], 13, 3, 3, record="the +xz-plane point line")
 
 
+_MATRIX_ROWS = ("x axis", "y axis", "z axis", "origin")
+
+
+def _check_2420(lines):
+    """Dataset 2420: part UID and name; then 6 lines per coordinate system (label, type and colour; name;
+    the 4 rows of 3 values of its transformation matrix, D exponents allowed)."""
+    if len(lines) < 4:
+        raise _Bad(len(lines) - 1, "the part records are missing (record cut short?)")
+    for t in lines[2].split():
+        _number(2, t, whole=True, what=("part UID", ""))
+    if (len(lines) - 4) % 6:
+        raise _Bad(len(lines) - 1, f"the last coordinate system has {(len(lines) - 4) % 6} of its 6 lines "
+                                   f"(record cut short?)")
+    for r in range(4, len(lines), 6):
+        tokens = lines[r].split()
+        if len(tokens) != 3:
+            raise _Bad(r, f"{len(tokens)} values where a coordinate system's first line has 3 (label, type, colour)")
+        for t, what in zip(tokens, ("coordinate system label", "coordinate system type", "colour")):
+            _number(r, t, whole=True, what=(what, ""))
+        for j, row in enumerate(_MATRIX_ROWS):
+            tokens = lines[r + 2 + j].split()
+            what = (f"{row} (row {j + 1} of the transformation matrix) of coordinate system {lines[r].split()[0]}", "")
+            if len(tokens) != 3:
+                raise _Bad(r + 2 + j, f"{len(tokens)} values where the {what[0]} has 3")
+            for t in tokens:
+                _number(r + 2 + j, t, d_exp=True, what=what)
+
+
 def _check_164(lines):
     """Dataset 164: units code, description and temperature mode; then 4 factors (D exponents allowed)."""
     if len(lines) < 3:
@@ -341,7 +389,7 @@ def _check_164(lines):
 
 _CHECKS = {15: lambda lines: _check_nodes(lines, (7,)),
            2411: lambda lines: _check_nodes(lines, (4, 3), d_exp=True),
-           18: _check_18, 55: _check_55, 164: _check_164}
+           18: _check_18, 55: _check_55, 164: _check_164, 2420: _check_2420}
 
 
 def _check(name, ds):
@@ -488,49 +536,90 @@ def _int_ids(name, where, values):
     return out
 
 
-def _coordinate_systems(name, sets):
-    """cs number -> (origin (3,), axes A (3, 3), type, where), A's columns the local axes in global."""
-    raw = {}
-    for t, k, d in sets:
-        if t != 18:
-            continue
-        try:
-            nums = _int_ids(name, f"dataset 18 record {k}", d["cs_num"])
-            for j, c in enumerate(nums):
-                raw[c] = (int(d["cs_type"][j]), int(d["ref_cs_num"][j]), int(d["method"][j]),
-                          np.asarray(d["ref_o"][j], float), np.asarray(d["x_point"][j], float),
-                          np.asarray(d["xz_point"][j], float), f"dataset 18 record {k}")
-        except (KeyError, IndexError, TypeError, ValueError):
-            _fail(name, f"dataset 18 record {k}: incomplete coordinate system definition")
-    done = {}
+class _Systems:
+    """The file's coordinate systems (datasets 18 and 2420), resolved to global ones on demand."""
 
-    def resolve(c, chain=()):
-        if c in done:
-            return done[c]
-        if c not in raw:  # system 0, or a number the file does not define: the global system
+    def __init__(self, name, sets):
+        self.name, self.raw, self.done, self.undefined = name, {}, {}, set()
+        for t, k, d in sets:
+            where = f"dataset {t} record {k}"
+            try:
+                if t == 18:
+                    for j, c in enumerate(_int_ids(name, where, d["cs_num"])):
+                        self._add(c, where, (int(d["cs_type"][j]), int(d["ref_cs_num"][j]),
+                                             ("points", np.asarray(d["ref_o"][j], float),
+                                              np.asarray(d["x_point"][j], float), np.asarray(d["xz_point"][j], float))))
+                elif t == 2420:
+                    labels, types, mats = d["CS_sys_labels"], d["CS_types"], d["CS_matrices"]
+                    if not len(labels) == len(types) == len(mats):
+                        raise ValueError
+                    for c, typ, mat in zip(_int_ids(name, where, labels), types, mats):
+                        mat = np.asarray(mat, float)
+                        if mat.shape != (4, 3):
+                            raise ValueError
+                        self._add(c, where, (int(typ), 0, ("matrix", mat)))
+            except (KeyError, IndexError, TypeError, ValueError):
+                _fail(name, f"{where}: incomplete coordinate system definition")
+
+    def _add(self, c, where, definition):
+        if c in self.raw:
+            before, first = self.raw[c]
+            same = before[:2] == definition[:2] and before[2][0] == definition[2][0] and all(
+                np.array_equal(x, y) for x, y in zip(before[2][1:], definition[2][1:]))
+            if not same:
+                _fail(self.name, f"coordinate system {c} is defined twice, differently ({first} and {where})")
+            return
+        self.raw[c] = (definition, where)
+
+    def resolve(self, c, chain=()):
+        """(origin (3,), axes A (3, 3), type, where) of system ``c``: A's columns its axes in global."""
+        if c in self.done:
+            return self.done[c]
+        if c not in self.raw:  # system 0, or a number the file does not define: the global system
+            if c not in (0, 1):
+                self.undefined.add(c)
             return np.zeros(3), np.eye(3), 0, ""
         if c in chain:
-            _fail(name, f"coordinate systems {' -> '.join(map(str, chain + (c,)))} refer to each other in a loop")
-        typ, ref, _method, o, xp, xzp, where = raw[c]
-        if not (np.all(np.isfinite(o)) and np.all(np.isfinite(xp)) and np.all(np.isfinite(xzp))):
-            _fail(name, f"{where}: coordinate system {c} has NaN or inf in its definition")
-        e1 = xp - o
-        v = xzp - o
-        e2 = -np.cross(e1, v)
-        if np.linalg.norm(e1) == 0 or np.linalg.norm(e2) <= 1e-12 * np.linalg.norm(e1) * np.linalg.norm(v):
-            _fail(name, f"{where}: coordinate system {c}: its origin, +x point and +xz-plane point are collinear")
-        e1 = e1 / np.linalg.norm(e1)
-        e2 = e2 / np.linalg.norm(e2)
-        A = np.column_stack([e1, e2, np.cross(e1, e2)])
-        o_ref, A_ref, _, _ = resolve(ref, chain + (c,))
-        done[c] = (o_ref + A_ref @ o, A_ref @ A, typ, where)
-        return done[c]
+            _fail(self.name, f"coordinate systems {' -> '.join(map(str, chain + (c,)))} refer to each other in a loop")
+        (typ, ref, (how, *values)), where = self.raw[c]
+        if not all(np.all(np.isfinite(v)) for v in values):
+            _fail(self.name, f"{where}: coordinate system {c} has NaN or inf in its definition")
+        if how == "points":  # dataset 18: origin, a point on +x and one in the +xz half-plane, in system ref
+            o, xp, xzp = values
+            e1, v = xp - o, xzp - o
+            e2 = -np.cross(e1, v)
+            if np.linalg.norm(e1) == 0 or np.linalg.norm(e2) <= 1e-12 * np.linalg.norm(e1) * np.linalg.norm(v):
+                _fail(self.name, f"{where}: coordinate system {c}: its origin, +x point and +xz-plane point are "
+                                 f"collinear")
+            e1 = e1 / np.linalg.norm(e1)
+            e2 = e2 / np.linalg.norm(e2)
+            A = np.column_stack([e1, e2, np.cross(e1, e2)])
+        else:  # dataset 2420: rows 1-3 the axes in global, row 4 the origin
+            A, o = values[0][:3].T, values[0][3]
+            err = float(np.max(np.abs(A.T @ A - np.eye(3))))
+            if err > 1e-6:
+                _fail(self.name, f"{where}: coordinate system {c}: rows 1-3 of its transformation matrix are not "
+                                 f"orthonormal axes (off by {_g(err)})")
+            if np.linalg.det(A) < 0:
+                _fail(self.name, f"{where}: coordinate system {c}: its axes (rows 1-3 of the transformation "
+                                 f"matrix) are left-handed")
+        o_ref, A_ref, _, _ = self.resolve(ref, chain + (c,))
+        self.done[c] = (o_ref + A_ref @ o, A_ref @ A, typ, where)
+        return self.done[c]
 
-    return resolve
+    def cartesian(self, c, what):
+        """(origin, axes) of system ``c``; one that is not cartesian is an error naming ``what`` uses it."""
+        o, A, typ, where = self.resolve(c)
+        if typ != 0:
+            kind = _CS_TYPES.get(typ, f"of type {typ}")
+            _fail(self.name, f"{what} coordinate system {c} ({where}), which is {kind}: unsupported, only "
+                             f"cartesian systems can be read")
+        return o, A
 
 
-def _coordinates(name, sets, resolve):
-    """test node -> global coordinates (3,) in metres, or {} when the file has none."""
+def _coordinates(name, sets, systems):
+    """(test node -> global coordinates (3,) in metres, or {} when the file has none;
+    test node -> (displacement coordinate system, the dataset that says so))."""
     length = 1.0
     for t, k, d in sets:
         if t == 164:
@@ -538,7 +627,7 @@ def _coordinates(name, sets, resolve):
             if not (math.isfinite(f) and f > 0):
                 _fail(name, f"dataset 164 record {k}: the length unit factor must be > 0, got {f!r}")
             length = f
-    found = {15: {}, 2411: {}}  # node -> (coordinates, displacement cs), per dataset type
+    found = {15: {}, 2411: {}}  # node -> (coordinates, displacement cs, where), per dataset type
     for t, k, d in sets:
         if t not in (15, 2411):
             continue
@@ -552,20 +641,52 @@ def _coordinates(name, sets, resolve):
             _fail(name, f"{where}: incomplete node records")
         if xyz.shape[0] != len(ids):
             _fail(name, f"{where}: {len(ids)} node numbers but {xyz.shape[0]} coordinate triples")
+        if len(def_cs) != len(ids) or len(dcs) != len(ids):
+            _fail(name, f"{where}: {len(ids)} node numbers but {len(def_cs)} definition and {len(dcs)} "
+                        f"displacement coordinate system numbers")
         for j, n in enumerate(ids):
             if not np.all(np.isfinite(xyz[j])):
                 _fail(name, f"{where}: node {n}: coordinates {_xyz(xyz[j])} are not finite")
-            o, A, typ, cs_where = resolve(int(def_cs[j]))
-            if typ != 0:
-                _fail(name, f"{where}: node {n} is defined in coordinate system {int(def_cs[j])} ({cs_where}), "
-                            f"which is not cartesian; only cartesian systems are supported")
+            o, A = systems.cartesian(int(def_cs[j]), f"{where}: node {n} is defined in")
             g = (o + A @ xyz[j]) / length
             prev = found[t].get(n)
             if prev is not None and np.max(np.abs(prev[0] - g)) > 1e-9 * max(1.0, np.max(np.abs(g))):
                 _fail(name, f"{where}: node {n} is listed twice, at {_xyz(prev[0])} and {_xyz(g)}")
-            found[t][n] = (g, int(dcs[j]))
+            found[t][n] = (g, int(dcs[j]), where)
     both = {**found[15], **found[2411]}  # dataset 2411 (double precision) takes precedence over 15
-    return {n: v[0] for n, v in both.items()}, {n: v[1] for n, v in both.items()}
+    return {n: v[0] for n, v in both.items()}, {n: v[1:] for n, v in both.items()}
+
+
+def _to_global(name, modes, disp_cs, systems, kept):
+    """Shape values given in their node's displacement coordinate system, turned to global axes in place.
+
+    A local component zero in every mode was not measured; when a kept global component (``kept``:
+    indices into ``_COMPONENTS``) takes both a measured and an unmeasured one, it is incomplete: warned."""
+    partial = []
+    for n, (c, where) in disp_cs.items():
+        rows = [m["values"][n] for m in modes if n in m["values"]]
+        if not c or not rows:
+            continue
+        _, A = systems.cartesian(c, f"{where}: node {n} has its displacements in")
+        local = np.array(rows)
+        on = np.abs(A) > _ROUND_OFF
+        for first, words in ((0, "translations"), (3, "rotations")):
+            part = slice(first, first + 3)
+            measured = np.any(local[:, part] != 0, axis=0)
+            mixed = [g for g in range(3) if first + g in kept and on[g, measured].any() and on[g, ~measured].any()]
+            if mixed:
+                which = " and ".join(_WORDS[_COMPONENTS[first + i]] for i in np.flatnonzero(measured))
+                partial.append((n, c, words, which))
+            for v in rows:
+                g = A @ v[part]
+                g[np.abs(g) <= _ROUND_OFF * np.max(np.abs(v[part]))] = 0.0
+                v[part] = g
+    if partial:
+        n, c, words, which = partial[0]
+        warnings.warn(f"{name}: at {len(partial)} node(s) the displacement coordinate system is turned from the "
+                      f"global axes and only some of its {words} are measured (test node {n}, system {c}: "
+                      f"{which} only); their global components mix the measured ones with the others, taken "
+                      f"as zero", UFFWarning, stacklevel=3)
 
 
 def _real_shape(v):
@@ -650,25 +771,97 @@ def _modes(name, sets):
 
 
 # --------------------------------------------------------------------------
+# The model: its dimension, nodes and dofs
+# --------------------------------------------------------------------------
+class _ModelView(NamedTuple):
+    """What the mapping needs of a model: ``dim`` (2: a plane frame in x-y, 3); ``nodes`` {id: global
+    (x, y, z)}, NaN when unknown; ``supports`` {node: fixed dofs}; ``free`` the (node, dof) labels of
+    its free dofs, or None (every dof a support does not fix); ``kept`` the components it has (indices
+    into ``_COMPONENTS``)."""
+    dim: int
+    nodes: dict
+    supports: dict
+    free: frozenset | None
+    kept: tuple
+    name: str
+
+
+def _padded(c):
+    c = [float(v) for v in np.asarray(c, float).reshape(-1)[:3]]
+    return np.array(c + [0.0] * (3 - len(c)))
+
+
+def _dim_of(model, width, names, name, source):
+    """2 or 3: ``model.dim``, else the width of its node coordinates, else its dof names."""
+    dim = getattr(model, "dim", None)
+    if dim is None and width in (2, 3):
+        dim = width
+    if dim is None:
+        dim = 3 if names & {"uz", "rx", "ry"} else 2
+    if dim not in (2, 3):
+        _fail(name, f"model {source}: dimension {dim!r}; test data map onto 2D (x-y) or 3D models only")
+    return int(dim)
+
+
+def _model_view(model, name):
+    """The model (a frame with ``nodes`` and ``supports``, or a ``ParametricModel``) as ``_ModelView``;
+    ``name``: the UFF file's, for the messages."""
+    if model is None:
+        return None
+    source = getattr(model, "source", None) or getattr(model, "name", None) or "model"
+    if hasattr(model, "dof_labels"):  # a ParametricModel: its labels are its free dofs
+        labels = tuple(tuple(lab) for lab in model.dof_labels)
+        frame = getattr(model, "frame", None)
+        coords = getattr(model, "dof_coords", None)
+        coords = None if coords is None else np.asarray(coords, float)
+        if coords is not None and (coords.ndim != 2 or coords.shape[0] != len(labels)):
+            _fail(name, f"model {source}: dof_coords has shape {coords.shape}, expected ({len(labels)}, 3)")
+        nodes = {}
+        for i, (n, _) in enumerate(labels):
+            if n not in nodes or (coords is not None and not np.all(np.isfinite(nodes[n]))):
+                nodes[n] = np.full(3, np.nan) if coords is None else _padded(coords[i])
+        if frame is not None and hasattr(frame, "nodes"):
+            nodes.update({n: _padded(c) for n, c in frame.nodes.items()})
+        names = {d for _, d in labels}
+        width = None if coords is None else coords.shape[1]
+        dim = _dim_of(model if hasattr(model, "dim") else frame, width, names, name, source)
+        supports = dict(getattr(frame, "supports", {}) or {})
+        free = frozenset(labels)
+    elif hasattr(model, "nodes") and hasattr(model, "supports"):  # a frame
+        nodes = {n: _padded(c) for n, c in model.nodes.items()}
+        first = next(iter(model.nodes.values()), ())
+        names = set(getattr(model, "dof_names", ()) or ())
+        dim = _dim_of(model, len(first), names, name, source)
+        supports, free = dict(model.supports), None
+        names = names or set(_COMPONENTS if dim == 3 else (_COMPONENTS[c] for c in _IN_PLANE))
+    else:
+        _fail(name, f"the model to map the test nodes onto must be a frame model (with nodes and supports) "
+                    f"or a ParametricModel, got {type(model).__name__}")
+    allowed = range(6) if dim == 3 else _IN_PLANE
+    kept = tuple(c for c in allowed if _COMPONENTS[c] in names)
+    if not kept:
+        _fail(name, f"model {source}: no dof is named {', '.join(_COMPONENTS[c] for c in allowed)} (its dof "
+                    f"names: {_short(sorted({str(d) for _, d in free or ()}))}), so the test data cannot be "
+                    f"mapped onto it")
+    return _ModelView(dim, nodes, supports, free, kept, getattr(model, "name", None) or source)
+
+
+# --------------------------------------------------------------------------
 # Mapping test nodes to model nodes
 # --------------------------------------------------------------------------
-def _model_xyz(model):
-    ids = list(model.nodes)
-    xyz = np.array([[float(model.nodes[n][0]), float(model.nodes[n][1]), 0.0] for n in ids])
-    return ids, xyz
-
-
-def _map_nodes(name, nodes, coords, model, tol):
+def _map_nodes(name, nodes, coords, view, tol):
     """test node -> model node, for the measured test ``nodes``."""
-    if model is None:
+    if view is None:
         if tol is not None:
             _fail(name, "a node tolerance needs a model to map the test nodes to")
         return {n: n for n in nodes}
-    ids, mxyz = _model_xyz(model)
-    span = float(np.linalg.norm(mxyz.max(axis=0) - mxyz.min(axis=0)))
-    if tol is None and all(n in model.nodes for n in nodes):
+    ids = [n for n, c in view.nodes.items() if np.all(np.isfinite(c))]  # the nodes with coordinates
+    mxyz = np.array([view.nodes[n] for n in ids]).reshape(-1, 3)
+    span = float(np.linalg.norm(mxyz.max(axis=0) - mxyz.min(axis=0))) if ids else 0.0
+    if tol is None and all(n in view.nodes for n in nodes):
         # by id; say so if the file's coordinates disagree with the model's
-        far = [(n, float(np.linalg.norm(coords[n] - mxyz[ids.index(n)]))) for n in nodes if n in coords]
+        far = [(n, float(np.linalg.norm(coords[n] - view.nodes[n]))) for n in nodes
+               if n in coords and np.all(np.isfinite(view.nodes[n]))]
         far = [(n, dist) for n, dist in far if dist > DEFAULT_TOL_FRACTION * span]
         if far:
             n, dist = max(far, key=lambda x: x[1])
@@ -686,10 +879,14 @@ def _map_nodes(name, nodes, coords, model, tol):
             _fail(name, f"the node tolerance must be a positive number of metres, got {tol!r}")
     tol_text = (f"{_m(tol)} (the default, 1 % of the model's size {_m(span)})" if default else _m(tol))
     if not coords:
-        n = next((n for n in nodes if n not in model.nodes), nodes[0])
-        why = "is not a model node" if n not in model.nodes else "must be mapped by coordinates (a tolerance was given)"
+        n = next((n for n in nodes if n not in view.nodes), nodes[0])
+        why = "is not a model node" if n not in view.nodes else "must be mapped by coordinates (a tolerance was given)"
         _fail(name, f"test node {n} {why}, and the file has no node coordinates (dataset 15 or 2411) to map "
-                    f"it by; model nodes: {_short(ids)}")
+                    f"it by; model nodes: {_short(list(view.nodes))}")
+    if not ids:
+        n = next((n for n in nodes if n not in view.nodes), nodes[0])
+        _fail(name, f"test node {n} must be mapped by coordinates, but the model {view.name!r} has no node "
+                    f"coordinates (dof_coords); name its nodes in the file by model node ids")
     hint = ""
     txyz = np.array([coords[n] for n in nodes if n in coords])
     big = float(np.abs(mxyz).max())
@@ -708,7 +905,7 @@ def _map_nodes(name, nodes, coords, model, tol):
         j = int(np.argmin(dist))
         if dist[j] > tol:
             _fail(name, f"test node {n} at {_xyz(coords[n])} matches no model node within {tol_text}: the nearest "
-                        f"is model node {ids[j]} at {_xyz(mxyz[j][:2])}, {_m(float(dist[j]))} away{hint}")
+                        f"is model node {ids[j]} at {_xyz(mxyz[j][:view.dim])}, {_m(float(dist[j]))} away{hint}")
         m = ids[j]
         if m in by_model:
             o = by_model[m]
@@ -724,23 +921,53 @@ def _short(ids, limit=12):
     return ", ".join(ids[:limit]) + (f", ... ({len(ids)} in all)" if len(ids) > limit else "")
 
 
+def _ignored(name, data, nodes, modes, view):
+    """Warn about components the model does not have that are not zero; return the kept ones."""
+    kept = _IN_PLANE if view is None else view.kept
+    plane = view is None or view.dim == 2
+    kept_max = np.abs(data[:, list(kept), :]).max(axis=(0, 1))
+    for c in range(6):
+        if c in kept:
+            continue
+        a = np.abs(data[:, c, :])
+        if not a.any():
+            continue
+        i, k = np.unravel_index(int(np.argmax(a)), a.shape)
+        ratio = a[i, k] / kept_max[k] if kept_max[k] > 0 else float("inf")
+        if plane and c not in _IN_PLANE:
+            ref, why = "in-plane", "the model is a plane frame in x-y"
+        else:
+            ref, why = "kept", f"the model has no {_WORDS[_COMPONENTS[c]]} dofs"
+        warnings.warn(f"{name}: {_PLURAL[c]} are not zero at {int(np.count_nonzero(a.any(axis=1)))} node(s) "
+                      f"(largest: {_g(ratio)} times the largest {ref} value, node {nodes[i]}, {modes[k]['label']}); "
+                      f"{why}, so they are ignored", UFFWarning, stacklevel=3)
+    return kept
+
+
 # --------------------------------------------------------------------------
 # Public functions
 # --------------------------------------------------------------------------
 def load_test_uff(path, model=None, tol=None, n_modes=None):
     """Read measured modes from a UFF/UNV file: ``TestData`` (Hz, shapes per sensor).
 
-    ``model`` (a ``Frame2D``): map the test nodes to its nodes -- by id when
+    ``model``: a ``Frame2D`` (plane frame in x-y: ``ux``, ``uy``, ``rz`` are
+    kept), a 3D model (``Frame3D``: all six components) or a
+    ``ParametricModel`` (its ``dof_labels`` and ``dof_coords``; 3D when its
+    coordinates have 3 columns).  Test nodes map to its nodes -- by id when
     every measured test node id is a model node and ``tol`` is None, else by
-    nearest coordinates (dataset 15 / 2411) within ``tol`` metres (default 1 %
-    of the model's bounding-box diagonal); and check that no measured dof is
-    fixed by a support.  Without a model, sensors keep the file's node ids.
-    ``n_modes``: keep the lowest ``n_modes`` modes.  Modes are sorted by
-    frequency; sensors follow the file's node order, ux, uy, rz per node.
+    nearest coordinates (dataset 15 / 2411; x, y, z) within ``tol`` metres
+    (default 1 % of the model's bounding-box diagonal); no measured dof may be
+    fixed by a support or missing from the model's dofs.  Without a model,
+    the file is read as for a plane frame and sensors keep the file's node
+    ids.  Shape values are turned from each node's displacement coordinate
+    system to global axes first.  ``n_modes``: keep the lowest ``n_modes``
+    modes.  Modes are sorted by frequency; sensors follow the file's node
+    order, components in the order ux, uy, uz, rx, ry, rz per node.
     """
     name, sets = _open(path)
-    resolve = _coordinate_systems(name, sets)
-    coords, disp_cs = _coordinates(name, sets, resolve)
+    view = _model_view(model, name)
+    systems = _Systems(name, sets)
+    coords, disp_cs = _coordinates(name, sets, systems)
     modes = _modes(name, sets)
     modes.sort(key=lambda m: m["freq"])
     if n_modes is not None:
@@ -749,17 +976,12 @@ def load_test_uff(path, model=None, tol=None, n_modes=None):
         if n_modes > len(modes):
             _fail(name, f"{n_modes} modes asked for but the file has {len(modes)}")
         modes = modes[:n_modes]
-
-    # displacements given in a local coordinate system -> global
-    for m in modes:
-        for n, v in m["values"].items():
-            c = disp_cs.get(n, 0)
-            if c:
-                _, A, typ, where = resolve(c)
-                if typ != 0:
-                    _fail(name, f"{m['label']}: node {n} has its displacements in coordinate system {c} ({where}), "
-                                f"which is not cartesian; only cartesian systems are supported")
-                v[:3], v[3:] = A @ v[:3], A @ v[3:]
+    _to_global(name, modes, disp_cs, systems, _IN_PLANE if view is None else view.kept)
+    if systems.undefined:
+        cs = sorted(systems.undefined)
+        warnings.warn(f"{name}: the nodes refer to coordinate system{'s' if len(cs) > 1 else ''} "
+                      f"{', '.join(map(str, cs))}, which the file does not define (dataset 18 or 2420); "
+                      f"taken as the global system", UFFWarning, stacklevel=2)
 
     nodes = list(dict.fromkeys(n for m in modes for n in m["values"]))  # file order
     data = np.zeros((len(nodes), 6, len(modes)))
@@ -767,38 +989,38 @@ def load_test_uff(path, model=None, tol=None, n_modes=None):
     for k, m in enumerate(modes):
         for n, v in m["values"].items():
             data[row[n], :, k] = v
+    kept = _ignored(name, data, nodes, modes, view)
 
-    # out of plane: ignored, with a warning when not zero
-    inplane_max = np.abs(data[:, list(_IN_PLANE), :]).max(axis=(0, 1))
-    for c, words in _OUT_OF_PLANE.items():
-        a = np.abs(data[:, c, :])
-        if a.any():
-            i, k = np.unravel_index(int(np.argmax(a)), a.shape)
-            ratio = a[i, k] / inplane_max[k] if inplane_max[k] > 0 else float("inf")
-            warnings.warn(f"{name}: {words} are not zero at {int(np.count_nonzero(a.any(axis=1)))} node(s) (largest: "
-                          f"{_g(ratio)} times the largest in-plane value, node {nodes[i]}, {modes[k]['label']}); "
-                          f"the model is a plane frame in x-y, so they are ignored", UFFWarning, stacklevel=2)
-
-    # sensors: in-plane components not zero in every mode
-    sensor_rows = [(i, c) for i in range(len(nodes)) for c in _IN_PLANE if np.any(data[i, c, :])]
+    # sensors: kept components not zero in every mode
+    sensor_rows = [(i, c) for i in range(len(nodes)) for c in kept if np.any(data[i, c, :])]
+    words = ", ".join(_WORDS[_COMPONENTS[c]] for c in kept)
     if not sensor_rows:
-        _fail(name, "every x translation, y translation and rotation about z is zero: nothing was measured in "
-                    "the model's x-y plane")
+        if kept == _IN_PLANE:
+            _fail(name, "every x translation, y translation and rotation about z is zero: nothing was measured in "
+                        "the model's x-y plane")
+        _fail(name, f"every value the model has a dof for ({words}) is zero: nothing was measured")
     shapes = np.array([data[i, c, :] for i, c in sensor_rows]).reshape(len(sensor_rows), len(modes))
     for k, m in enumerate(modes):
         if not np.any(shapes[:, k]):
-            _fail(name, f"{m['label']}: every in-plane value (x, y translation, rotation about z) is zero")
+            if kept == _IN_PLANE:
+                _fail(name, f"{m['label']}: every in-plane value (x, y translation, rotation about z) is zero")
+            _fail(name, f"{m['label']}: every value the model has a dof for ({words}) is zero")
     measured = list(dict.fromkeys(nodes[i] for i, _ in sensor_rows))
-    mapping = _map_nodes(name, measured, coords, model, tol)
+    mapping = _map_nodes(name, measured, coords, view, tol)
     sensors = []
     for i, c in sensor_rows:
         n, dof = nodes[i], _COMPONENTS[c]
         mn = mapping[n]
-        if model is not None and dof in model.supports.get(mn, ()):
+        if view is not None:
             which = f"test node {n}" + (f" (model node {mn})" if mn != n else "")
             k = int(np.argmax(np.abs(data[i, c, :])))
-            _fail(name, f"{which} {dof}: measured ({_g(float(data[i, c, k]))} in {modes[k]['label']}) but the "
-                        f"model's support fixes that dof; remove it from the file or free it in the model")
+            value = f"measured ({_g(float(data[i, c, k]))} in {modes[k]['label']})"
+            if dof in view.supports.get(mn, ()):
+                _fail(name, f"{which} {dof}: {value} but the model's support fixes that dof; remove it from the "
+                            f"file or free it in the model")
+            if view.free is not None and (mn, dof) not in view.free:
+                _fail(name, f"{which} {dof}: {value} but the model {view.name!r} has no free dof {dof} at node "
+                            f"{mn}")
         sensors.append((mn, dof))
     return TestData(tuple(sensors), np.array([m["freq"] for m in modes]), shapes, source=name)
 
@@ -806,44 +1028,54 @@ def load_test_uff(path, model=None, tol=None, n_modes=None):
 def save_test_uff(path, test, model=None):
     """Write ``test`` (a ``TestData``) as a UFF file; returns ``path``.
 
-    Dataset 15 holds the sensor nodes' coordinates when ``model`` (a
-    ``Frame2D``) is given; then one dataset 55 (normal mode, displacement)
-    per mode: x, y, z translations per node, and rotations when a sensor is
-    an ``rz``.  Values are written with 6 significant digits (pyuff's E13.5);
-    ``freq_std`` / ``shape_std`` have no place in UFF and are not written.
+    Dataset 15 holds the sensor nodes' coordinates (x, y, z; z = 0 for a
+    plane frame) when ``model`` (a frame model or a ``ParametricModel`` with
+    ``dof_coords``) gives them; then one dataset 55 (normal mode,
+    displacement, global axes) per mode: x, y, z translations per node, and
+    rotations about x, y, z when a sensor is a rotation.  Sensors may be any of
+    ``ux uy uz rx ry rz``; with a model, only the components it has.  Values
+    are written with 6 significant digits (pyuff's E13.5); ``freq_std`` /
+    ``shape_std`` have no place in UFF and are not written.
     """
     pyuff = _pyuff()
     p = Path(path)
     name = p.name or str(path)
     src = getattr(test, "source", "test data")
+    view = _model_view(model, name)
+    allowed = _COMPONENTS if view is None else tuple(_COMPONENTS[c] for c in view.kept)
     nodes, rows = [], {}
     for k, (n, dof) in enumerate(test.sensors):
         if isinstance(n, (bool, np.bool_)) or not isinstance(n, (int, np.integer)):
             raise InputError(f"{src}: sensor {k + 1}: node {n!r}: only integer node ids can be saved to UFF")
-        if dof not in _IN_PLANE_NAMES:
-            raise InputError(f"{src}: sensor {k + 1}: dof {dof!r} cannot be saved to UFF; "
-                             f"choose from {', '.join(_IN_PLANE_NAMES)}")
+        if dof not in allowed:
+            of = "" if view is None else f" for the model {view.name!r}"
+            raise InputError(f"{src}: sensor {k + 1}: dof {dof!r} cannot be saved to UFF{of}; "
+                             f"choose from {', '.join(allowed)}")
         if n not in rows:
             rows[n] = len(nodes)
             nodes.append(int(n))
-    rot = any(d == "rz" for _, d in test.sensors)
+    rot = any(d in ("rx", "ry", "rz") for _, d in test.sensors)
     ndv = 6 if rot else 3
-    if model is not None:
-        missing = [n for n in nodes if n not in model.nodes]
+    if view is not None:
+        missing = [n for n in nodes if n not in view.nodes]
         if missing:
             raise InputError(f"{src}: sensor node {missing[0]} is not in the model {getattr(model, 'name', '')!r}")
     if test.freq_std is not None or test.shape_std is not None:
         warnings.warn(f"{name}: UFF has no place for frequency_std / shape_std; they are not written",
                       UFFWarning, stacklevel=2)
     sets = []
-    if model is not None:
-        xy = [model.nodes[n] for n in nodes]
-        sets.append({"type": 15, "node_nums": np.array(nodes, dtype=int),
-                     "def_cs": np.zeros(len(nodes), dtype=int), "disp_cs": np.zeros(len(nodes), dtype=int),
-                     "color": np.zeros(len(nodes), dtype=int),
-                     "x": np.array([float(c[0]) for c in xy]), "y": np.array([float(c[1]) for c in xy]),
-                     "z": np.zeros(len(nodes))})
-    idx = {d: _COMPONENTS.index(d) for d in _IN_PLANE_NAMES}
+    if view is not None:
+        xyz = np.array([view.nodes[n] for n in nodes])
+        if np.all(np.isfinite(xyz)):
+            sets.append({"type": 15, "node_nums": np.array(nodes, dtype=int),
+                         "def_cs": np.zeros(len(nodes), dtype=int), "disp_cs": np.zeros(len(nodes), dtype=int),
+                         "color": np.zeros(len(nodes), dtype=int),
+                         "x": xyz[:, 0].copy(), "y": xyz[:, 1].copy(), "z": xyz[:, 2].copy()})
+        else:
+            n = nodes[int(np.flatnonzero(~np.all(np.isfinite(xyz), axis=1))[0])]
+            warnings.warn(f"{name}: the model gives no coordinates of sensor node {n}; no node coordinates "
+                          f"(dataset 15) are written", UFFWarning, stacklevel=2)
+    idx = {d: _COMPONENTS.index(d) for d in _COMPONENTS}
     ident = " ".join(str(src).split())[:80] or "NONE"
     for k in range(test.n_modes):
         vals = np.zeros((len(nodes), 6))
@@ -862,6 +1094,3 @@ def save_test_uff(path, test, model=None):
     except Exception as exc:  # noqa: BLE001  (pyuff: any failure becomes a one-line error)
         _fail(name, f"cannot write the UFF file: {exc}")
     return path
-
-
-_IN_PLANE_NAMES = tuple(_COMPONENTS[c] for c in _IN_PLANE)
