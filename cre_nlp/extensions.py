@@ -39,26 +39,17 @@ from .hypotheses import (
 RIGID = 1e6
 
 
-def _diag_stiffness(frame):
-    """Diagonal stiffness of every (node, dof) from the elements alone, supports released."""
-    free = frame.with_supports({})
-    index, _ = free.dof_map()
-    ka, kb, _ = free.element_parts()
-    edofs = free.element_dofs(index)
-    d = np.zeros(len(index))
-    diag = np.einsum("eii->ei", ka + kb)
-    np.add.at(d, edofs.reshape(-1), diag.reshape(-1))
-    return {lab: d[i] for lab, i in index.items()}
-
-
-def extend(frame, kinds=KINDS, element_types=("I", "A"), nodes=None, rigid=RIGID):
+def extend(frame, kinds=KINDS, element_types=None, nodes=None, rigid=RIGID):
     """The model with every model-form candidate in place, and the candidate keys.
 
-    Returns ``(extended_frame, candidates)``: supported DOFs are released and
-    held by stiff springs, internal joints get stiff hinge springs; the
-    extended model's modes equal the original's to ~1e-7.  ``kinds``: which
-    hypotheses to generate; ``nodes``: restrict point masses, supports and
-    joints to these nodes (default all).
+    ``frame``: a ``Frame2D`` or a ``Frame3D``.  Returns ``(extended_frame,
+    candidates)``: supported DOFs are released and held by stiff springs,
+    internal joints get stiff hinge springs (a space frame's about each of
+    the global axes rx, ry, rz); the extended model's modes equal the
+    original's to ~1e-7.  ``kinds``: which hypotheses to generate;
+    ``element_types``: the element parameter types (default I and A, or A,
+    Iy, Iz, J for a space frame); ``nodes``: restrict point masses, supports
+    and joints to these nodes (default all).
     """
     unknown = [k for k in kinds if k not in KINDS]
     if unknown:
@@ -67,13 +58,15 @@ def extend(frame, kinds=KINDS, element_types=("I", "A"), nodes=None, rigid=RIGID
     missing = sel - set(frame.nodes)
     if missing:
         raise InputError(f"{frame.source}: hypotheses at unknown node {min(missing)}")
+    if element_types is None:
+        element_types = DEFAULT_ELEMENT_TYPES[frame.dim]
     chosen = {kind(k) for k in kinds}
     cands = []
     if ELEMENT in chosen:
         cands += [(e.id, t) for e in frame.elements for t in element_types]
     ext = frame
-    kd = _diag_stiffness(frame)
     if SUPPORT_SPRING in chosen:
+        kd = frame.diagonal_stiffness()
         supports = {n: tuple(d) for n, d in frame.supports.items()}
         springs = []
         for nid, dofs in frame.supports.items():
@@ -89,43 +82,50 @@ def extend(frame, kinds=KINDS, element_types=("I", "A"), nodes=None, rigid=RIGID
             supports[nid] = tuple(keep)
         ext = ext.with_supports({n: d for n, d in supports.items() if d}).with_springs(springs)
     if HINGE_SPRING in chosen:
-        hinges = []
-        by_node = {}
-        for e in frame.elements:
-            for nd in e.nodes:
-                by_node.setdefault(nd, []).append(e)
-        existing = {(n, e) for n, e, _ in frame.hinges}
-        for nid, els in by_node.items():
-            if nid not in sel or len(els) < 2 or "rz" in frame.supports.get(nid, ()):
-                continue
-            # every element's connection but the first (which keeps the node's rotation
-            # stiff): one candidate at a two-element joint
-            for e in els[1:]:
-                if (nid, e.id) in existing:
-                    continue
-                _, kb, _ = frame_parts_of(frame, e)
-                end = 2 if e.nodes[0] == nid else 5
-                hinges.append((nid, e.id, rigid * float(kb[end, end])))
-                cands.append((HINGE_SPRING.tag, nid, e.id))
-        ext = ext.with_hinges(hinges)
+        ext, keys = _with_joint_candidates(frame, ext, sel, rigid)
+        cands += keys
     if POINT_MASS in chosen:
         for nid in frame.nodes:
-            if nid in sel and not {"ux", "uy"} <= set(frame.supports.get(nid, ())):
+            if nid in sel and not set(frame.translations) <= set(frame.supports.get(nid, ())):
                 cands.append((POINT_MASS.tag, nid))
     return ext, cands
 
 
-def frame_parts_of(frame, element):
-    """(k_axial, k_bending, m) of one element, global axes."""
-    from .fe import frame_element_parts
-
-    (x1, y1), (x2, y2) = frame.nodes[element.nodes[0]], frame.nodes[element.nodes[1]]
-    L = float(np.hypot(x2 - x1, y2 - y1))
-    return frame_element_parts(element.E, element.A, element.I, element.rho, L, (x2 - x1) / L, (y2 - y1) / L,
-                               mass=frame.mass, rotary=frame.rotary_inertia)
+#: element parameter types of the hypotheses, by the frame's dimension
+DEFAULT_ELEMENT_TYPES = {2: ("I", "A"), 3: ("A", "Iy", "Iz", "J")}
 
 
-def hypothesis_model(frame, kinds=KINDS, element_types=("I", "A"), nodes=None):
+def _with_joint_candidates(frame, ext, sel, rigid):
+    """``ext`` with a stiff hinge spring at every joint connection but the first element's
+    (which keeps the node's rotation stiff: one candidate at a two-element joint), about each
+    rotation axis the node has free; and their keys.  A plane frame's key is ``("hinge",
+    node, element)``, a space frame's ``("hinge", node, element, dof)``."""
+    by_node = {}
+    for e in frame.elements:
+        for nd in e.nodes:
+            by_node.setdefault(nd, []).append(e)
+    space = frame.dim == 3
+    existing = {tuple(h[:3]) if space else tuple(h[:2]) for h in frame.hinges}
+    hinges, keys = [], []
+    for nid, els in by_node.items():
+        if nid not in sel or len(els) < 2:
+            continue
+        for dof in frame.rotations:
+            if dof in frame.supports.get(nid, ()):
+                continue
+            for e in els[1:]:
+                key = (nid, e.id, dof) if space else (nid, e.id)
+                if key in existing:
+                    continue
+                k = rigid * float(frame.hinge_stiffness(nid, e.id, dof))
+                if not k > 0:
+                    continue
+                hinges.append((*key, k))
+                keys.append((HINGE_SPRING.tag, *key))
+    return ext.with_hinges(hinges), keys
+
+
+def hypothesis_model(frame, kinds=KINDS, element_types=None, nodes=None):
     """ParametricModel of the extended frame with every candidate of ``kinds``."""
     ext, cands = extend(frame, kinds, element_types, nodes)
     return ext.parametric(cands)

@@ -377,6 +377,27 @@ class Frame2D:
         return dataclasses.replace(self, hinges=tuple(self.hinges) + tuple((int(n), int(e), float(k))
                                                                            for n, e, k in hinges))
 
+    def diagonal_stiffness(self):
+        """{(node, dof): diagonal stiffness} from the elements alone, with the supports released
+        (what a rigid support spring is scaled by)."""
+        free = self.with_supports({})
+        index, _ = free.dof_map()
+        ka, kb, _ = free.element_parts()
+        edofs = free.element_dofs(index)
+        d = np.zeros(len(index))
+        np.add.at(d, edofs.reshape(-1), np.einsum("eii->ei", ka + kb).reshape(-1))
+        return {lab: d[i] for lab, i in index.items()}
+
+    def hinge_stiffness(self, node, element, dof="rz"):
+        """The element's own rotational stiffness 4 EI/L at its end at ``node`` (N m/rad): what
+        a rigid hinge spring there is scaled by."""
+        k = [e.id for e in self.elements].index(element)
+        e = self.elements[k]
+        L = self.element_geometry()[0][k]
+        if node not in e.nodes or dof != "rz":
+            raise InputError(f"{self.source}: element {element} has no end rotation {dof!r} at node {node}")
+        return 4.0 * e.E * e.I / L
+
     def mass_scale(self):
         """Reference mass (kg) of a point-mass parameter: 5 % of the structure's mass."""
         L, _, _ = self.element_geometry()
