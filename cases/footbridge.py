@@ -9,10 +9,12 @@ package for structural model updating", Advances in Structural Engineering
 Structural Model Updating, v1.2 (2019).
 
 The data are GPL-3.0.  They are NOT part of this repository and nothing is
-copied from them: they are read at run time from the repository's sibling
-directory ``../shared/data/smu-ywang-structures/steel_pedestrian_bridge``, or
-from the directory in the environment variable ``CRE_NLP_SMU_DATA``, or from
-``load_footbridge(data_dir)``.
+copied from them: ``cases/footbridge.json`` (the model) and
+``cases/footbridge_test.json`` (the test) name the .mat files by their path
+relative to this folder, ``../../shared/data/smu-ywang-structures/
+steel_pedestrian_bridge``, and ``cre_nlp.matrices`` reads them at run time.
+The environment variable ``CRE_NLP_SMU_DATA``, or ``load_footbridge(data_dir)``,
+points at another copy of that folder instead.
 
 Model (``SteelPedestrianBridgeExp.mat``): SAP2000 export, 946 DOFs (6 per
 node), diagonal lumped mass with 474 massless rotational DOFs; the stiffness
@@ -36,28 +38,29 @@ matrix row k - 1.
 
 Run:  cre-nlp run cases/footbridge.py   (or python cases/footbridge.py)
 """
-import math
 import os
 import pathlib
 import time
 import warnings
 
 import numpy as np
-import scipy.io as sio
-import scipy.sparse as sp
 from threadpoolctl import threadpool_limits
 
-from cre_nlp import ParametricModel, Staged, TestData, update
+from cre_nlp import Staged, update
 from cre_nlp.errors import InputError
+from cre_nlp.matrices import load_mat_test, load_matrix_model
 from cre_nlp.testdata import PairingWarning, pair_modes
 
 ENV_VAR = "CRE_NLP_SMU_DATA"
-DEFAULT_DATA = (pathlib.Path(__file__).resolve().parents[1].parent / "shared" / "data"
-                / "smu-ywang-structures" / "steel_pedestrian_bridge")
+CASE_DIR = pathlib.Path(__file__).resolve().parent
+MODEL_JSON = CASE_DIR / "footbridge.json"  # K_whole, M0, the 17 substructures and their bounds
+TEST_JSON = CASE_DIR / "footbridge_test.json"  # lambdaExp, std_lambdaExp, psiExp_m, std_psiExp, measDOFs
+DEFAULT_DATA = (CASE_DIR.parent.parent / "shared" / "data" / "smu-ywang-structures" / "steel_pedestrian_bridge")
 MODEL_FILE = "SteelPedestrianBridgeExp.mat"
 TEST_FILE = "ExpModeInfo_FEM.mat"
 
 #: the 17 substructures (the source's names without "K_") and the source's bounds, as factors
+#: (as written in footbridge.json)
 PARTS = ["Frame", "Truss"] + [f"Conc{i}" for i in range(1, 12)] + ["y1", "y2", "z1", "z2"]
 BOUNDS = {"Frame": (0.9, 1.1), "Truss": (0.9, 1.1),
           **{f"Conc{i}": (0.8, 1.4) for i in range(1, 12)},
@@ -75,30 +78,16 @@ def find_data_dir(data_dir=None):
 
 
 def load_footbridge(data_dir=None):
-    """(ParametricModel, TestData) of the footbridge, read from the SMU .mat files."""
+    """(ParametricModel, TestData) of the footbridge: footbridge.json and footbridge_test.json,
+    their .mat files read from ``data_dir`` or $CRE_NLP_SMU_DATA if given."""
     d = find_data_dir(data_dir)
-    mat = sio.loadmat(d / MODEL_FILE)
-    # the spring matrices are stored as uint8/uint16: cast everything to float
-    parts = [(nm, sp.csc_matrix(np.asarray(mat["K_" + nm], dtype=float))) for nm in PARTS]
-    K0 = sp.csc_matrix(np.asarray(mat["K_whole"], dtype=float))
-    M0 = sp.csc_matrix(np.asarray(mat["M0"], dtype=float))
-    n = K0.shape[0]
+    relocated = d if (data_dir or os.environ.get(ENV_VAR)) else None
+    pm = load_matrix_model(MODEL_JSON, data_dir=relocated)
     # K0 must be the nominal sum of the parts: K(p) = K0 + sum p_j K_j
-    gap = abs(K0 - sum((k for _, k in parts), sp.csc_matrix((n, n)))).max()
-    if gap > 1e-9 * abs(K0).max():
+    gap = abs(pm.K0 - pm.triplets("K").matrix(pm.n_dofs)).max()
+    if gap > 1e-9 * abs(pm.K0).max():
         raise InputError(f"{MODEL_FILE}: K_whole differs from the sum of the 17 parts by {gap:.3g}")
-    pm = ParametricModel.from_matrices(
-        K0, M0, parts, dof_labels=[(k + 1, "dof") for k in range(n)],
-        name="steel pedestrian bridge (SMU, SAP2000 model)", source=MODEL_FILE, bounds=BOUNDS)
-
-    exp = sio.loadmat(d / TEST_FILE)
-    meas = np.asarray(mat["measDOFs"]).ravel().astype(int)  # 1-based DOF numbers
-    lam = np.asarray(exp["lambdaExp"], float).ravel()  # (rad/s)^2
-    freq = np.sqrt(lam) / (2 * math.pi)
-    freq_std = np.asarray(exp["std_lambdaExp"], float).ravel() / (8 * math.pi**2 * freq)  # d lam = 8 pi^2 f df
-    test = TestData(sensors=[(int(k), "dof") for k in meas], freq=freq,
-                    shapes=np.asarray(exp["psiExp_m"], float), freq_std=freq_std,
-                    shape_std=np.asarray(exp["std_psiExp"], float), source=f"field modal test ({TEST_FILE})")
+    test = load_mat_test(TEST_JSON, data_dir=relocated)
     return pm, test
 
 

@@ -64,6 +64,10 @@ def _staged_from_args(args, **defaults):
         if args.max_stages < 1:
             raise InputError(f"--max-stages must be >= 1, got {args.max_stages}")
         kw["max_stages"] = args.max_stages
+    if getattr(args, "max_per_stage", None) is not None:
+        if args.max_per_stage < 1:
+            raise InputError(f"--max-per-stage must be >= 1, got {args.max_per_stage}")
+        kw["max_per_stage"] = args.max_per_stage
     kw["selection"] = args.selection
     return Staged(**kw)
 
@@ -111,6 +115,8 @@ def _formulation_from_args(args):
 
 
 def _add_solver_arguments(p):
+    p.add_argument("--max-per-stage", type=int, default=None, metavar="N",
+                   help="at most N parameters freed per stage (default: see README)")
     p.add_argument("--selection", choices=("auto", "greedy", "sparse"), default="auto",
                    help="how a stage picks the parameters it frees (default auto: the sparse joint fit for "
                         "data without std, greedy for data with std and when the candidates include springs)")
@@ -150,6 +156,7 @@ def _parser():
                             "give the flag alone for none)")
     p_dia.add_argument("--n-modes", type=int, default=None, help="use only the first N test modes")
     p_dia.add_argument("--draws", type=int, default=8, help="noise-resampling draws for the uncertainties")
+    p_dia.add_argument("--r", type=float, nargs="+", help="confidence r per stage (default: see README)")
     p_dia.add_argument("--max-stages", type=int, default=None)
     p_dia.add_argument("--updated-model", metavar="OUT",
                        help="write the corrected and extended model (same JSON format)")
@@ -218,6 +225,11 @@ def _update_from_args(args, progress):
     test = io.load_test(args.test, model=frame, tol=args.node_tol)
     result = update(frame, test, _staged_from_args(args), candidates=candidates, progress=progress,
                     formulation=_formulation_from_args(args), ipopt_options=ipopt_options(args.ipopt))
+    if not hasattr(frame, "parametric"):  # FE matrices: the model file with the substructures' factors
+        from .matrices import updated_model_dict
+
+        factors = {key[0]: fac for _, key, fac in result.corrections()}
+        return result, lambda: updated_model_dict(args.model, factors, args.updated_model)
     return result, lambda: io.model_to_dict(updated_frame(frame, result), candidates)
 
 
@@ -272,15 +284,25 @@ def _diagnose_from_args(args, progress):
     from . import io
     from .diagnose import diagnose
     from .hypotheses import KINDS
+    from .matrices import MATRIX_KINDS
 
     frame, candidates = io.load_model(args.model)
     if candidates is not None:
         raise InputError(f"{args.model}: diagnose generates its own hypotheses; remove \"parameters\" "
                          f"(or use cre-nlp update to update just those)")
-    kinds = tuple(args.kinds) if args.kinds else KINDS
+    is_frame = hasattr(frame, "parametric")
+    allowed = KINDS if is_frame else MATRIX_KINDS
+    kinds = tuple(args.kinds) if args.kinds else allowed
     for k in kinds:
-        if k not in KINDS:
-            raise InputError(f"--kinds: unknown hypothesis kind {k!r}; choose from {', '.join(KINDS)}")
+        if k not in allowed:
+            what = "a frame model" if is_frame else "a matrix model"
+            known = k in KINDS or k in MATRIX_KINDS
+            raise InputError(f"--kinds: {'' if known else 'unknown hypothesis kind '}{k!r}"
+                             f"{' is not a hypothesis kind of ' + what if known else ''}; "
+                             f"choose from {', '.join(allowed)}")
+    if not is_frame and getattr(args, "updated_model", None):
+        raise InputError(f"--updated-model: {args.model} is a matrix model; its diagnosis is in the report "
+                         f"(--json); cre-nlp update --updated-model writes updated substructure factors")
     test = io.load_test(args.test, model=frame, tol=args.node_tol)
     held = "auto" if args.held_out is None else (args.held_out or None)
     _check_diagnose_options(args)

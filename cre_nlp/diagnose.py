@@ -46,7 +46,7 @@ import numpy as np
 
 from .errors import InputError
 from .extensions import apply, extend
-from .hypotheses import ELEMENT, KINDS, kind
+from .hypotheses import KINDS, kind
 from .localize import localize
 from .localizer.noise import resampled
 from .strategy import EPS_SLACK, Fit, Staged, update
@@ -381,28 +381,28 @@ def _verdict(accepted, floor, source, gain, res, why=None):
                        f"{gain['max_abs_frequency_error_pct'][1]:.2f}%.")
 
 
-def diagnose(model, test, kinds=KINDS, strategy=None, noise=None, held_out="auto", draws=8, n_modes=None,
-             progress=None, formulation=None, ipopt_options=None):
-    """Diagnose ``model`` (Frame2D; a ParametricModel gets element/substructure
-    hypotheses only) against ``test``.
+def diagnose(model, test, kinds=None, strategy=None, noise=None, held_out="auto", draws=8, n_modes=None,
+             progress=None, formulation=None, ipopt_options=None, element_types=None):
+    """Diagnose ``model`` (a frame, or FE matrices as a ParametricModel) against ``test``.
 
     ``kinds``: hypothesis kinds (default all: element, point_mass,
-    support_spring, hinge_spring).  ``noise``: (frequency, shape) relative std
+    support_spring, hinge_spring for a frame; element (the substructure
+    factors), point_mass and ground_spring at mapped nodes for FE matrices).  ``noise``: (frequency, shape) relative std
     for the noise floor and the uncertainties when the test states no std
     (default ``DEFAULT_NOISE``; (0, 0) treats the data as exact).
     ``held_out``: test modes (1-based) to hold out for the gain check, "auto"
     (the highest mode when there are at least 4) or None.  ``draws``: noise
     resampling draws for the uncertainties.  ``n_modes``: use only the first
     n test modes.  ``formulation``, ``ipopt_options``: the correction of every
-    stage and refit (``formulations.resolve``).  Returns a ``Diagnosis``.
+    stage and refit (``formulations.resolve``).  ``element_types``: the
+    element hypotheses of a frame (default I and A; A, Iy, Iz, J in 3D).
+    Returns a ``Diagnosis``.
     """
     t0 = time.perf_counter()
     say = progress or (lambda s: None)
     test = _checked_test(test, n_modes)
     is_frame = hasattr(model, "parametric")
-    if not is_frame and any(k != ELEMENT.name for k in kinds):
-        say(f"the model is given as matrices: only its own parameters are hypotheses "
-            f"({', '.join(k for k in kinds if k != ELEMENT.name)} need a Frame2D)")
+    kinds = _kinds_for(model, kinds, say)
     noise_used, source = _noise_used(test, noise)
     settings = strategy or Staged(max_stages=4, noise_floor_draws=12, floor_rule="z99")
     if not isinstance(settings, Staged):
@@ -410,11 +410,15 @@ def diagnose(model, test, kinds=KINDS, strategy=None, noise=None, held_out="auto
     if source == "assumed":
         settings = replace(settings, assumed_noise=noise_used)
     if is_frame:  # the hypotheses: the extended model
-        ext, cands = extend(model, kinds=kinds)
+        ext, cands = extend(model, kinds=kinds, element_types=element_types)
         pm = ext.parametric(cands)
-        say(f"hypotheses: {len(cands)} candidates ({', '.join(kinds)}) on {model.name}")
     else:
-        pm = model
+        from .matrices import matrix_hypotheses
+
+        ext_pm, cands = matrix_hypotheses(model, kinds=kinds)
+        keep_keys = set(cands)
+        pm = replace(ext_pm, parameters=tuple(par for par in ext_pm.parameters if par.key in keep_keys), _cache={})
+    say(f"hypotheses: {len(cands)} candidates ({', '.join(kinds)}) on {model.name}")
     res = update(pm, test, settings, progress=say, formulation=formulation, ipopt_options=ipopt_options)
     floor, keep = res.noise_floor, res.changed()
     r = res.stages[-1].r if res.stages else res.settings.r_at(0)
@@ -434,6 +438,27 @@ def diagnose(model, test, kinds=KINDS, strategy=None, noise=None, held_out="auto
     return Diagnosis(model=model, test=test, result=res, noise=noise_used, noise_source=source, noise_floor=floor,
                      verdict=verdict, verdict_text=vt, hypotheses=tuple(hyps), gain=gain, updated_model=updated,
                      seconds=time.perf_counter() - t0)
+
+
+def _kinds_for(model, kinds, say):
+    """The hypothesis kinds for ``model``: a frame's (``KINDS``) or a matrix model's
+    (``matrices.MATRIX_KINDS``: substructure factors, point masses and springs to ground
+    at mapped nodes); ``None`` is all of them, a kind the model cannot have is dropped
+    with a message."""
+    from .matrices import MATRIX_KINDS
+
+    allowed = KINDS if hasattr(model, "parametric") else MATRIX_KINDS
+    if kinds is None:
+        return allowed
+    kinds = tuple(kinds)
+    for k in kinds:
+        kind(k)  # an unknown name: InputError naming the choices
+    dropped = [k for k in kinds if k not in allowed]
+    if dropped:
+        what = "a frame" if hasattr(model, "parametric") else "FE matrices (no supports or joints are known)"
+        say(f"the model is {what}: {', '.join(dropped)} {'is' if len(dropped) == 1 else 'are'} not among its "
+            f"hypotheses ({', '.join(allowed)})")
+    return tuple(k for k in kinds if k in allowed)
 
 
 def _location(par):

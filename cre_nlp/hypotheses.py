@@ -63,6 +63,8 @@ class Kind:
     is_extension = False
     #: a spring: nominally rigid, may be tied rigid or rebased
     is_spring = False
+    #: its values span decades (springs): an L1 weight on its factor means nothing
+    spans_decades = False
     #: first item of an extension's key, e.g. ``("mass", 11)``
     tag = None
 
@@ -203,6 +205,7 @@ class Spring(Kind):
     __slots__ = ()
     is_extension = True
     is_spring = True
+    spans_decades = True
 
     def unit(self, par):
         return _spring_unit(par.dof)
@@ -282,6 +285,7 @@ class GroundSpring(Kind):
     __slots__ = ()
     name = "ground_spring"
     is_extension = True
+    spans_decades = True
     tag = "ground"
 
     def unit(self, par):

@@ -564,7 +564,7 @@ class ParametricModel:
             d = np.abs(lu.U.diagonal()) / np.maximum(np.abs(K.diagonal()[np.argsort(lu.perm_c)]), 1e-300)
             if d.min() < 1e-13:
                 raise self._singular_error()
-            for old in [k for k in self._cache if isinstance(k, tuple)][:-2]:
-                del self._cache[old]  # keep the last few factorizations only
+            for old in [k for k in list(self._cache) if isinstance(k, tuple)][:-2]:
+                self._cache.pop(old, None)  # keep the last few factorizations only (safe across threads)
             self._cache[key] = lu
         return lu

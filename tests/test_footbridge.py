@@ -1,4 +1,5 @@
-"""SMU steel pedestrian bridge (cases/footbridge.py): data loading, nominal model, pairing,
+"""SMU steel pedestrian bridge (cases/footbridge.py): data loading (cases/footbridge.json and
+footbridge_test.json through cre_nlp.matrices, checked against a direct reading), nominal model, pairing,
 the library's scorer for substructures, and one held-out-mode rotation of the cross-validation.
 
 The data (GPL-3.0) are not in the repository; they are read from
@@ -53,6 +54,60 @@ def test_case_loads_946_dofs_474_massless(case, nominal):
     assert test.shapes.shape == (58, 5) and len(test.sensors) == 58
     assert test.freq == pytest.approx(TEST_HZ, abs=1e-3)
     assert np.all(test.freq_std > 0) and test.shape_std.shape == (58, 5)
+
+
+PARTS = ["Frame", "Truss"] + [f"Conc{i}" for i in range(1, 12)] + ["y1", "y2", "z1", "z2"]
+
+
+def direct_reading(d):
+    """The footbridge read straight from the .mat files with scipy (the case's loader before the
+    JSON files): K_whole, M0, the 17 K_<part> cast to float, measDOFs, lambdaExp and its std."""
+    import scipy.io as sio
+    import scipy.sparse as sp
+
+    mat, exp = sio.loadmat(d / "SteelPedestrianBridgeExp.mat"), sio.loadmat(d / "ExpModeInfo_FEM.mat")
+    parts = {nm: sp.csc_matrix(np.asarray(mat["K_" + nm], dtype=float)) for nm in PARTS}
+    lam = np.asarray(exp["lambdaExp"], float).ravel()
+    freq = np.sqrt(lam) / (2 * np.pi)
+    return {"K0": sp.csc_matrix(np.asarray(mat["K_whole"], dtype=float)),
+            "M0": sp.csc_matrix(np.asarray(mat["M0"], dtype=float)), "parts": parts,
+            "sensors": tuple((int(k), "dof") for k in np.asarray(mat["measDOFs"]).ravel()),
+            "freq": freq, "freq_std": np.asarray(exp["std_lambdaExp"], float).ravel() / (8 * np.pi**2 * freq),
+            "shapes": np.asarray(exp["psiExp_m"], float), "shape_std": np.asarray(exp["std_psiExp"], float)}
+
+
+def assert_is_the_direct_reading(pm, test, ref, bounds):
+    """Exactly (tolerance 0) the matrices, parts, bounds, sensors, frequencies and std."""
+    assert (pm.K0 != ref["K0"]).nnz == 0 and (pm.M0 != ref["M0"]).nnz == 0
+    assert [p.key for p in pm.parameters] == [(nm,) for nm in PARTS]
+    for par in pm.parameters:
+        assert (par.dK_sparse != ref["parts"][par.key[0]]).nnz == 0 and par.dM_sparse is None
+        assert par.bounds == bounds[par.key[0]]
+    assert pm.dof_labels == tuple((k + 1, "dof") for k in range(946))
+    assert test.sensors == ref["sensors"]
+    for key in ("freq", "freq_std", "shapes", "shape_std"):
+        assert np.array_equal(getattr(test, key), ref[key]), key
+
+
+def test_the_json_files_read_exactly_what_the_mat_files_hold(case):
+    """cases/footbridge.json and footbridge_test.json (cre_nlp.matrices) against scipy.io directly."""
+    from cre_nlp.matrices import load_mat_test, load_matrix_model
+
+    ref = direct_reading(DATA)
+    assert case.PARTS == PARTS
+    assert_is_the_direct_reading(case.pm, case.test, ref, case.BOUNDS)
+    if not os.environ.get("CRE_NLP_SMU_DATA"):  # the JSON files' own relative paths
+        pm = load_matrix_model(ROOT / "cases" / "footbridge.json")
+        test = load_mat_test(ROOT / "cases" / "footbridge_test.json")
+        assert_is_the_direct_reading(pm, test, ref, case.BOUNDS)
+
+
+def test_data_dir_points_the_json_files_elsewhere(case, tmp_path):
+    pm, test = case.load_footbridge(DATA)
+    assert_is_the_direct_reading(pm, test, direct_reading(DATA), case.BOUNDS)
+    from cre_nlp.errors import InputError
+    with pytest.raises(InputError, match="footbridge data: .* not found"):
+        case.load_footbridge(tmp_path)
 
 
 def test_frequency_std_is_the_converted_eigenvalue_std(case):

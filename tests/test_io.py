@@ -291,7 +291,7 @@ BAD_TESTS = [
     ("sensors-not-list", _set(["sensors"], {"node": 1, "dof": "ux"}), ["sensors", "JSON list"]),
     ("no-sensors", _set(["sensors"], []), ["sensors", "empty"]),
     ("empty-modes", _set(["modes"], []), ["modes", "empty"]),
-    ("sensor-bad-dof", _set(["sensors", 1, "dof"], "uz"), ["sensor 2", "unknown dof 'uz'", "ux, uy, rz"]),
+    ("sensor-bad-dof", _set(["sensors", 1, "dof"], "uw"), ["sensor 2", "unknown dof 'uw'", "ux, uy, uz, rx, ry, rz"]),
     ("sensor-node-string", _set(["sensors", 1, "node"], "3"), ["sensor 2", "node must be an integer"]),
     ("sensor-twice", _set(["sensors", 2], {"node": 1, "dof": "ux"}), ["sensor 3", "twice", "sensor 1"]),
     ("shape-length", lambda d: d["modes"][1]["shape"].pop(),

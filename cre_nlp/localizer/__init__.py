@@ -20,7 +20,7 @@ import numpy as np
 from ..errors import InputError
 from ..localize import localize
 from .greedy import greedy_picks, score_candidates
-from .noise import NoiseFloor, has_std, null_draws, upper
+from .noise import NoiseFloor, has_std, map_draws, null_draws, upper
 from .sparse import sparse_stage
 from .working import working
 
@@ -41,7 +41,7 @@ def resolve_selection(selection, pm, formulation, test):
         raise InputError(f"selection must be one of {', '.join(SELECTIONS)}, got {selection!r}")
     if selection != "auto":
         return selection
-    has_springs = any(par.hyp.is_spring for par in pm.parameters)
+    has_springs = any(par.hyp.spans_decades for par in pm.parameters)
     return "greedy" if has_springs or formulation.own_localization or has_std(test) else "sparse"
 
 
@@ -119,12 +119,14 @@ class Localizer:
         wm, q = w.model, w.p(p)
         idx = wm.sensor_index(test.sensors, test.source)
         G = G if w.is_plain else None
-        eps, rem = [], []
-        for t in null_draws(wm, test, q, idx, self.settings.noise_floor_draws, self.settings.seed):
+
+        def one(t):
             L = localize(wm, t, r=r, p=q, sensor_idx=idx, G=G, weighting=weighting or "auto")
-            eps.append(L.eps)
             sc = score_candidates(self.pm, t, L, p, (), {}, self.settings)
-            rem.append(sc[0].removal if sc else 0.0)
+            return L.eps, (sc[0].removal if sc else 0.0)
+
+        out = map_draws(one, null_draws(wm, test, q, idx, self.settings.noise_floor_draws, self.settings.seed))
+        eps, rem = [e for e, _ in out], [x for _, x in out]
         rule = self.settings.floor_rule
         return NoiseFloor(eps=float(np.median(eps)), eps_draws=tuple(eps),
                           removal=upper(rem, rule) if rem else float("nan"), removal_draws=tuple(rem), rule=rule)

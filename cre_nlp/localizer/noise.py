@@ -13,9 +13,12 @@ threshold taken from them.
 """
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from ..testdata import TestData, pair_modes
 
@@ -49,6 +52,44 @@ def null_draws(pm, test, p, idx, draws, seed):
         f = f_model * (1 + rel_f * rng.standard_normal(test.n_modes))
         s = s_model + sd * rng.standard_normal(s_model.shape)
         yield TestData(test.sensors, f, s, freq_std=test.freq_std, shape_std=sd, source="noise draw")
+
+
+#: environment variable: how many draws run at once (default: the cores this process may use)
+WORKERS_VARIABLE = "CRE_NLP_WORKERS"
+
+
+def workers():
+    """How many noise draws run at once: $CRE_NLP_WORKERS, else the cores this process may use."""
+    text = os.environ.get(WORKERS_VARIABLE, "").strip()
+    if text:
+        try:
+            n = int(text)
+        except ValueError:
+            n = 0
+        if n < 1:
+            from ..errors import InputError
+            raise InputError(f"${WORKERS_VARIABLE} must be a whole number >= 1, got {text!r}")
+        return n
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+def map_draws(fn, draws):
+    """``[fn(d) for d in draws]``, on up to ``workers()`` threads at once.
+
+    The draws are independent and their time is in LAPACK and BLAS, which
+    release the GIL: with one BLAS thread each, the draws run side by side
+    on the cores (BLAS's own threads gain little on the small dense matrices
+    of a draw).  The results are in the order of ``draws``, the same as in
+    one thread."""
+    draws = list(draws)
+    n = min(workers(), len(draws))
+    if n <= 1:
+        return [fn(d) for d in draws]
+    with threadpool_limits(limits=1, user_api="blas"), ThreadPoolExecutor(max_workers=n) as pool:
+        return list(pool.map(fn, draws))
 
 
 def resampled(test, noise, rng):
