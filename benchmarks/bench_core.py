@@ -3,6 +3,7 @@
     python benchmarks/bench_core.py                 # cantilever + ~1e5-DOF frame
     python benchmarks/bench_core.py --dofs 200000   # larger frame
     python benchmarks/bench_core.py --quick         # fewer repetitions, small frame
+    python benchmarks/bench_core.py --space --skip-cantilever --skip-check   # plane and space frames
 
 1. Cantilever of Ladeveze, Nedjar & Reynier (1994), Fig. 1 (15 elements, I of
    element 8 doubled, noise-free, r = 0.1): time to build the joint CasADi
@@ -13,6 +14,8 @@
    (sigma = 0) for the 10 modes versus ``localize(..., method="pcg")`` end to
    end, their ratio in the same run, peak memory; model assembly timed
    separately; and a check against the direct KKT solve on a mid-size mesh.
+3. With ``--space``: the same on a space frame (``Frame3D``) of the same
+   size, its localize / eigsh ratio beside the plane frame's.
 
 Medians over a few repetitions (the machine is shared).
 """
@@ -237,6 +240,65 @@ def bench_frame(dofs, repeat, n_modes=10, n_sensors=40, noise=(0.0, 0.0)):
     return L
 
 
+def space_for_dofs(target, split=20):
+    """Bays (n, n - 1), storeys and mesh of a ``space_building`` with about ``target`` free DOFs."""
+    from cre_nlp.benchmarks import space_building  # noqa: F401  (the frame these sizes are for)
+
+    best = None
+    for n in range(1, 30):
+        for storeys in range(2, 60):
+            bx, by = n, max(1, n - 1)
+            joints = (bx + 1) * (by + 1) * storeys
+            members = storeys * ((bx + 1) * (by + 1) + bx * (by + 1) + by * (bx + 1))
+            dofs = 6 * (joints + members * (split - 1))
+            if best is None or abs(dofs - target) < abs(best[0] - target):
+                best = (dofs, (bx, by), storeys)
+    return best[1], best[2], split
+
+
+def bench_space(dofs, repeat, n_modes=10, noise=(0.0, 0.0)):
+    """As ``bench_frame``, on a space frame (``cre_nlp.benchmarks.space_building``): one base
+    column's I_y halved in the "real" structure, ux, uy, uz at the corners of evenly spaced
+    floors, 10 modes; eigsh shift-invert vs localize(method="pcg"), their ratio in the same run."""
+    from cre_nlp.benchmarks import space_building, space_joint
+
+    bays, storeys, split = space_for_dofs(dofs)
+    t0 = time.perf_counter()
+    frame = space_building(bays, storeys, split)
+    t_frame = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    pm = frame.parametric()
+    t_param = time.perf_counter() - t0
+    real_pm = frame.with_factors({(1, "Iy"): 0.5}).parametric(parameters=[])
+    corners = [(0, 0), (bays[0], 0), (0, bays[1]), (bays[0], bays[1])]
+    floors = sorted(set(np.linspace(1, storeys, min(storeys, 4)).round().astype(int)))
+    sensors = [(space_joint(bays, i, j, f), d) for f in floors for i, j in corners for d in ("ux", "uy", "uz")]
+    test = measured_modes(real_pm, sensors, n_modes, noise=noise)
+    K, M, n = pm.K0, pm.M0, pm.n_dofs
+    print(f"== 4. Space frame {bays[0]} x {bays[1]} bays x {storeys} storeys, {split} elements per member: "
+          f"{len(frame.elements)} elements, {n} DOFs, {len(sensors)} sensors, {n_modes} modes, noise {noise}")
+    print(f"  Frame3D construction        {t_frame:8.2f} s; parametric() (A, Iy, Iz, J of every element: "
+          f"{pm.n_params} parameters) {t_param:.2f} s")
+    rows = []
+    for _ in range(repeat):
+        pm.forget()
+        t0, c0 = time.perf_counter(), time.process_time()
+        spla.eigsh(K, k=n_modes, M=M, sigma=0, which="LM")
+        t_eig, c_eig = time.perf_counter() - t0, time.process_time() - c0
+        t0, c0 = time.perf_counter(), time.process_time()
+        L = localize(pm, test, r=0.1, method="pcg")
+        t_loc, c_loc = time.perf_counter() - t0, time.process_time() - c0
+        rows.append((t_eig, t_loc, t_loc / t_eig, c_eig, c_loc, c_loc / c_eig))
+    med = [statistics.median(r[k] for r in rows) for k in range(6)]
+    print(f"  eigsh shift-invert, {n_modes} modes  {med[0]:8.2f} s wall  {med[3]:6.2f} s cpu  (median of {repeat})")
+    print(f"  localize(method='pcg')      {med[1]:8.2f} s wall  {med[4]:6.2f} s cpu")
+    print(f"  ratio localize / eigsh      {med[2]:8.2f} wall     {med[5]:6.2f} cpu   (per run, wall: "
+          f"{', '.join(f'{r[2]:.2f}' for r in rows)})")
+    print(f"  top zone: element {L.zone_names[int(L.ranking()[0])]} (changed: 1)")
+    print(f"  peak memory (ru_maxrss)     {peak_rss_mb():8.0f} MB")
+    return L
+
+
 def bench_agreement(dofs=20000, n_modes=6, n_sensors=40):
     n_bays, n_storeys, n_sub = frame_for_dofs(dofs)
     frame, info = building_frame(n_bays, n_storeys, n_sub)
@@ -268,6 +330,9 @@ def main(argv=None):
     ap.add_argument("--noise", action="store_true",
                     help="noisy test data (0.02, 0.1) on the large frame: K_r becomes the noise weighting")
     ap.add_argument("--skip-check", action="store_true", help="skip the pcg-vs-direct check")
+    ap.add_argument("--space", action="store_true",
+                    help="also a space frame of the same size (Frame3D), its ratio beside the plane frame's")
+    ap.add_argument("--skip-plane", action="store_true", help="skip the plane frame (with --space)")
     ap.add_argument("--check-dofs", type=int, default=20000, help="size of the pcg-vs-direct check")
     ap.add_argument("--check-modes", type=int, default=6,
                     help="modes in the check (the direct KKT takes ~10 s per mode at 2e4 DOFs)")
@@ -283,7 +348,11 @@ def main(argv=None):
           f"load average {os.getloadavg()[0]:.1f}")
     if not args.skip_cantilever:
         bench_cantilever(max(args.repeat, 3))
-    bench_frame(args.dofs, args.repeat, noise=(0.02, 0.1) if args.noise else (0.0, 0.0))
+    noise = (0.02, 0.1) if args.noise else (0.0, 0.0)
+    if not args.skip_plane:
+        bench_frame(args.dofs, args.repeat, noise=noise)
+    if args.space:
+        bench_space(args.dofs, args.repeat, noise=noise)
     if not args.skip_check:
         bench_agreement(args.check_dofs, args.check_modes)
 

@@ -747,6 +747,9 @@ class Frame2D:
         params = []
         seen = set()
         m_ref = None  # the point masses' reference mass (computed once)
+        zero = np.zeros((6, 6))
+        dk = {"I": kb, "A": ka, "E": ka + kb, "rho": None}  # what each type scales, every element at once
+        dm = {"I": None, "A": me, "E": None, "rho": me}
         for item in parameters:
             item = tuple(item)
             if item in seen:
@@ -758,9 +761,6 @@ class Frame2D:
                 params.append(self._extension_parameter(item, index, springs_by_key, adjacent, m_ref))
                 continue
             members = self._element_keys(item, eid_pos, "parameter")
-            zero = np.zeros((6, 6))
-            dk = {"I": kb, "A": ka, "E": ka + kb, "rho": None}
-            dm = {"I": None, "A": me, "E": None, "rho": me}
             if item[0] == GROUP_TAG:
                 params.append(group_parameter(self, item, members, eid_pos, edofs, dk, dm, n))
                 continue

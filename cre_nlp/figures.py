@@ -186,8 +186,24 @@ def plot_error_map(d, stage_index, path):
 # --------------------------------------------------------------------------
 # figure 2: the structure
 # --------------------------------------------------------------------------
+#: the oblique view of a space frame in ``plot_structure``: (x, y, z) -> (x + a y, z + b y)
+OBLIQUE = (0.5, 0.35)
+
+
+def oblique_view(frame):
+    """A space frame drawn in an oblique view: a stand-in with 2D ``nodes`` (x + 0.5 y,
+    z + 0.35 y), its ``elements`` and ``supports``, for ``plot_structure``."""
+    from types import SimpleNamespace
+
+    a, b = OBLIQUE
+    nodes = {n: (x + a * y, z + b * y) for n, (x, y, z) in frame.nodes.items()}
+    return SimpleNamespace(nodes=nodes, elements=frame.elements, supports=frame.supports,
+                           axes=(f"x + {a:g} y (m)", f"z + {b:g} y (m)"))
+
+
 def plot_structure(d, frame, path, sensors=()):
-    """The Frame2D drawn, elements coloured by their stage-1 error share (%).
+    """The frame drawn (a space frame in ``oblique_view``), elements coloured by their
+    stage-1 error share (%).
 
     Corrected elements (``d["findings"]``, final factors) are drawn thicker
     and labelled with their factors; supports and ``sensors`` ((node, dof)
@@ -282,8 +298,9 @@ def plot_structure(d, frame, path, sensors=()):
     cx, cy = (lo + hi) / 2
     ax.set_xlim(cx - width / 2, cx + width / 2)
     ax.set_ylim(cy - height / 2, cy + height / 2)
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
+    xlabel, ylabel = getattr(frame, "axes", ("x (m)", "y (m)"))
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
     worst = els[int(np.argmax(pct))].id if len(els) else None
     ax.set_title(f"{d['model']}\nstage-1 error share per element ($r$ = {st['r']:g}, "
                  f"$\\varepsilon^q$ = {st['global_error']:.4g}); corrected elements labelled", fontsize=11)
@@ -568,7 +585,8 @@ def write_report(result, directory):
     frame = getattr(result.model, "frame", None)
     note = None
     if frame is not None and d["stages"]:
-        fig("structure", plot_structure, d, frame, sensors=list(result.test.sensors))
+        view = oblique_view(frame) if getattr(frame, "dim", 2) == 3 else frame
+        fig("structure", plot_structure, d, view, sensors=list(result.test.sensors))
     else:
         note = ("No structure drawing: the model is not a Frame2D (matrices from another FE code), "
                 "so there is no geometry to draw." if frame is None else "No structure drawing: no stage ran.")

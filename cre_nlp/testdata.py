@@ -284,14 +284,23 @@ def mismatch(test, f_model, pairing):
     return None
 
 
-def simulate_test(model, sensors, n_modes, noise=(0.0, 0.0), seed=0, p=None, mode_list=None):
+#: shape noise models of ``simulate_test``
+NOISE_MODELS = ("multiplicative", "channel")
+
+
+def simulate_test(model, sensors, n_modes, noise=(0.0, 0.0), seed=0, p=None, mode_list=None,
+                  noise_model="multiplicative"):
     """"Measured" modes of a simulated real structure.
 
-    ``model``: a ``Frame2D`` (the real structure) or a ``ParametricModel``
-    (then ``p`` selects the real parameter values).  ``noise`` = (frequency,
-    shape) relative standard deviations, Gaussian and multiplicative as in
-    the paper's examples; ``seed`` makes it reproducible.  The stated noise
-    is recorded as ``freq_std`` / ``shape_std``.
+    ``model``: a frame (the real structure) or a ``ParametricModel`` (then
+    ``p`` selects the real parameter values).  ``noise`` = (frequency, shape)
+    relative standard deviations, Gaussian; frequencies multiplicative.
+    ``noise_model`` for the shapes: ``"multiplicative"`` (each component
+    times 1 + shape z, as in the paper's examples) or ``"channel"`` (additive,
+    one std per channel and mode: shape x the mode's largest component, as a
+    sensor's noise floor gives; a component near zero is then as noisy as
+    any other).  ``seed`` makes it reproducible.  The stated noise is
+    recorded as ``freq_std`` / ``shape_std``.
     """
     pm = model.parametric() if hasattr(model, "parametric") else model
     idx = pm.sensor_index(sensors, source="simulate_test")
@@ -306,7 +315,12 @@ def simulate_test(model, sensors, n_modes, noise=(0.0, 0.0), seed=0, p=None, mod
     if sf > 0:
         freq = freq * (1 + sf * rng.standard_normal(freq.shape))
         freq_std = sf * np.abs(freq)
-    if ss > 0:
+    if noise_model not in NOISE_MODELS:
+        raise InputError(f"simulate_test: noise_model must be one of {', '.join(NOISE_MODELS)}, got {noise_model!r}")
+    if ss > 0 and noise_model == "channel":
+        shape_std = ss * np.abs(shapes).max(axis=0)[None, :] * np.ones_like(shapes)
+        shapes = shapes + shape_std * rng.standard_normal(shapes.shape)
+    elif ss > 0:
         shapes = shapes * (1 + ss * rng.standard_normal(shapes.shape))
         shape_std = ss * np.abs(shapes)
     return TestData(tuple(tuple(s) for s in sensors), freq, shapes, freq_std, shape_std, source="simulated test")

@@ -1,15 +1,20 @@
 """Hit rate of ``diagnose`` over noise seeds, per hidden effect.
 
 For each hidden effect of ``cre_nlp.benchmarks.EFFECTS`` (cantilever and
-portal frame; stiffness up/down, missing mass, flexible support, flexible
-joint, two effects) and for the exact model ("null"), ``--seeds`` noisy tests
-(moderate noise: 0.5 % frequencies, 3 % shapes) are diagnosed.  A run *hits*
+portal frame: stiffness up/down, missing mass, flexible support, flexible
+joint, two effects; space frame: a column's I_y halved, an eccentric mass at
+a floor corner, a flexible base about one axis, a semi-rigid joint about one
+axis) and for the exact model ("null"), ``--seeds`` noisy tests
+(moderate noise: 0.5 % frequencies, 3 % shapes; per component or, with
+``--noise-model channel``, one std per channel) are diagnosed.  A run *hits*
 when every hidden cause is accepted with the right kind and place; its value
 is *within tolerance* when |value - true| <= 20 % (elements, masses) or 30 %
 (springs) -- the tests' bounds.  *Wrong* counts runs that accept anything
 else.  For the null rows, the hit is the verdict "adequate".
 
     python studies/diagnose_hit_rate.py --seeds 50 --workers 2 --out diag_runs.csv
+    python studies/diagnose_hit_rate.py --structure "space frame" --noise-model channel --seeds 20 --workers 2 \
+        --out space_runs.csv
 
 Rows are appended to ``--out`` as runs finish; a rerun skips the runs already
 there (resume).  The table is printed (Markdown) at the end.
@@ -30,7 +35,7 @@ FIELDS = ["structure", "effect", "seed", "verdict", "hit", "within_tol", "wrong"
           "accepted"]
 
 
-def _one(structure, effect_name, seed, noise):
+def _one(structure, effect_name, seed, noise, noise_model="multiplicative"):
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     warnings.simplefilter("ignore")
     from cre_nlp.benchmarks import EFFECTS, STRUCTURES, simulated
@@ -41,7 +46,7 @@ def _one(structure, effect_name, seed, noise):
     if effect_name == "null":
         build, sensors, n_modes = STRUCTURES[structure]
         model = build()
-        test = simulate_test(model, list(sensors), n_modes, noise=noise, seed=seed)
+        test = simulate_test(model, list(sensors), n_modes, noise=noise, seed=seed, noise_model=noise_model)
         dg = diagnose(model, test, draws=0)
         acc = dg.findings()
         hit = dg.verdict == "adequate"
@@ -49,7 +54,7 @@ def _one(structure, effect_name, seed, noise):
                 "within_tol": int(hit), "wrong": int(bool(acc)), "max_rel_err": "",
                 "seconds": time.perf_counter() - t0, "accepted": "; ".join(h["text"] for h in acc)}
     eff = next(e for e in EFFECTS if e.structure == structure and e.name == effect_name)
-    model, test = simulated(eff, noise=noise, seed=seed)
+    model, test = simulated(eff, noise=noise, seed=seed, noise_model=noise_model)
     dg = diagnose(model, test, draws=0)
     acc = dg.findings()
     exp = eff.expected()
@@ -104,8 +109,12 @@ def main(argv=None):
     ap.add_argument("--seeds", type=int, default=50)
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--out", default="diagnose_hit_rate.csv")
-    ap.add_argument("--structure", choices=["cantilever", "portal"], default=None)
+    ap.add_argument("--structure", choices=["cantilever", "portal", "space frame"], default=None,
+                    help="one structure (default: cantilever and portal; the space frame on its own)")
     ap.add_argument("--effects", nargs="+", default=None, help="effect names to run (default all, and 'null')")
+    ap.add_argument("--noise-model", choices=["multiplicative", "channel"], default="multiplicative",
+                    help="shape noise: per component (the paper's) or one std per channel (3 %% of the mode's "
+                         "largest component; cre_nlp.testdata.simulate_test)")
     args = ap.parse_args(argv)
     jobs = []
     structures = [args.structure] if args.structure else ["cantilever", "portal"]
@@ -125,7 +134,7 @@ def main(argv=None):
         if new:
             w.writeheader()
         with ProcessPoolExecutor(max_workers=args.workers) as ex:
-            futs = {ex.submit(_one, *j, MODERATE_NOISE): j for j in todo}
+            futs = {ex.submit(_one, *j, MODERATE_NOISE, args.noise_model): j for j in todo}
             for k, f in enumerate(as_completed(futs), 1):
                 w.writerow(f.result())
                 fh.flush()

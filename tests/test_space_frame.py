@@ -1,0 +1,83 @@
+"""Hidden effects in a space frame (cre_nlp.benchmarks: 1 x 1 bays, 2 storeys, 144 DOFs, ux, uy
+at the 8 floor corners and the corner columns' mid-heights, 4 modes): a column's I_y, an eccentric mass at a floor corner, a
+flexible base about one axis, a semi-rigid joint about one axis -- each found with the right
+kind, place and axis; the exact model adequate; the same from the command line."""
+import json
+
+import pytest
+
+from cre_nlp.benchmarks import EFFECTS, STRUCTURES, simulated
+from cre_nlp.cli import main
+from cre_nlp.diagnose import diagnose
+from cre_nlp.io import load_model, save_model, save_test
+from cre_nlp.testdata import MODERATE_NOISE, simulate_test
+
+SPACE = [e for e in EFFECTS if e.structure == "space frame"]
+
+
+def _found(dg, effect):
+    """The accepted hypotheses that match each expected cause (kind, place, axis)."""
+    acc = dg.findings()
+    return [[h for h in acc if ex.matches(h)] for ex in effect.expected()], acc
+
+
+@pytest.mark.parametrize("effect", SPACE, ids=[e.name for e in SPACE])
+def test_hidden_effect_found_noise_free(effect):
+    model, test = simulated(effect)
+    dg = diagnose(model, test, noise=(0, 0), draws=0)
+    matches, acc = _found(dg, effect)
+    assert all(len(m) == 1 for m in matches), [h["text"] for h in acc]
+    assert len(acc) == len(effect.expected())  # nothing else accepted
+    for ex, (h,) in zip(effect.expected(), matches):
+        # exact data: the NLP's tolerance (the springs' values span decades: relative 1e-4)
+        assert h["value"] == pytest.approx(ex.value, rel=1e-4)
+    want = "parameter error" if all(ex.kind == "element" for ex in effect.expected()) else "model-form error"
+    assert dg.verdict == want
+
+
+def test_exact_space_frame_is_adequate_noise_free_and_noisy():
+    build, sensors, n_modes = STRUCTURES["space frame"]
+    model = build()
+    for noise in ((0.0, 0.0), MODERATE_NOISE):
+        test = simulate_test(model, list(sensors), n_modes, noise=noise, seed=3)
+        dg = diagnose(model, test, noise=noise, draws=0)
+        assert dg.verdict == "adequate" and not dg.findings(), (noise, [h["text"] for h in dg.findings()])
+
+
+@pytest.mark.parametrize("noise_model", ["multiplicative", "channel"])
+def test_corner_mass_found_in_noisy_data(noise_model):
+    """0.5 % / 3 % noise (seed 0), per component and per channel: the 200 kg mass at the
+    corner, within 20 % (the hit-rate study's tolerance: its 95th percentile error is below
+    it, studies/results/README.md) and within 4 resampling std of the truth."""
+    effect = next(e for e in SPACE if e.name == "corner mass")
+    model, test = simulated(effect, noise=MODERATE_NOISE, seed=0, noise_model=noise_model)
+    dg = diagnose(model, test, draws=6)
+    (matches,), acc = _found(dg, effect)
+    assert len(acc) == 1 and len(matches) == 1, [h["text"] for h in acc]
+    m = matches[0]
+    assert abs(m["value"] - 200.0) <= 0.2 * 200.0
+    assert abs(m["value"] - 200.0) <= 4 * m["std"] + 1e-9
+    assert dg.verdict == "model-form error"
+
+
+def test_space_frame_from_the_command_line(tmp_path, capsys):
+    """A "dim": 3 model file and a JSON test: diagnose finds the semi-rigid joint about ry, the
+    report draws the frame (an oblique view), and the written model (its hinge about ry) loads
+    back with the test's frequencies."""
+    pytest.importorskip("matplotlib")
+    effect = next(e for e in SPACE if e.name == "semi-rigid joint")
+    model, test = simulated(effect)
+    save_model(tmp_path / "frame.json", model)
+    save_test(tmp_path / "test.json", test)
+    assert json.loads((tmp_path / "frame.json").read_text())["dim"] == 3
+    code = main(["diagnose", str(tmp_path / "frame.json"), str(tmp_path / "test.json"), "--noise", "0", "0",
+                 "--draws", "0", "--quiet", "--updated-model", str(tmp_path / "extended.json"),
+                 "--report", str(tmp_path / "report")])
+    out = capsys.readouterr()
+    assert code == 0, out.err
+    assert "the joint at node 11 is flexible (connection of element 28, about ry)" in out.out
+    assert (tmp_path / "report" / "structure.png").stat().st_size > 10_000
+    ext, _ = load_model(tmp_path / "extended.json")
+    assert [(n, e, d) for n, e, d, _ in ext.hinges] == [(11, 28, "ry")]
+    f = ext.parametric().modes(test.n_modes).freq
+    assert f == pytest.approx(test.freq, rel=1e-6)
