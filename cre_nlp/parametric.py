@@ -475,6 +475,11 @@ class ParametricModel:
                 out.append(index[s])
                 continue
             node, dof = s
+            names = tuple(frame.dof_names) if frame is not None else tuple(dict.fromkeys(d for _, d in self.dof_labels))
+            if frame is not None and dof not in names:
+                what = "a space frame" if getattr(frame, "dim", 2) == 3 else "a plane frame"
+                raise InputError(f"{source}: sensor {k + 1} (node {node}, {dof}): the model is {what}, whose "
+                                 f"DOFs are {', '.join(names)}")
             if frame is not None and node in frame.nodes and dof in frame.supports.get(node, ()):
                 raise InputError(f"{source}: sensor {k + 1} (node {node}, {dof}) is on a DOF fixed by a support")
             if node not in known_nodes and (frame is None or node not in frame.nodes):
