@@ -186,7 +186,9 @@ class JointNLP:
         self._problem = {"x": x, "f": J, "g": gg, "p": par}
         self._warm_opts = {**opts, "ipopt": {**IPOPT_DEFAULTS, **WARM_OPTIONS, **(ipopt_options or {})}}
         self._warm_solver = None
-        self.solver = ipopt_solver("cre_joint", self._problem, opts)
+        self._cold_opts, self._cold_solver = opts, None
+        if not warm_start:  # the only solver: made now (a rejected IPOPT option is an error at once)
+            self._cold_solver = ipopt_solver("cre_joint", self._problem, opts)
         self.n_g = int(gg.numel())
         self.Kb, self.Mb, self.dK, self.dM = Kb, Mb, dK, dM
         self.build_seconds = time.perf_counter() - t0
@@ -277,6 +279,15 @@ class JointNLP:
             duals["zc"] = -2.0 * (c / jscale) * (np.asarray(G) @ (U0[self.idx, :] - um))
         return self.gb.pack(duals)
 
+    @property
+    def solver(self):
+        """The solver from IPOPT's own cold start, made on first use: a warm-started NLP
+        (``warm_start=True``) needs it only when a warm solve fails (each costs a build of
+        the problem, 6 s at 10^4 unknowns)."""
+        if self._cold_solver is None:
+            self._cold_solver = ipopt_solver("cre_joint", self._problem, self._cold_opts)
+        return self._cold_solver
+
     def solve(self, p0, U0, V0, um, G, r, lb=-0.95, ub=9.0, jscale=None, Kc=None, warm=None, pairs_start=False):
         """Solve from the warm start (p0, U0, V0); ``jscale`` divides the objective
         (default: its value at the warm start).  With measurement="guyan", ``Kc``
@@ -317,7 +328,7 @@ class JointNLP:
         fixed = self.pb.pack({"um": um, **meas, "inv_jscale": 1.0 / jscale, "oscale": osc})
         call = {"x0": self.xb.pack({"U": U0, "V": V0, "p": p0, **start}), "p": fixed, "lbg": 0, "ubg": 0,
                 "lbx": self.xb.pack({"p": lb}, fill=-np.inf), "ubx": self.xb.pack({"p": ub}, fill=np.inf)}
-        solver = self.solver
+        solver = None
         if warm is not None and warm.lam_g is not None and self.warm_start:
             call["lam_g0"] = warm.lam_g
             call["lam_x0"] = warm.lam_x
@@ -329,12 +340,13 @@ class JointNLP:
                 self._warm_solver = ipopt_solver("cre_joint_warm", self._problem, self._warm_opts)
             solver = self._warm_solver
         t0 = time.perf_counter()
-        sol = solver(**call)
-        if solver is not self.solver and not bool(solver.stats().get("success", False)):
+        sol = (solver or self.solver)(**call)
+        if solver is not None and not bool(solver.stats().get("success", False)):
             call.pop("lam_g0")
             call.pop("lam_x0")
-            solver = self.solver
-            sol = solver(**call)
+            solver = None
+            sol = self.solver(**call)
+        solver = solver or self.solver
         stats = ipopt_stats(solver, sol["f"], jscale, time.perf_counter() - t0, self.build_seconds)
         check_status(stats.status, self.ipopt_options)
         xs = np.asarray(sol["x"]).ravel()

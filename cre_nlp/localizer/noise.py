@@ -13,7 +13,10 @@ threshold taken from them.
 """
 from __future__ import annotations
 
+import multiprocessing
 import os
+import sys
+import threading
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -76,20 +79,40 @@ def workers():
         return os.cpu_count() or 1
 
 
-def map_draws(fn, draws):
-    """``[fn(d) for d in draws]``, on up to ``workers()`` threads at once.
+#: the work of the forked draw processes: (function, draws), set just before the fork
+_JOB = None
 
-    The draws are independent and their time is in LAPACK and BLAS, which
-    release the GIL: with one BLAS thread each, the draws run side by side
-    on the cores (BLAS's own threads gain little on the small dense matrices
-    of a draw).  The results are in the order of ``draws``, the same as in
-    one thread."""
+
+def _run_draw(k):
+    fn, draws = _JOB
+    return fn(draws[k])
+
+
+def map_draws(fn, draws):
+    """``[fn(d) for d in draws]``, on up to ``workers()`` cores at once.
+
+    The draws are independent.  On Linux, from a process with no other
+    thread running, they run in forked processes (which inherit the model:
+    nothing is pickled but the results); otherwise in threads, which overlap
+    only where LAPACK and BLAS release the GIL (measured on the footbridge's
+    8 draws, 2 cores: 44 s in one thread, 29 s in two threads, see
+    studies/results/README.md).  BLAS runs one thread per draw.  The results
+    are in the order of ``draws``, the same as in one thread."""
+    global _JOB
     draws = list(draws)
     n = min(workers(), len(draws))
     if n <= 1:
         return [fn(d) for d in draws]
-    with threadpool_limits(limits=1, user_api="blas"), ThreadPoolExecutor(max_workers=n) as pool:
-        return list(pool.map(fn, draws))
+    with threadpool_limits(limits=1, user_api="blas"):
+        if sys.platform.startswith("linux") and threading.active_count() == 1:
+            _JOB = (fn, draws)
+            try:
+                with multiprocessing.get_context("fork").Pool(n) as pool:
+                    return pool.map(_run_draw, range(len(draws)), chunksize=1)
+            finally:
+                _JOB = None
+        with ThreadPoolExecutor(max_workers=n) as pool:
+            return list(pool.map(fn, draws))
 
 
 def resampled(test, noise, rng):
