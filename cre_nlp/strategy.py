@@ -271,7 +271,18 @@ def _n_fe(pm, test):
     return n_fe
 
 
-def _noise_floor(loc, pm, test, settings, say):
+def _prebuild(form, w0, test, settings, ipopt_options):
+    """The formulation's NLP built ahead (``prepare``), to run while the noise-floor draws
+    do, or None: for a model whose working model is the model itself (no springs)."""
+    if not hasattr(form, "prepare") or not w0.is_plain:
+        return None
+    weighting = settings.weighting
+    if weighting == "auto":
+        weighting = "std" if test.shape_std is not None else "guyan"
+    return lambda: form.prepare(w0.model, test, weighting, ipopt_options)
+
+
+def _noise_floor(loc, pm, test, settings, say, meanwhile=None):
     """The noise floor on the nominal model (stated std, or the assumed one), or None."""
     floor_test, stated = test, "stated"
     if test.freq_std is None and test.shape_std is None and settings.assumed_noise and any(settings.assumed_noise):
@@ -283,7 +294,7 @@ def _noise_floor(loc, pm, test, settings, say):
     if loc.working((), {}).is_plain:  # the draws are weighted like the test itself
         G = measurement_norm(pm.factor_K(p0), pm.n_dofs, pm.sensor_index(test.sensors, test.source), test,
                              settings.weighting)
-    floor = loc.noise_floor(floor_test, p0, settings.r_at(0), G=G, weighting=weighting)
+    floor = loc.noise_floor(floor_test, p0, settings.r_at(0), G=G, weighting=weighting, meanwhile=meanwhile)
     if floor is not None:
         say(f"noise floor ({settings.noise_floor_draws} draws of the {stated} noise on the nominal model): "
             f"eps^q = {floor.eps:.3g}; the best single parameter removes up to {100 * floor.removal:.1f}% "
@@ -488,7 +499,8 @@ def update(model, test, strategy=None, candidates=None, progress=None, ipopt_opt
         run.halt(0, settings.r_at(0), loc.localize(run.p, (), {}, settings.r_at(0)))
         floor, stop = None, why
     else:
-        floor = _noise_floor(loc, pm, test, settings, say)
+        floor = _noise_floor(loc, pm, test, settings, say, meanwhile=_prebuild(form, w0, test, settings,
+                                                                             ipopt_options))
         need = settings.min_gain if floor is None else max(settings.min_gain, floor.removal)
         stop = _stages(loc, form, run, need, ipopt_options, n_fe, say)
     return _result(loc, form, run, floor, stop, n_fe, initial_modes, initial_pairing, idx_w0, t_start, say,

@@ -279,6 +279,13 @@ class JointNLP:
             duals["zc"] = -2.0 * (c / jscale) * (np.asarray(G) @ (U0[self.idx, :] - um))
         return self.gb.pack(duals)
 
+    def make_solver(self, warm):
+        """Make the solver the next solve uses now: the warm-started one (``warm``) or the cold one."""
+        if warm and self.warm_start and self._warm_solver is None:
+            self._warm_solver = ipopt_solver("cre_joint_warm", self._problem, self._warm_opts)
+        elif not warm:
+            self.solver  # noqa: B018  (made on first access)
+
     @property
     def solver(self):
         """The solver from IPOPT's own cold start, made on first use: a warm-started NLP
@@ -404,6 +411,31 @@ class Formulation(Base):
         self._last = None
         self.builds = 0
 
+    def _nlp(self, pm, test, params, p_base, sensor_idx, weighting, ipopt_options):
+        """The ``JointNLP`` over ``params`` (built on first use, the last one kept)."""
+        measurement = "guyan" if weighting == "guyan" else "matrix"
+        key = (id(pm), tuple(params), p_base.tobytes(), measurement, repr(ipopt_options), id(test))
+        nlp = self._nlps.get(key)
+        if nlp is None:
+            nlp = JointNLP(pm, test, params, p_base, sensor_idx, ipopt_options=ipopt_options,
+                           orthogonality=self.orthogonality, measurement=measurement, symbolic=self.symbolic,
+                           warm_start=self.duals != "none")
+            self._nlps = {key: nlp}  # keep the last one only (its pattern fits this model)
+            self._last = None
+            self.builds += 1
+        return nlp
+
+    def prepare(self, pm, test, weighting, ipopt_options=None):
+        """Build ahead the NLP the corrections of ``pm`` will use (when one NLP over every
+        parameter serves every stage, ``reuse``), with its solver: ``update`` does it while
+        the noise-floor draws run in other processes.  ``weighting``: the localization's
+        ("guyan" or a matrix norm)."""
+        if not (self.reuse and pm.n_params <= self.reuse_limit):
+            return
+        nlp = self._nlp(pm, test, list(range(pm.n_params)), np.zeros(pm.n_params),
+                        pm.sensor_index(test.sensors, test.source), weighting, ipopt_options)
+        nlp.make_solver(warm=self.duals == "pairs")
+
     def correct(self, pm, test, active, p, r, bounds, *, L=None, ipopt_options=None, near_solution=False,
                 scale=None):
         from cre_nlp.localize import localize
@@ -411,7 +443,6 @@ class Formulation(Base):
         active = list(active)
         p = np.asarray(p, float)
         L = stage_localization(pm, test, p, r, L)
-        measurement = "guyan" if L.weighting == "guyan" else "matrix"
         b = np.asarray(bounds, float).reshape(len(active), 2)
         if self.reuse and pm.n_params <= self.reuse_limit:
             params = list(range(pm.n_params))
@@ -419,15 +450,7 @@ class Formulation(Base):
         else:
             params = active
             p_base = with_values(p, active, 0.0)
-        key = (id(pm), tuple(params), p_base.tobytes(), measurement, repr(ipopt_options), id(test))
-        nlp = self._nlps.get(key)
-        if nlp is None:
-            nlp = JointNLP(pm, test, params, p_base, L.sensor_idx, ipopt_options=ipopt_options,
-                           orthogonality=self.orthogonality, measurement=measurement, symbolic=self.symbolic,
-                           warm_start=self.duals != "none")
-            self._nlps = {key: nlp}  # keep the last one only (its pattern fits this model)
-            self._last = None
-            self.builds += 1
+        nlp = self._nlp(pm, test, params, p_base, L.sensor_idx, L.weighting, ipopt_options)
         # warm start fields that match p (the caller may have moved newcomers off L.p)
         L0 = L if np.array_equal(L.p, p) else localize(pm, test, r=r, p=p, sensor_idx=L.sensor_idx, G=L.G)
         pos = {j: k for k, j in enumerate(params)}

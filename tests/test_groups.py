@@ -131,3 +131,26 @@ def test_cli_update_on_a_grouped_model_file(tmp_path, capsys):
     updated, cands = load_model(tmp_path / "updated.json")
     assert [e.I for e in updated.elements if e.id in (7, 8, 9)] == pytest.approx([1.6 * 8.33e-10] * 3, rel=1e-6)
     assert ("group", "mid", "I") in cands  # the groups survive in the written model
+
+
+def test_space_frame_groups_and_bounds_round_trip():
+    """A space frame's group (the first storey's columns, I_y) with its bounds: K(p) is its members'
+    factor, the "dim": 3 model file keeps group and bounds, and update finds the group's factor."""
+    from cre_nlp.benchmarks import SPACE_MODES, SPACE_SENSORS, space_frame
+
+    f = space_frame()
+    cols = tuple(range(1, 9))  # first storey: 4 columns of 2 elements
+    f = dataclasses.replace(f, groups={"columns_1": cols}, bounds={("group", "columns_1", "Iy"): (0.5, 2.0)})
+    cands = [("group", "columns_1", "Iy"), ("group", "columns_1", "Iz")]
+    pm = f.parametric(cands)
+    p = np.zeros(2)
+    p[0] = -0.3
+    ref = f.with_factors({(e, "Iy"): 0.7 for e in cols}).parametric(cands)
+    assert abs(pm.K(p) - ref.K0).max() <= 1e-12 * abs(ref.K0).max()
+    back, cands2 = model_from_dict(json.loads(json.dumps(model_to_dict(f, cands))), source="frame3d.json")
+    assert cands2 == cands and back.groups == f.groups and back.bounds == f.bounds
+    test = simulate_test(f.with_factors({("group", "columns_1", "Iy"): 0.7}), sensors=list(SPACE_SENSORS),
+                         n_modes=SPACE_MODES, noise=(0, 0))
+    res = update(f, test, candidates=cands)
+    found = {key: fac for _, key, fac in res.corrections()}
+    assert found == pytest.approx({("group", "columns_1", "Iy"): 0.7}, rel=1e-6)

@@ -23,9 +23,11 @@ DRIVING = ["cre_nlp/strategy.py", "cre_nlp/diagnose.py", *sorted(
 
 @pytest.fixture
 def calls(monkeypatch):
-    """Every call of cre_joint's ``correct`` and every JointNLP built, and whether it was built inside one."""
+    """Every call of cre_joint's ``correct`` and every JointNLP built, and whether it was built inside
+    one (or inside ``prepare``, the same formulation's build ahead)."""
     log = {"correct": [], "built": [], "inside": False}
     correct, init = cre_joint.Formulation.correct, cre_joint.JointNLP.__init__
+    prepare = cre_joint.Formulation.prepare
 
     def spy_correct(self, pm, test, active, p, r, bounds, **kw):
         log["correct"].append((type(self).__module__, tuple(active)))
@@ -39,7 +41,15 @@ def calls(monkeypatch):
         log["built"].append(log["inside"])
         return init(self, *a, **kw)
 
+    def spy_prepare(self, *a, **kw):  # the NLP built ahead, while the noise-floor draws run
+        log["inside"] = True
+        try:
+            return prepare(self, *a, **kw)
+        finally:
+            log["inside"] = False
+
     monkeypatch.setattr(cre_joint.Formulation, "correct", spy_correct)
+    monkeypatch.setattr(cre_joint.Formulation, "prepare", spy_prepare)
     monkeypatch.setattr(cre_joint.JointNLP, "__init__", spy_init)
     return log
 

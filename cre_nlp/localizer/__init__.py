@@ -109,10 +109,11 @@ class Localizer:
         return Plan(L, tuple(scores), tuple(picked), tuple(active) + tuple(s.index for s in picked), p_start, refs2)
 
     # ------------------------------------------------------------ the noise floor
-    def noise_floor(self, test, p, r, G=None, weighting=None):
+    def noise_floor(self, test, p, r, G=None, weighting=None, meanwhile=None):
         """Monte Carlo null on the nominal model: its own modes perturbed with the
         (stated or assumed) std of ``test``, localized and screened like real data.
-        None if ``test`` states no std."""
+        None if ``test`` states no std.  ``meanwhile``: optional work to do while the
+        draws run in other processes (``noise.map_draws``)."""
         if not has_std(test) or self.settings.noise_floor_draws < 1:
             return None
         w = self.working((), {})
@@ -125,7 +126,8 @@ class Localizer:
             sc = score_candidates(self.pm, t, L, p, (), {}, self.settings)
             return L.eps, (sc[0].removal if sc else 0.0)
 
-        out = map_draws(one, null_draws(wm, test, q, idx, self.settings.noise_floor_draws, self.settings.seed))
+        out = map_draws(one, null_draws(wm, test, q, idx, self.settings.noise_floor_draws, self.settings.seed),
+                        meanwhile=meanwhile)
         eps, rem = [e for e, _ in out], [x for _, x in out]
         rule = self.settings.floor_rule
         return NoiseFloor(eps=float(np.median(eps)), eps_draws=tuple(eps),

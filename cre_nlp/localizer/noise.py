@@ -88,7 +88,7 @@ def _run_draw(k):
     return fn(draws[k])
 
 
-def map_draws(fn, draws):
+def map_draws(fn, draws, meanwhile=None):
     """``[fn(d) for d in draws]``, on up to ``workers()`` cores at once.
 
     The draws are independent.  On Linux, from a process with no other
@@ -97,22 +97,28 @@ def map_draws(fn, draws):
     only where LAPACK and BLAS release the GIL (measured on the footbridge's
     8 draws, 2 cores: 44 s in one thread, 29 s in two threads, see
     studies/results/README.md).  BLAS runs one thread per draw.  The results
-    are in the order of ``draws``, the same as in one thread."""
+    are in the order of ``draws``, the same as in one thread.  ``meanwhile``:
+    optional work this process does while the forked draws run (work that
+    would be done later anyway, e.g. building the first correction's NLP);
+    skipped when the draws do not run in other processes."""
     global _JOB
     draws = list(draws)
     n = min(workers(), len(draws))
-    if n <= 1:
-        return [fn(d) for d in draws]
-    with threadpool_limits(limits=1, user_api="blas"):
-        if sys.platform.startswith("linux") and threading.active_count() == 1:
+    if n > 1 and sys.platform.startswith("linux") and threading.active_count() == 1:
+        with threadpool_limits(limits=1, user_api="blas"):
             _JOB = (fn, draws)
             try:
                 with multiprocessing.get_context("fork").Pool(n) as pool:
-                    return pool.map(_run_draw, range(len(draws)), chunksize=1)
+                    pending = pool.map_async(_run_draw, range(len(draws)), chunksize=1)
+                    if meanwhile is not None:
+                        meanwhile()
+                    return pending.get()
             finally:
                 _JOB = None
-        with ThreadPoolExecutor(max_workers=n) as pool:
-            return list(pool.map(fn, draws))
+    if n <= 1:
+        return [fn(d) for d in draws]
+    with threadpool_limits(limits=1, user_api="blas"), ThreadPoolExecutor(max_workers=n) as pool:
+        return list(pool.map(fn, draws))
 
 
 def resampled(test, noise, rng):
