@@ -176,6 +176,29 @@ def bench_cantilever(repeat):
 # --------------------------------------------------------------------------
 # %% 2. Large frame: eigsh vs localization
 # --------------------------------------------------------------------------
+def eigsh_vs_localize(pm, test, n_modes, repeat):
+    """eigsh shift-invert (sigma = 0) for ``n_modes`` against ``localize(method="pcg")``,
+    ``repeat`` times, each run factorizing K itself: medians and the ratio per run, printed;
+    returns the last localization."""
+    K, M = pm.K0, pm.M0
+    rows = []
+    for _ in range(repeat):
+        pm.forget()
+        t0, c0 = time.perf_counter(), time.process_time()
+        spla.eigsh(K, k=n_modes, M=M, sigma=0, which="LM")
+        t_eig, c_eig = time.perf_counter() - t0, time.process_time() - c0
+        t0, c0 = time.perf_counter(), time.process_time()
+        L = localize(pm, test, r=0.1, method="pcg")
+        t_loc, c_loc = time.perf_counter() - t0, time.process_time() - c0
+        rows.append((t_eig, t_loc, t_loc / t_eig, c_eig, c_loc, c_loc / c_eig))
+    med = [statistics.median(r[k] for r in rows) for k in range(6)]
+    print(f"  eigsh shift-invert, {n_modes} modes  {med[0]:8.2f} s wall  {med[3]:6.2f} s cpu  (median of {repeat})")
+    print(f"  localize(method='pcg')      {med[1]:8.2f} s wall  {med[4]:6.2f} s cpu")
+    print(f"  ratio localize / eigsh      {med[2]:8.2f} wall     {med[5]:6.2f} cpu   (per run, wall: "
+          f"{', '.join(f'{r[2]:.2f}' for r in rows)})")
+    return L
+
+
 def bench_frame(dofs, repeat, n_modes=10, n_sensors=40, noise=(0.0, 0.0)):
     n_bays, n_storeys, n_sub = frame_for_dofs(dofs)
     t0 = time.perf_counter()
@@ -196,21 +219,7 @@ def bench_frame(dofs, repeat, n_modes=10, n_sensors=40, noise=(0.0, 0.0)):
     print(f"  Frame2D construction        {t_frame:8.2f} s")
     print(f"  parametric() (I and A of every element: {pm.n_params} parameters) {t_param:.2f} s; "
           f"real structure, with_factors + parametric(parameters=[]) {t_real:.2f} s")
-    rows = []
-    for _ in range(repeat):
-        pm.forget()  # every run factorizes K itself
-        t0, c0 = time.perf_counter(), time.process_time()
-        spla.eigsh(K, k=n_modes, M=M, sigma=0, which="LM")
-        t_eig, c_eig = time.perf_counter() - t0, time.process_time() - c0
-        t0, c0 = time.perf_counter(), time.process_time()
-        L = localize(pm, test, r=0.1, method="pcg")
-        t_loc, c_loc = time.perf_counter() - t0, time.process_time() - c0
-        rows.append((t_eig, t_loc, t_loc / t_eig, c_eig, c_loc, c_loc / c_eig))
-    med = [statistics.median(r[k] for r in rows) for k in range(6)]
-    print(f"  eigsh shift-invert, {n_modes} modes  {med[0]:8.2f} s wall  {med[3]:6.2f} s cpu  (median of {repeat})")
-    print(f"  localize(method='pcg')      {med[1]:8.2f} s wall  {med[4]:6.2f} s cpu")
-    print(f"  ratio localize / eigsh      {med[2]:8.2f} wall     {med[5]:6.2f} cpu   (per run, wall: "
-          f"{', '.join(f'{r[2]:.2f}' for r in rows)})")
+    L = eigsh_vs_localize(pm, test, n_modes, repeat)
     # breakdown of one localization
     pm.forget()
     t0 = time.perf_counter()
@@ -274,26 +283,12 @@ def bench_space(dofs, repeat, n_modes=10, noise=(0.0, 0.0)):
     floors = sorted(set(np.linspace(1, storeys, min(storeys, 4)).round().astype(int)))
     sensors = [(space_joint(bays, i, j, f), d) for f in floors for i, j in corners for d in ("ux", "uy", "uz")]
     test = measured_modes(real_pm, sensors, n_modes, noise=noise)
-    K, M, n = pm.K0, pm.M0, pm.n_dofs
+    n = pm.n_dofs
     print(f"== 4. Space frame {bays[0]} x {bays[1]} bays x {storeys} storeys, {split} elements per member: "
           f"{len(frame.elements)} elements, {n} DOFs, {len(sensors)} sensors, {n_modes} modes, noise {noise}")
     print(f"  Frame3D construction        {t_frame:8.2f} s; parametric() (A, Iy, Iz, J of every element: "
           f"{pm.n_params} parameters) {t_param:.2f} s")
-    rows = []
-    for _ in range(repeat):
-        pm.forget()
-        t0, c0 = time.perf_counter(), time.process_time()
-        spla.eigsh(K, k=n_modes, M=M, sigma=0, which="LM")
-        t_eig, c_eig = time.perf_counter() - t0, time.process_time() - c0
-        t0, c0 = time.perf_counter(), time.process_time()
-        L = localize(pm, test, r=0.1, method="pcg")
-        t_loc, c_loc = time.perf_counter() - t0, time.process_time() - c0
-        rows.append((t_eig, t_loc, t_loc / t_eig, c_eig, c_loc, c_loc / c_eig))
-    med = [statistics.median(r[k] for r in rows) for k in range(6)]
-    print(f"  eigsh shift-invert, {n_modes} modes  {med[0]:8.2f} s wall  {med[3]:6.2f} s cpu  (median of {repeat})")
-    print(f"  localize(method='pcg')      {med[1]:8.2f} s wall  {med[4]:6.2f} s cpu")
-    print(f"  ratio localize / eigsh      {med[2]:8.2f} wall     {med[5]:6.2f} cpu   (per run, wall: "
-          f"{', '.join(f'{r[2]:.2f}' for r in rows)})")
+    L = eigsh_vs_localize(pm, test, n_modes, repeat)
     print(f"  top zone: element {L.zone_names[int(L.ranking()[0])]} (changed: 1)")
     print(f"  peak memory (ru_maxrss)     {peak_rss_mb():8.0f} MB")
     return L

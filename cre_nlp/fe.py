@@ -304,6 +304,7 @@ class Frame2D:
     translations = ("ux", "uy")
     rotations = ("rz",)
     element_types = ELEMENT_PARAMETER_TYPES
+    extension_kinds = EXTENSION_KINDS
 
     def __post_init__(self):
         self.validate()
@@ -404,37 +405,8 @@ class Frame2D:
         total = float(sum(e.rho * e.A * l for e, l in zip(self.elements, L)))
         return 0.05 * total
 
-    def _extension_parameter(self, key, index, springs_by_key, adjacent, me):
-        from .parametric import Parameter
-
-        kind = EXTENSIONS.get(key[0])
-        if kind is POINT_MASS:
-            if len(key) != 2 or key[1] not in self.nodes:
-                raise InputError(f"{self.source}: parameter {key!r}: a point mass needs a known node, e.g. ('mass', 11)")
-            nid = key[1]
-            dofs = np.array([index[(nid, d)] for d in ("ux", "uy") if (nid, d) in index])
-            if not len(dofs):
-                raise InputError(f"{self.source}: parameter {key!r}: both translations of node {nid} are fixed")
-            m_ref = me
-            return Parameter(key=key, zone=adjacent.get(nid), dofs=dofs, dK=np.zeros((len(dofs), len(dofs))),
-                             dM=m_ref * np.eye(len(dofs)), bounds=(1.0, 21.0), kind=POINT_MASS.name, node=nid,
-                             scale=m_ref, text=f"point mass at node {nid}")
-        if kind is not None and kind.is_spring:
-            if key not in springs_by_key:
-                what = "spring (node, dof)" if kind is SUPPORT_SPRING else "hinge (node, element)"
-                raise InputError(f"{self.source}: parameter {key!r}: the model has no such {what}")
-            dofs, blk = springs_by_key[key]
-            nid = key[1]
-            k0 = float(abs(blk[0, 0]))
-            if kind is SUPPORT_SPRING:
-                return Parameter(key=key, zone=adjacent.get(nid), dofs=dofs, dK=blk.copy(), dM=np.zeros_like(blk),
-                                 bounds=SPRING_FACTOR_BOUNDS, kind=SUPPORT_SPRING.name, node=nid, dof=key[2],
-                                 scale=k0, rebase=True, text=f"spring at node {nid} {key[2]}")
-            return Parameter(key=key, zone=key[2], dofs=dofs, dK=blk.copy(), dM=np.zeros_like(blk),
-                             bounds=SPRING_FACTOR_BOUNDS, kind=HINGE_SPRING.name, node=nid, dof="rz",
-                             element=key[2], scale=k0, rebase=True,
-                             text=f"joint of element {key[2]} at node {nid}")
-        raise InputError(f"{self.source}: unknown parameter kind {key[0]!r}; choose from {', '.join(EXTENSION_KINDS)}")
+    def _extension_parameter(self, key, index, springs_by_key, adjacent, m_ref):
+        return extension_parameter(self, key, index, springs_by_key, adjacent, m_ref)
 
     # ------------------------------------------------------------- validate
     def validate(self):
@@ -824,3 +796,43 @@ def group_parameter(frame, key, members, eid_pos, edofs, dk, dm, n):
     return Parameter(key=key, zone=name, dK_sparse=dK.tocsc(), dM_sparse=dM.tocsc(), kind=GROUP.name,
                      element=tuple(frame.groups[name]), bounds=frame.bounds.get(key),
                      text=f"group {name} ({len(members)} elements): {words}")
+
+
+def extension_parameter(frame, key, index, springs_by_key, adjacent, m_ref):
+    """The ``Parameter`` of a model extension of ``frame`` (plane or space): ``("mass", node)``
+    on the node's free translations (``m_ref`` kg per unit p), or a spring or hinge the model
+    has (``springs_by_key``: key -> (DOFs, block)); a space frame's hinge key names its axis,
+    ``("hinge", node, element, dof)``."""
+    from .parametric import Parameter
+
+    src = frame.source
+    kind = EXTENSIONS.get(key[0])
+    if kind is POINT_MASS:
+        if len(key) != 2 or key[1] not in frame.nodes:
+            raise InputError(f"{src}: parameter {key!r}: a point mass needs a known node, e.g. ('mass', 11)")
+        nid = key[1]
+        dofs = np.array([index[(nid, d)] for d in frame.translations if (nid, d) in index], dtype=np.int64)
+        if not len(dofs):
+            raise InputError(f"{src}: parameter {key!r}: every translation of node {nid} is fixed")
+        return Parameter(key=key, zone=adjacent.get(nid), dofs=dofs, dK=np.zeros((len(dofs), len(dofs))),
+                         dM=m_ref * np.eye(len(dofs)), bounds=(1.0, 21.0), kind=POINT_MASS.name, node=nid,
+                         scale=m_ref, text=f"point mass at node {nid}")
+    if kind is not None and kind.is_spring:
+        if key not in springs_by_key:
+            hinge = "hinge (node, element, dof)" if frame.dim == 3 else "hinge (node, element)"
+            what = "spring (node, dof)" if kind is SUPPORT_SPRING else hinge
+            raise InputError(f"{src}: parameter {key!r}: the model has no such {what}")
+        dofs, blk = springs_by_key[key]
+        nid = key[1]
+        k0 = float(abs(blk[0, 0]))
+        if kind is SUPPORT_SPRING:
+            return Parameter(key=key, zone=adjacent.get(nid), dofs=dofs, dK=blk.copy(), dM=np.zeros_like(blk),
+                             bounds=SPRING_FACTOR_BOUNDS, kind=SUPPORT_SPRING.name, node=nid, dof=key[2],
+                             scale=k0, rebase=True, text=f"spring at node {nid} {key[2]}")
+        eid, d = key[2], (key[3] if len(key) == 4 else "rz")
+        about = f" ({d})" if len(key) == 4 else ""
+        return Parameter(key=key, zone=eid, dofs=dofs, dK=blk.copy(), dM=np.zeros_like(blk),
+                         bounds=SPRING_FACTOR_BOUNDS, kind=HINGE_SPRING.name, node=nid, dof=d,
+                         element=eid, scale=k0, rebase=True, text=f"joint of element {eid} at node {nid}{about}")
+    choices = ", ".join(frame.extension_kinds)
+    raise InputError(f"{src}: unknown parameter kind {key[0]!r}; choose from {choices}")

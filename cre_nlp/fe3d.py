@@ -63,15 +63,15 @@ from .fe import (
     MIN_LENGTH_FRACTION,
     MIN_MODEL_SIZE,
     PROPERTY_LIMITS,
-    SPRING_FACTOR_BOUNDS,
     Frame2D,
     _finite,
     _is_number,
     _weak_pivot,
+    extension_parameter,
     group_parameter,
     validate_groups,
 )
-from .hypotheses import EXTENSIONS, GROUP_TAG, HINGE_SPRING, POINT_MASS, SUPPORT_SPRING
+from .hypotheses import EXTENSIONS, GROUP_TAG, HINGE_SPRING, SUPPORT_SPRING
 
 DOF_NAMES_3D = ("ux", "uy", "uz", "rx", "ry", "rz")
 TRANSLATIONS_3D = DOF_NAMES_3D[:3]
@@ -300,6 +300,7 @@ class Frame3D:
     translations = TRANSLATIONS_3D
     rotations = ROTATIONS_3D
     element_types = ELEMENT_TYPES_3D
+    extension_kinds = EXTENSION_KINDS_3D
 
     def __post_init__(self):
         self.validate()
@@ -757,36 +758,7 @@ class Frame3D:
 
     # ----------------------------------------------------------- parametric
     def _extension_parameter(self, key, index, springs_by_key, adjacent, m_ref):
-        from .parametric import Parameter
-
-        kind = EXTENSIONS.get(key[0])
-        if kind is POINT_MASS:
-            if len(key) != 2 or key[1] not in self.nodes:
-                raise InputError(f"{self.source}: parameter {key!r}: a point mass needs a known node, e.g. ('mass', 11)")
-            nid = key[1]
-            dofs = np.array([index[(nid, d)] for d in TRANSLATIONS_3D if (nid, d) in index], dtype=np.int64)
-            if not len(dofs):
-                raise InputError(f"{self.source}: parameter {key!r}: every translation of node {nid} is fixed")
-            return Parameter(key=key, zone=adjacent.get(nid), dofs=dofs, dK=np.zeros((len(dofs), len(dofs))),
-                             dM=m_ref * np.eye(len(dofs)), bounds=(1.0, 21.0), kind=POINT_MASS.name, node=nid,
-                             scale=m_ref, text=f"point mass at node {nid}")
-        if kind is not None and kind.is_spring:
-            if key not in springs_by_key:
-                what = "spring (node, dof)" if kind is SUPPORT_SPRING else "hinge (node, element, dof)"
-                raise InputError(f"{self.source}: parameter {key!r}: the model has no such {what}")
-            dofs, blk = springs_by_key[key]
-            nid = key[1]
-            k0 = float(abs(blk[0, 0]))
-            if kind is SUPPORT_SPRING:
-                return Parameter(key=key, zone=adjacent.get(nid), dofs=dofs, dK=blk.copy(), dM=np.zeros_like(blk),
-                                 bounds=SPRING_FACTOR_BOUNDS, kind=SUPPORT_SPRING.name, node=nid, dof=key[2],
-                                 scale=k0, rebase=True, text=f"spring at node {nid} {key[2]}")
-            eid, d = key[2], key[3]
-            return Parameter(key=key, zone=eid, dofs=dofs, dK=blk.copy(), dM=np.zeros_like(blk),
-                             bounds=SPRING_FACTOR_BOUNDS, kind=HINGE_SPRING.name, node=nid, dof=d,
-                             element=eid, scale=k0, rebase=True,
-                             text=f"joint of element {eid} at node {nid} ({d})")
-        raise InputError(f"{self.source}: unknown parameter kind {key[0]!r}; choose from {', '.join(EXTENSION_KINDS_3D)}")
+        return extension_parameter(self, key, index, springs_by_key, adjacent, m_ref)
 
     def _spring_blocks(self, index):
         """[(key, dofs, block)] of the springs to ground (those on one DOF summed) and hinges."""

@@ -42,7 +42,7 @@ import numpy as np
 from .errors import InputError
 from .fe import DOF_NAMES, ELEMENT_PARAMETER_TYPES, Element, Frame2D, property_problem
 from .jsonfile import IGNORED_KEYS as _IGNORED_KEYS
-from .jsonfile import MAX_ID_DIGITS, MAX_INTEGER_DIGITS  # noqa: F401  (documented here too)
+from .jsonfile import MAX_ID_DIGITS, MAX_INTEGER_DIGITS, element_item, frame_header  # noqa: F401  (documented here too)
 from .jsonfile import Checker as _Checker
 from .jsonfile import describe as _describe
 from .jsonfile import known as _known
@@ -108,18 +108,7 @@ def model_from_dict(data, source="model", default_name="frame"):
     ck = _Checker(source)
     ck.obj(data, "", _MODEL_REQUIRED, _MODEL_OPTIONAL + ("dim",))
 
-    name = ck.string(data["name"], "name") if "name" in data else default_name
-    mass = data["mass"]
-    if mass not in ("lumped", "consistent"):
-        ck.bad("mass", f"must be \"lumped\" or \"consistent\", got {_describe(mass)}")
-    rotary = True
-    if "rotary_inertia" in data:
-        rotary = data["rotary_inertia"]
-        if not isinstance(rotary, bool):
-            ck.bad("rotary_inertia", f"must be true or false, got {_describe(rotary)}")
-        if mass == "consistent" and not rotary:
-            ck.fail("rotary_inertia", "false applies to lumped mass only; the consistent mass matrix "
-                                      "always has rotary inertia (remove the key or use \"mass\": \"lumped\")")
+    name, mass, rotary = frame_header(ck, data, default_name)
 
     # nodes
     nodes = {}
@@ -158,30 +147,7 @@ def model_from_dict(data, source="model", default_name="frame"):
     elements = []
     seen = set()
     for k, item in enumerate(ck.lst(data["elements"], "elements", nonempty=True)):
-        where = f"elements[{k}]"
-        ck.obj(item, where, ("id", "nodes", "material", "section"))
-        eid = ck.integer(item["id"], f"{where}: id")
-        where = f"element {eid}"
-        if eid in seen:
-            ck.fail("elements", f"duplicate element id {eid}")
-        seen.add(eid)
-        ends = ck.lst(item["nodes"], f"{where}: nodes")
-        if len(ends) != 2:
-            ck.bad(f"{where}: nodes", f"must list exactly 2 node ids, got {len(ends)}")
-        ends = tuple(ck.integer(n, f"{where}: nodes") for n in ends)
-        for n in ends:
-            if n not in nodes:
-                ck.fail(where, f"unknown node {n}; known: {_known(nodes)}")
-        if ends[0] == ends[1]:
-            ck.fail(where, f"both ends are node {ends[0]}")
-        mat, sec = item["material"], item["section"]
-        if not isinstance(mat, str) or mat not in materials:
-            ck.fail(where, f"unknown material {_describe(mat)}; known: {_known(materials)}")
-        if not isinstance(sec, str) or sec not in sections:
-            ck.fail(where, f"unknown section {_describe(sec)}; known: {_known(sections)}")
-        (x1, y1), (x2, y2) = nodes[ends[0]], nodes[ends[1]]
-        if math.hypot(x2 - x1, y2 - y1) <= 0:
-            ck.fail(where, f"zero length (nodes {ends[0]} and {ends[1]} are at the same place)")
+        eid, ends, mat, sec = element_item(ck, item, k, nodes, materials, sections, seen)
         m, s = materials[mat], sections[sec]
         elements.append(Element(eid, ends, m["E"], s["A"], s["I"], m["rho"]))
 

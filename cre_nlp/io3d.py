@@ -24,12 +24,11 @@ precision, so a saved model loads back exactly.
 """
 from __future__ import annotations
 
-import math
-
 from .fe3d import DOF_NAMES_3D, ROTATIONS_3D, Element3D, Frame3D, property_problem_3d
 from .jsonfile import IGNORED_KEYS as _IGNORED_KEYS
 from .jsonfile import Checker as _Checker
 from .jsonfile import describe as _describe
+from .jsonfile import element_item, frame_header
 from .jsonfile import known as _known
 from .jsonfile import plain_int as _plain_int
 
@@ -100,18 +99,7 @@ def frame3d_from_dict(data, source="model", default_name="frame"):
     if isinstance(dim, bool) or dim != 3:
         ck.bad("dim", f"must be 3 for a space frame, got {_describe(dim)}")
 
-    name = ck.string(data["name"], "name") if "name" in data else default_name
-    mass = data["mass"]
-    if mass not in ("lumped", "consistent"):
-        ck.bad("mass", f"must be \"lumped\" or \"consistent\", got {_describe(mass)}")
-    rotary = True
-    if "rotary_inertia" in data:
-        rotary = data["rotary_inertia"]
-        if not isinstance(rotary, bool):
-            ck.bad("rotary_inertia", f"must be true or false, got {_describe(rotary)}")
-        if mass == "consistent" and not rotary:
-            ck.fail("rotary_inertia", "false applies to lumped mass only; the consistent mass matrix "
-                                      "always has rotary inertia (remove the key or use \"mass\": \"lumped\")")
+    name, mass, rotary = frame_header(ck, data, default_name)
 
     # nodes
     nodes = {}
@@ -130,29 +118,8 @@ def frame3d_from_dict(data, source="model", default_name="frame"):
     elements = []
     seen = set()
     for k, item in enumerate(ck.lst(data["elements"], "elements", nonempty=True)):
-        where = f"elements[{k}]"
-        ck.obj(item, where, ("id", "nodes", "material", "section"), ("orientation",))
-        eid = ck.integer(item["id"], f"{where}: id")
+        eid, ends, mat, sec = element_item(ck, item, k, nodes, materials, sections, seen, ("orientation",))
         where = f"element {eid}"
-        if eid in seen:
-            ck.fail("elements", f"duplicate element id {eid}")
-        seen.add(eid)
-        ends = ck.lst(item["nodes"], f"{where}: nodes")
-        if len(ends) != 2:
-            ck.bad(f"{where}: nodes", f"must list exactly 2 node ids, got {len(ends)}")
-        ends = tuple(ck.integer(n, f"{where}: nodes") for n in ends)
-        for n in ends:
-            if n not in nodes:
-                ck.fail(where, f"unknown node {n}; known: {_known(nodes)}")
-        if ends[0] == ends[1]:
-            ck.fail(where, f"both ends are node {ends[0]}")
-        mat, sec = item["material"], item["section"]
-        if not isinstance(mat, str) or mat not in materials:
-            ck.fail(where, f"unknown material {_describe(mat)}; known: {_known(materials)}")
-        if not isinstance(sec, str) or sec not in sections:
-            ck.fail(where, f"unknown section {_describe(sec)}; known: {_known(sections)}")
-        if math.dist(nodes[ends[0]], nodes[ends[1]]) <= 0:
-            ck.fail(where, f"zero length (nodes {ends[0]} and {ends[1]} are at the same place)")
         vecxz = None
         if "orientation" in item:
             vecxz = tuple(ck.numbers(item["orientation"], f"{where}: orientation", 3, "values",

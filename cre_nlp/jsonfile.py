@@ -252,3 +252,50 @@ def plain_int(v, what, source):
     if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)):
         raise InputError(f"{source}: {what} {v!r}: only integer ids can be saved")
     return int(v)
+
+
+def element_item(ck, item, k, nodes, materials, sections, seen, optional=()):
+    """``(id, (node 1, node 2), material, section)`` of item ``k`` of a model file's
+    ``"elements"`` (plane and space frames): one-line errors for a duplicate id, unknown
+    nodes, materials and sections, and both ends on one node or one place."""
+    where = f"elements[{k}]"
+    ck.obj(item, where, ("id", "nodes", "material", "section"), optional)
+    eid = ck.integer(item["id"], f"{where}: id")
+    where = f"element {eid}"
+    if eid in seen:
+        ck.fail("elements", f"duplicate element id {eid}")
+    seen.add(eid)
+    ends = ck.lst(item["nodes"], f"{where}: nodes")
+    if len(ends) != 2:
+        ck.bad(f"{where}: nodes", f"must list exactly 2 node ids, got {len(ends)}")
+    ends = tuple(ck.integer(n, f"{where}: nodes") for n in ends)
+    for n in ends:
+        if n not in nodes:
+            ck.fail(where, f"unknown node {n}; known: {known(nodes)}")
+    if ends[0] == ends[1]:
+        ck.fail(where, f"both ends are node {ends[0]}")
+    mat, sec = item["material"], item["section"]
+    if not isinstance(mat, str) or mat not in materials:
+        ck.fail(where, f"unknown material {describe(mat)}; known: {known(materials)}")
+    if not isinstance(sec, str) or sec not in sections:
+        ck.fail(where, f"unknown section {describe(sec)}; known: {known(sections)}")
+    if math.dist(nodes[ends[0]], nodes[ends[1]]) <= 0:
+        ck.fail(where, f"zero length (nodes {ends[0]} and {ends[1]} are at the same place)")
+    return eid, ends, mat, sec
+
+
+def frame_header(ck, data, default_name):
+    """``(name, mass, rotary_inertia)`` of a frame's model file (plane or space)."""
+    name = ck.string(data["name"], "name") if "name" in data else default_name
+    mass = data["mass"]
+    if mass not in ("lumped", "consistent"):
+        ck.bad("mass", f"must be \"lumped\" or \"consistent\", got {describe(mass)}")
+    rotary = True
+    if "rotary_inertia" in data:
+        rotary = data["rotary_inertia"]
+        if not isinstance(rotary, bool):
+            ck.bad("rotary_inertia", f"must be true or false, got {describe(rotary)}")
+        if mass == "consistent" and not rotary:
+            ck.fail("rotary_inertia", "false applies to lumped mass only; the consistent mass matrix "
+                                      "always has rotary inertia (remove the key or use \"mass\": \"lumped\")")
+    return name, mass, rotary
