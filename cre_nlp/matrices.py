@@ -206,7 +206,8 @@ def _read_op4(path):
     try:
         from pyNastran.op4.op4 import read_op4
     except ImportError:
-        raise InputError("reading Nastran OP4 files needs pyNastran: pip install pyNastran") from None
+        raise InputError("reading Nastran OP4 files needs pyNastran: pip install --no-deps pyNastran cpylog "
+                         "(pyNastran 1.4 pins numpy < 2)") from None
     try:
         found = read_op4(str(path), debug=False)
     except Exception as exc:  # noqa: BLE001  (pyNastran's errors on malformed files are of any type)
@@ -663,7 +664,8 @@ def _write_matrices(matrices, folder, stem, fmt, src):
             from pyNastran.op2.result_objects.matrix import Matrix
             from pyNastran.op4.op4 import OP4
         except ImportError:
-            raise InputError("writing Nastran OP4 files needs pyNastran: pip install pyNastran") from None
+            raise InputError("writing Nastran OP4 files needs pyNastran: pip install --no-deps pyNastran cpylog "
+                             "(pyNastran 1.4 pins numpy < 2)") from None
         # ASCII, 17 significant digits (format 3E23.16): exact; form 6 = symmetric, 1 = square
         op4 = {var: Matrix(var, 6 if abs(A - A.T).nnz == 0 else 1, sp.coo_matrix(A)) for var, A in matrices.items()}
         OP4().write_op4(str(folder / file), op4, name_order=list(op4), precision="double", is_binary=False)

@@ -222,7 +222,8 @@ def test_op4_without_pynastran_is_a_one_line_error(chain, monkeypatch):
     (tmp_path / "m.op4").write_text("not read\n")
     monkeypatch.setitem(sys.modules, "pyNastran.op4.op4", None)  # import fails as if not installed
     with pytest.raises(InputError, match=r"^model.json: K0: reading Nastran OP4 files needs pyNastran: "
-                                         r"pip install pyNastran$"):
+                                         r"pip install --no-deps pyNastran cpylog \(pyNastran 1.4 "
+                                         r"pins numpy < 2\)$"):
         load(tmp_path, {**spec, "K0": "m.op4"})
 
 
