@@ -528,20 +528,8 @@ class Frame2D:
             raise InputError(f"{src}: the model's size (the diagonal of the box around its nodes) is {size:.3g} m, "
                              f"below the admissible {MIN_MODEL_SIZE:g} m (SI units: metres)")
         L, _, _ = self.element_geometry()
-        k = int(np.argmin(L))
-        if L[k] < MIN_LENGTH_FRACTION * size:
-            raise InputError(f"{src}: element {self.elements[k].id}: length {L[k]:.3g} m is below "
-                             f"{MIN_LENGTH_FRACTION:g} of the model's size ({size:.3g} m); merge its nodes "
-                             f"or check the coordinates")
         kt, kr = element_stiffness_scales(self.elements, L)
-        lo, hi = int(np.argmin(kt)), int(np.argmax(kt))
-        if kt[hi] > MAX_STIFFNESS_SPREAD * kt[lo]:
-            med = np.median(np.log(kt))
-            odd, other = (hi, lo) if np.log(kt[hi]) - med >= med - np.log(kt[lo]) else (lo, hi)
-            raise InputError(f"{src}: element {self.elements[odd].id}: stiffness {kt[odd]:.3g} N/m is "
-                             f"{kt[odd] / kt[other]:.3g} x that of element {self.elements[other].id} "
-                             f"({kt[other]:.3g} N/m); element stiffnesses max(EA/L, 12EI/L^3) must lie within a "
-                             f"factor {MAX_STIFFNESS_SPREAD:g} for the model to be solved in double precision")
+        check_lengths_and_spread(self, L, size, kt)
         self._validate_springs(float(kt.max()), float(kr.max()))
         total = float(sum(e.rho * e.A * l for e, l in zip(self.elements, L)))
         for nid, m in self.point_masses.items():
@@ -758,6 +746,26 @@ class Frame2D:
 # --------------------------------------------------------------------------
 # Groups of elements and per-parameter bounds (plane and space frames)
 # --------------------------------------------------------------------------
+def check_lengths_and_spread(frame, L, size, kt):
+    """Every element of ``frame`` (plane or space) at least ``MIN_LENGTH_FRACTION`` of the
+    model's ``size`` long, and their stiffnesses ``kt`` (N/m) within ``MAX_STIFFNESS_SPREAD``:
+    one-line errors naming the element (the odd one out of the spread)."""
+    src = frame.source
+    k = int(np.argmin(L))
+    if L[k] < MIN_LENGTH_FRACTION * size:
+        raise InputError(f"{src}: element {frame.elements[k].id}: length {L[k]:.3g} m is below "
+                         f"{MIN_LENGTH_FRACTION:g} of the model's size ({size:.3g} m); merge its nodes "
+                         f"or check the coordinates")
+    lo, hi = int(np.argmin(kt)), int(np.argmax(kt))
+    if kt[hi] > MAX_STIFFNESS_SPREAD * kt[lo]:
+        med = np.median(np.log(kt))
+        odd, other = (hi, lo) if np.log(kt[hi]) - med >= med - np.log(kt[lo]) else (lo, hi)
+        raise InputError(f"{src}: element {frame.elements[odd].id}: stiffness {kt[odd]:.3g} N/m is "
+                         f"{kt[odd] / kt[other]:.3g} x that of element {frame.elements[other].id} "
+                         f"({kt[other]:.3g} N/m); element stiffnesses max(EA/L, 12EI/L^3) must lie within a "
+                         f"factor {MAX_STIFFNESS_SPREAD:g} for the model to be solved in double precision")
+
+
 def validate_groups(frame):
     """The groups and per-parameter bounds of a frame (``Frame2D``, ``Frame3D``): one-line errors."""
     src = frame.source

@@ -59,14 +59,13 @@ from .fe import (
     MAX_COORDINATE,
     MAX_MASS_RATIO,
     MAX_SPRING_RATIO,
-    MAX_STIFFNESS_SPREAD,
-    MIN_LENGTH_FRACTION,
     MIN_MODEL_SIZE,
     PROPERTY_LIMITS,
     Frame2D,
     _finite,
     _is_number,
     _weak_pivot,
+    check_lengths_and_spread,
     extension_parameter,
     group_parameter,
     validate_groups,
@@ -577,20 +576,8 @@ class Frame3D:
             raise InputError(f"{src}: the model's size (the diagonal of the box around its nodes) is {size:.3g} m, "
                              f"below the admissible {MIN_MODEL_SIZE:g} m (SI units: metres)")
         L, _ = self.element_geometry()
-        k = int(np.argmin(L))
-        if L[k] < MIN_LENGTH_FRACTION * size:
-            raise InputError(f"{src}: element {self.elements[k].id}: length {L[k]:.3g} m is below "
-                             f"{MIN_LENGTH_FRACTION:g} of the model's size ({size:.3g} m); merge its nodes "
-                             f"or check the coordinates")
         kt, kr = self._stiffness_scales(L)
-        lo, hi = int(np.argmin(kt)), int(np.argmax(kt))
-        if kt[hi] > MAX_STIFFNESS_SPREAD * kt[lo]:
-            med = np.median(np.log(kt))
-            odd, other = (hi, lo) if np.log(kt[hi]) - med >= med - np.log(kt[lo]) else (lo, hi)
-            raise InputError(f"{src}: element {self.elements[odd].id}: stiffness {kt[odd]:.3g} N/m is "
-                             f"{kt[odd] / kt[other]:.3g} x that of element {self.elements[other].id} "
-                             f"({kt[other]:.3g} N/m); element stiffnesses max(EA/L, 12EI/L^3) must lie within a "
-                             f"factor {MAX_STIFFNESS_SPREAD:g} for the model to be solved in double precision")
+        check_lengths_and_spread(self, L, size, kt)
         self._validate_springs(float(kt.max()), float(kr.max()))
         total = float(np.sum(_stack(self.elements, "rho") * _stack(self.elements, "A") * L))
         for nid in self.point_masses:
