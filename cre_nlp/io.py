@@ -41,8 +41,13 @@ import numpy as np
 
 from .errors import InputError
 from .fe import DOF_NAMES, ELEMENT_PARAMETER_TYPES, Element, Frame2D, property_problem
-from .jsonfile import IGNORED_KEYS as _IGNORED_KEYS
-from .jsonfile import MAX_ID_DIGITS, MAX_INTEGER_DIGITS, element_item, frame_header  # noqa: F401  (documented here too)
+from .jsonfile import (  # noqa: F401  (documented here too)
+    MAX_ID_DIGITS,
+    MAX_INTEGER_DIGITS,
+    element_item,
+    frame_header,
+    property_table,
+)
 from .jsonfile import Checker as _Checker
 from .jsonfile import describe as _describe
 from .jsonfile import known as _known
@@ -123,21 +128,12 @@ def model_from_dict(data, source="model", default_name="frame"):
 
     # materials and sections
     def table(key, fields):
-        tab = data[key]
-        ck.obj(tab, key, any_keys=True)
-        if not [k for k in tab if k not in _IGNORED_KEYS]:
-            ck.bad(key, "is empty")
-        out = {}
-        what = key[:-1]
-        for nm, props in tab.items():
-            if nm in _IGNORED_KEYS:
-                continue
-            ck.obj(props, f"{what} {nm!r}", fields)
-            out[nm] = {f: ck.number(props[f], f"{what} {nm!r}: {f}", positive=True) for f in fields}
-            for f, v in out[nm].items():
+        out = property_table(ck, data, key, fields)
+        for nm, props in out.items():
+            for f, v in props.items():
                 problem = property_problem(f, v)
                 if problem:
-                    ck.fail(f"{what} {nm!r}", problem)
+                    ck.fail(f"{key[:-1]} {nm!r}", problem)
         return out
 
     materials = table("materials", ("E", "rho"))

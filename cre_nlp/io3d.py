@@ -25,10 +25,9 @@ precision, so a saved model loads back exactly.
 from __future__ import annotations
 
 from .fe3d import DOF_NAMES_3D, ROTATIONS_3D, Element3D, Frame3D, property_problem_3d
-from .jsonfile import IGNORED_KEYS as _IGNORED_KEYS
 from .jsonfile import Checker as _Checker
 from .jsonfile import describe as _describe
-from .jsonfile import element_item, frame_header
+from .jsonfile import element_item, frame_header, property_table
 from .jsonfile import known as _known
 from .jsonfile import plain_int as _plain_int
 
@@ -44,26 +43,9 @@ def _dof(ck, v, where, choices=DOF_NAMES_3D):
     return v
 
 
-def _table(ck, data, key, required, optional=()):
-    """{name: {field: value}} of the ``materials`` or ``sections`` table, values checked."""
-    tab = data[key]
-    ck.obj(tab, key, any_keys=True)
-    if not [k for k in tab if k not in _IGNORED_KEYS]:
-        ck.bad(key, "is empty")
-    what = key[:-1]
-    out = {}
-    for nm, props in tab.items():
-        if nm in _IGNORED_KEYS:
-            continue
-        ck.obj(props, f"{what} {nm!r}", required, optional)
-        out[nm] = {f: ck.number(props[f], f"{what} {nm!r}: {f}", positive=f != "nu")
-                   for f in tuple(required) + tuple(optional) if f in props}
-    return out
-
-
 def _materials(ck, data):
     out = {}
-    for nm, m in _table(ck, data, "materials", ("E", "rho"), ("G", "nu")).items():
+    for nm, m in property_table(ck, data, "materials", ("E", "rho"), ("G", "nu")).items():
         where = f"material {nm!r}"
         if ("G" in m) == ("nu" in m):
             ck.fail(where, "give the shear modulus G or Poisson's ratio nu (one of them)")
@@ -81,7 +63,7 @@ def _materials(ck, data):
 
 
 def _sections(ck, data):
-    out = _table(ck, data, "sections", ("A", "Iy", "Iz", "J"), ("Ip",))
+    out = property_table(ck, data, "sections", ("A", "Iy", "Iz", "J"), ("Ip",))
     for nm, s in out.items():
         for f, v in s.items():
             problem = property_problem_3d(f, v)

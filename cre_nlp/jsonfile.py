@@ -299,3 +299,22 @@ def frame_header(ck, data, default_name):
             ck.fail("rotary_inertia", "false applies to lumped mass only; the consistent mass matrix "
                                       "always has rotary inertia (remove the key or use \"mass\": \"lumped\")")
     return name, mass, rotary
+
+
+def property_table(ck, data, key, required, optional=()):
+    """{name: {field: value}} of a model file's ``materials`` or ``sections`` table (plane
+    and space frames): each entry an object with the ``required`` fields (and any of the
+    ``optional`` ones), numbers > 0 (``nu`` may be any number: its range is the caller's)."""
+    tab = data[key]
+    ck.obj(tab, key, any_keys=True)
+    if not [k for k in tab if k not in IGNORED_KEYS]:
+        ck.bad(key, "is empty")
+    what = key[:-1]
+    out = {}
+    for nm, props in tab.items():
+        if nm in IGNORED_KEYS:
+            continue
+        ck.obj(props, f"{what} {nm!r}", required, optional)
+        out[nm] = {f: ck.number(props[f], f"{what} {nm!r}: {f}", positive=f != "nu")
+                   for f in tuple(required) + tuple(optional) if f in props}
+    return out
