@@ -47,6 +47,7 @@ from .jsonfile import (  # noqa: F401  (documented here too)
     element_item,
     frame_header,
     property_table,
+    support_items,
 )
 from .jsonfile import Checker as _Checker
 from .jsonfile import describe as _describe
@@ -147,22 +148,7 @@ def model_from_dict(data, source="model", default_name="frame"):
         m, s = materials[mat], sections[sec]
         elements.append(Element(eid, ends, m["E"], s["A"], s["I"], m["rho"]))
 
-    # supports
-    supports = {}
-    for k, item in enumerate(ck.lst(data["supports"], "supports")):
-        where = f"supports[{k}]"
-        ck.obj(item, where, ("node", "dofs"))
-        nid = ck.integer(item["node"], f"{where}: node")
-        if nid not in nodes:
-            ck.fail(where, f"unknown node {nid}; known: {_known(nodes)}")
-        where = f"support at node {nid}"
-        if nid in supports:
-            ck.fail("supports", f"node {nid} is listed twice; give all its fixed dofs in one entry")
-        dofs = ck.lst(item["dofs"], f"{where}: dofs", nonempty=True)
-        dofs = tuple(ck.dof(d, where) for d in dofs)
-        if len(set(dofs)) != len(dofs):
-            ck.fail(where, f"a dof is listed twice in {list(dofs)}")
-        supports[nid] = dofs
+    supports = support_items(ck, data["supports"], nodes, DOF_NAMES)
 
     # point masses (several on one node add up)
     point_masses = {}

@@ -27,7 +27,7 @@ from __future__ import annotations
 from .fe3d import DOF_NAMES_3D, ROTATIONS_3D, Element3D, Frame3D, property_problem_3d
 from .jsonfile import Checker as _Checker
 from .jsonfile import describe as _describe
-from .jsonfile import element_item, frame_header, property_table
+from .jsonfile import element_item, frame_header, property_table, support_items
 from .jsonfile import known as _known
 from .jsonfile import plain_int as _plain_int
 
@@ -112,21 +112,7 @@ def frame3d_from_dict(data, source="model", default_name="frame"):
         elements.append(Element3D(eid, ends, m["E"], m["G"], s["A"], s["Iy"], s["Iz"], s["J"], m["rho"],
                                   vecxz=vecxz, Ip=s.get("Ip")))
 
-    # supports
-    supports = {}
-    for k, item in enumerate(ck.lst(data["supports"], "supports")):
-        where = f"supports[{k}]"
-        ck.obj(item, where, ("node", "dofs"))
-        nid = ck.integer(item["node"], f"{where}: node")
-        if nid not in nodes:
-            ck.fail(where, f"unknown node {nid}; known: {_known(nodes)}")
-        where = f"support at node {nid}"
-        if nid in supports:
-            ck.fail("supports", f"node {nid} is listed twice; give all its fixed dofs in one entry")
-        dofs = tuple(_dof(ck, d, where) for d in ck.lst(item["dofs"], f"{where}: dofs", nonempty=True))
-        if len(set(dofs)) != len(dofs):
-            ck.fail(where, f"a dof is listed twice in {list(dofs)}")
-        supports[nid] = dofs
+    supports = support_items(ck, data["supports"], nodes, DOF_NAMES_3D)
 
     # point masses (several on one node add up)
     point_masses = {}

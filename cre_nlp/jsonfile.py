@@ -318,3 +318,23 @@ def property_table(ck, data, key, required, optional=()):
         out[nm] = {f: ck.number(props[f], f"{what} {nm!r}: {f}", positive=f != "nu")
                    for f in tuple(required) + tuple(optional) if f in props}
     return out
+
+
+def support_items(ck, items, nodes, dof_names):
+    """{node: fixed DOFs} of a model file's ``"supports"`` (plane and space frames): one
+    entry per node, known nodes, DOFs among ``dof_names``, none listed twice."""
+    supports = {}
+    for k, item in enumerate(ck.lst(items, "supports")):
+        where = f"supports[{k}]"
+        ck.obj(item, where, ("node", "dofs"))
+        nid = ck.integer(item["node"], f"{where}: node")
+        if nid not in nodes:
+            ck.fail(where, f"unknown node {nid}; known: {known(nodes)}")
+        where = f"support at node {nid}"
+        if nid in supports:
+            ck.fail("supports", f"node {nid} is listed twice; give all its fixed dofs in one entry")
+        dofs = tuple(ck.dof(d, where, names=dof_names) for d in ck.lst(item["dofs"], f"{where}: dofs", nonempty=True))
+        if len(set(dofs)) != len(dofs):
+            ck.fail(where, f"a dof is listed twice in {list(dofs)}")
+        supports[nid] = dofs
+    return supports
