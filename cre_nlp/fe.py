@@ -405,9 +405,6 @@ class Frame2D:
         total = float(sum(e.rho * e.A * l for e, l in zip(self.elements, L)))
         return 0.05 * total
 
-    def _extension_parameter(self, key, index, springs_by_key, adjacent, m_ref):
-        return extension_parameter(self, key, index, springs_by_key, adjacent, m_ref)
-
     # ------------------------------------------------------------- validate
     def validate(self):
         """Check the model: a problem is an InputError naming the item and the value.
@@ -532,11 +529,7 @@ class Frame2D:
         check_lengths_and_spread(self, L, size, kt)
         self._validate_springs(float(kt.max()), float(kr.max()))
         total = float(sum(e.rho * e.A * l for e, l in zip(self.elements, L)))
-        for nid, m in self.point_masses.items():
-            if m > MAX_MASS_RATIO * total:
-                raise InputError(f"{src}: point mass at node {nid}: {m:.3g} kg is {m / total:.3g} x the mass of "
-                                 f"the model's elements ({total:.3g} kg); at most {MAX_MASS_RATIO:g} x can be "
-                                 f"solved in double precision")
+        check_point_masses(self, self.point_masses, total)
 
     def _validate_springs(self, kt_max, kr_max):
         src = self.source
@@ -660,7 +653,7 @@ class Frame2D:
         ``parameters``: iterable of (element_id, type) with type in I, A, E,
         rho; default every element's I and A (the paper's choice).
         """
-        from .parametric import Parameter, ParametricModel, ZoneSet, coo_from_blocks
+        from .parametric import ParametricModel, ZoneSet, coo_from_blocks
 
         index, labels = self.dof_map()
         if not labels:
@@ -696,41 +689,12 @@ class Frame2D:
         if not (np.all(np.isfinite(K.data)) and np.all(np.isfinite(M.data))):
             raise InputError(f"{self.source}: the assembled K or M is not finite (overflow: check units and coordinates)")
 
-        eid_pos = {e.id: k for k, e in enumerate(self.elements)}
         if parameters is None:
             parameters = [(e.id, t) for e in self.elements for t in ("I", "A")]
         springs_by_key = {key: (dofs, blk) for key, dofs, blk in spring_blocks}
-        adjacent = {}
-        for e in self.elements:
-            for nd in e.nodes:
-                adjacent.setdefault(nd, e.id)
-        params = []
-        seen = set()
-        m_ref = None  # the point masses' reference mass (computed once)
-        zero = np.zeros((6, 6))
-        dk = {"I": kb, "A": ka, "E": ka + kb, "rho": None}  # what each type scales, every element at once
-        dm = {"I": None, "A": me, "E": None, "rho": me}
-        for item in parameters:
-            item = tuple(item)
-            if item in seen:
-                raise InputError(f"{self.source}: parameter {item!r} is listed twice")
-            seen.add(item)
-            if item and item[0] in EXTENSION_KINDS:
-                if m_ref is None:
-                    m_ref = self.mass_scale()
-                params.append(self._extension_parameter(item, index, springs_by_key, adjacent, m_ref))
-                continue
-            members = self._element_keys(item, eid_pos, "parameter")
-            if item[0] == GROUP_TAG:
-                params.append(group_parameter(self, item, members, eid_pos, edofs, dk, dm, n))
-                continue
-            eid, typ = members[0]
-            k = eid_pos[eid]
-            params.append(Parameter(key=(eid, typ), zone=eid, dofs=edofs[k],
-                                    dK=zero if dk[typ] is None else dk[typ][k],
-                                    dM=zero if dm[typ] is None else dm[typ][k],
-                                    bounds=self.bounds.get((eid, typ)),
-                                    text=f"element {eid}: {PARAMETER_WORDS[typ]}"))
+        params = frame_parameters(self, parameters, index, edofs, springs_by_key, n,
+                                  dk={"I": kb, "A": ka, "E": ka + kb, "rho": None},
+                                  dm={"I": None, "A": me, "E": None, "rho": me})
         zones = ZoneSet.from_blocks([e.id for e in self.elements], edofs, ka + kb, n)
         if spring_blocks:
             rr = np.concatenate([np.repeat(d, len(d)) for _, d, _ in spring_blocks])
@@ -764,6 +728,61 @@ def check_lengths_and_spread(frame, L, size, kt):
                          f"{kt[odd] / kt[other]:.3g} x that of element {frame.elements[other].id} "
                          f"({kt[other]:.3g} N/m); element stiffnesses max(EA/L, 12EI/L^3) must lie within a "
                          f"factor {MAX_STIFFNESS_SPREAD:g} for the model to be solved in double precision")
+
+
+def frame_parameters(frame, parameters, index, edofs, springs_by_key, n, dk, dm):
+    """The ``Parameter`` of every key of ``parameters`` of ``frame`` (plane or space):
+    element ``(id, type)``, group ``("group", name, type)`` or extension keys.  ``dk``,
+    ``dm``: per type, the stacked element blocks (n_el, k, k) it scales in K and M, or None;
+    ``edofs`` the elements' DOFs, ``n`` the model's."""
+    from .parametric import Parameter
+
+    eid_pos = {e.id: k for k, e in enumerate(frame.elements)}
+    adjacent = {}
+    for e in frame.elements:
+        for nd in e.nodes:
+            adjacent.setdefault(nd, e.id)
+    size = edofs.shape[1]
+    zero = np.zeros((size, size))
+    zero.flags.writeable = False  # shared by the parameters that leave K or M alone
+    words = getattr(frame, "parameter_words", PARAMETER_WORDS)
+    types = set(frame.element_types)
+    params, seen = [], set()
+    m_ref = None  # the point masses' reference mass (computed once)
+    for item in parameters:
+        item = tuple(item)
+        if item in seen:
+            raise InputError(f"{frame.source}: parameter {item!r} is listed twice")
+        seen.add(item)
+        if item and item[0] in frame.extension_kinds:
+            if m_ref is None:
+                m_ref = frame.mass_scale()
+            params.append(extension_parameter(frame, item, index, springs_by_key, adjacent, m_ref))
+            continue
+        if item and item[0] == GROUP_TAG:
+            members = frame._element_keys(item, eid_pos, "parameter")
+            params.append(group_parameter(frame, item, members, eid_pos, edofs, dk, dm, n))
+            continue
+        if len(item) == 2 and item[1] in types and item[0] in eid_pos:  # the common case, checked fast
+            eid, typ = item
+        else:
+            eid, typ = frame._check_parameter(item, eid_pos, "parameter")
+        k = eid_pos[eid]
+        params.append(Parameter(key=(eid, typ), zone=eid, dofs=edofs[k],
+                                dK=zero if dk[typ] is None else dk[typ][k],
+                                dM=zero if dm[typ] is None else dm[typ][k],
+                                bounds=frame.bounds.get((eid, typ)), text=f"element {eid}: {words[typ]}"))
+    return params
+
+
+def check_point_masses(frame, masses, total):
+    """Every point mass (``masses``: node -> kg) at most ``MAX_MASS_RATIO`` x the elements'
+    mass ``total``: one-line errors naming the node."""
+    for nid, m in masses.items():
+        if m > MAX_MASS_RATIO * total:
+            raise InputError(f"{frame.source}: point mass at node {nid}: {m:.3g} kg is {m / total:.3g} x the mass "
+                             f"of the model's elements ({total:.3g} kg); at most {MAX_MASS_RATIO:g} x can be "
+                             f"solved in double precision")
 
 
 def validate_groups(frame):

@@ -57,7 +57,6 @@ import scipy.sparse as sp
 from .errors import InputError
 from .fe import (
     MAX_COORDINATE,
-    MAX_MASS_RATIO,
     MAX_SPRING_RATIO,
     MIN_MODEL_SIZE,
     PROPERTY_LIMITS,
@@ -66,11 +65,11 @@ from .fe import (
     _is_number,
     _weak_pivot,
     check_lengths_and_spread,
-    extension_parameter,
-    group_parameter,
+    check_point_masses,
+    frame_parameters,
     validate_groups,
 )
-from .hypotheses import EXTENSIONS, GROUP_TAG, HINGE_SPRING, SUPPORT_SPRING
+from .hypotheses import EXTENSIONS, HINGE_SPRING, SUPPORT_SPRING
 
 DOF_NAMES_3D = ("ux", "uy", "uz", "rx", "ry", "rz")
 TRANSLATIONS_3D = DOF_NAMES_3D[:3]
@@ -580,12 +579,7 @@ class Frame3D:
         check_lengths_and_spread(self, L, size, kt)
         self._validate_springs(float(kt.max()), float(kr.max()))
         total = float(np.sum(_stack(self.elements, "rho") * _stack(self.elements, "A") * L))
-        for nid in self.point_masses:
-            m = self.point_mass(nid)[0]
-            if m > MAX_MASS_RATIO * total:
-                raise InputError(f"{src}: point mass at node {nid}: {m:.3g} kg is {m / total:.3g} x the mass of "
-                                 f"the model's elements ({total:.3g} kg); at most {MAX_MASS_RATIO:g} x can be "
-                                 f"solved in double precision")
+        check_point_masses(self, {nid: self.point_mass(nid)[0] for nid in self.point_masses}, total)
 
     def _validate_springs(self, kt_max, kr_max):
         src = self.source
@@ -744,9 +738,6 @@ class Frame3D:
                 f"mechanism: the stiffness values are out of range ({'; '.join(what)}); bring them closer together")
 
     # ----------------------------------------------------------- parametric
-    def _extension_parameter(self, key, index, springs_by_key, adjacent, m_ref):
-        return extension_parameter(self, key, index, springs_by_key, adjacent, m_ref)
-
     def _spring_blocks(self, index):
         """[(key, dofs, block)] of the springs to ground (those on one DOF summed) and hinges."""
         blocks = {}
@@ -770,7 +761,7 @@ class Frame3D:
         ``("spring", node, dof)``, ``("hinge", node, element, dof)`` of springs
         and hinges the model has; default every element's A, Iy, Iz and J.
         """
-        from .parametric import Parameter, ParametricModel, ZoneSet, coo_from_blocks
+        from .parametric import ParametricModel, ZoneSet, coo_from_blocks
 
         index, labels = self.dof_map()
         if not labels:
@@ -803,47 +794,12 @@ class Frame3D:
         if not (np.all(np.isfinite(K.data)) and np.all(np.isfinite(M.data))):
             raise InputError(f"{self.source}: the assembled K or M is not finite (overflow: check units and coordinates)")
 
-        eid_pos = {e.id: k for k, e in enumerate(self.elements)}
         if parameters is None:
             parameters = [(e.id, t) for e in self.elements for t in ("A", "Iy", "Iz", "J")]
         springs_by_key = {key: (dofs, blk) for key, dofs, blk in spring_blocks}
-        adjacent = {}
-        for e in self.elements:
-            for nd in e.nodes:
-                adjacent.setdefault(nd, e.id)
-        zero = np.zeros((12, 12))
-        zero.flags.writeable = False  # shared by the parameters that leave K or M alone
-        dk_of = {"A": ka, "Iy": kby, "Iz": kbz, "J": kt, "E": k_el}
-        dk_or_dm = set(ELEMENT_TYPES_3D)
-        params = []
-        seen = set()
-        m_ref = None  # the point masses' reference mass (computed once)
-        for item in parameters:
-            item = tuple(item)
-            if item in seen:
-                raise InputError(f"{self.source}: parameter {item!r} is listed twice")
-            seen.add(item)
-            if item and item[0] in EXTENSION_KINDS_3D:
-                if m_ref is None:
-                    m_ref = self.mass_scale()
-                params.append(self._extension_parameter(item, index, springs_by_key, adjacent, m_ref))
-                continue
-            if item and item[0] == GROUP_TAG:
-                members = self._element_keys(item, eid_pos, "parameter")
-                params.append(group_parameter(self, item, members, eid_pos, edofs, {**dk_of, "rho": None},
-                                              {"A": mA, "rho": m_el, "Iy": None, "Iz": None, "J": None, "E": None},
-                                              n))
-                continue
-            if len(item) == 2 and item[1] in dk_or_dm and item[0] in eid_pos:
-                eid, typ = item
-            else:
-                eid, typ = self._check_parameter(item, eid_pos, "parameter")
-            k = eid_pos[eid]
-            dk = dk_of[typ][k] if typ in dk_of else zero
-            dm = mA[k] if typ == "A" else m_el[k] if typ == "rho" else zero
-            params.append(Parameter(key=(eid, typ), zone=eid, dofs=edofs[k], dK=dk, dM=dm,
-                                    bounds=self.bounds.get((eid, typ)),
-                                    text=f"element {eid}: {PARAMETER_WORDS_3D[typ]}"))
+        params = frame_parameters(self, parameters, index, edofs, springs_by_key, n,
+                                  dk={"A": ka, "Iy": kby, "Iz": kbz, "J": kt, "E": k_el, "rho": None},
+                                  dm={"A": mA, "rho": m_el, "Iy": None, "Iz": None, "J": None, "E": None})
         zones = ZoneSet.from_blocks([e.id for e in self.elements], edofs, k_el, n)
         if springs is not None:
             zones = zones.with_extra("springs", springs)
