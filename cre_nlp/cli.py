@@ -1,5 +1,5 @@
-"""Command line: ``cre-nlp run CASE.py``, ``cre-nlp update MODEL.json TEST.json``
-and ``cre-nlp diagnose MODEL.json TEST.json``.
+"""Command line: ``cre-nlp run CASE.py``, ``cre-nlp update MODEL.json TEST.json``,
+``cre-nlp diagnose MODEL.json TEST.json`` and ``cre-nlp identify RECORDS --out TEST.json``.
 
 Each prints the readable report; ``--json OUT`` also writes the JSON report,
 ``--updated-model OUT`` the updated model, ``--report DIR`` a Markdown report.
@@ -163,6 +163,28 @@ def _parser():
     p_dia.add_argument("--node-tol", type=float, metavar="METRES", help="UFF test: map test nodes to the nearest "
                        "model node within this distance")
     _add_solver_arguments(p_dia)
+    p_id = sub.add_parser("identify", help="identify modes from vibration records (UFF 58, CSV, .npy/.npz) "
+                          "by SSI-cov (pyOMA2) and write a test file for update/diagnose")
+    p_id.add_argument("records")
+    p_id.add_argument("--sensors", metavar="SENSORS.json", help="which model node and DOF each channel measures "
+                      "(default: the UFF 58 file's own nodes and directions)")
+    p_id.add_argument("--model", metavar="MODEL.json", help="check the sensors against this model's nodes and "
+                      "free DOFs")
+    p_id.add_argument("--fs", type=float, metavar="HZ", help="sampling rate (when the file has no time axis)")
+    p_id.add_argument("--n-modes", type=int, metavar="N", help="how many modes (default: every stable one)")
+    p_id.add_argument("--band", type=float, nargs=2, metavar=("F1", "F2"), help="the modes' band, Hz "
+                      "(default 0 to 0.9 x Nyquist)")
+    p_id.add_argument("--block-rows", type=int, metavar="N", help="SSI block rows (default: lags over half a "
+                      "period of the lowest spectral peak, 10..100)")
+    p_id.add_argument("--max-order", type=int, metavar="N", help="highest model order (default 40, or "
+                      "4 x N + 20)")
+    p_id.add_argument("--segments", type=int, default=8, metavar="N", help="record segments for the stds "
+                      "(default 8)")
+    p_id.add_argument("--out", metavar="TEST.json", required=True, help="the test file to write")
+    p_id.add_argument("--json", metavar="OUT", help="write the identification (JSON) here")
+    p_id.add_argument("--report", metavar="DIR", help="write the stabilization diagram, auto-MAC and "
+                      "table here")
+    p_id.add_argument("--quiet", action="store_true", help="no progress lines")
     p_std = sub.add_parser("study", help="run a study script (studies/*.py): a grid of runs, resumable, "
                            "on a local or remote Dask cluster")
     from .study import add_arguments as _study_arguments
@@ -180,6 +202,9 @@ def main(argv=None):
         from .study import main_from_args
         return main_from_args(args)
     progress = None if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
+    if args.command == "identify":
+        from .identify_cli import run_identify
+        return run_identify(args, progress)
     failed = None  # the one-line error of outputs that could not be written
     try:
         _check_outputs(args)  # before any work: a bad output path must not cost a run

@@ -20,6 +20,10 @@ Test file::
      "modes": [{"frequency": 2.538, "shape": [...one value per sensor...],
                 "frequency_std": 0.05, "shape_std": [...]}, ...]}   (std optional)
 
+A test file written by ``cre-nlp identify`` also holds per mode ``damping``,
+``damping_std`` and ``mpc`` (checked, unused by the CRE) and an
+``"identification"`` object (method, settings, how each std was obtained).
+
 Test files named ``*.uff`` / ``*.unv`` are universal files instead (see ``cre_nlp.uff``).
 
 Every object may also hold a ``"comment"`` key, which is ignored.  Anything
@@ -434,7 +438,9 @@ def test_from_dict(data, source="test data"):
     """``TestData`` from the parsed JSON structure of a test file (admissible values:
     ``FREQUENCY_RANGE`` and the constants after it)."""
     ck = _Checker(source)
-    ck.obj(data, "", ("sensors", "modes"))
+    ck.obj(data, "", ("sensors", "modes"), ("identification",))
+    if "identification" in data:  # how the modes were identified (cre-nlp identify): kept for the reader
+        ck.obj(data["identification"], "identification", any_keys=True)
     sensors = _parse_sensors(ck, data["sensors"])
     n = len(sensors)
     count = f"there {'is' if n == 1 else 'are'} {n} sensor{'' if n == 1 else 's'}"
@@ -476,10 +482,19 @@ def _parse_sensors(ck, items):
     return sensors
 
 
+#: keys of an identified mode (``cre-nlp identify``) beside frequency and shape: ratios in [0, 1]
+IDENTIFIED_KEYS = ("damping", "damping_std", "mpc")
+
+
 def _parse_mode(ck, item, where, n, count):
     """(frequency, shape, frequency_std or None, shape_std or None) of one mode, checked
     and, when its scale is extreme, rescaled (``SHAPE_SCALE_BAND``)."""
-    ck.obj(item, where, ("frequency", "shape"), ("frequency_std", "shape_std"))
+    ck.obj(item, where, ("frequency", "shape"), ("frequency_std", "shape_std") + IDENTIFIED_KEYS)
+    for key in IDENTIFIED_KEYS:  # identified damping and MPC: checked, not used by the CRE
+        if key in item:
+            v = ck.number(item[key], f"{where}: {key}", nonnegative=True)
+            if v > 1:
+                ck.bad(f"{where}: {key}", f"= {v:.6g} must be at most 1 (a ratio)")
     f = ck.number(item["frequency"], f"{where}: frequency")
     if not f > 0:
         ck.bad(f"{where}: frequency", f"must be > 0 Hz, got {_describe(item['frequency'])}")

@@ -1,0 +1,397 @@
+"""Output-only modal identification from vibration records: covariance-driven SSI.
+
+The identification itself is pyOMA2's (PyPI ``pyoma-2``, the optional extra
+``cre-nlp[oma]``): the state matrices for increasing model order
+(``pyoma2.functions.ssi.SSI_fast``, Dohler & Mevel 2013), their poles, damping
+and complex shapes (``SSI_poles``) and the stability labels between consecutive
+orders (``pyoma2.functions.gen.SC_apply``).  Around it, this module
+
+* builds the block Hankel matrix of output correlations at lags 1 .. 2 br - 1
+  (the "cov" Hankel of pyOMA2, ``H[i, j] = R(i + j + 1)``) from FFT
+  correlations, in O(n_samples log n_samples) instead of a product of two
+  (br n_channels) x n_samples matrices;
+* picks the physical modes deterministically: stable poles clustered by
+  frequency and shape, clusters kept when present over a good share of the
+  orders, with damping and MPC (modal phase collinearity) limits;
+* makes each shape real (the closest real vector), scales it to a largest
+  component of +1;
+* states each uncertainty from the data, independent of their units: the
+  scatter of the same modes identified on ``segments`` consecutive parts of the
+  record (the full-record estimate has that scatter / sqrt(segments), as its
+  Hankel is the segments' mean), added in quadrature to the scatter of the
+  estimate over the model orders of its stable cluster (a model-order bias the
+  segments cannot see).
+
+Frequencies in Hz, damping ratios (fraction of critical), shapes unit-free.
+"""
+from __future__ import annotations
+
+import contextlib
+import io as _io
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.fft as sfft
+import scipy.signal as ssig
+
+from .errors import InputError
+
+#: defaults of the pole picking; see ``identify``
+PICKING = {"err_fn": 0.01, "err_xi": 0.05, "err_phi": 0.02,  # stability between orders (pyOMA2 SC_apply)
+           "xi_max": 0.10,          # poles with more damping are not physical here
+           "mpc_min": 0.90,         # a cluster's median MPC at least this
+           "cluster_tol": 0.01,     # relative frequency gap that separates clusters
+           "cluster_mac": 0.95,     # MAC of a member to its cluster's median shape
+           "min_share": 0.30}       # a cluster present over at least this share of the orders
+
+#: the default number of record segments for the uncertainties
+SEGMENTS = 8
+
+
+def _pyoma():
+    try:
+        from pyoma2.functions import gen, ssi
+    except ImportError:
+        raise InputError("identification from records needs pyOMA2: pip install 'cre-nlp[oma]' "
+                         "(or pip install pyoma-2)") from None
+    return ssi, gen
+
+
+@contextlib.contextmanager
+def _quiet():
+    """Silence pyOMA2's progress bars (tqdm, on stderr) and its INFO log lines."""
+    log = logging.getLogger("pyoma2")
+    level = log.level
+    log.setLevel(logging.WARNING)
+    try:
+        with contextlib.redirect_stderr(_io.StringIO()):
+            yield
+    finally:
+        log.setLevel(level)
+
+
+def hankel(y, br):
+    """The (br l) x (br l) block Hankel matrix of output correlations of ``y``
+    (n_samples, l): block (i, j) = R(i + j + 1), R(k) = E[y(t + k) y(t)^T],
+    estimated with the n - k products available at lag k (FFT)."""
+    n, l = y.shape
+    y = y - y.mean(axis=0)
+    nfft = sfft.next_fast_len(2 * n)
+    Y = sfft.rfft(y, nfft, axis=0)
+    lags = 2 * br
+    R = np.empty((lags, l, l))
+    for a in range(l):
+        R[:, a, :] = sfft.irfft(Y[:, a:a + 1] * np.conj(Y), nfft, axis=0)[:lags]
+    R /= (n - np.arange(lags))[:, None, None]
+    H = np.empty((br * l, br * l))
+    for i in range(br):
+        for j in range(br):
+            H[i * l:(i + 1) * l, j * l:(j + 1) * l] = R[i + j + 1]
+    return H
+
+
+def real_shape(phi):
+    """The closest real vector to a complex shape (rotated by the phase that
+    maximises the norm of its real part), scaled to a largest component of +1."""
+    phi = np.asarray(phi, complex)
+    theta = -0.5 * np.angle(np.sum(phi ** 2))
+    r = np.real(phi * np.exp(1j * theta))
+    k = int(np.argmax(np.abs(r)))
+    return r / r[k]
+
+
+def mpc(phi):
+    """Modal phase collinearity of a complex shape (1 = a real mode)."""
+    re, im = np.real(phi), np.imag(phi)
+    sxx, syy, sxy = re @ re, im @ im, re @ im
+    if sxx + syy == 0:
+        return 0.0
+    return float(((sxx - syy) ** 2 + 4 * sxy ** 2) / (sxx + syy) ** 2)
+
+
+def mac(a, b):
+    """Modal assurance criterion of two (real or complex) shapes."""
+    a, b = np.asarray(a), np.asarray(b)
+    return float(abs(np.vdot(a, b)) ** 2 / (np.vdot(a, a).real * np.vdot(b, b).real))
+
+
+def _poles(y, fs, br, ordmax, step, xi_max):
+    """pyOMA2's poles for orders 0, step, .., ordmax: (Fn, Xi, Phi) arrays
+    (pole, order index[, channel]); NaN where no pole."""
+    ssi, _ = _pyoma()
+    H = hankel(y, br)
+    with _quiet():
+        Obs, A, C, _G = ssi.SSI_fast(H, br, ordmax, step=step)
+        out = ssi.SSI_poles(Obs, A, C, ordmax, 1.0 / fs, step=step, HC=True, xi_max=xi_max)
+    return out[0], out[1], out[2]
+
+
+@dataclass(frozen=True)
+class Identification:
+    """Identified modes.  ``freq`` (n_modes,) Hz, ``damping`` (n_modes,),
+    ``shapes`` (n_channels, n_modes) real, largest component +1, ``mpc``,
+    ``freq_std`` Hz, ``damping_std``, ``shape_std`` (as ``shapes``);
+    ``stabilization``: the diagram (orders, pole frequencies, damping, stable
+    flags) and the picked poles; ``settings`` and ``std_method`` say how."""
+
+    freq: np.ndarray
+    damping: np.ndarray
+    shapes: np.ndarray
+    mpc: np.ndarray
+    freq_std: np.ndarray
+    damping_std: np.ndarray
+    shape_std: np.ndarray
+    channels: tuple
+    stabilization: dict = field(repr=False)
+    settings: dict = field(default_factory=dict)
+    std_method: dict = field(default_factory=dict)
+    method: str = "SSI-cov (pyOMA2)"
+    seconds: float = 0.0
+    source: str = "records"
+
+    @property
+    def n_modes(self):
+        return len(self.freq)
+
+    def summary(self):
+        lines = [(f"{self.method}: {self.n_modes} modes from {self.source} "
+                  f"({len(self.channels)} channels, {self.seconds:.1f} s)"),
+                 "  mode   freq [Hz]    std [Hz]  damping [%]   MPC   shape std (median, max)"]
+        for i in range(self.n_modes):
+            s = self.shape_std[:, i]
+            lines.append(f"  {i + 1:4d} {self.freq[i]:11.5g} {self.freq_std[i]:11.3g} {100 * self.damping[i]:11.3f}"
+                         f"  {self.mpc[i]:6.4f}   {np.median(s):.3g}, {np.max(s):.3g}")
+        lines.append(f"  std: {self.std_method['summary']}")
+        return "\n".join(lines)
+
+    def test_dict(self, sensors, rows=None):
+        """The JSON structure of a test file (``cre_nlp.io.load_test``) for the
+        ``sensors`` [(node, dof), ...] the channels ``rows`` (default all) measure."""
+        rows = range(len(self.channels)) if rows is None else list(rows)
+        modes = []
+        for i in range(self.n_modes):
+            modes.append({"frequency": float(self.freq[i]), "frequency_std": float(self.freq_std[i]),
+                          "damping": float(self.damping[i]), "damping_std": float(self.damping_std[i]),
+                          "mpc": float(self.mpc[i]),
+                          "shape": [float(self.shapes[r, i]) for r in rows],
+                          "shape_std": [float(self.shape_std[r, i]) for r in rows]})
+        ident = {"method": self.method, "source": self.source, "channels": [self.channels[r] for r in rows],
+                 "settings": self.settings, "std": self.std_method, "seconds": round(self.seconds, 2)}
+        return {"sensors": [{"node": int(n), "dof": str(d)} for n, d in sensors], "modes": modes,
+                "identification": ident}
+
+    def to_dict(self):
+        return {"method": self.method, "source": self.source, "channels": list(self.channels),
+                "frequency": self.freq.tolist(), "frequency_std": self.freq_std.tolist(),
+                "damping": self.damping.tolist(), "damping_std": self.damping_std.tolist(),
+                "mpc": self.mpc.tolist(), "shapes": self.shapes.T.tolist(), "shape_std": self.shape_std.T.tolist(),
+                "settings": self.settings, "std": self.std_method, "seconds": self.seconds}
+
+
+def _first_peak(y, fs, band):
+    """The lowest clear peak (Hz) of the summed auto-spectra within ``band``
+    (Welch, about 1/16 Hz resolution; the lowest five bins skipped)."""
+    nper = int(min(max(len(y) // 8, 64), 2 ** math.ceil(math.log2(16 * fs))))
+    f, P = ssig.welch(y, fs=fs, nperseg=nper, axis=0)
+    s = P.sum(axis=1)
+    keep = (f >= max(band[0], 5 * f[1])) & (f <= band[1])
+    f, s = f[keep], s[keep]
+    if len(s) < 3:
+        return None
+    peaks, _ = ssig.find_peaks(np.log(s + 1e-300), prominence=1.0)
+    return float(f[peaks[0]]) if len(peaks) else None
+
+
+def default_block_rows(y, fs, band, l):
+    """Block rows: the Hankel's lags span about half a period of the lowest mode
+    (the lowest clear spectral peak in the band), at least 10 and at most 100."""
+    f_lo = _first_peak(y, fs, band)
+    br = 20 if f_lo is None else math.ceil(0.5 * fs / f_lo)
+    return int(min(max(br, 10), 100))
+
+
+def _clusters(Fn, Xi, Phi, Lab, band, pick):
+    """Stable poles in the band grouped into clusters: a list of lists of
+    (order index, pole index)."""
+    cand = []
+    for o in range(Fn.shape[1]):
+        for k in np.nonzero(Lab[:, o] == 1)[0]:
+            f, xi = Fn[k, o], Xi[k, o]
+            if np.isfinite(f) and band[0] <= f <= band[1] and 0 < xi < pick["xi_max"]:
+                cand.append((f, o, k))
+    cand.sort()
+    groups, cur = [], []
+    for f, o, k in cand:
+        if cur and f - cur[-1][0] > pick["cluster_tol"] * f:
+            groups.append(cur)
+            cur = []
+        cur.append((f, o, k))
+    if cur:
+        groups.append(cur)
+    out = []
+    for g in groups:
+        fmed = np.median([f for f, _, _ in g])
+        # one pole per order: the one nearest the cluster's median frequency
+        best = {}
+        for f, o, k in g:
+            if o not in best or abs(f - fmed) < abs(Fn[best[o], o] - fmed):
+                best[o] = k
+        members = sorted(best.items())
+        mid = members[len(members) // 2]
+        ref = Phi[mid[1], mid[0]]
+        members = [(o, k) for o, k in members if mac(Phi[k, o], ref) >= pick["cluster_mac"]]
+        if members:
+            out.append(members)
+    return out
+
+
+def _estimate(Fn, Xi, Phi, members):
+    """A cluster's estimate from its upper half of orders: (freq, damping,
+    complex shape, order-scatter of freq, of damping, of the real shape)."""
+    upper = members[len(members) // 2:]
+    f = np.array([Fn[k, o] for o, k in upper])
+    xi = np.array([Xi[k, o] for o, k in upper])
+    j = int(np.argsort(f)[len(f) // 2])
+    o, k = upper[j]
+    phi = Phi[k, o]
+    ref = real_shape(phi)
+    shapes = np.array([_scaled(real_shape(Phi[kk, oo]), ref) for oo, kk in upper])
+    spread = (lambda a: a.std(axis=0, ddof=1) if len(a) > 1 else np.zeros(a.shape[1:]))
+    return f[j], xi[j], phi, o, float(spread(f)), float(spread(xi)), spread(shapes)
+
+
+def _scaled(shape, ref):
+    """``shape`` scaled (least squares, sign included) onto ``ref``."""
+    return shape * (shape @ ref) / (shape @ shape)
+
+
+def identify(records, *, n_modes=None, band=None, br=None, ordmax=None, segments=SEGMENTS, picking=None,
+             progress=None):
+    """Identify the modes of time ``records`` (``cre_nlp.records.Records``;
+    every channel used, signs already applied) by covariance-driven SSI.
+
+    ``band`` (f1, f2) Hz: the modes sought (default 0 .. 0.45 fs); ``n_modes``:
+    how many (the best-defined clusters; default all found); ``br``: block rows
+    (default ``default_block_rows``); ``ordmax``: the highest model order
+    (default max(40, 4 n_modes + 20), at most br l); ``segments``: record parts
+    for the uncertainties; ``picking``: overrides of ``PICKING``.
+    """
+    t0 = time.perf_counter()
+    say = progress or (lambda s: None)
+    _, gen = _pyoma()
+    src = records.source
+    if records.kind != "time":
+        raise InputError(f"{src}: holds FRFs, not time records; identification from FRFs is cre_nlp.frf")
+    pick = dict(PICKING, **(picking or {}))
+    fs = float(records.fs)
+    y = np.asarray(records.data, float)
+    n, l = y.shape
+    nyq = 0.5 * fs
+    if band is None:
+        band = (0.0, 0.9 * nyq)
+    band = (float(band[0]), float(band[1]))
+    if not (0 <= band[0] < band[1]):
+        raise InputError(f"{src}: the band must be two frequencies F1 < F2 in Hz, got {band[0]:g} {band[1]:g}")
+    if band[1] > nyq:
+        raise InputError(f"{src}: the band's upper end {band[1]:g} Hz is above the Nyquist frequency "
+                         f"{nyq:g} Hz of the records (sampled at {fs:g} Hz)")
+    if n_modes is not None and (not isinstance(n_modes, (int, np.integer)) or n_modes < 1):
+        raise InputError(f"{src}: the number of modes must be a positive integer, got {n_modes!r}")
+    if br is None:
+        br = default_block_rows(y, fs, band, l)
+    if ordmax is None:
+        ordmax = max(40, 4 * (n_modes or 5) + 20)
+    ordmax = int(min(ordmax, br * l))
+    ordmax -= ordmax % 2
+    step = 2
+    seg_len = n // segments if segments else 0
+    if segments and seg_len < 20 * br:
+        raise InputError(f"{src}: {n} samples are too few for {segments} segments with {br} block rows "
+                         f"(each segment needs >= {20 * br}); give a longer record or fewer segments")
+    say(f"identify: SSI-cov on {l} channels, {n} samples at {fs:g} Hz ({n / fs:.0f} s), "
+        f"{br} block rows, orders 2..{ordmax}")
+    Fn, Xi, Phi = _poles(y, fs, br, ordmax, step, pick["xi_max"])
+    orders = np.arange(0, ordmax + 1, step)
+    with _quiet():
+        Lab = gen.SC_apply(Fn, Xi, Phi, 0, ordmax, step, pick["err_fn"], pick["err_xi"], pick["err_phi"])
+    clusters = _clusters(Fn, Xi, Phi, Lab, band, pick)
+    n_orders = len(orders) - 1
+    good = []
+    for members in clusters:
+        share = len(members) / n_orders
+        mp = np.median([mpc(Phi[k, o]) for o, k in members])
+        if share >= pick["min_share"] and mp >= pick["mpc_min"]:
+            good.append((share, mp, members))
+    if not good:
+        raise InputError(f"{src}: no stable mode between {band[0]:g} and {band[1]:g} Hz "
+                         f"(orders 2..{ordmax}, {br} block rows)")
+    if n_modes is not None:
+        if len(good) < n_modes:
+            raise InputError(f"{src}: asked for {n_modes} modes, found {len(good)} stable ones between "
+                             f"{band[0]:g} and {band[1]:g} Hz")
+        good = sorted(good, key=lambda g: (-g[0], -g[1]))[:n_modes]
+    good.sort(key=lambda g: np.median([Fn[k, o] for o, k in g[2]]))
+    est = [_estimate(Fn, Xi, Phi, g[2]) for g in good]
+    m = len(est)
+    freq = np.array([e[0] for e in est])
+    damp = np.array([e[1] for e in est])
+    cplx = np.array([e[2] for e in est]).T
+    shapes = np.array([real_shape(cplx[:, i]) for i in range(m)]).T
+    say(f"identify: {m} modes at " + ", ".join(f"{f:.4g}" for f in freq) + " Hz; "
+        f"{segments} segments for the uncertainties")
+    # ---- scatter over record segments, each at its mode's order
+    fs_, xs_, ss_ = [[] for _ in range(m)], [[] for _ in range(m)], [[] for _ in range(m)]
+    top = max(e[3] for e in est) * step
+    for s in range(segments or 0):
+        Fs, Xs, Ps = _poles(y[s * seg_len:(s + 1) * seg_len], fs, br, top, step, pick["xi_max"])
+        for i, e in enumerate(est):
+            o = e[3]
+            ok = np.isfinite(Fs[:, o])
+            if not ok.any():
+                continue
+            cand = np.nonzero(ok)[0]
+            k = cand[np.argmin(abs(Fs[cand, o] - freq[i]))]
+            if abs(Fs[k, o] - freq[i]) > 0.05 * freq[i] or mac(Ps[k, o], cplx[:, i]) < 0.9:
+                continue
+            fs_[i].append(Fs[k, o])
+            xs_[i].append(Xs[k, o])
+            ss_[i].append(_scaled(real_shape(Ps[k, o]), shapes[:, i]))
+        say(f"identify: segment {s + 1}/{segments}")
+    fstd, xstd, sstd, used = np.zeros(m), np.zeros(m), np.zeros((l, m)), []
+    for i, e in enumerate(est):
+        k = len(fs_[i])
+        used.append(k)
+        if k >= 3:
+            fseg = np.std(fs_[i], ddof=1) / math.sqrt(segments)
+            xseg = np.std(xs_[i], ddof=1) / math.sqrt(segments)
+            sseg = np.std(np.array(ss_[i]), axis=0, ddof=1) / math.sqrt(segments)
+        else:  # too few segments found the mode: their spread is unknown; say so
+            fseg, xseg, sseg = 0.01 * freq[i], 0.5 * damp[i], np.full(l, 0.05)
+        fstd[i] = math.hypot(fseg, e[4])
+        xstd[i] = math.hypot(xseg, e[5])
+        sstd[:, i] = np.hypot(sseg, e[6])
+    seconds = time.perf_counter() - t0
+    stab = {"orders": orders.tolist(), "freq": Fn, "damping": Xi, "stable": Lab,
+            "picked": [(int(orders[e[3]]), float(e[0])) for e in est], "band": band}
+    settings = {"block_rows": int(br), "orders": [2, int(ordmax)], "order_step": step, "band_hz": list(band),
+                "fs_hz": fs, "n_samples": int(n), "segments": int(segments), "n_modes": n_modes,
+                "picking": pick}
+    fewer = [i + 1 for i, k in enumerate(used) if k < 3]
+    std_method = {
+        "frequency": "scatter of the mode identified on each of the record's segments / sqrt(segments), "
+                     "added in quadrature to its scatter over the model orders of its stable cluster",
+        "shape": "the same, per component, each segment's real shape least-squares scaled onto the "
+                 "full record's",
+        "damping": "the same as the frequency",
+        "segments_found": used,
+        "summary": f"scatter over {segments} record segments (/sqrt({segments})) and over model orders"
+                   + (f"; modes {fewer} found in < 3 segments: default stds (1 % freq, 0.05 shape)"
+                      if fewer else ""),
+    }
+    return Identification(freq=freq, damping=damp, shapes=shapes, mpc=np.array([mpc(cplx[:, i]) for i in range(m)]),
+                          freq_std=fstd, damping_std=xstd, shape_std=sstd, channels=tuple(records.channels),
+                          stabilization=stab, settings=settings, std_method=std_method, seconds=seconds,
+                          source=src)
