@@ -164,7 +164,9 @@ def identify_frf(records, *, n_modes=None, band=None, max_order=MAX_ORDER, quant
     poles' ``frequency`` Hz, ``damping`` and ``stable`` flag, for a
     stabilization diagram; ``picked``: (order, frequency) of the poles
     used; ``members``: stable poles per picked mode); ``settings``;
-    ``method``.
+    ``method``; ``fitted`` (n_lines, n_channels): the FRFs the LSFD model
+    gives on the records' first lines, up to f2; ``fit_lines``: the indices
+    of the records' lines in the fitted range.
     """
     src = getattr(records, "source", "records")
     say = progress if progress is not None else (lambda s: None)
@@ -216,7 +218,7 @@ def identify_frf(records, *, n_modes=None, band=None, max_order=MAX_ORDER, quant
 
     ema.pole_ind = np.array([[k, stab["index"][k][i]] for k, i in picked], dtype=int)
     with _quiet():
-        _, A = ema.get_constants(method="lsfd", f_lower=lower, f_upper=float(ema.freq[-1]), upper_r=True,
+        H, A = ema.get_constants(method="lsfd", f_lower=lower, f_upper=float(ema.freq[-1]), upper_r=True,
                                  lower_r=True)
     A = np.asarray(A, complex).reshape(data.shape[1], len(picked))
     shapes, mpc = real_shapes(A)
@@ -233,8 +235,12 @@ def identify_frf(records, *, n_modes=None, band=None, max_order=MAX_ORDER, quant
     settings = {"band": (f1, f2), "n_modes": n_modes, "max_order": max_order, "quantity": quantity,
                 "freq_tol": FREQ_TOL, "damp_tol": DAMP_TOL, "cluster_gap": CLUSTER_GAP, "min_share": MIN_SHARE,
                 "max_damping": MAX_DAMPING, "lines": n_lines, "channels": int(data.shape[1])}
+    fitted = np.asarray(H, complex).reshape(data.shape[1], -1).T[n0:n0 + n_top]
+    m = len(fitted)  # sdypy's reconstruction may stop one line short of the axis it was given
+    fit_lines = np.nonzero((freq[:m] >= lower) & (freq[:m] <= f2))[0]
     return {"frequency": frequency, "damping": damping, "shapes": shapes, "mpc": mpc,
-            "stabilization": stabilization, "settings": settings, "method": METHOD}
+            "stabilization": stabilization, "settings": settings, "method": METHOD,
+            "fitted": fitted, "fit_lines": fit_lines}
 
 
 def real_shapes(psi):

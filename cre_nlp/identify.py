@@ -51,11 +51,11 @@ PICKING = {"err_fn": 0.01, "err_xi": 0.05, "err_phi": 0.02,  # stability between
 SEGMENTS = 8
 
 
-def _pyoma():
+def _pyoma(src="records"):
     try:
         from pyoma2.functions import gen, ssi
     except ImportError:
-        raise InputError("identification from records needs pyOMA2: pip install 'cre-nlp[oma]' "
+        raise InputError(f"{src}: identification from records needs pyOMA2: pip install 'cre-nlp[oma]' "
                          "(or pip install pyoma-2)") from None
     return ssi, gen
 
@@ -281,8 +281,8 @@ def identify(records, *, n_modes=None, band=None, br=None, ordmax=None, segments
     """
     t0 = time.perf_counter()
     say = progress or (lambda s: None)
-    _, gen = _pyoma()
     src = records.source
+    _, gen = _pyoma(src)
     if records.kind != "time":
         raise InputError(f"{src}: holds FRFs, not time records; identification from FRFs is cre_nlp.frf")
     pick = dict(PICKING, **(picking or {}))
@@ -395,3 +395,83 @@ def identify(records, *, n_modes=None, band=None, br=None, ordmax=None, segments
                           freq_std=fstd, damping_std=xstd, shape_std=sstd, channels=tuple(records.channels),
                           stabilization=stab, settings=settings, std_method=std_method, seconds=seconds,
                           source=src)
+
+
+#: parametric-bootstrap draws for the stds of modes identified from FRFs
+FRF_DRAWS = 20
+
+
+def identify_from_frf(records, *, n_modes=None, band=None, max_order=None, draws=FRF_DRAWS, seed=0,
+                      progress=None):
+    """Identify the modes of FRF ``records`` (kind "frf"; signs already
+    applied) with sdypy-EMA (``cre_nlp.frf.identify_frf``: LSCF poles, LSFD
+    residues) and state their stds by a parametric bootstrap: the FRFs the
+    fitted modal model gives, plus complex Gaussian noise of each channel's
+    residual rms, identified again ``draws`` times.  Returns an ``Identification``."""
+    from .frf import MAX_ORDER, identify_frf
+
+    t0 = time.perf_counter()
+    say = progress or (lambda s: None)
+    src = records.source
+    kw = {"band": band, "max_order": MAX_ORDER if max_order is None else int(max_order)}
+    d = identify_frf(records, n_modes=n_modes, progress=say, **kw)
+    freq, damp, shapes = np.asarray(d["frequency"]), np.asarray(d["damping"]), np.asarray(d["shapes"])
+    m, lines, fitted = len(freq), d["fit_lines"], d["fitted"]
+    resid = records.data[lines] - fitted[lines]
+    s = np.sqrt(np.mean(np.abs(resid) ** 2, axis=0) / 2)  # per channel, real and imaginary parts
+    rng = np.random.default_rng(seed)
+    fs_, xs_, ss_ = [], [], []
+    say(f"{src}: {draws} bootstrap draws for the stds")
+    for _ in range(draws):
+        data = np.array(records.data, complex)
+        noise = s * (rng.standard_normal(fitted.shape) + 1j * rng.standard_normal(fitted.shape))
+        data[:len(fitted)] = fitted + noise
+        try:
+            b = identify_frf(_replace_data(records, data), n_modes=m, **kw)
+        except InputError:
+            continue
+        bf = np.asarray(b["frequency"])
+        k = [int(np.argmin(abs(bf - f))) for f in freq]
+        if len(set(k)) < m:
+            continue
+        fs_.append(bf[k])
+        xs_.append(np.asarray(b["damping"])[k])
+        ss_.append(np.array([_scaled(np.asarray(b["shapes"])[:, j], shapes[:, i]) for i, j in enumerate(k)]).T)
+    if len(fs_) < 5:
+        raise InputError(f"{src}: only {len(fs_)} of {draws} bootstrap identifications found the {m} modes; "
+                         f"the stds cannot be stated (narrow the band or lower --n-modes)")
+    fstd, xstd = np.std(fs_, axis=0, ddof=1), np.std(xs_, axis=0, ddof=1)
+    sstd = np.std(np.array(ss_), axis=0, ddof=1)
+    st = d["stabilization"]
+    n_ord = len(st["orders"])
+    width = max([len(v) for v in st["frequency"]] + [1])
+    F, X, L = (np.full((width, n_ord), np.nan), np.full((width, n_ord), np.nan), np.zeros((width, n_ord), int))
+    for o in range(n_ord):
+        k = len(st["frequency"][o])
+        F[:k, o], X[:k, o] = st["frequency"][o], st["damping"][o]
+        L[:k, o] = np.asarray(st["stable"][o], bool)
+    f1, f2 = d["settings"]["band"]
+    stab = {"orders": list(st["orders"]), "freq": F, "damping": X, "stable": L,
+            "picked": [(int(o), float(f)) for o, f in st["picked"]], "band": (float(f1), float(f2))}
+    settings = {"max_order": d["settings"]["max_order"], "band_hz": [float(f1), float(f2)],
+                "quantity": d["settings"]["quantity"], "frequency_lines": int(d["settings"]["lines"]),
+                "n_modes": n_modes, "bootstrap_draws": int(draws), "seed": int(seed),
+                "orders": [1, int(d["settings"]["max_order"])], "order_step": 1}
+    std_method = {
+        "frequency": f"parametric bootstrap: the fitted modal model's FRFs plus complex noise of each channel's "
+                     f"residual rms, identified again ({len(fs_)} of {draws} draws)",
+        "shape": "the same, per component, each draw's real shape least-squares scaled onto the identified one",
+        "damping": "the same as the frequency",
+        "residual_rms": s.tolist(),
+        "summary": f"parametric bootstrap over {len(fs_)} draws of the FRF residual",
+    }
+    return Identification(freq=freq, damping=damp, shapes=shapes, mpc=np.asarray(d["mpc"]), freq_std=fstd,
+                          damping_std=xstd, shape_std=sstd, channels=tuple(records.channels), stabilization=stab,
+                          settings=settings, std_method=std_method, method=d["method"],
+                          seconds=time.perf_counter() - t0, source=src)
+
+
+def _replace_data(records, data):
+    from dataclasses import replace
+
+    return replace(records, data=data)

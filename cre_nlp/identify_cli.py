@@ -1,5 +1,9 @@
 """``cre-nlp identify RECORDS [--sensors SENSORS.json] --out TEST.json``: records
-to identified modes, written as a test file that ``update`` and ``diagnose`` load."""
+to identified modes, written as a test file that ``update`` and ``diagnose`` load.
+
+Time records (ambient or shaker responses) go through covariance-driven SSI
+(``cre_nlp.identify.identify``, pyOMA2); FRFs (UFF 58, function type 4)
+through LSCF/LSFD (``cre_nlp.identify.identify_from_frf``, sdypy-EMA)."""
 from __future__ import annotations
 
 import math
@@ -43,12 +47,13 @@ def _check_outputs(args):
 
 def identify_to_test(args, progress=None):
     """(identification, test-file structure) from the parsed arguments."""
+    from dataclasses import replace
+
     import numpy as np
 
     from . import io
-    from .identify import identify
+    from .identify import identify, identify_from_frf
     from .records import (
-        Records,
         check_against_model,
         read_records,
         read_sensors,
@@ -56,18 +61,21 @@ def identify_to_test(args, progress=None):
     )
 
     records = read_records(args.records, fs=args.fs)
-    if records.kind == "frf":
-        raise InputError(f"{args.records}: holds FRFs; cre-nlp identify takes time records (ambient or shaker "
-                         f"responses); FRFs are identified in Python with cre_nlp.frf.identify_frf")
     smap = read_sensors(args.sensors, records) if args.sensors else sensors_from_records(records)
     if args.model:
         model, _ = io.load_model(args.model)
         check_against_model(smap, model.parametric() if hasattr(model, "parametric") else model)
-    channels = [records.channels[c] for c in smap.channels]
-    data = records.data[:, smap.channels] * np.asarray(smap.signs, float)
-    picked = Records(data, records.fs, tuple(channels), source=records.source)
-    ident = identify(picked, n_modes=args.n_modes, band=args.band, br=args.block_rows, ordmax=args.max_order,
-                     segments=args.segments, progress=progress)
+    cols = list(smap.channels)
+    pick = (lambda items: None if items is None else tuple(items[c] for c in cols))
+    picked = replace(records, data=records.data[:, cols] * np.asarray(smap.signs, float),
+                     channels=tuple(records.channels[c] for c in cols), locations=pick(records.locations),
+                     references=pick(records.references))
+    if records.kind == "frf":
+        ident = identify_from_frf(picked, n_modes=args.n_modes, band=args.band, max_order=args.max_order,
+                                  progress=progress)
+    else:
+        ident = identify(picked, n_modes=args.n_modes, band=args.band, br=args.block_rows,
+                         ordmax=args.max_order, segments=args.segments, progress=progress)
     test = ident.test_dict(smap.sensors)
     io.test_from_dict(test, source=args.out)  # what we write must load back
     return ident, test

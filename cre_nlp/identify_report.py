@@ -72,11 +72,16 @@ def plot_auto_mac(ident, path):
 
 def markdown(ident, figures):
     s = ident.settings
-    lines = [f"# Identification: {ident.source}", "",
-             (f"{ident.method}; {len(ident.channels)} channels, {s['n_samples']} samples at {s['fs_hz']:g} Hz "
-              f"({s['n_samples'] / s['fs_hz']:.0f} s); {s['block_rows']} block rows, model orders "
-              f"{s['orders'][0]}..{s['orders'][1]} (step {s['order_step']}); band {s['band_hz'][0]:g}-"
-              f"{s['band_hz'][1]:g} Hz; {ident.seconds:.1f} s."), "",
+    if "fs_hz" in s:  # time records, SSI
+        how = (f"{ident.method}; {len(ident.channels)} channels, {s['n_samples']} samples at {s['fs_hz']:g} Hz "
+               f"({s['n_samples'] / s['fs_hz']:.0f} s); {s['block_rows']} block rows, model orders "
+               f"{s['orders'][0]}..{s['orders'][1]} (step {s['order_step']}); band {s['band_hz'][0]:g}-"
+               f"{s['band_hz'][1]:g} Hz; {ident.seconds:.1f} s.")
+    else:  # FRFs
+        how = (f"{ident.method}; {len(ident.channels)} FRFs ({s['quantity']}), {s['frequency_lines']} frequency "
+               f"lines in {s['band_hz'][0]:g}-{s['band_hz'][1]:g} Hz; model orders {s['orders'][0]}.."
+               f"{s['orders'][1]}; {ident.seconds:.1f} s.")
+    lines = [f"# Identification: {ident.source}", "", how, "",
              "| mode | frequency [Hz] | std [Hz] | damping [%] | std [%] | MPC | shape std (median / max) |",
              "|---:|---:|---:|---:|---:|---:|---:|"]
     for i in range(ident.n_modes):
@@ -89,7 +94,8 @@ def markdown(ident, figures):
               f"- frequency: {ident.std_method['frequency']}",
               f"- shape: {ident.std_method['shape']}",
               f"- damping: {ident.std_method['damping']}",
-              f"- segments in which each mode was found: {ident.std_method['segments_found']}", ""]
+              *([f"- segments in which each mode was found: {ident.std_method['segments_found']}"]
+                if "segments_found" in ident.std_method else []), ""]
     for title, name in (("Stabilization diagram", "stabilization"), ("Auto-MAC", "auto_mac")):
         lines += [f"## {title}", "", f"![{title}]({figures[name]})", ""]
     return "\n".join(lines)

@@ -266,3 +266,60 @@ def test_identified_portal_finds_the_joint():
     (h,) = dg.accepted
     assert h.kind == "hinge_spring" and h.location.get("node") == 6
     assert h.value == pytest.approx(5 * PORTAL["E"] * PORTAL["I"] / PORTAL["span"], rel=0.10)
+
+
+# ------------------------------------------------------------------ UFF: the file's own locations; FRFs
+def test_uff_time_records_use_their_own_locations(short_record, tmp_path):
+    """No sensors file: the nodes and directions of the UFF 58 records map the channels."""
+    real, rec = short_record
+    path, out = tmp_path / "rec.uff", tmp_path / "test.json"
+    write_records(path, rec)
+    assert main(["identify", str(path), "--n-modes", "3", "--out", str(out), "--quiet"]) == 0
+    test = load_test(str(out))
+    assert test.sensors == tuple(SENSORS)
+    f, _ = exact_modes(real, SENSORS, 3)
+    np.testing.assert_allclose(test.freq, f, rtol=0.005)
+
+
+def test_frf_records_identified_by_lscf_with_bootstrap_stds(tmp_path):
+    """An impact test's FRFs (UFF 58, function type 4): I of element 8 doubled, 2 % noise; the
+    modes in 10-160 Hz within 0.5 % and MAC > 0.99, and the diagnosis finds element 8."""
+    pytest.importorskip("sdypy.EMA")
+    from cre_nlp.frf import simulate_frf
+
+    real = cantilever().with_factors({(8, "I"): 2.0})
+    rec = simulate_frf(real, SENSORS, (15, "uy"), np.arange(0.0, 200.0, 0.05), noise=0.02, seed=1)
+    path, out = tmp_path / "frf.uff", tmp_path / "test.json"
+    write_records(path, rec)
+    assert main(["identify", str(path), "--band", "10", "160", "--out", str(out), "--quiet"]) == 0
+    data = json.loads(out.read_text())
+    assert data["identification"]["method"].startswith("LSCF")
+    assert "bootstrap" in data["identification"]["std"]["frequency"]
+    test = load_test(str(out))
+    f, phi = exact_modes(real, SENSORS, 5)
+    np.testing.assert_allclose(test.freq, f[1:], rtol=0.005)
+    assert all(mac(test.shapes[:, i], phi[:, i + 1]) > 0.99 for i in range(4))
+    dg = diagnose(cantilever(), test, draws=0)
+    (h,) = dg.accepted
+    assert h.location == {"element": 8, "type": "I"} and h.value == pytest.approx(2.0, rel=0.05)
+
+
+def test_missing_frf_extra_names_its_install(tmp_path, monkeypatch, capsys):
+    pytest.importorskip("sdypy.EMA")
+    from cre_nlp.frf import simulate_frf
+
+    rec = simulate_frf(cantilever(), SENSORS, (15, "uy"), np.arange(0.0, 200.0, 0.05), seed=1)
+    path = tmp_path / "frf.uff"
+    write_records(path, rec)
+    monkeypatch.setitem(sys.modules, "sdypy", None)
+    monkeypatch.setitem(sys.modules, "sdypy.EMA", None)
+    msg = _bad(["identify", str(path), "--out", str(tmp_path / "t.json")], capsys)
+    assert "pip install sdypy-ema" in msg and "frf.uff" in msg
+
+
+def test_missing_oma_extra_from_the_command_line(files, monkeypatch, capsys):
+    rec, sens, _, tmp = files
+    monkeypatch.setitem(sys.modules, "pyoma2", None)
+    monkeypatch.setitem(sys.modules, "pyoma2.functions", None)
+    msg = _bad(["identify", str(rec), "--sensors", str(sens), "--out", str(tmp / "t.json")], capsys)
+    assert "pip install 'cre-nlp[oma]'" in msg
