@@ -331,7 +331,7 @@ def _diagnose_from_args(args, progress):
     test = io.load_test(args.test, model=frame, tol=args.node_tol)
     held = "auto" if args.held_out is None else (args.held_out or None)
     _check_diagnose_options(args)
-    strategy = _staged_from_args(args, max_stages=4, noise_floor_draws=12, floor_rule="z99")
+    strategy = _staged_from_args(args, max_stages=4, noise_floor_draws=12, floor_rule="z99", floor_test="size")
     dg = diagnose(frame, test, kinds=kinds, strategy=strategy, noise=args.noise, held_out=held,
                   draws=args.draws, n_modes=args.n_modes, progress=progress,
                   formulation=_formulation_from_args(args), ipopt_options=ipopt_options(args.ipopt))

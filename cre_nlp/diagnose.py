@@ -404,7 +404,7 @@ def diagnose(model, test, kinds=None, strategy=None, noise=None, held_out="auto"
     is_frame = hasattr(model, "parametric")
     kinds = _kinds_for(model, kinds, say)
     noise_used, source = _noise_used(test, noise)
-    settings = strategy or Staged(max_stages=4, noise_floor_draws=12, floor_rule="z99")
+    settings = strategy or Staged(max_stages=4, noise_floor_draws=12, floor_rule="z99", floor_test="size")
     if not isinstance(settings, Staged):
         raise InputError(f"strategy must be a Staged(...) object, got {type(settings).__name__}")
     if source == "assumed":

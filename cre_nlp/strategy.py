@@ -104,6 +104,9 @@ class Staged:
     weighting: str = "auto"
     assumed_noise: tuple | None = None  # (frequency, shape) relative std for the noise floor of data without std
     floor_rule: str = "max"  # noise threshold from the draws: "max" (largest draw) or "z99" (see _upper)
+    # the noise test of a stage: "share" (the share of the stage's CRE removed must beat the
+    # noise's) or "size" (the size of the CRE removed must: NoiseFloor.need)
+    floor_test: str = "share"
     # "greedy": conditional one-at-a-time picks; "sparse": one L1 joint fit of all candidates in
     # the eliminated form, then the correction on its support; "auto": see localizer.resolve_selection
     selection: str = "auto"
@@ -122,6 +125,8 @@ class Staged:
             raise InputError("Staged: max_stages and max_per_stage must be >= 1")
         if self.selection not in SELECTIONS:
             raise InputError(f"Staged: selection must be one of {', '.join(SELECTIONS)}, got {self.selection!r}")
+        if self.floor_test not in ("share", "size"):
+            raise InputError(f"Staged: floor_test must be 'share' or 'size', got {self.floor_test!r}")
         if self.floor_rule not in ("max", "z99"):
             raise InputError(f"Staged: floor_rule must be 'max' or 'z99', got {self.floor_rule!r}")
         if self.weighting not in ("auto", "guyan", "std"):
@@ -421,13 +426,17 @@ class _Loop:
                                  float("nan"), float("nan")))
 
 
-def _stages(loc, form, run, need, ipopt_options, n_fe, say):
-    """The staged cycle on ``run`` (a ``_Loop``, advanced in place); returns the stop reason."""
+def _stages(loc, form, run, need, ipopt_options, n_fe, say, floor=None):
+    """The staged cycle on ``run`` (a ``_Loop``, advanced in place); returns the stop reason.
+    ``need``: the share a stage's candidate must remove (``floor_test`` "size": instead
+    ``floor.need`` at the stage's eps^q)."""
     settings, pm = loc.settings, loc.pm
     eps_tol = settings.eps_tol
     for t in range(settings.max_stages):
         r = settings.r_at(t)
         L = run.localization(loc, r)
+        if floor is not None and settings.floor_test == "size" and np.isfinite(L.eps):
+            need = min(floor.need(L.eps, settings.min_gain), 1.0)
         say(f"stage {t + 1}: r = {r:g}, eps^q = {L.eps:.4g} (localization {L.seconds:.2f} s)")
         if not np.isfinite(L.eps):
             from formulations import failure_hint
@@ -502,7 +511,7 @@ def update(model, test, strategy=None, candidates=None, progress=None, ipopt_opt
         floor = _noise_floor(loc, pm, test, settings, say, meanwhile=_prebuild(form, w0, test, settings,
                                                                              ipopt_options))
         need = settings.min_gain if floor is None else max(settings.min_gain, floor.removal)
-        stop = _stages(loc, form, run, need, ipopt_options, n_fe, say)
+        stop = _stages(loc, form, run, need, ipopt_options, n_fe, say, floor)
     return _result(loc, form, run, floor, stop, n_fe, initial_modes, initial_pairing, idx_w0, t_start, say,
                    mismatch=why)
 

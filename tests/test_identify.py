@@ -243,9 +243,10 @@ def test_identified_exact_cantilever_is_adequate():
 
 
 def test_identified_cantilever_finds_element_8():
-    """I of element 8 doubled.  Tolerance 5 %: the identified frequencies carry errors of up to
-    0.2 % (a few of their stated std), which the factor of a local stiffness amplifies about 15
-    times here (d ln f / d ln I_8 <= 0.07 for these modes); the study's seeds give 2.02-2.08."""
+    """I of element 8 doubled.  Tolerance 5 %: the Cramer-Rao std of the factor for this
+    fixture's stated stds (frequencies and shapes, I_8 alone free) is 0.014, and the CRE's
+    estimates spread about 2.5 times wider over the study's seeds (1.95-2.07,
+    studies/results/README.md); 5 % is 3.7 Cramer-Rao stds."""
     dg = diagnose(cantilever(), _fixture("cantilever_I8x2"), draws=0)
     assert dg.verdict == "parameter error", dg.verdict_text
     (h,) = dg.accepted
@@ -259,8 +260,9 @@ def test_identified_exact_portal_is_adequate():
 
 
 def test_identified_portal_finds_the_joint():
-    """Joint at node 6 with k = 5 EI / L_beam; tolerance 10 % (a joint's stiffness is weakly
-    determined by the frequencies: the study's seeds give within 2 %)."""
+    """Joint at node 6 with k = 5 EI / L_beam; tolerance 10 %: a joint's stiffness is less well
+    determined than an element factor (the frequencies move with k / (k + 4 EI / L)); the
+    study's 10 seeds gave it within 1.1 %."""
     dg = diagnose(portal(), _fixture("portal_joint"), draws=0)
     assert dg.verdict == "model-form error", dg.verdict_text
     (h,) = dg.accepted

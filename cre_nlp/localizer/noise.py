@@ -170,3 +170,24 @@ class NoiseFloor:
     def eps_threshold(self):
         """eps^q that noise alone exceeds rarely (by ``rule``, see ``upper``)."""
         return upper(self.eps_draws, self.rule)
+
+    @property
+    def drop(self):
+        """The size of the error the best single candidate removes from noise alone, in
+        eps^q^2: its share ``removal`` of the typical (median) noise CRE ``eps``^2."""
+        return self.removal * self.eps * self.eps
+
+    def need(self, eps, min_gain):
+        """The share of a stage's CRE (at eps^q = ``eps``) a candidate must remove.
+
+        Within the noise (``eps`` at most ``eps_threshold``, the eps^q noise alone rarely
+        exceeds) a candidate must beat the best candidate on noise alone both as a share
+        (``removal``) and as a size (``drop``): a stage whose CRE is below the typical
+        noise CRE must not "find" what noise alone gives.  Above it (the model is faulted
+        at the floor's level) only the size counts: a share threshold may then be out of
+        reach (noise alone can give shares near 100 % where one parameter absorbs one
+        mode's frequency noise).  Never below ``min_gain``."""
+        size = self.drop / (eps * eps) if eps > 0 and np.isfinite(self.drop) else self.removal
+        if eps <= self.eps_threshold:
+            return max(min_gain, self.removal, size)
+        return max(min_gain, size)
