@@ -202,11 +202,13 @@ def main(argv=None):
         from .study import main_from_args
         return main_from_args(args)
     progress = None if args.quiet else (lambda s: print(s, file=sys.stderr, flush=True))
-    if args.command == "identify":
-        from .identify_cli import run_identify
-        return run_identify(args, progress)
     failed = None  # the one-line error of outputs that could not be written
     try:
+        if args.command == "identify":
+            from .identify_cli import run_identify
+
+            run_identify(args, progress)
+            return 0
         _check_outputs(args)  # before any work: a bad output path must not cost a run
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")

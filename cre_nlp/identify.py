@@ -407,7 +407,8 @@ def identify_from_frf(records, *, n_modes=None, band=None, max_order=None, draws
     applied) with sdypy-EMA (``cre_nlp.frf.identify_frf``: LSCF poles, LSFD
     residues) and state their stds by a parametric bootstrap: the FRFs the
     fitted modal model gives, plus complex Gaussian noise of each channel's
-    residual rms, identified again ``draws`` times.  Returns an ``Identification``."""
+    residual rms, identified again ``draws`` times (their scatter and their mean's shift
+    from the estimate, in quadrature).  Returns an ``Identification``."""
     from .frf import MAX_ORDER, identify_frf
 
     t0 = time.perf_counter()
@@ -440,8 +441,13 @@ def identify_from_frf(records, *, n_modes=None, band=None, max_order=None, draws
     if len(fs_) < 5:
         raise InputError(f"{src}: only {len(fs_)} of {draws} bootstrap identifications found the {m} modes; "
                          f"the stds cannot be stated (narrow the band or lower --n-modes)")
-    fstd, xstd = np.std(fs_, axis=0, ddof=1), np.std(xs_, axis=0, ddof=1)
-    sstd = np.std(np.array(ss_), axis=0, ddof=1)
+    # the bootstrap's scatter and its mean shift: LSCF's least squares are biased by the noise
+    # in their regression matrix, and the shift of the draws about the estimate measures that bias
+    def spread(draws, centre):
+        d = np.asarray(draws, float)
+        return np.hypot(d.std(axis=0, ddof=1), d.mean(axis=0) - centre)
+
+    fstd, xstd, sstd = spread(fs_, freq), spread(xs_, damp), spread(ss_, shapes)
     st = d["stabilization"]
     n_ord = len(st["orders"])
     width = max([len(v) for v in st["frequency"]] + [1])
@@ -459,7 +465,8 @@ def identify_from_frf(records, *, n_modes=None, band=None, max_order=None, draws
                 "orders": [1, int(d["settings"]["max_order"])], "order_step": 1}
     std_method = {
         "frequency": f"parametric bootstrap: the fitted modal model's FRFs plus complex noise of each channel's "
-                     f"residual rms, identified again ({len(fs_)} of {draws} draws)",
+                     f"residual rms, identified again ({len(fs_)} of {draws} draws); the draws' std and their "
+                     f"mean's shift from the estimate (the estimator's bias) added in quadrature",
         "shape": "the same, per component, each draw's real shape least-squares scaled onto the identified one",
         "damping": "the same as the frequency",
         "residual_rms": s.tolist(),

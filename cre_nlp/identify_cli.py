@@ -82,15 +82,16 @@ def identify_to_test(args, progress=None):
 
 
 def run_identify(args, progress=None):
-    """Run ``cre-nlp identify``; returns the exit status (0, or 2 on bad input)."""
+    """Run ``cre-nlp identify``: write the outputs and print the summary.  Bad input or an
+    output that cannot be written raises ``InputError`` (``cli.main``: one line, exit 2)."""
     from .outputs import atomic_write_json
 
+    _check_options(args)
+    _check_outputs(args)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        ident, test = identify_to_test(args, progress)
     try:
-        _check_options(args)
-        _check_outputs(args)
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            ident, test = identify_to_test(args, progress)
         atomic_write_json(args.out, test, "the test file", indent=1, allow_nan=False)
         written = [f"Test file written to {args.out}"]
         if args.json:
@@ -101,15 +102,10 @@ def run_identify(args, progress=None):
 
             write_identification_report(ident, args.report)
             written.append(f"Report written to {os.path.join(args.report, 'report.md')}")
-        for w in caught:
-            print(f"warning: {w.message}", file=sys.stderr)
-        print(ident.summary())
-        for line in written:
-            print(line)
-    except InputError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
     except OSError as exc:
-        print(f"error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
-        return 2
-    return 0
+        raise InputError(f"{exc.filename or args.out}: {exc.strerror or exc}") from None
+    for w in caught:
+        print(f"warning: {w.message}", file=sys.stderr)
+    print(ident.summary())
+    for line in written:
+        print(line)

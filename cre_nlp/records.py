@@ -527,13 +527,17 @@ def _uff_module(name):
         raise InputError(f"{name}: {exc}") from None
 
 
+def _float(v):
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return math.nan
+
+
 def _whole(name, where, d, key, what):
     """Dataset field ``key`` (``what`` names it) as an integer."""
     v = d.get(key)
-    try:
-        f = float(v)
-    except (TypeError, ValueError):
-        f = math.nan
+    f = _float(v)
     if not (math.isfinite(f) and f == round(f)):
         _fail(name, f"{where}: the {what} is {v!r}, not a whole number")
     return round(f)
@@ -541,10 +545,7 @@ def _whole(name, where, d, key, what):
 
 def _real(name, where, d, key, what):
     v = d.get(key)
-    try:
-        f = float(v)
-    except (TypeError, ValueError):
-        f = math.nan
+    f = _float(v)
     if not math.isfinite(f):
         _fail(name, f"{where}: the {what} is {v!r}, not a finite number")
     return f
@@ -568,17 +569,11 @@ def _loc_name(loc):
 
 def _uff_sets(path, name, raw):
     """The file's datasets 58, as (where, dataset dict): ``where`` names it in messages."""
-    from .uff import _blocks
+    from .uff import _blocks, pyuff_sets
 
     pyuff = _uff_module(name)
     blocks = _blocks(name, raw)  # a truncated file or text outside the datasets: a one-line error
-    try:
-        uff = pyuff.UFF(str(path))
-        types = [int(t) for t in uff.get_set_types()]
-    except Exception as exc:  # noqa: BLE001  (pyuff raises bare Exceptions: one-line error)
-        _fail(name, f"not a readable universal file (UFF): {exc}")
-    if types != [ds.type for ds in blocks]:
-        _fail(name, "not a readable universal file (UFF): pyuff splits it into other datasets than its -1 lines")
+    uff, types = pyuff_sets(pyuff, path, name, blocks)
     idx = [j for j, t in enumerate(types) if t == 58]
     if not idx:
         found = {}

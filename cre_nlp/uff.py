@@ -490,6 +490,19 @@ def _unterminated(name, ds, last):
 # --------------------------------------------------------------------------
 # Reading the datasets
 # --------------------------------------------------------------------------
+def pyuff_sets(pyuff, path, name, blocks):
+    """(pyuff.UFF of ``path``, its dataset types), checked against our own split of the
+    file into ``blocks`` (``_blocks``): a one-line error where pyuff fails or disagrees."""
+    try:
+        uff = pyuff.UFF(str(path))
+        types = [int(t) for t in uff.get_set_types()]
+    except Exception as exc:  # noqa: BLE001  (pyuff raises bare Exceptions: one-line error)
+        _fail(name, f"not a readable universal file (UFF): {exc}")
+    if types != [ds.type for ds in blocks]:
+        _fail(name, "not a readable universal file (UFF): pyuff splits it into other datasets than its -1 lines")
+    return uff, types
+
+
 def _open(path):
     """(name, list of (type, number among its type, dset)) of the datasets we use."""
     p = Path(path)
@@ -501,13 +514,7 @@ def _open(path):
     for ds in blocks:
         if ds.type in _WANTED:
             _check(name, ds)
-    try:
-        uff = pyuff.UFF(str(p))
-        types = [int(t) for t in uff.get_set_types()]
-    except Exception as exc:  # noqa: BLE001  (pyuff raises bare Exceptions: one-line error)
-        _fail(name, f"not a readable universal file (UFF): {exc}")
-    if types != [ds.type for ds in blocks]:
-        _fail(name, "not a readable universal file (UFF): pyuff splits it into other datasets than its -1 lines")
+    uff, types = pyuff_sets(pyuff, p, name, blocks)
     sets = []
     for j, ds in enumerate(blocks):
         if ds.type not in _WANTED:

@@ -24,6 +24,11 @@ Structures
 - ``cantilever``: the paper's cantilever (Ladeveze et al. 1994, Fig. 1; 15
   elements, 7 uy sensors), 5 modes, 400 Hz, 800 s (f1 = 2.52 Hz); hidden:
   I of element 8 x 2 (``I8x2``) or none (``exact``).
+- ``cantilever-frf``: the same cantilever's FRFs of an impact test (UFF 58,
+  function type 4): excitation at the tip (node 15 uy), 1 % damping,
+  0-200 Hz at 0.05 Hz, complex noise of 2 % of each channel's rms; the 4
+  modes in 10-160 Hz, identified by LSCF + LSFD (sdypy-EMA), stds by a
+  parametric bootstrap of the fit residual.
 - ``portal``: the steel portal frame of ``cases/portal_frame.py`` (14
   sensors), 6 modes, band 0-360 Hz, 1000 Hz, 100 s (f1 = 20.1 Hz); hidden:
   the beam-to-column joint at node 6 semi-rigid, k = 5 EI / L_beam
@@ -80,6 +85,12 @@ CASES = {
                    "variants": {"exact": (lambda m: m, None),
                                 "I8x2": (lambda m: m.with_factors({(8, "I"): 2.0}),
                                          {"kind": "element", "element": 8, "type": "I", "value": 2.0})}},
+    "cantilever-frf": {"model": cantilever, "sensors": [(n, "uy") for n in (3, 5, 7, 9, 11, 13, 15)],
+                       "n_modes": 4, "frf": {"reference": (15, "uy"), "df": 0.05, "f_max": 200.0, "noise": 0.02},
+                       "band": (10.0, 160.0), "fmt": "uff",
+                       "variants": {"exact": (lambda m: m, None),
+                                    "I8x2": (lambda m: m.with_factors({(8, "I"): 2.0}),
+                                             {"kind": "element", "element": 8, "type": "I", "value": 2.0})}},
     "portal": {"model": portal, "sensors": list(PORTAL_SENSORS), "n_modes": PORTAL_MODES, "fs": 1000.0,
                "duration": 100.0, "band": (0.0, 360.0), "fmt": "uff",
                "variants": {"exact": (lambda m: m, None),
@@ -110,11 +121,19 @@ def run_one(case, variant, seed, work, fixtures=False):
     make_real, truth = c["variants"][variant]
     real = make_real(model)
     sensors = c["sensors"]
-    fs, n = c["fs"], c["n_modes"]
-    f_all, _ = exact_modes(real, sensors, min(12, len(sensors) * 2))
-    n_sim = int(np.sum(f_all < 0.45 * fs))
-    damping = np.linspace(0.01, 0.02, n_sim)
-    rec = simulate_ambient(real, sensors, c["duration"], fs, damping=damping, noise=NOISE, seed=seed)
+    n = c["n_modes"]
+    if "frf" in c:  # an impact test's FRFs: 1 % damping, complex noise of 2 % of each channel's rms
+        from cre_nlp.frf import simulate_frf
+
+        fr = c["frf"]
+        rec = simulate_frf(real, sensors, fr["reference"], np.arange(0.0, fr["f_max"], fr["df"]), damping=0.01,
+                           noise=fr["noise"], seed=seed)
+    else:
+        fs = c["fs"]
+        f_all, _ = exact_modes(real, sensors, min(12, len(sensors) * 2))
+        n_sim = int(np.sum(f_all < 0.45 * fs))
+        damping = np.linspace(0.01, 0.02, n_sim)
+        rec = simulate_ambient(real, sensors, c["duration"], fs, damping=damping, noise=NOISE, seed=seed)
     tag = f"{case}_{variant}_{seed}"
     rec_path = work / f"{tag}.{c['fmt']}"
     write_records(rec_path, rec)
@@ -132,15 +151,17 @@ def run_one(case, variant, seed, work, fixtures=False):
     if status != 0:
         return {"case": case, "variant": variant, "seed": seed, "error": err.strip()}
     test = json.loads(test_path.read_text())
-    f_ex, phi_ex = exact_modes(real, sensors, n)
-    df, macs, zf, zs = [], [], [], []
-    for i, m in enumerate(test["modes"]):
+    f_all, phi_all = exact_modes(real, sensors, n + 2)
+    df, macs, zf, zs, zall = [], [], [], [], []
+    for m in test["modes"]:
+        i = int(np.argmin(abs(f_all - m["frequency"])))  # the exact mode (an FRF band may skip mode 1)
         e, s = np.array(m["shape"]), np.array(m["shape_std"])
-        ph = phi_ex[:, i] * (phi_ex[:, i] @ e) / (phi_ex[:, i] @ phi_ex[:, i])
-        df.append(m["frequency"] / f_ex[i] - 1)
+        ph = phi_all[:, i] * (phi_all[:, i] @ e) / (phi_all[:, i] @ phi_all[:, i])
+        df.append(m["frequency"] / f_all[i] - 1)
         macs.append(mac(e, ph))
-        zf.append((m["frequency"] - f_ex[i]) / m["frequency_std"])
+        zf.append((m["frequency"] - f_all[i]) / m["frequency_std"])
         zs.append(float(np.sqrt(np.mean(((e - ph) / s) ** 2))))
+        zall.extend(((e - ph) / s).tolist())
     dg_path = work / f"{tag}_diagnosis.json"
     t0 = time.perf_counter()
     status, _, err = _cli(["diagnose", model_path, test_path, "--json", dg_path, "--quiet"])
@@ -153,7 +174,9 @@ def run_one(case, variant, seed, work, fixtures=False):
            "verdict": dg["verdict"],
            "findings": "; ".join(f"{f['kind']} {({k: f[k] for k in ('element', 'type', 'node') if k in f})} "
                                  f"{f['value']:.4g}" for f in findings),
-           "identify_s": t_id, "diagnose_s": t_dg}
+           "identify_s": t_id, "diagnose_s": t_dg,
+           "freq_z": " ".join(f"{v:.3f}" for v in zf), "shape_z2_sum": float(np.sum(np.square(zall))),
+           "shape_z_n": len(zall), "shape_z_tail": int(np.sum(np.abs(zall) > 2.576))}
     if truth is None:
         row["right"] = dg["verdict"] == "adequate"
         row["value"] = row["value_err_pct"] = row["value_std"] = None
@@ -170,7 +193,8 @@ def run_one(case, variant, seed, work, fixtures=False):
 
 
 FIELDS = ["case", "variant", "seed", "n_modes", "max_freq_err_pct", "min_mac", "max_abs_freq_z", "max_shape_z_rms",
-          "verdict", "findings", "right", "value", "value_std", "value_err_pct", "identify_s", "diagnose_s", "error"]
+          "verdict", "findings", "right", "value", "value_std", "value_err_pct", "identify_s", "diagnose_s",
+          "freq_z", "shape_z2_sum", "shape_z_n", "shape_z_tail", "error"]
 
 
 def main(argv=None):
@@ -209,9 +233,14 @@ def main(argv=None):
             if not rs:
                 continue
             t = [r["identify_s"] for r in rs]
-            print(f"  {case:10s} {variant:6s}: right {sum(r['right'] for r in rs)}/{len(rs)}; max freq err "
+            zf = np.array([float(v) for r in rs for v in r["freq_z"].split()])
+            zs2, zsn, zst = (sum(r[k] for r in rs) for k in ("shape_z2_sum", "shape_z_n", "shape_z_tail"))
+            vals = [r["value"] for r in rs if r["value"] is not None]
+            print(f"  {case:14s} {variant:6s}: right {sum(r['right'] for r in rs)}/{len(rs)}; max freq err "
                   f"{max(r['max_freq_err_pct'] for r in rs):.3f} %; min MAC {min(r['min_mac'] for r in rs):.5f}; "
-                  f"identify median {np.median(t):.1f} s (max {max(t):.1f} s)")
+                  f"z rms freq {np.sqrt(np.mean(zf ** 2)):.2f} ({np.sum(np.abs(zf) > 2.576)}/{len(zf)} beyond "
+                  f"2.58), shape {np.sqrt(zs2 / zsn):.2f} ({zst}/{zsn}); identify median {np.median(t):.1f} s "
+                  f"(max {max(t):.1f} s)" + (f"; values {min(vals):.4g} .. {max(vals):.4g}" if vals else ""))
     print(f"written {args.out}")
 
 
