@@ -226,14 +226,30 @@ def _fixture(name):
     return load_test(str(FIXTURES / f"{name}.json"))
 
 
-@pytest.mark.parametrize("name", ["cantilever_exact", "cantilever_I8x2", "portal_exact", "portal_joint"])
+@pytest.mark.parametrize("name", ["cantilever_exact", "cantilever_I8x2", "portal_exact", "portal_joint",
+                                  "cantilever-frf_exact", "cantilever-frf_I8x2"])
 def test_identified_fixture_loads_with_its_identification(name):
     test = _fixture(name)
     data = json.loads((FIXTURES / f"{name}.json").read_text())
     assert test.freq_std is not None and test.shape_std is not None
     ident = data["identification"]
-    assert ident["method"].startswith("SSI-cov") and ident["settings"]["segments"] == 8
+    if "frf" in name:
+        assert ident["method"].startswith("LSCF") and ident["settings"]["bootstrap_draws"] == 20
+    else:
+        assert ident["method"].startswith("SSI-cov") and ident["settings"]["segments"] == 8
     assert all(0.005 < m["damping"] < 0.03 and m["mpc"] > 0.99 for m in data["modes"])
+
+
+@pytest.mark.parametrize("variant", ["exact", "I8x2"])
+def test_identified_frf_cantilever_diagnosis(variant):
+    """FRFs of an impact test (modes 2-5): the exact model adequate, I_8 x 2 found within 1 %
+    (the study's 10 seeds: 2.002-2.008)."""
+    dg = diagnose(cantilever(), _fixture(f"cantilever-frf_{variant}"), draws=0)
+    if variant == "exact":
+        assert dg.verdict == "adequate", dg.verdict_text
+    else:
+        (h,) = dg.accepted
+        assert h.location == {"element": 8, "type": "I"} and h.value == pytest.approx(2.0, rel=0.01)
 
 
 def test_identified_exact_cantilever_is_adequate():
