@@ -178,8 +178,8 @@ def _parser():
                       "period of the lowest spectral peak, 10..100)")
     p_id.add_argument("--max-order", type=int, metavar="N", help="highest model order (default 40, or "
                       "4 x N + 20)")
-    p_id.add_argument("--segments", type=int, default=8, metavar="N", help="record segments for the stds "
-                      "(default 8)")
+    p_id.add_argument("--segments", type=int, default=16, metavar="N", help="record segments for the stds "
+                      "(default 16)")
     p_id.add_argument("--out", metavar="TEST.json", required=True, help="the test file to write")
     p_id.add_argument("--json", metavar="OUT", help="write the identification (JSON) here")
     p_id.add_argument("--report", metavar="DIR", help="write the stabilization diagram, auto-MAC and "

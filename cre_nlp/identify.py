@@ -48,7 +48,7 @@ PICKING = {"err_fn": 0.01, "err_xi": 0.05, "err_phi": 0.02,  # stability between
            "min_share": 0.30}       # a cluster present over at least this share of the orders
 
 #: the default number of record segments for the uncertainties
-SEGMENTS = 8
+SEGMENTS = 16
 
 
 def _pyoma(src="records"):

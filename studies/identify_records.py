@@ -13,7 +13,7 @@ What it does, per structure, hidden effect and seed
    a user would bring them.
 2. ``cre-nlp identify RECORDS --sensors SENSORS.json --model MODEL.json
    --n-modes N --out TEST.json`` (SSI-cov through pyOMA2; stds from the
-   scatter over 8 record segments and over model orders), timed.
+   scatter over 16 record segments and over model orders), timed.
 3. The identified modes against the exact modes of the simulated structure:
    frequency error, MAC, and the errors in units of the stated std
    (frequency z; shape: rms of the component errors / their std, after the

@@ -236,7 +236,7 @@ def test_identified_fixture_loads_with_its_identification(name):
     if "frf" in name:
         assert ident["method"].startswith("LSCF") and ident["settings"]["bootstrap_draws"] == 20
     else:
-        assert ident["method"].startswith("SSI-cov") and ident["settings"]["segments"] == 8
+        assert ident["method"].startswith("SSI-cov") and ident["settings"]["segments"] == 16
     assert all(0.005 < m["damping"] < 0.03 and m["mpc"] > 0.99 for m in data["modes"])
 
 
