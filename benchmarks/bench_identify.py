@@ -12,7 +12,7 @@ order, for pyOMA2's runs, which pick no modes themselves).
 Variants
 - ``cre_nlp``: ``identify(rec, n_modes=5)`` with its defaults: FFT
   correlations for the Hankel, 79 block rows (half a period of mode 1),
-  orders 2..40 in steps of 2, plus 8 segment identifications for the stds.
+  orders 2..40 in steps of 2, plus 16 segment identifications for the stds.
 - ``pyoma2 SSI (br B)``: ``pyoma2.algorithms.SSI(method="cov", br=B,
   ordmax=40, step=2)`` in a ``SingleSetup``: the Hankel as the product of the
   (br l) x n future and past output matrices; no uncertainty.

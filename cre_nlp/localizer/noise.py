@@ -181,12 +181,13 @@ class NoiseFloor:
         """The share of a stage's CRE (at eps^q = ``eps``) a candidate must remove.
 
         Within the noise (``eps`` at most ``eps_threshold``, the eps^q noise alone rarely
-        exceeds) it is the share the best candidate removes from noise alone
-        (``removal``).  Above it (the model is faulted at the floor's level) that share
-        may be out of reach -- noise alone can give shares near 100 % where one parameter
-        absorbs one mode's frequency noise -- so the size counts instead: a candidate must
-        remove more than ``drop``, the size the best candidate removes from typical noise.
-        Never below ``min_gain``."""
-        if eps <= self.eps_threshold or not (eps > 0 and np.isfinite(self.drop)):
-            return max(min_gain, self.removal)
-        return max(min_gain, self.drop / (eps * eps))
+        exceeds) a candidate must beat the best candidate on noise alone both as a share
+        (``removal``) and as a size (``drop``): a stage whose CRE is below the typical
+        noise CRE must not "find" what noise alone gives.  Above it (the model is faulted
+        at the floor's level) only the size counts: a share threshold may then be out of
+        reach (noise alone can give shares near 100 % where one parameter absorbs one
+        mode's frequency noise).  Never below ``min_gain``."""
+        size = self.drop / (eps * eps) if eps > 0 and np.isfinite(self.drop) else self.removal
+        if eps <= self.eps_threshold:
+            return max(min_gain, self.removal, size)
+        return max(min_gain, size)
