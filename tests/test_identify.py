@@ -260,8 +260,8 @@ def test_identified_exact_cantilever_is_adequate():
 
 def test_identified_cantilever_finds_element_8():
     """I of element 8 doubled.  Tolerance 5 %: the Cramer-Rao std of the factor for this
-    fixture's stated stds (frequencies and shapes, I_8 alone free) is 0.014, and the CRE's
-    estimates spread about 2.5 times wider over the study's seeds (1.95-2.07,
+    fixture's stated stds (frequencies and shapes, I_8 alone free) is 0.014; the CRE's
+    estimates have 2.4 times that RMSE over the study's 10 seeds (1.97-2.07,
     studies/results/README.md); 5 % is 3.7 Cramer-Rao stds."""
     dg = diagnose(cantilever(), _fixture("cantilever_I8x2"), draws=0)
     assert dg.verdict == "parameter error", dg.verdict_text
@@ -278,7 +278,7 @@ def test_identified_exact_portal_is_adequate():
 def test_identified_portal_finds_the_joint():
     """Joint at node 6 with k = 5 EI / L_beam; tolerance 10 %: a joint's stiffness is less well
     determined than an element factor (the frequencies move with k / (k + 4 EI / L)); the
-    study's 10 seeds gave it within 1.1 %."""
+    study's 10 seeds gave it within 0.9 %."""
     dg = diagnose(portal(), _fixture("portal_joint"), draws=0)
     assert dg.verdict == "model-form error", dg.verdict_text
     (h,) = dg.accepted

@@ -28,6 +28,9 @@ from ..testdata import TestData, pair_modes
 #: one-sided normal quantile of the noise-floor thresholds (99 %)
 FLOOR_QUANTILE_Z = 2.33
 
+#: a share threshold above this is out of reach for a real finding (``NoiseFloor.need``)
+REACH = 0.9
+
 
 def own_modes(pm, test, p, idx):
     """The model's own modes at p paired to the test: (frequencies, shapes at the sensors)."""
@@ -183,11 +186,13 @@ class NoiseFloor:
         Within the noise (``eps`` at most ``eps_threshold``, the eps^q noise alone rarely
         exceeds) a candidate must beat the best candidate on noise alone both as a share
         (``removal``) and as a size (``drop``): a stage whose CRE is below the typical
-        noise CRE must not "find" what noise alone gives.  Above it (the model is faulted
-        at the floor's level) only the size counts: a share threshold may then be out of
-        reach (noise alone can give shares near 100 % where one parameter absorbs one
-        mode's frequency noise).  Never below ``min_gain``."""
+        noise CRE must not "find" what noise alone gives.  Above it, the share -- unless
+        the share is out of reach (``removal`` above ``REACH``: noise alone gives shares
+        near 100 % where one parameter absorbs one mode's frequency noise); then the
+        size.  Never below ``min_gain``."""
         size = self.drop / (eps * eps) if eps > 0 and np.isfinite(self.drop) else self.removal
         if eps <= self.eps_threshold:
             return max(min_gain, self.removal, size)
-        return max(min_gain, size)
+        if self.removal > REACH:
+            return max(min_gain, size)
+        return max(min_gain, self.removal)
