@@ -205,7 +205,7 @@ def _first_peak(y, fs, band):
     return float(f[peaks[0]]) if len(peaks) else None
 
 
-def default_block_rows(y, fs, band, l):
+def default_block_rows(y, fs, band):
     """Block rows: the Hankel's lags span about half a period of the lowest mode
     (the lowest clear spectral peak in the band), at least 10 and at most 100."""
     f_lo = _first_peak(y, fs, band)
@@ -301,7 +301,7 @@ def identify(records, *, n_modes=None, band=None, br=None, ordmax=None, segments
     if n_modes is not None and (not isinstance(n_modes, (int, np.integer)) or n_modes < 1):
         raise InputError(f"{src}: the number of modes must be a positive integer, got {n_modes!r}")
     if br is None:
-        br = default_block_rows(y, fs, band, l)
+        br = default_block_rows(y, fs, band)
     if ordmax is None:
         ordmax = max(40, 4 * (n_modes or 5) + 20)
     ordmax = int(min(ordmax, br * l))

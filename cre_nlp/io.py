@@ -50,6 +50,7 @@ from .jsonfile import (  # noqa: F401  (documented here too)
     MAX_INTEGER_DIGITS,
     element_item,
     frame_header,
+    node_item,
     property_table,
     support_items,
 )
@@ -159,9 +160,7 @@ def model_from_dict(data, source="model", default_name="frame"):
     for k, item in enumerate(ck.lst(data.get("point_masses", []), "point_masses")):
         where = f"point_masses[{k}]"
         ck.obj(item, where, ("node", "m"))
-        nid = ck.integer(item["node"], f"{where}: node")
-        if nid not in nodes:
-            ck.fail(where, f"unknown node {nid}; known: {_known(nodes)}")
+        nid = node_item(ck, item, where, nodes)
         where = f"point mass at node {nid}"
         point_masses[nid] = point_masses.get(nid, 0.0) + ck.number(item["m"], f"{where}: m", nonnegative=True)
 
@@ -170,9 +169,7 @@ def model_from_dict(data, source="model", default_name="frame"):
     for k, item in enumerate(ck.lst(data.get("springs", []), "springs")):
         where = f"springs[{k}]"
         ck.obj(item, where, ("node", "dof", "k"))
-        nid = ck.integer(item["node"], f"{where}: node")
-        if nid not in nodes:
-            ck.fail(where, f"unknown node {nid}; known: {_known(nodes)}")
+        nid = node_item(ck, item, where, nodes)
         where = f"spring at node {nid}"
         d = ck.dof(item["dof"], where)
         if d in supports.get(nid, ()):

@@ -27,7 +27,13 @@ from __future__ import annotations
 from .fe3d import DOF_NAMES_3D, ROTATIONS_3D, Element3D, Frame3D, property_problem_3d
 from .jsonfile import Checker as _Checker
 from .jsonfile import describe as _describe
-from .jsonfile import element_item, frame_header, property_table, support_items
+from .jsonfile import (
+    element_item,
+    frame_header,
+    node_item,
+    property_table,
+    support_items,
+)
 from .jsonfile import known as _known
 from .jsonfile import plain_int as _plain_int
 
@@ -119,9 +125,7 @@ def frame3d_from_dict(data, source="model", default_name="frame"):
     for k, item in enumerate(ck.lst(data.get("point_masses", []), "point_masses")):
         where = f"point_masses[{k}]"
         ck.obj(item, where, ("node", "m"), ("Ix", "Iy", "Iz"))
-        nid = ck.integer(item["node"], f"{where}: node")
-        if nid not in nodes:
-            ck.fail(where, f"unknown node {nid}; known: {_known(nodes)}")
+        nid = node_item(ck, item, where, nodes)
         where = f"point mass at node {nid}"
         vals = [ck.number(item.get(f, 0.0), f"{where}: {f}", nonnegative=True) for f in ("m", "Ix", "Iy", "Iz")]
         old = point_masses.get(nid, (0.0, 0.0, 0.0, 0.0))
@@ -133,9 +137,7 @@ def frame3d_from_dict(data, source="model", default_name="frame"):
     for k, item in enumerate(ck.lst(data.get("springs", []), "springs")):
         where = f"springs[{k}]"
         ck.obj(item, where, ("node", "dof", "k"))
-        nid = ck.integer(item["node"], f"{where}: node")
-        if nid not in nodes:
-            ck.fail(where, f"unknown node {nid}; known: {_known(nodes)}")
+        nid = node_item(ck, item, where, nodes)
         where = f"spring at node {nid}"
         d = _dof(ck, item["dof"], where)
         if d in supports.get(nid, ()):

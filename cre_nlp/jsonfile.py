@@ -320,6 +320,14 @@ def property_table(ck, data, key, required, optional=()):
     return out
 
 
+def node_item(ck, item, where, nodes):
+    """The node id of a model file's item at ``where``: an integer among ``nodes``."""
+    nid = ck.integer(item["node"], f"{where}: node")
+    if nid not in nodes:
+        ck.fail(where, f"unknown node {nid}; known: {known(nodes)}")
+    return nid
+
+
 def support_items(ck, items, nodes, dof_names):
     """{node: fixed DOFs} of a model file's ``"supports"`` (plane and space frames): one
     entry per node, known nodes, DOFs among ``dof_names``, none listed twice."""
@@ -327,9 +335,7 @@ def support_items(ck, items, nodes, dof_names):
     for k, item in enumerate(ck.lst(items, "supports")):
         where = f"supports[{k}]"
         ck.obj(item, where, ("node", "dofs"))
-        nid = ck.integer(item["node"], f"{where}: node")
-        if nid not in nodes:
-            ck.fail(where, f"unknown node {nid}; known: {known(nodes)}")
+        nid = node_item(ck, item, where, nodes)
         where = f"support at node {nid}"
         if nid in supports:
             ck.fail("supports", f"node {nid} is listed twice; give all its fixed dofs in one entry")
