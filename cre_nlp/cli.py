@@ -155,7 +155,13 @@ def _parser():
                        help="test modes (1-based) held out for the gain check (default: the highest of >= 4 modes; "
                             "give the flag alone for none)")
     p_dia.add_argument("--n-modes", type=int, default=None, help="use only the first N test modes")
-    p_dia.add_argument("--draws", type=int, default=8, help="noise-resampling draws for the uncertainties")
+    p_dia.add_argument("--draws", type=int, default=0, help="noise-resampling refits for a resampling std "
+                       "(default 0: the std given is the linearized std of the CRE estimate, with its Cramer-Rao bound)")
+    p_dia.add_argument("--level", type=float, default=0.01, help="level of the noise test: the chance that an exact "
+                       "model with its noise as stated is judged anything but adequate (default 0.01)")
+    p_dia.add_argument("--noise-scale", default=None, metavar="FACTOR|auto",
+                       help="a factor on the stated (or assumed) std, or 'auto': estimated from the corrected "
+                            "model's residuals and applied when above 1")
     p_dia.add_argument("--r", type=float, nargs="+", help="confidence r per stage (default: see README)")
     p_dia.add_argument("--max-stages", type=int, default=None)
     p_dia.add_argument("--updated-model", metavar="OUT",
@@ -333,10 +339,14 @@ def _diagnose_from_args(args, progress):
     test = io.load_test(args.test, model=frame, tol=args.node_tol)
     held = "auto" if args.held_out is None else (args.held_out or None)
     _check_diagnose_options(args)
-    strategy = _staged_from_args(args, max_stages=4, noise_floor_draws=12, floor_rule="z99", floor_test="size")
+    from .localizer.noise import draws_for
+
+    strategy = _staged_from_args(args, max_stages=4, noise_floor_draws=draws_for(args.level / 2), floor_rule="level",
+                                 level=args.level)
     dg = diagnose(frame, test, kinds=kinds, strategy=strategy, noise=args.noise, held_out=held,
                   draws=args.draws, n_modes=args.n_modes, progress=progress,
-                  formulation=_formulation_from_args(args), ipopt_options=ipopt_options(args.ipopt))
+                  formulation=_formulation_from_args(args), ipopt_options=ipopt_options(args.ipopt),
+                  level=args.level, noise_scale=_noise_scale(args.noise_scale))
     if dg.updated_model is None:
         return dg, None
     return dg, lambda: io.model_to_dict(dg.updated_model)
@@ -346,8 +356,24 @@ def _diagnose_from_args(args, progress):
 MAX_DRAWS = 1000
 
 
+def _noise_scale(text):
+    """--noise-scale: None, "auto" or a positive factor."""
+    if text is None or text == "auto":
+        return text
+    try:
+        v = float(text)
+    except ValueError:
+        v = float("nan")
+    if not (math.isfinite(v) and v > 0):
+        raise InputError(f"--noise-scale: a positive factor (e.g. 2) or 'auto', got {text!r}")
+    return v
+
+
 def _check_diagnose_options(args):
     """The diagnose options' ranges, before any solve: one line naming the option."""
+    if not (math.isfinite(args.level) and 0.0 < args.level < 0.5):
+        raise InputError(f"--level: a probability between 0 and 0.5 (e.g. 0.01), got {args.level!r}")
+    _noise_scale(args.noise_scale)
     if not 0 <= args.draws <= MAX_DRAWS:
         raise InputError(f"--draws must be between 0 and {MAX_DRAWS}, got {args.draws}")
     if args.noise is not None:

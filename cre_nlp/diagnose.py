@@ -48,9 +48,10 @@ from .errors import InputError
 from .extensions import apply, extend
 from .hypotheses import KINDS, kind
 from .localize import localize
-from .localizer.noise import resampled
+from .localizer.noise import LEVEL, draws_for, resampled
 from .strategy import EPS_SLACK, Fit, Staged, update
 from .testdata import PairingWarning, TestData, mac, pair_modes
+from .uncertainty import consistent, mode_consistency, result_uncertainties, stds, with_scaled_std
 
 #: relative (frequency, shape) std assumed when the test states none: 0.5 % and 3 %
 DEFAULT_NOISE = (0.005, 0.03)
@@ -69,6 +70,10 @@ class Hypothesis:
     accepted: bool
     text: str
     location: dict  # element/type or node/dof (describe())
+    test_statistic: float = float("nan")  # eps^q^2 the candidate removes (the noise test's statistic)
+    p_value: float = float("nan")  # against the best candidate on noise alone (rule "level")
+    std_fisher: float = float("nan")  # linearized std of the CRE estimate (uncertainty.cre_std)
+    crb: float = float("nan")  # Cramer-Rao bound of the modal data (uncertainty.crb)
 
     @property
     def kind_type(self):
@@ -76,8 +81,9 @@ class Hypothesis:
 
     def to_dict(self):
         d = {**self.location, "kind": self.kind, "value": _num(self.value), "unit": self.unit,
-             "std": _num(self.std), "error_removed": _num(self.error_removed), "accepted": self.accepted,
-             "text": self.text}
+             "std": _num(self.std), "std_fisher": _num(self.std_fisher), "crb": _num(self.crb),
+             "error_removed": _num(self.error_removed), "test_statistic": _num(self.test_statistic),
+             "p_value": _num(self.p_value), "accepted": self.accepted, "text": self.text}
         return d
 
 
@@ -95,6 +101,11 @@ class Diagnosis:
     gain: dict
     updated_model: object  # Frame2D with the accepted corrections and extensions, or None
     seconds: float
+    level: float | None = None  # the noise test's level (rule "level"), else None
+    p_model: float = float("nan")  # p-value of the model's chi2 in stated std against noise alone
+    mode_consistency: tuple = ()  # per mode, at the corrected model (uncertainty.mode_consistency)
+    noise_scale: float = float("nan")  # estimated from the corrected model's residuals
+    noise_scale_used: float = 1.0  # the factor applied to the stated (or assumed) std
 
     @property
     def accepted(self):
@@ -114,6 +125,12 @@ class Diagnosis:
             "hypotheses": [h.to_dict() for h in self.hypotheses],
             "gain": self.gain,
             "findings": self.findings(),
+            "level": self.level,
+            "model_p_value": _num(self.p_model),
+            "mode_consistency": [{k: (_num(v) if isinstance(v, float) else v) for k, v in row.items()}
+                                 for row in self.mode_consistency],
+            "noise_scale": _num(self.noise_scale),
+            "noise_scale_used": _num(self.noise_scale_used),
             "seconds": self.seconds,
         })
         return d
@@ -252,29 +269,50 @@ def _checked_test(test, n_modes):
     return test.subset(range(n_modes))
 
 
-def _hypotheses(res, keep, std, threshold):
-    """The accepted hypotheses (what the update changed), then the stage-1 runners-up rejected."""
+def _statistic(floor, s):
+    """(test statistic, p-value) of the scored candidate ``s``: its likelihood ratio
+    (``localizer.lr``, rule "level", where computed) against the best candidates' on noise alone."""
+    stat = float(getattr(s, "test_statistic", float("nan")))
+    if floor is None or floor.rule != "level" or not math.isfinite(stat):
+        return stat, float("nan")
+    return stat, floor.p_lr(stat)
+
+
+def _hypotheses(res, keep, std, threshold, unc=None):
+    """The accepted hypotheses (what the update changed), then the stage-1 runners-up rejected.
+    ``unc``: {parameter: (std_fisher, crb)} of the accepted ones."""
+    unc = unc or {}
+    floor = res.noise_floor
     picked_at = {}
     for st in res.stages:
         for s in st.selected:
-            picked_at.setdefault(s.index, s.removal)
+            picked_at.setdefault(s.index, s)
     hyps = []
     for j in keep:
         par = res.model.parameters[j]
         v = par.value(res.p[j])
         if par.hyp.is_factor and abs(v - 1.0) < 0.01:
             continue
+        picked = picked_at.get(j)
+        removal = picked.removal if picked is not None else float("nan")
+        stat, pv = _statistic(floor, picked)
+        sf, cb = unc.get(j, (float("nan"), float("nan")))
+        shown = sf if math.isfinite(sf) else std.get(j)
         hyps.append(Hypothesis(kind=par.kind, key=par.key, value=v, unit=par.unit, std=std.get(j, float("nan")),
-                               error_removed=float(picked_at.get(j, float("nan"))), accepted=True,
-                               text=par.sentence(res.p[j], std.get(j)), location=_location(par)))
+                               error_removed=float(removal), accepted=True,
+                               text=par.sentence(res.p[j], shown), location=_location(par),
+                               test_statistic=stat, p_value=pv, std_fisher=sf, crb=cb))
     taken = {h.key for h in hyps}
     tried = {s.index: st.rejected for st in res.stages if st.rejected for s in st.selected}
     for s in (res.stages[0].scores[:10] if res.stages else ()):
         par = res.model.parameters[s.index]
         if par.key in taken:
             continue
+        stat, pv = _statistic(floor, s)
         if s.index in tried:
             why = f", but its refit was rejected: {tried[s.index]}"
+        elif math.isfinite(pv) and pv > floor.alpha:
+            why = f", its likelihood ratio {stat:.3g} has p = {pv:.2g} against noise alone, above the test's {floor.alpha:.2g}"
         elif s.removal < threshold:
             why = f", below the noise test's {100 * threshold:.1f}%"
         elif keep:
@@ -284,7 +322,8 @@ def _hypotheses(res, keep, std, threshold):
         hyps.append(Hypothesis(kind=par.kind, key=par.key, value=float(s.value_alone), unit=par.unit,
                                std=float("nan"), error_removed=float(s.removal), accepted=False,
                                text=_rejected_text(par, s) + f"; not accepted (removes {100 * s.removal:.1f}% "
-                               f"of the CRE alone{why})", location=_location(par)))
+                               f"of the CRE alone{why})", location=_location(par),
+                               test_statistic=stat, p_value=pv))
     return hyps
 
 
@@ -348,21 +387,48 @@ def _no_gain(gain, freq_std):
     return Fit(f0, m0).worse(Fit(f1, m1), freq_std)
 
 
-def _verdict(accepted, floor, source, gain, res, why=None):
+def _beyond_text(rows):
+    """The modes beyond their stated std, in words ("mode 1: shape residual 3.4x its stated std")."""
+    out = []
+    for row in rows:
+        if not row["beyond"]:
+            continue
+        parts = []
+        if math.isfinite(row["freq_z"]) and abs(row["freq_z"]) > 3:
+            parts.append(f"frequency residual {row['freq_z']:+.1f} std")
+        if math.isfinite(row["shape_ratio"]):
+            parts.append(f"shape residual {row['shape_ratio']:.1f}x its stated std")
+        out.append(f"mode {row['mode']}: " + ", ".join(parts))
+    return "; ".join(out)
+
+
+def _verdict(accepted, floor, source, gain, res, why=None, rows=(), level=LEVEL):
     """(verdict, its text) from the accepted hypotheses and the error against the noise floor;
-    ``why``: why the accepted set was dropped (``_no_gain``), if it was."""
+    ``why``: why the accepted set was dropped (``_no_gain``), if it was; ``rows``: the corrected
+    model's per-mode residuals (``uncertainty.mode_consistency``)."""
     eps_before, eps_after = gain["global_error"]
     floor_max = floor.eps_threshold if floor is not None else 0.0
     if res.mismatch is not None:
         return "no match", f"{res.mismatch[0].upper()}{res.mismatch[1:]}; no hypothesis was fitted."
     rejected = any(st.rejected for st in res.stages)
+    beyond = [row["mode"] for row in rows if row["beyond"]]
+    at = "its 99 % level" if floor is None or floor.rule != "level" else f"the test's level {floor.alpha:.2g}"
     if not accepted:
-        if not (rejected or why) and ((floor is not None and eps_before <= floor_max) or eps_before <= 1e-6):
+        within = (not floor.model_rejected if floor is not None and floor.rule == "level" and floor.data
+                  else floor is not None and eps_before <= floor_max)
+        if not (rejected or why) and (within or eps_before <= 1e-6):
             vt = (f"The model is adequate within the {source} noise: eps^q = {eps_before:.3g}, while noise alone "
-                  f"gives {floor.eps:.3g} (median; {floor_max:.3g} at its 99 % level)" if floor is not None else
+                  f"gives {floor.eps:.3g} (median; {floor_max:.3g} at {at})" if floor is not None else
                   f"The model reproduces the data: eps^q = {eps_before:.3g}")
             return "adequate", vt + "; no hypothesis beats the noise."
         noise = f", noise alone gives {floor.eps:.3g}" if floor is not None else ""
+        if beyond and len(beyond) < len(rows) and consistent(rows, level, without=beyond):
+            return "noise statement optimistic", (
+                f"The error (eps^q = {eps_before:.3g}{noise}) is carried by {_beyond_text(rows)}; the other modes "
+                f"agree with the model within their stated std and no candidate explains it: the stated std of "
+                f"mode{'s' if len(beyond) > 1 else ''} {', '.join(map(str, beyond))} is likely optimistic (e.g. an "
+                f"identification bias) rather than the model's form wrong. Check "
+                f"{'these modes' if len(beyond) > 1 else 'this mode'}' identification, or try --noise-scale auto.")
         if why or rejected:
             reason = f"the fitted hypotheses were dropped: {why}" if why else res.stop_reason
             return "model-form error", (
@@ -374,15 +440,18 @@ def _verdict(accepted, floor, source, gain, res, why=None):
             f"mass distribution).")
     verdict = "parameter error" if all(h.kind_type.is_factor for h in accepted) else "model-form error"
     what = "; ".join(h.text for h in accepted)
+    left = _beyond_text(rows)
     return verdict, (f"{'Parameter' if verdict == 'parameter error' else 'Model-form'} error: {what}. "
                      f"eps^q {eps_before:.3g} -> {eps_after:.3g}"
                      + (f" (noise alone: {floor.eps:.3g})" if floor is not None else "")
                      + f"; largest frequency error {gain['max_abs_frequency_error_pct'][0]:.2f}% -> "
-                       f"{gain['max_abs_frequency_error_pct'][1]:.2f}%.")
+                       f"{gain['max_abs_frequency_error_pct'][1]:.2f}%."
+                     + (f" Still beyond the stated std after the correction: {left}." if left else ""))
 
 
-def diagnose(model, test, kinds=None, strategy=None, noise=None, held_out="auto", draws=8, n_modes=None,
-             progress=None, formulation=None, ipopt_options=None, element_types=None):
+def diagnose(model, test, kinds=None, strategy=None, noise=None, held_out="auto", draws=0, n_modes=None,
+             progress=None, formulation=None, ipopt_options=None, element_types=None, level=LEVEL,
+             noise_scale=None):
     """Diagnose ``model`` (a frame, or FE matrices as a ParametricModel) against ``test``.
 
     ``kinds``: hypothesis kinds (default all: element, point_mass,
@@ -392,19 +461,61 @@ def diagnose(model, test, kinds=None, strategy=None, noise=None, held_out="auto"
     (default ``DEFAULT_NOISE``; (0, 0) treats the data as exact).
     ``held_out``: test modes (1-based) to hold out for the gain check, "auto"
     (the highest mode when there are at least 4) or None.  ``draws``: noise
-    resampling draws for the uncertainties.  ``n_modes``: use only the first
+    resampling refits for a resampling std (``Hypothesis.std``; the std in the
+    findings' words is ``std_fisher``, next to its Cramer-Rao bound ``crb``).  ``n_modes``: use only the first
     n test modes.  ``formulation``, ``ipopt_options``: the correction of every
     stage and refit (``formulations.resolve``).  ``element_types``: the
     element hypotheses of a frame (default I and A; A, Iy, Iz, J in 3D).
+    ``level``: the noise test's level -- the chance that an exact model whose
+    noise is as stated is judged anything but adequate (default 1 %; the
+    Monte Carlo test then draws up to ``noise.draws_for(level / 2)`` noise
+    samples; ignored when ``strategy`` is given).  ``noise_scale``: a factor
+    on the stated (or assumed) std, or "auto": the factor estimated from the
+    corrected model's residuals (``Diagnosis.noise_scale``), applied and the
+    diagnosis run again when it is above 1 (for an assumed noise, whatever
+    its value).
     Returns a ``Diagnosis``.
     """
     t0 = time.perf_counter()
     say = progress or (lambda s: None)
+    if not (isinstance(level, (int, float)) and 0 < level < 0.5):
+        raise InputError(f"level must be a probability between 0 and 0.5, got {level!r}")
     test = _checked_test(test, n_modes)
+    if noise_scale is not None and noise_scale != "auto" and not (
+            isinstance(noise_scale, (int, float)) and math.isfinite(noise_scale) and noise_scale > 0):
+        raise InputError(f"noise_scale must be a positive number or 'auto', got {noise_scale!r}")
+    args = dict(kinds=kinds, strategy=strategy, held_out=held_out, draws=draws, say=say, formulation=formulation,
+                ipopt_options=ipopt_options, element_types=element_types, level=level)
+    scale = 1.0 if noise_scale in (None, "auto") else float(noise_scale)
+    dg = _diagnose_scaled(model, test, noise, scale, args)
+    if noise_scale == "auto" and dg.noise_source != "none" and math.isfinite(dg.noise_scale):
+        s_hat = dg.noise_scale if dg.noise_source == "assumed" else max(1.0, dg.noise_scale)
+        if abs(s_hat - 1.0) > 0.05:
+            say(f"noise scale {dg.noise_scale:.3g} estimated from the corrected model's residuals: the "
+                f"{dg.noise_source} std times {s_hat:.3g}, diagnosed again")
+            dg = _diagnose_scaled(model, test, noise, s_hat, args)
+    return replace(dg, seconds=time.perf_counter() - t0)
+
+
+def _diagnose_scaled(model, test, noise, scale, args):
+    """One diagnosis with the stated (or assumed) std times ``scale``."""
+    if scale != 1.0:
+        if test.freq_std is not None or test.shape_std is not None:
+            test = with_scaled_std(test, stds(test), scale)
+        else:
+            noise = tuple(scale * v for v in (DEFAULT_NOISE if noise is None else noise))
+    dg = _diagnose_once(model, test, noise, **args)
+    return replace(dg, noise_scale_used=scale)
+
+
+def _diagnose_once(model, test, noise, kinds, strategy, held_out, draws, say, formulation, ipopt_options,
+                   element_types, level):
+    t0 = time.perf_counter()
     is_frame = hasattr(model, "parametric")
     kinds = _kinds_for(model, kinds, say)
     noise_used, source = _noise_used(test, noise)
-    settings = strategy or Staged(max_stages=4, noise_floor_draws=12, floor_rule="z99", floor_test="size")
+    settings = strategy or Staged(max_stages=4, noise_floor_draws=draws_for(level / 2), floor_rule="level",
+                                  level=level)
     if not isinstance(settings, Staged):
         raise InputError(f"strategy must be a Staged(...) object, got {type(settings).__name__}")
     if source == "assumed":
@@ -423,8 +534,11 @@ def diagnose(model, test, kinds=None, strategy=None, noise=None, held_out="auto"
     floor, keep = res.noise_floor, res.changed()
     r = res.stages[-1].r if res.stages else res.settings.r_at(0)
     std = resample_std(res, noise_used if source != "none" else (0.0, 0.0), draws=draws) if keep else {}
+    sd = stds(test, noise_used if source == "assumed" else None)
     threshold = max(settings.min_gain, floor.removal) if floor is not None else settings.min_gain
-    hyps = _hypotheses(res, keep, std, threshold)
+    if floor is not None and floor.rule == "level" and res.stages:
+        threshold = floor.need(res.stages[0].localization.eps, settings.min_gain)
+    hyps = _hypotheses(res, keep, std, threshold, result_uncertainties(res, keep, sd) if res.mismatch is None else {})
     accepted = [h for h in hyps if h.accepted]
     gain, updated = _gain(model, res, keep, accepted, held_out, r)
     why = _no_gain(gain, noise_used[0]) if accepted else None
@@ -432,12 +546,27 @@ def diagnose(model, test, kinds=None, strategy=None, noise=None, held_out="auto"
         say(f"the accepted hypotheses are dropped: {why}")
         hyps = [replace(h, accepted=False, text=f"{h.text}; not accepted: {why}") if h.accepted else h for h in hyps]
         accepted = []
+        keep = []
         gain, updated = _gain(model, res, [], accepted, held_out, r)
-    verdict, vt = _verdict(accepted, floor, source, gain, res, why)
+    rows, scale = _consistency(res, keep if accepted else [], sd)
+    verdict, vt = _verdict(accepted, floor, source, gain, res, why, rows, settings.level)
     say(f"verdict: {verdict}")
+    p_eps = floor.p_model if floor is not None and floor.rule == "level" and floor.data else float("nan")
     return Diagnosis(model=model, test=test, result=res, noise=noise_used, noise_source=source, noise_floor=floor,
                      verdict=verdict, verdict_text=vt, hypotheses=tuple(hyps), gain=gain, updated_model=updated,
-                     seconds=time.perf_counter() - t0)
+                     seconds=time.perf_counter() - t0,
+                     level=settings.level if floor is not None and floor.rule == "level" else None, p_model=p_eps,
+                     mode_consistency=tuple(rows), noise_scale=scale)
+
+
+def _consistency(res, keep, sd):
+    """Per-mode residuals of the corrected model (the accepted ``keep`` at their values) in the
+    std ``sd``, and the noise scale; ((), nan) without std or for a test that does not match."""
+    if sd is None or res.mismatch is not None:
+        return (), float("nan")
+    w = res.working(keep)
+    p = res.p if keep else np.zeros(res.model.n_params)
+    return mode_consistency(w.model, res.test, w.p(p), sd, n_params=len(keep), level=res.settings.level)
 
 
 def _kinds_for(model, kinds, say):
@@ -495,8 +624,16 @@ def summary_text(dg):
         src = ("stated in the test" if dg.noise_source == "stated" else
                f"assumed: {100 * dg.noise[0]:.2g}% on frequencies, {100 * dg.noise[1]:.2g}% on shapes; "
                "state frequency_std/shape_std or use --noise")
-        out.append(f"  global CRE error eps^q = {e0:.4g}; noise alone gives {nf.eps:.4g} "
-                   f"(median of {len(nf.eps_draws)} draws, {nf.eps_threshold:.4g} at its 99 % level; noise {src})")
+        if nf.rule == "level":
+            out.append(f"  global CRE error eps^q = {e0:.4g}; noise alone gives {nf.eps:.4g} (median of "
+                       f"{len(nf.eps_draws)} draws; noise {src})")
+            out.append(f"  noise test at level {dg.level:g} (two Monte Carlo tests at {nf.alpha:g}, {len(nf.eps_draws)} "
+                       f"of at most {nf.planned} draws): the model's chi2 in stated std = {nf.data[0]:.4g}, "
+                       f"p = {dg.p_model:.3g}; the best candidates' likelihood ratio = {nf.data[1]:.4g}, "
+                       f"p = {nf.p_lr(nf.data[1]):.3g}")
+        else:
+            out.append(f"  global CRE error eps^q = {e0:.4g}; noise alone gives {nf.eps:.4g} "
+                       f"(median of {len(nf.eps_draws)} draws, {nf.eps_threshold:.4g} at its 99 % level; noise {src})")
     else:
         out.append(f"  global CRE error eps^q = {e0:.4g} (data treated as exact: no noise floor)")
     out.append("")
@@ -513,7 +650,9 @@ def summary_text(dg):
     acc = dg.accepted
     if acc:
         for h in acc:
-            out.append(f"  - {h.text}")
+            bound = (f" (Cramer-Rao bound {h.crb:.3g}; the CRE estimate's std {h.std_fisher:.3g})"
+                     if math.isfinite(h.crb) and math.isfinite(h.std_fisher) else "")
+            out.append(f"  - {h.text}{bound}")
         if dg.updated_model is not None:
             out.append("  (write it out with --updated-model OUT.json; it reloads with the same frequencies)")
     else:
@@ -532,6 +671,14 @@ def summary_text(dg):
                        f"{h['mac'][0]:.4f} -> {h['mac'][1]:.4f}")
     else:
         out.append("  held-out modes: none (fewer than 4 modes, or none asked)")
+    if dg.mode_consistency:
+        out.append(f"  residuals of the {'corrected ' if acc else ''}model in the {dg.noise_source} std"
+                   + (f" (times {dg.noise_scale_used:.3g})" if dg.noise_scale_used != 1.0 else "") + ":")
+        out.append(f"  {'mode':>4} {'freq z':>7} {'shape chi2/dof':>15} {'p':>8}")
+        for row in dg.mode_consistency:
+            out.append(f"  {row['mode']:>4} {row['freq_z']:>7.2f} {row['shape_chi2']:>9.1f}/{row['dof']:<5d} "
+                       f"{row['p_value']:>8.2g}" + ("  beyond its stated std" if row["beyond"] else ""))
+        out.append(f"  noise scale (residuals / stated std): {dg.noise_scale:.3g}")
     out.append("")
     out.append(f"Stages: {len(res.stages)}; stopped: {res.stop_reason}; total {dg.seconds:.2f} s")
     return "\n".join(out)

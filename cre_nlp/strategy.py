@@ -34,7 +34,10 @@ import numpy as np
 from .errors import InputError, SolverError
 from .localize import check_r, measurement_norm
 from .localizer import SELECTIONS, Localizer
-from .localizer.noise import NoiseFloor, with_relative_std
+from .localizer.lr import refine
+from .localizer.lr import statistics as lr_statistics
+from .localizer.lr import weights
+from .localizer.noise import LEVEL, NoiseFloor, with_relative_std
 from .testdata import (
     PairingWarning,
     TestData,
@@ -103,7 +106,12 @@ class Staged:
     seed: int = 0
     weighting: str = "auto"
     assumed_noise: tuple | None = None  # (frequency, shape) relative std for the noise floor of data without std
-    floor_rule: str = "max"  # noise threshold from the draws: "max" (largest draw) or "z99" (see _upper)
+    # noise threshold from the draws: "max" (largest draw), "z99" (see noise.upper) or "level":
+    # exact Monte Carlo tests at ``level`` of eps^q and of the size of the CRE a candidate
+    # removes (noise.NoiseFloor; noise_floor_draws is then the most drawn, at least
+    # noise.draws_for(level / 2))
+    floor_rule: str = "max"
+    level: float = LEVEL
     # the noise test of a stage: "share" (the share of the stage's CRE removed must beat the
     # noise's) or "size" (the size of the CRE removed must: NoiseFloor.need)
     floor_test: str = "share"
@@ -127,8 +135,10 @@ class Staged:
             raise InputError(f"Staged: selection must be one of {', '.join(SELECTIONS)}, got {self.selection!r}")
         if self.floor_test not in ("share", "size"):
             raise InputError(f"Staged: floor_test must be 'share' or 'size', got {self.floor_test!r}")
-        if self.floor_rule not in ("max", "z99"):
-            raise InputError(f"Staged: floor_rule must be 'max' or 'z99', got {self.floor_rule!r}")
+        if self.floor_rule not in ("max", "z99", "level"):
+            raise InputError(f"Staged: floor_rule must be 'max', 'z99' or 'level', got {self.floor_rule!r}")
+        if not (isinstance(self.level, (int, float)) and 0 < self.level < 0.5):
+            raise InputError(f"Staged: level must be a probability between 0 and 0.5, got {self.level!r}")
         if self.weighting not in ("auto", "guyan", "std"):
             raise InputError(f"Staged: weighting must be 'auto', 'guyan' or 'std', got {self.weighting!r}")
 
@@ -287,11 +297,15 @@ def _prebuild(form, w0, test, settings, ipopt_options):
     return lambda: form.prepare(w0.model, test, weighting, ipopt_options)
 
 
-def _noise_floor(loc, pm, test, settings, say, meanwhile=None):
-    """The noise floor on the nominal model (stated std, or the assumed one), or None."""
+def _noise_floor(loc, pm, test, settings, say, meanwhile=None, scores=None):
+    """The noise floor on the nominal model (stated std, or the assumed one), or None.
+    ``scores``: the test's stage-1 candidates, for rule "level" (``localizer.lr``)."""
     floor_test, stated = test, "stated"
     if test.freq_std is None and test.shape_std is None and settings.assumed_noise and any(settings.assumed_noise):
         floor_test, stated = with_relative_std(test, *settings.assumed_noise), "assumed"
+    data, wts = None, weights(floor_test)
+    if scores is not None and wts is not None:
+        data = lr_statistics(pm, floor_test, np.zeros(pm.n_params), scores, wts)
     weighting = settings.weighting
     if weighting == "auto":
         weighting = "std" if test.shape_std is not None else "guyan"
@@ -299,8 +313,14 @@ def _noise_floor(loc, pm, test, settings, say, meanwhile=None):
     if loc.working((), {}).is_plain:  # the draws are weighted like the test itself
         G = measurement_norm(pm.factor_K(p0), pm.n_dofs, pm.sensor_index(test.sensors, test.source), test,
                              settings.weighting)
-    floor = loc.noise_floor(floor_test, p0, settings.r_at(0), G=G, weighting=weighting, meanwhile=meanwhile)
-    if floor is not None:
+    floor = loc.noise_floor(floor_test, p0, settings.r_at(0), G=G, weighting=weighting, meanwhile=meanwhile,
+                            data=data)
+    if floor is not None and floor.rule == "level":
+        loc.gate = (floor, floor_test, wts)
+        say(f"noise test at level {settings.level:g} ({len(floor.eps_draws)} of at most {settings.noise_floor_draws} "
+            f"draws of the {stated} noise on the nominal model): the model's chi2 = {data[0]:.4g}, p = "
+            f"{floor.p_model:.3g}; the best candidates' likelihood ratio {data[1]:.4g}, p = {floor.p_lr(data[1]):.3g}")
+    elif floor is not None:
         say(f"noise floor ({settings.noise_floor_draws} draws of the {stated} noise on the nominal model): "
             f"eps^q = {floor.eps:.3g}; the best single parameter removes up to {100 * floor.removal:.1f}% "
             f"from noise alone")
@@ -435,7 +455,7 @@ def _stages(loc, form, run, need, ipopt_options, n_fe, say, floor=None):
     for t in range(settings.max_stages):
         r = settings.r_at(t)
         L = run.localization(loc, r)
-        if floor is not None and settings.floor_test == "size" and np.isfinite(L.eps):
+        if floor is not None and (settings.floor_test == "size" or floor.rule == "level") and np.isfinite(L.eps):
             need = min(floor.need(L.eps, settings.min_gain), 1.0)
         say(f"stage {t + 1}: r = {r:g}, eps^q = {L.eps:.4g} (localization {L.seconds:.2f} s)")
         if not np.isfinite(L.eps):
@@ -508,10 +528,20 @@ def update(model, test, strategy=None, candidates=None, progress=None, ipopt_opt
         run.halt(0, settings.r_at(0), loc.localize(run.p, (), {}, settings.r_at(0)))
         floor, stop = None, why
     else:
+        sc = None
+        if settings.floor_rule == "level":  # the test's own statistics at stage 1, for the sequential draws
+            run.ahead = loc.localize(run.p, (), {}, settings.r_at(0))
+            sc = loc.score(run.ahead, run.p, (), {})
         floor = _noise_floor(loc, pm, test, settings, say, meanwhile=_prebuild(form, w0, test, settings,
-                                                                             ipopt_options))
+                                                                             ipopt_options), scores=sc)
         need = settings.min_gain if floor is None else max(settings.min_gain, floor.removal)
         stop = _stages(loc, form, run, need, ipopt_options, n_fe, say, floor)
+        if loc.gate is not None and run.active:  # rule "level": the estimate the stated noise supports best
+            run.p, c0, c1 = refine(pm, loc.gate[1], run.p, run.active, run.refs, loc.gate[2], settings.bounds)
+            run.ahead = None
+            say(f"maximum-likelihood refinement under the stated noise: chi2 {c0:.4g} -> {c1:.4g}; "
+                + ", ".join(f"{pm.parameters[j].key}: {_value_text(pm.parameters[j], 1 + run.p[j])}"
+                            for j in run.active))
     return _result(loc, form, run, floor, stop, n_fe, initial_modes, initial_pairing, idx_w0, t_start, say,
                    mismatch=why)
 

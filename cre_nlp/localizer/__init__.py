@@ -13,6 +13,7 @@ A formulation that localizes in its own basis (``own_localization``, e.g.
 """
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -20,7 +21,10 @@ import numpy as np
 from ..errors import InputError
 from ..localize import localize
 from .greedy import greedy_picks, score_candidates
-from .noise import NoiseFloor, has_std, map_draws, null_draws, upper
+from .lr import candidate_lr, refine, with_candidate
+from .lr import statistics as lr_statistics
+from .lr import weights
+from .noise import NoiseFloor, decisive, has_std, map_draws, null_draws, upper
 from .sparse import sparse_stage
 from .working import working
 
@@ -64,6 +68,7 @@ class Localizer:
 
     def __init__(self, pm, test, settings, formulation):
         self.pm, self.test, self.settings, self.form = pm, test, settings, formulation
+        self.gate = None  # rule "level": (NoiseFloor, the test with its std, lr.weights) once drawn
         self.selection = resolve_selection(settings.selection, pm, formulation, test)
         if formulation.own_localization and (self.selection != "greedy" or any(p.hyp.is_spring for p in pm.parameters)):
             raise InputError(f"formulation {formulation.name!r} localizes in its own basis: it runs with the greedy "
@@ -96,7 +101,15 @@ class Localizer:
             if not sp_.proceed:
                 return Plan(L, (), (), tuple(active), np.array(p, float), dict(refs), stop=sp_.stop_reason)
             return Plan(L, (), sp_.picked, tuple(sp_.support), sp_.p, dict(refs), near_solution=True)
-        scores, picked, p_start, refs2 = greedy_picks(self, L, p, active, refs, need)
+        scores, picked, p_start, refs2 = greedy_picks(self, L, p, active, refs, need, self._gate())
+        if not picked and self.gate is not None and scores and scores[0].removal >= need:
+            floor = self.gate[0]
+            tried = [s for s in scores if np.isfinite(s.test_statistic)]
+            best = max(tried, key=lambda s: s.test_statistic) if tried else scores[0]
+            stop = (f"nothing more can be explained: the best-ranked candidates' likelihood ratio is at most "
+                    f"{best.test_statistic:.3g} ({self.pm.parameters[best.index].text}), p = "
+                    f"{floor.p_lr(best.test_statistic):.3g} against noise alone, above the test's {floor.alpha:g}")
+            return Plan(L, tuple(scores), (), tuple(active), np.array(p, float), dict(refs), stop=stop)
         if not picked:
             best = scores[0] if scores else None
             floor = self.settings.min_gain < need
@@ -108,27 +121,97 @@ class Localizer:
             return Plan(L, tuple(scores), (), tuple(active), np.array(p, float), dict(refs), stop=stop)
         return Plan(L, tuple(scores), tuple(picked), tuple(active) + tuple(s.index for s in picked), p_start, refs2)
 
+    def _gate(self):
+        """Rule "level": the likelihood-ratio test of a candidate (``lr``), as
+        (candidate, p, active, refs) -> its likelihood ratio and whether it passes; else None.
+        At the first stage the ratio along the candidate's direction (the statistic of the
+        draws); at later ones the nested ratio of maximum-likelihood fits (``lr.refine``)."""
+        if self.gate is None:
+            return None
+        floor, test, wts = self.gate
+        threshold = floor.lr_threshold
+
+        bounds = self.settings.bounds
+        bases = {}
+
+        def gate(s, p, active, refs):
+            if not active:  # the first stage: the ratio along the candidate's direction, as in the draws
+                lr = candidate_lr(self.pm, test, p, active, refs, s, wts)
+                return lr, bool(lr > threshold)
+            # later: the nested likelihood ratio, both sides at their maximum-likelihood values from
+            # the CRE's -- the CRE estimate of the parameters so far may be biased beyond the noise,
+            # and a candidate that only takes that bias up is no finding
+            key = (np.asarray(p, float).tobytes(), tuple(active), tuple(sorted(refs.items())))
+            if key not in bases:
+                bases[key] = refine(self.pm, test, p, active, refs, wts, bounds)
+            p_b, _, c_b = bases[key]
+            q, on, refs2 = with_candidate(self.pm, p_b, active, refs, s)
+            lr = c_b - refine(self.pm, test, q, on, refs2, wts, bounds)[2]
+            return lr, bool(lr > threshold)
+
+        return gate
+
     # ------------------------------------------------------------ the noise floor
-    def noise_floor(self, test, p, r, G=None, weighting=None, meanwhile=None):
+    def noise_floor(self, test, p, r, G=None, weighting=None, meanwhile=None, data=None):
         """Monte Carlo null on the nominal model: its own modes perturbed with the
         (stated or assumed) std of ``test``, localized and screened like real data.
         None if ``test`` states no std.  ``meanwhile``: optional work to do while the
-        draws run in other processes (``noise.map_draws``)."""
-        if not has_std(test) or self.settings.noise_floor_draws < 1:
+        draws run in other processes (``noise.map_draws``).
+
+        Rule "level": ``noise_floor_draws`` is the most drawn; with ``data`` = (chi2 of the
+        model, largest likelihood ratio of its best candidates; ``lr.statistics``) of the
+        test itself, the draws stop as soon as each test is decided (sequential Monte
+        Carlo test, ``_sequential``): a few draws for data within the noise."""
+        settings = self.settings
+        if not has_std(test) or settings.noise_floor_draws < 1:
             return None
         w = self.working((), {})
         wm, q = w.model, w.p(p)
         idx = wm.sensor_index(test.sensors, test.source)
         G = G if w.is_plain else None
 
+        level = settings.floor_rule == "level"
+
         def one(t):
             L = localize(wm, t, r=r, p=q, sensor_idx=idx, G=G, weighting=weighting or "auto")
-            sc = score_candidates(self.pm, t, L, p, (), {}, self.settings)
-            return L.eps, (sc[0].removal if sc else 0.0)
+            sc = score_candidates(self.pm, t, L, p, (), {}, settings)
+            chi2, lr = lr_statistics(self.pm, t, p, sc, weights(t)) if level else (0.0, 0.0)
+            return L.eps, (sc[0].removal if sc else 0.0), chi2, lr
 
-        out = map_draws(one, null_draws(wm, test, q, idx, self.settings.noise_floor_draws, self.settings.seed),
-                        meanwhile=meanwhile)
-        eps, rem = [e for e, _ in out], [x for _, x in out]
-        rule = self.settings.floor_rule
+        n = settings.noise_floor_draws
+        draws = null_draws(wm, test, q, idx, n, settings.seed)
+        rule = settings.floor_rule
+        if rule != "level" or data is None:
+            out = map_draws(one, draws, meanwhile=meanwhile)
+        else:
+            out = self._sequential(one, draws, n, data, meanwhile)
+        eps, rem = [o[0] for o in out], [o[1] for o in out]
         return NoiseFloor(eps=float(np.median(eps)), eps_draws=tuple(eps),
-                          removal=upper(rem, rule) if rem else float("nan"), removal_draws=tuple(rem), rule=rule)
+                          removal=upper(rem, "z99" if level else rule) if rem else float("nan"),
+                          removal_draws=tuple(rem), rule=rule,
+                          level=settings.level if level else None, planned=n,
+                          chi2_draws=tuple(o[2] for o in out), lr_draws=tuple(o[3] for o in out),
+                          data=tuple(data) if level and data is not None else None)
+
+    def _sequential(self, one, draws, n, data, meanwhile):
+        """The draws of ``one`` in growing batches until each test of rule "level" is decided:
+        it cannot reject any more (a test at alpha with n draws rejects only if fewer than
+        floor(alpha (n + 1)) draws reach the data's statistic), or it rejects beyond doubt
+        (``noise.decisive``)."""
+        chi2_data, lr_data = data
+        alpha = 0.5 * self.settings.level
+        allowed = int(np.floor(alpha * (n + 1) + 1e-9))
+        out, batch = [], 8
+        while len(out) < n:
+            take = list(itertools.islice(draws, min(batch, n - len(out))))
+            if not take:
+                break
+            out += map_draws(one, take, meanwhile=meanwhile)
+            meanwhile, batch = None, 2 * batch
+            chi2 = [o[2] for o in out]
+            lrs = [o[3] for o in out]
+            done_model = sum(c >= chi2_data for c in chi2) >= allowed or decisive(chi2_data, chi2, alpha)
+            done_lr = sum(x >= lr_data for x in lrs) >= allowed or decisive(lr_data, lrs, alpha)
+            if done_model and done_lr:
+                break
+        return out

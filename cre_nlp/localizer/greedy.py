@@ -18,6 +18,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from .lr import TOP
 from .scoring import Screener, SpringScorer, ZoneMap, shortlist
 from .symmetric import SymmetricScreener
 from .working import working
@@ -94,15 +95,21 @@ def reason(s, n_screened, par, conditional=False):
             f"best of {n_screened} candidates; {where}")
 
 
-def greedy_picks(loc, L, p, active, refs, need):
+def greedy_picks(loc, L, p, active, refs, need, gate=None):
     """The stage's conditional picks: (scores, picked, p_start, refs) with the picks at
-    their 1-D optima in p_start (springs also as the nominal of the working model)."""
+    their 1-D optima in p_start (springs also as the nominal of the working model).
+    ``gate``: rule "level"'s likelihood-ratio test (``Localizer._gate``): the pick is the
+    best-ranked of the ``lr.TOP`` best that passes it, each tried one's statistic recorded."""
     settings, pm = loc.settings, loc.pm
     scores = loc.score(L, p, active, refs)
     picked, p_try, refs_try = [], np.array(p, float), dict(refs)
     more = scores
     while more and more[0].removal >= need and len(picked) < settings.max_per_stage:
-        s = more[0]
+        s, more = _next(more, need, gate, p_try, list(active) + [q.index for q in picked], refs_try)
+        if not picked:
+            scores = more if gate is not None else scores
+        if s is None:
+            break
         par = pm.parameters[s.index]
         picked.append(replace(s, reason=reason(s, len(more), par, conditional=bool(picked))))
         p_try[s.index] = s.factor_alone - 1.0
@@ -113,3 +120,18 @@ def greedy_picks(loc, L, p, active, refs, need):
         on = list(active) + [q.index for q in picked]
         more = loc.score(loc.localize(p_try, on, refs_try, L.r, G=L.G), p_try, on, refs_try)
     return scores, picked, p_try, refs_try
+
+
+def _next(more, need, gate, p, active, refs):
+    """(the next pick or None, ``more`` with the likelihood ratios computed written in)."""
+    if gate is None:
+        return more[0], more
+    more = list(more)
+    for k, s in enumerate(more[:TOP]):
+        if s.removal < need:
+            break
+        lr, ok = gate(s, p, active, refs)
+        more[k] = replace(s, test_statistic=float(lr))
+        if ok:
+            return more[k], more
+    return None, more

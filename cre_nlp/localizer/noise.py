@@ -9,7 +9,13 @@
   noise), for the uncertainties of diagnose.
 
 ``NoiseFloor`` is what the null draws give; ``upper`` is the decision
-threshold taken from them.
+threshold taken from them (rules "max", "z99"), ``critical`` and ``p_value``
+the exact Monte Carlo test at a stated level (rule "level"): with n draws
+exchangeable with the data under the null (the model exact, the noise as
+stated), p = (1 + #{draws >= statistic}) / (1 + n) is a valid p-value, and
+"reject when p <= level" has a false-alarm rate of at most ``level`` whatever
+the statistic's distribution (Barnard 1963; Besag & Clifford 1991, whose
+sequential form stops drawing once the answer cannot change).
 """
 from __future__ import annotations
 
@@ -21,6 +27,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import stats
 from threadpoolctl import threadpool_limits
 
 from ..testdata import TestData, pair_modes
@@ -30,6 +37,82 @@ FLOOR_QUANTILE_Z = 2.33
 
 #: a share threshold above this is out of reach for a real finding (``NoiseFloor.need``)
 REACH = 0.9
+
+#: the default level of the noise test of rule "level" (``diagnose``): the chance that an
+#: exact model with its noise as stated is not judged adequate
+LEVEL = 0.01
+
+
+def p_value(statistic, draws):
+    """The Monte Carlo p-value of ``statistic`` against the null ``draws``:
+    (1 + #{draws >= statistic}) / (1 + n); 1 with no draws."""
+    d = np.asarray(draws, float)
+    return float((1 + np.count_nonzero(d >= statistic)) / (1 + d.size))
+
+
+def critical(draws, alpha):
+    """The value a statistic must exceed for ``p_value`` <= ``alpha``: the k-th largest draw,
+    k = floor(alpha (n + 1)); +inf when the draws are too few for that level (k = 0)."""
+    d = np.sort(np.asarray(draws, float))[::-1]
+    k = int(np.floor(alpha * (d.size + 1) + 1e-9))
+    return float(d[k - 1]) if k >= 1 else float("inf")
+
+
+def draws_for(alpha):
+    """The fewest draws with which a Monte Carlo test can reject at ``alpha``."""
+    return int(np.ceil(1.0 / alpha - 1.0 - 1e-9))
+
+
+#: the fewest draws before a decisive rejection may stop the sequential test early
+EARLY_DRAWS = 24
+#: a rejection is decisive when the statistic is beyond every draw and beyond the normal
+#: fit of the draws' cube roots at a p-value EARLY_FACTOR times smaller than the test's level
+EARLY_FACTOR = 0.01
+
+
+def tail_z(statistic, draws):
+    """How many std of the cube roots of the draws ``statistic``'s cube root lies above their
+    mean: the Wilson-Hilferty transform, which makes chi-square-like statistics (the model's
+    chi2, a likelihood ratio) nearly normal (for chi-square(1), z = 3.9 is p = 4e-5 where the
+    normal tail gives 5e-5)."""
+    d = np.cbrt(np.asarray(draws, float))
+    if d.size < 3:
+        return float("-inf")
+    sd = d.std(ddof=1)
+    return float((np.cbrt(statistic) - d.mean()) / sd) if sd > 0 else float("inf")
+
+
+def decisive(statistic, draws, alpha):
+    """Whether ``statistic`` rejects at ``alpha`` beyond doubt after the draws so far (at least
+    EARLY_DRAWS): above all of them and, in the normal fit of their cube roots (``tail_z``), at
+    a p-value below EARLY_FACTOR x ``alpha``."""
+    d = np.asarray(draws, float)
+    if d.size < EARLY_DRAWS or not statistic > d.max():
+        return False
+    return tail_z(statistic, d) > stats.norm.isf(EARLY_FACTOR * alpha)
+
+
+def sequential_threshold(draws, alpha, complete):
+    """The value a statistic must exceed at ``alpha``: ``critical`` with every planned draw
+    (``complete``); after a sequential stop, the quantile of the cube-root normal fit
+    (``tail_z``), never below the largest draw."""
+    if complete:
+        return critical(draws, alpha)
+    d = np.asarray(draws, float)
+    if d.size < 3:
+        return float(d.max()) if d.size else float("inf")
+    c = np.cbrt(d)
+    q = float((c.mean() + stats.norm.isf(alpha) * c.std(ddof=1)) ** 3)
+    return max(float(d.max()), q)
+
+
+def sequential_p(statistic, draws, complete):
+    """``p_value``; after a sequential stop, for a statistic beyond every draw, the tail
+    probability of the cube-root normal fit instead (the draws cannot resolve it)."""
+    d = np.asarray(draws, float)
+    if complete or d.size == 0 or not statistic > d.max():
+        return p_value(statistic, d)
+    return float(min(p_value(statistic, d), stats.norm.sf(tail_z(statistic, d))))
 
 
 def own_modes(pm, test, p, idx):
@@ -160,7 +243,10 @@ class NoiseFloor:
     ``eps``: median eps^q over the draws; ``removal``: the share of the CRE
     that the best single candidate removes from pure noise -- the largest
     draw (rule "max", ``update``'s default) or mean + 2.33 std, not below it
-    (rule "z99", ``diagnose``'s) -- the threshold a real finding must beat.
+    (rule "z99") -- the threshold a real finding must beat.  Rule "level"
+    (``diagnose``'s): the Monte Carlo tests at ``level`` of the model's chi2
+    and of its best candidates' likelihood ratio (``lr``; ``alpha``,
+    ``p_model``, ``model_rejected``, ``lr_threshold``, ``p_lr``).
     """
 
     eps: float
@@ -168,11 +254,50 @@ class NoiseFloor:
     removal: float
     removal_draws: tuple
     rule: str = "max"
+    level: float | None = None  # rule "level": the level of the two tests together
+    planned: int = 0  # rule "level": the draws planned (fewer when the answer was known earlier)
+    chi2_draws: tuple = ()  # rule "level": per draw, chi2 of the model (``lr``)
+    lr_draws: tuple = ()  # rule "level": per draw, the largest likelihood ratio of its best candidates
+    data: tuple | None = None  # rule "level": (chi2, largest LR) of the test itself
+
+    @property
+    def alpha(self):
+        """Rule "level": the level of each of its two tests, the model's chi2 (adequate?) and
+        the best candidates' likelihood ratio (a finding?): half the stated level each, so that
+        the exact model is judged anything but adequate with probability at most ``level``
+        (Bonferroni)."""
+        return 0.5 * self.level if self.level is not None else None
+
+    @property
+    def complete(self):
+        """Rule "level": every planned draw was made (no sequential stop)."""
+        return len(self.eps_draws) >= self.planned
 
     @property
     def eps_threshold(self):
-        """eps^q that noise alone exceeds rarely (by ``rule``, see ``upper``)."""
-        return upper(self.eps_draws, self.rule)
+        """eps^q that noise alone exceeds rarely (by ``rule``, see ``upper``; rule "level": the
+        99 % normal quantile, for information -- its test is on chi2)."""
+        return upper(self.eps_draws, "z99" if self.rule == "level" else self.rule)
+
+    @property
+    def p_model(self):
+        """Rule "level": the p-value of the model's chi2 against the draws."""
+        return sequential_p(self.data[0], self.chi2_draws, self.complete)
+
+    @property
+    def model_rejected(self):
+        """Rule "level": the model is not consistent with the data at ``alpha``."""
+        return bool(self.data[0] > sequential_threshold(self.chi2_draws, self.alpha, self.complete))
+
+    @property
+    def lr_threshold(self):
+        """Rule "level": the likelihood ratio a candidate must exceed."""
+        return sequential_threshold(self.lr_draws, self.alpha, self.complete)
+
+    def p_lr(self, lr):
+        """The p-value of a candidate of likelihood ratio ``lr`` against the best candidates'
+        on noise alone."""
+        return sequential_p(lr, self.lr_draws, self.complete)
 
     @property
     def drop(self):
@@ -189,7 +314,12 @@ class NoiseFloor:
         noise CRE must not "find" what noise alone gives.  Above it, the share -- unless
         the share is out of reach (``removal`` above ``REACH``: noise alone gives shares
         near 100 % where one parameter absorbs one mode's frequency noise); then the
-        size.  Never below ``min_gain``."""
+        size.  Never below ``min_gain``.
+
+        Rule "level": ``min_gain``; a candidate's likelihood ratio must exceed
+        ``lr_threshold`` (``lr``)."""
+        if self.rule == "level":  # the likelihood ratio decides (``lr``)
+            return min_gain
         size = self.drop / (eps * eps) if eps > 0 and np.isfinite(self.drop) else self.removal
         if eps <= self.eps_threshold:
             return max(min_gain, self.removal, size)

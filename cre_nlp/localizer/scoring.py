@@ -54,6 +54,7 @@ class Selection:
     zone_share: float  # eps^q(s)^2 / (eps^q)^2 of its zone
     reason: str
     value_alone: float = float("nan")  # physical value at factor_alone (factor, kg, N/m, N m/rad)
+    test_statistic: float = float("nan")  # its likelihood ratio (rule "level", ``lr``), if computed
 
 
 class ZoneMap:
