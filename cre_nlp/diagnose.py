@@ -51,10 +51,20 @@ from .localize import localize
 from .localizer.noise import LEVEL, draws_for, resampled
 from .strategy import EPS_SLACK, Fit, Staged, update
 from .testdata import PairingWarning, TestData, mac, pair_modes
-from .uncertainty import consistent, mode_consistency, result_uncertainties, stds, with_scaled_std
+from .uncertainty import (
+    consistent,
+    mode_consistency,
+    result_uncertainties,
+    stds,
+    with_scaled_std,
+)
 
 #: relative (frequency, shape) std assumed when the test states none: 0.5 % and 3 %
 DEFAULT_NOISE = (0.005, 0.03)
+#: ``noise_scale="auto"``: diagnoses with the std rescaled at most this many times (the scale is
+#: estimated at the corrected model; parameters taken up by a too optimistic std lower it, so
+#: it is estimated again on the model corrected with the wider std)
+AUTO_ROUNDS = 3
 #: options of the formulation that refits (resampling, held-out modes), by name
 REFIT_OPTIONS = {"cre_joint": {"reuse": False}}
 
@@ -70,9 +80,9 @@ class Hypothesis:
     accepted: bool
     text: str
     location: dict  # element/type or node/dof (describe())
-    test_statistic: float = float("nan")  # eps^q^2 the candidate removes (the noise test's statistic)
-    p_value: float = float("nan")  # against the best candidate on noise alone (rule "level")
-    std_fisher: float = float("nan")  # linearized std of the CRE estimate (uncertainty.cre_std)
+    test_statistic: float = float("nan")  # its likelihood ratio (localizer.lr, rule "level")
+    p_value: float = float("nan")  # against the best candidates' on noise alone (rule "level")
+    std_fisher: float = float("nan")  # Laplace std of the estimate (uncertainty.result_uncertainties)
     crb: float = float("nan")  # Cramer-Rao bound of the modal data (uncertainty.crb)
 
     @property
@@ -417,11 +427,21 @@ def _verdict(accepted, floor, source, gain, res, why=None, rows=(), level=LEVEL)
         within = (not floor.model_rejected if floor is not None and floor.rule == "level" and floor.data
                   else floor is not None and eps_before <= floor_max)
         if not (rejected or why) and (within or eps_before <= 1e-6):
-            vt = (f"The model is adequate within the {source} noise: eps^q = {eps_before:.3g}, while noise alone "
-                  f"gives {floor.eps:.3g} (median; {floor_max:.3g} at {at})" if floor is not None else
-                  f"The model reproduces the data: eps^q = {eps_before:.3g}")
+            if floor is not None and floor.rule == "level" and floor.data:
+                vt = (f"The model is adequate within the {source} noise at level {floor.level:g}: its chi2 in the "
+                      f"std is {floor.data[0]:.4g} (p = {floor.p_model:.3g}); eps^q = {eps_before:.3g}, noise alone "
+                      f"gives {floor.eps:.3g} (median)")
+            else:
+                vt = (f"The model is adequate within the {source} noise: eps^q = {eps_before:.3g}, while noise alone "
+                      f"gives {floor.eps:.3g} (median; {floor_max:.3g} at {at})" if floor is not None else
+                      f"The model reproduces the data: eps^q = {eps_before:.3g}")
             return "adequate", vt + "; no hypothesis beats the noise."
         noise = f", noise alone gives {floor.eps:.3g}" if floor is not None else ""
+        if why or rejected:
+            reason = f"the fitted hypotheses were dropped: {why}" if why else res.stop_reason
+            return "model-form error", (
+                f"No hypothesis is accepted: {reason}. The error (eps^q = {eps_before:.3g}{noise}) is not explained "
+                f"by the candidates (check geometry, boundary conditions, mass distribution).")
         if beyond and len(beyond) < len(rows) and consistent(rows, level, without=beyond):
             return "noise statement optimistic", (
                 f"The error (eps^q = {eps_before:.3g}{noise}) is carried by {_beyond_text(rows)}; the other modes "
@@ -429,11 +449,6 @@ def _verdict(accepted, floor, source, gain, res, why=None, rows=(), level=LEVEL)
                 f"mode{'s' if len(beyond) > 1 else ''} {', '.join(map(str, beyond))} is likely optimistic (e.g. an "
                 f"identification bias) rather than the model's form wrong. Check "
                 f"{'these modes' if len(beyond) > 1 else 'this mode'}' identification, or try --noise-scale auto.")
-        if why or rejected:
-            reason = f"the fitted hypotheses were dropped: {why}" if why else res.stop_reason
-            return "model-form error", (
-                f"No hypothesis is accepted: {reason}. The error (eps^q = {eps_before:.3g}{noise}) is not explained "
-                f"by the candidates (check geometry, boundary conditions, mass distribution).")
         return "model-form error", (
             f"The error (eps^q = {eps_before:.3g}{noise}) is above the noise, but no candidate hypothesis explains it: "
             f"the model's form is wrong in a way not among the candidates (check geometry, boundary conditions, "
@@ -473,7 +488,7 @@ def diagnose(model, test, kinds=None, strategy=None, noise=None, held_out="auto"
     on the stated (or assumed) std, or "auto": the factor estimated from the
     corrected model's residuals (``Diagnosis.noise_scale``), applied and the
     diagnosis run again when it is above 1 (for an assumed noise, whatever
-    its value).
+    its value), up to ``AUTO_ROUNDS`` times.
     Returns a ``Diagnosis``.
     """
     t0 = time.perf_counter()
@@ -484,16 +499,20 @@ def diagnose(model, test, kinds=None, strategy=None, noise=None, held_out="auto"
     if noise_scale is not None and noise_scale != "auto" and not (
             isinstance(noise_scale, (int, float)) and math.isfinite(noise_scale) and noise_scale > 0):
         raise InputError(f"noise_scale must be a positive number or 'auto', got {noise_scale!r}")
-    args = dict(kinds=kinds, strategy=strategy, held_out=held_out, draws=draws, say=say, formulation=formulation,
-                ipopt_options=ipopt_options, element_types=element_types, level=level)
+    args = {"kinds": kinds, "strategy": strategy, "held_out": held_out, "draws": draws, "say": say,
+            "formulation": formulation, "ipopt_options": ipopt_options, "element_types": element_types, "level": level}
     scale = 1.0 if noise_scale in (None, "auto") else float(noise_scale)
     dg = _diagnose_scaled(model, test, noise, scale, args)
-    if noise_scale == "auto" and dg.noise_source != "none" and math.isfinite(dg.noise_scale):
+    for _ in range(AUTO_ROUNDS if noise_scale == "auto" else 0):
+        if dg.noise_source == "none" or not math.isfinite(dg.noise_scale):
+            break
         s_hat = dg.noise_scale if dg.noise_source == "assumed" else max(1.0, dg.noise_scale)
-        if abs(s_hat - 1.0) > 0.05:
-            say(f"noise scale {dg.noise_scale:.3g} estimated from the corrected model's residuals: the "
-                f"{dg.noise_source} std times {s_hat:.3g}, diagnosed again")
-            dg = _diagnose_scaled(model, test, noise, s_hat, args)
+        if abs(s_hat - 1.0) <= 0.05:
+            break
+        scale *= s_hat
+        say(f"noise scale {dg.noise_scale:.3g} estimated from the corrected model's residuals: the "
+            f"{dg.noise_source} std times {scale:.3g} in all, diagnosed again")
+        dg = _diagnose_scaled(model, test, noise, scale, args)
     return replace(dg, seconds=time.perf_counter() - t0)
 
 

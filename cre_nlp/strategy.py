@@ -34,9 +34,8 @@ import numpy as np
 from .errors import InputError, SolverError
 from .localize import check_r, measurement_norm
 from .localizer import SELECTIONS, Localizer
-from .localizer.lr import refine
+from .localizer.lr import refine, weights
 from .localizer.lr import statistics as lr_statistics
-from .localizer.lr import weights
 from .localizer.noise import LEVEL, NoiseFloor, with_relative_std
 from .testdata import (
     PairingWarning,

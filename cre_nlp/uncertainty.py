@@ -135,7 +135,7 @@ def with_scaled_std(test, sd, scale):
 def _jacobian(pm_w, test, p_full, to_w, js, sd):
     """The whitened residual Jacobian of the modal data in p_full[js] (each shape's scale profiled out)."""
     fs, ss = _positive(sd[0], test.freq), _positive(sd[1], test.shapes)
-    f0, s0 = paired_modes(pm_w, test, to_w(p_full))
+    _, s0 = paired_modes(pm_w, test, to_w(p_full))
     cols = []
     for j in js:
         h = STEP * max(1.0, abs(1.0 + p_full[j]))

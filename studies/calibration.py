@@ -88,8 +88,8 @@ def table(path, level):
     groups = {}
     for r in rows:
         groups.setdefault((r["structure"], r["noise"]), []).append(r)
-    out = [f"| structure | noise | runs | not adequate | rate (95 % CI) | binomial 95 % range at {level:g} | met | "
-           "findings | unexplained error | noise statement optimistic | median draws | median time s |",
+    out = [(f"| structure | noise | runs | not adequate | rate (95 % CI) | binomial 95 % range at {level:g} | met | "
+            "findings | unexplained error | noise statement optimistic | median draws | median time s |"),
            "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for (s, noise), rs in sorted(groups.items()):
         n = len(rs)

@@ -105,8 +105,8 @@ def table(path):
     groups = {}
     for r in rows:
         groups.setdefault((r["structure"], r["effect"], r["noise_model"]), []).append(r)
-    out = ["| structure | hidden effect | shape noise | estimate | runs | 90 % coverage (95 % CI) | RMSE | median std | "
-           "median CRB | RMSE / CRB |", "|---|---|---|---|---|---|---|---|---|---|"]
+    out = [("| structure | hidden effect | shape noise | estimate | runs | 90 % coverage (95 % CI) | RMSE | median std | "
+            "median CRB | RMSE / CRB |"), "|---|---|---|---|---|---|---|---|---|---|"]
     for (s, e, nm), rs in sorted(groups.items()):
         for label, vk, sk, ck in (("CRE", "value", "std", "covered"), ("CRE + ML", "value_ml", "std_ml", "covered_ml")):
             ok = [r for r in rs if r.get(vk, "") not in ("", None)]

@@ -21,9 +21,8 @@ import numpy as np
 from ..errors import InputError
 from ..localize import localize
 from .greedy import greedy_picks, score_candidates
-from .lr import candidate_lr, refine, with_candidate
+from .lr import candidate_lr, refine, weights, with_candidate
 from .lr import statistics as lr_statistics
-from .lr import weights
 from .noise import NoiseFloor, decisive, has_std, map_draws, null_draws, upper
 from .sparse import sparse_stage
 from .working import working
