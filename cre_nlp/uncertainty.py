@@ -138,7 +138,7 @@ def _jacobian(pm_w, test, p_full, to_w, js, sd):
     _, s0 = paired_modes(pm_w, test, to_w(p_full))
     cols = []
     for j in js:
-        h = STEP * max(1.0, abs(1.0 + p_full[j]))
+        h = STEP * (abs(1.0 + p_full[j]) or 1.0)  # relative: a spring's factor on its rigid nominal is tiny
         out = []
         for sign in (1.0, -1.0):
             q = np.array(p_full, float)
@@ -226,7 +226,7 @@ def result_uncertainties(res, keep, sd):
     act_w = w.indices(keep)
     q = w.p(res.p)
     for j, jw in zip(keep, act_w):
-        h = 1e-6 * max(1.0, abs(1.0 + res.p[j]))
+        h = 1e-6 * (abs(1.0 + res.p[j]) or 1.0)
         units[j] = (pars[j].value(res.p[j] + h) - pars[j].value(res.p[j] - h)) / (2 * h)
         qp, qm = q.copy(), q.copy()
         qp[jw] += h
