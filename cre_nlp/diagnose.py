@@ -43,6 +43,7 @@ import warnings
 from dataclasses import dataclass, replace
 
 import numpy as np
+from scipy import stats
 
 from .errors import InputError
 from .extensions import apply, extend
@@ -52,7 +53,6 @@ from .localizer.noise import LEVEL, draws_for, resampled
 from .strategy import EPS_SLACK, Fit, Staged, update
 from .testdata import PairingWarning, TestData, mac, pair_modes
 from .uncertainty import (
-    consistent,
     mode_consistency,
     result_uncertainties,
     stds,
@@ -412,6 +412,13 @@ def _beyond_text(rows):
     return "; ".join(out)
 
 
+def _shapes_only(rows, level):
+    """Whether the per-mode residuals ``rows`` exceed their std in the shapes alone: every
+    frequency residual within the normal quantile of ``level`` (Bonferroni over the modes)."""
+    z = stats.norm.isf(0.5 * level / max(len(rows), 1))
+    return all(not math.isfinite(r["freq_z"]) or abs(r["freq_z"]) <= z for r in rows)
+
+
 def _verdict(accepted, floor, source, gain, res, why=None, rows=(), level=LEVEL):
     """(verdict, its text) from the accepted hypotheses and the error against the noise floor;
     ``why``: why the accepted set was dropped (``_no_gain``), if it was; ``rows``: the corrected
@@ -437,18 +444,19 @@ def _verdict(accepted, floor, source, gain, res, why=None, rows=(), level=LEVEL)
                       f"The model reproduces the data: eps^q = {eps_before:.3g}")
             return "adequate", vt + "; no hypothesis beats the noise."
         noise = f", noise alone gives {floor.eps:.3g}" if floor is not None else ""
+        if beyond and _shapes_only(rows, level):
+            return "noise statement optimistic", (
+                f"The error (eps^q = {eps_before:.3g}{noise}) is in the shapes of {_beyond_text(rows)}, while every "
+                f"frequency agrees with the model within its stated std: an error of the model large enough to "
+                f"move the shapes beyond their std would move the frequencies too, so the stated shape std of "
+                f"mode{'s' if len(beyond) > 1 else ''} {', '.join(map(str, beyond))} is likely optimistic (e.g. an "
+                f"identification bias) rather than the model's form wrong. Check "
+                f"{'these modes' if len(beyond) > 1 else 'this mode'}' identification, or try --noise-scale auto.")
         if why or rejected:
             reason = f"the fitted hypotheses were dropped: {why}" if why else res.stop_reason
             return "model-form error", (
                 f"No hypothesis is accepted: {reason}. The error (eps^q = {eps_before:.3g}{noise}) is not explained "
                 f"by the candidates (check geometry, boundary conditions, mass distribution).")
-        if beyond and len(beyond) < len(rows) and consistent(rows, level, without=beyond):
-            return "noise statement optimistic", (
-                f"The error (eps^q = {eps_before:.3g}{noise}) is carried by {_beyond_text(rows)}; the other modes "
-                f"agree with the model within their stated std and no candidate explains it: the stated std of "
-                f"mode{'s' if len(beyond) > 1 else ''} {', '.join(map(str, beyond))} is likely optimistic (e.g. an "
-                f"identification bias) rather than the model's form wrong. Check "
-                f"{'these modes' if len(beyond) > 1 else 'this mode'}' identification, or try --noise-scale auto.")
         return "model-form error", (
             f"The error (eps^q = {eps_before:.3g}{noise}) is above the noise, but no candidate hypothesis explains it: "
             f"the model's form is wrong in a way not among the candidates (check geometry, boundary conditions, "

@@ -115,16 +115,6 @@ def mode_consistency(pm, test, p, sd, n_params=0, level=0.01):
     return rows, scale
 
 
-def consistent(rows, level=0.01, without=()):
-    """Whether the modes of ``rows`` other than ``without`` (1-based) agree with their
-    stated std together: the sum of their chi-squares against its chi-square at ``level``."""
-    keep = [r for r in rows if r["mode"] not in set(without)]
-    stat = sum((r["freq_z"] ** 2 if np.isfinite(r["freq_z"]) else 0.0)
-               + (r["shape_chi2"] if np.isfinite(r["shape_chi2"]) else 0.0) for r in keep)
-    k = sum((1 if np.isfinite(r["freq_z"]) else 0) + r["dof"] for r in keep)
-    return bool(k == 0 or stats.chi2.sf(stat, k) >= level)
-
-
 def with_scaled_std(test, sd, scale):
     """``test`` with the std ``sd`` = (frequency, shape) times ``scale``, stated."""
     return TestData(test.sensors, test.freq, test.shapes, freq_std=scale * np.asarray(sd[0], float),
