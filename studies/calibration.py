@@ -23,12 +23,11 @@ from __future__ import annotations
 import argparse
 import csv
 import os
-import sys
 import time
 import warnings
-from concurrent.futures import ProcessPoolExecutor, as_completed
 
 import numpy as np
+import resumable
 
 FIELDS = ["structure", "noise", "seed", "verdict", "accepted", "model_p", "lr_p", "draws", "noise_scale", "seconds"]
 NOISES = {"0.5%/3%": (0.005, 0.03), "1%/5%": (0.01, 0.05)}
@@ -64,13 +63,6 @@ def _one(structure, noise_name, seed, level, noise_model):
             "noise_scale": f"{dg.noise_scale:.4g}", "seconds": f"{time.perf_counter() - t0:.2f}"}
 
 
-def _done(path):
-    if not os.path.exists(path):
-        return set()
-    with open(path, newline="") as fh:
-        return {(r["structure"], r["noise"], int(r["seed"])) for r in csv.DictReader(fh)}
-
-
 def clopper_pearson(k, n, conf=0.95):
     from scipy import stats
 
@@ -89,20 +81,17 @@ def table(path, level):
     for r in rows:
         groups.setdefault((r["structure"], r["noise"]), []).append(r)
     out = [(f"| structure | noise | runs | not adequate | rate (95 % CI) | binomial 95 % range at {level:g} | met | "
-            "findings | unexplained error | noise statement optimistic | median draws | median time s |"),
-           "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+            "runs with a finding | median draws | median time s |"),
+           "|---|---|---|---|---|---|---|---|---|---|"]
     for (s, noise), rs in sorted(groups.items()):
         n = len(rs)
         k = sum(r["verdict"] != "adequate" for r in rs)
         lo, hi = clopper_pearson(k, n)
         b_lo, b_hi = int(stats.binom.ppf(0.025, n, level)), int(stats.binom.ppf(0.975, n, level))
         found = sum(bool(r["accepted"]) for r in rs)
-        unexplained = sum(r["verdict"] == "model-form error" and not r["accepted"] for r in rs)
-        optimistic = sum(r["verdict"] == "noise statement optimistic" for r in rs)
         out.append(f"| {s} | {noise} | {n} | {k} | {100 * k / n:.1f} % ({100 * lo:.1f}-{100 * hi:.1f} %) | "
-                   f"{b_lo}-{b_hi} | {'yes' if b_lo <= k <= b_hi else 'no'} | {found} | {unexplained} | "
-                   f"{optimistic} | {np.median([int(r['draws']) for r in rs]):.0f} | "
-                   f"{np.median([float(r['seconds']) for r in rs]):.1f} |")
+                   f"{b_lo}-{b_hi} | {'yes' if b_lo <= k <= b_hi else 'no'} | {found} | "
+                   f"{np.median([int(r['draws']) for r in rs]):.0f} | {np.median([float(r['seconds']) for r in rs]):.1f} |")
     return "\n".join(out)
 
 
@@ -118,23 +107,8 @@ def main(argv=None):
     args = ap.parse_args(argv)
     names = args.structures or list(structures())
     jobs = [(s, nz, seed) for s in names for nz in args.noise for seed in range(args.runs)]
-    done = _done(args.out)
-    todo = [j for j in jobs if j not in done]
-    print(f"{len(jobs)} runs, {len(jobs) - len(todo)} already in {args.out}, {len(todo)} to go", file=sys.stderr)
-    new = not os.path.exists(args.out)
-    t0 = time.perf_counter()
-    with open(args.out, "a", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=FIELDS)
-        if new:
-            w.writeheader()
-        with ProcessPoolExecutor(max_workers=args.workers) as ex:
-            futs = {ex.submit(_one, *j, args.level, args.noise_model): j for j in todo}
-            for k, f in enumerate(as_completed(futs), 1):
-                row = f.result()
-                w.writerow(row)
-                fh.flush()
-                if k % 20 == 0 or k == len(todo):
-                    print(f"  {k}/{len(todo)} runs, {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+    resumable.run(jobs, _one, args.out, FIELDS, ("structure", "noise", "seed"), args.workers,
+             (args.level, args.noise_model))
     print(table(args.out, args.level))
 
 

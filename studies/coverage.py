@@ -29,12 +29,11 @@ import argparse
 import csv
 import dataclasses
 import os
-import sys
 import time
 import warnings
-from concurrent.futures import ProcessPoolExecutor, as_completed
 
 import numpy as np
+import resumable
 
 FIELDS = ["structure", "effect", "noise_model", "seed", "true", "value", "std", "crb", "covered", "value_ml", "std_ml",
           "covered_ml", "seconds"]
@@ -84,13 +83,6 @@ def _one(structure, effect_name, noise_model, seed):
     return row
 
 
-def _done(path):
-    if not os.path.exists(path):
-        return set()
-    with open(path, newline="") as fh:
-        return {(r["structure"], r["effect"], r["noise_model"], int(r["seed"])) for r in csv.DictReader(fh)}
-
-
 def _ci(k, n):
     from scipy import stats
 
@@ -135,22 +127,7 @@ def main(argv=None):
     ap.add_argument("--out", default="coverage.csv")
     args = ap.parse_args(argv)
     jobs = [(s, e, nm, seed) for s, e in EFFECTS for nm in args.noise_model for seed in range(args.seeds)]
-    done = _done(args.out)
-    todo = [j for j in jobs if j not in done]
-    print(f"{len(jobs)} runs, {len(jobs) - len(todo)} already in {args.out}, {len(todo)} to go", file=sys.stderr)
-    new = not os.path.exists(args.out)
-    t0 = time.perf_counter()
-    with open(args.out, "a", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=FIELDS)
-        if new:
-            w.writeheader()
-        with ProcessPoolExecutor(max_workers=args.workers) as ex:
-            futs = [ex.submit(_one, *j) for j in todo]
-            for k, f in enumerate(as_completed(futs), 1):
-                w.writerow(f.result())
-                fh.flush()
-                if k % 50 == 0 or k == len(todo):
-                    print(f"  {k}/{len(todo)} runs, {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+    resumable.run(jobs, _one, args.out, FIELDS, ("structure", "effect", "noise_model", "seed"), args.workers)
     print(table(args.out))
 
 

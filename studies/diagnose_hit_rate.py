@@ -24,12 +24,11 @@ from __future__ import annotations
 import argparse
 import csv
 import os
-import sys
 import time
 import warnings
-from concurrent.futures import ProcessPoolExecutor, as_completed
 
 import numpy as np
+import resumable
 
 FIELDS = ["structure", "effect", "seed", "verdict", "hit", "within_tol", "wrong", "max_rel_err", "seconds",
           "accepted"]
@@ -72,13 +71,6 @@ def _one(structure, effect_name, seed, noise, noise_model="multiplicative"):
     return {"structure": structure, "effect": effect_name, "seed": seed, "verdict": dg.verdict, "hit": int(hit),
             "within_tol": int(hit and within), "wrong": int(wrong), "max_rel_err": max(errs) if errs else "",
             "seconds": time.perf_counter() - t0, "accepted": "; ".join(h["text"] for h in acc)}
-
-
-def _done(path):
-    if not os.path.exists(path):
-        return set()
-    with open(path, newline="") as fh:
-        return {(r["structure"], r["effect"], int(r["seed"])) for r in csv.DictReader(fh)}
 
 
 def table(path):
@@ -124,24 +116,8 @@ def main(argv=None):
                 continue
             for seed in range(args.seeds):
                 jobs.append((s, name, seed))
-    done = _done(args.out)
-    todo = [j for j in jobs if j not in done]
-    print(f"{len(jobs)} runs, {len(jobs) - len(todo)} already in {args.out}, {len(todo)} to go", file=sys.stderr)
-    new = not os.path.exists(args.out)
-    t0 = time.perf_counter()
-    with open(args.out, "a", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=FIELDS)
-        if new:
-            w.writeheader()
-        with ProcessPoolExecutor(max_workers=args.workers) as ex:
-            futs = {ex.submit(_one, *j, MODERATE_NOISE, args.noise_model): j for j in todo}
-            for k, f in enumerate(as_completed(futs), 1):
-                w.writerow(f.result())
-                fh.flush()
-                el = time.perf_counter() - t0
-                print(f"\r{k}/{len(todo)} runs, {el:.0f} s, ETA {el / k * (len(todo) - k):.0f} s", end="",
-                      file=sys.stderr, flush=True)
-    print(file=sys.stderr)
+    resumable.run(jobs, _one, args.out, FIELDS, ("structure", "effect", "seed"), args.workers,
+             (MODERATE_NOISE, args.noise_model))
     print(table(args.out))
 
 
