@@ -36,7 +36,7 @@ from .localize import check_r, measurement_norm
 from .localizer import SELECTIONS, Localizer
 from .localizer.lr import refine, weights
 from .localizer.lr import statistics as lr_statistics
-from .localizer.noise import LEVEL, NoiseFloor, with_relative_std
+from .localizer.noise import LEVEL, NoiseFloor, draws_for, with_relative_std
 from .testdata import (
     PairingWarning,
     TestData,
@@ -138,6 +138,9 @@ class Staged:
             raise InputError(f"Staged: floor_rule must be 'max', 'z99' or 'level', got {self.floor_rule!r}")
         if not (isinstance(self.level, (int, float)) and 0 < self.level < 0.5):
             raise InputError(f"Staged: level must be a probability between 0 and 0.5, got {self.level!r}")
+        if self.floor_rule == "level" and 0 < self.noise_floor_draws < draws_for(self.level / 2):
+            raise InputError(f"Staged: the noise test at level {self.level:g} needs noise_floor_draws >= "
+                             f"{draws_for(self.level / 2)} (two tests at {self.level / 2:g}), got {self.noise_floor_draws}")
         if self.weighting not in ("auto", "guyan", "std"):
             raise InputError(f"Staged: weighting must be 'auto', 'guyan' or 'std', got {self.weighting!r}")
 

@@ -35,6 +35,15 @@ def test_monte_carlo_p_value_and_critical_value():
     assert sequential_p(5.0, chi2, complete=False) == p_value(5.0, chi2)
 
 
+def test_a_level_the_draws_cannot_reach_is_refused():
+    from cre_nlp.errors import InputError
+    from cre_nlp.strategy import Staged
+
+    with pytest.raises(InputError, match="needs noise_floor_draws >= 199"):
+        Staged(floor_rule="level", level=0.01, noise_floor_draws=12)
+    assert Staged(floor_rule="level", level=0.05, noise_floor_draws=39).level == 0.05
+
+
 def _exact_test(real, std=(0.005, 0.03)):
     t = simulate_test(real, list(CANTILEVER_SENSORS), 5)
     return TestData(t.sensors, t.freq, t.shapes, freq_std=std[0] * t.freq, shape_std=std[1] * np.abs(t.shapes).max(axis=0)
