@@ -32,6 +32,7 @@ import numpy as np
 from scipy import stats
 
 from .localizer.eliminated import EliminatedCRE
+from .localizer.lr import FLOOR
 from .testdata import PairingWarning, TestData, pair_modes
 
 #: relative finite-difference step on the parameters (their p, 1 + p the factor)
@@ -50,12 +51,6 @@ def stds(test, assumed=None):
     if assumed is None or not any(assumed):
         return None
     return assumed[0] * np.abs(test.freq), assumed[1] * np.abs(test.shapes)
-
-
-#: the smallest std of a datum, relative to the largest |value| of its mode: a zero or
-#: round-off std (a component that is zero by symmetry, stated 0 %) is not a claim of exactness
-#: the round-off of any model could meet
-FLOOR = 1e-6
 
 
 def _positive(sd, values):

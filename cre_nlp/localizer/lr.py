@@ -79,10 +79,6 @@ def residual_at(pm, test, p, active, refs, wts):
     return residual(w.model, w.p(p), test, wts)
 
 
-def chi2_at(pm, test, p, active, refs, wts):
-    return float(np.sum(residual_at(pm, test, p, active, refs, wts) ** 2))
-
-
 def _grid(f):
     """A spring's factor rounded to the grid of working nominals."""
     return float(10.0 ** (round(math.log10(max(f, 1e-300)) * STEPS_PER_DECADE) / STEPS_PER_DECADE))
