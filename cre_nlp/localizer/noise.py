@@ -19,6 +19,7 @@ sequential form stops drawing once the answer cannot change).
 """
 from __future__ import annotations
 
+import math
 import multiprocessing
 import os
 import sys
@@ -65,6 +66,11 @@ def draws_for(alpha):
 
 #: the fewest draws before a decisive rejection may stop the sequential test early
 EARLY_DRAWS = 24
+#: with fewer draws (at least this many), a rejection is decisive only far beyond them: the
+#: normal fit's prediction interval for one more draw (Student t with the fit's n - 1 degrees
+#: of freedom) is used instead of the normal tail -- a model many times beyond its noise
+#: (a real structure's first model) is then judged in the first batch of draws
+FIRST_DRAWS = 8
 #: a rejection is decisive when the statistic is beyond every draw and beyond the normal
 #: fit of the draws' cube roots at a p-value EARLY_FACTOR times smaller than the test's level
 EARLY_FACTOR = 0.01
@@ -83,13 +89,18 @@ def tail_z(statistic, draws):
 
 
 def decisive(statistic, draws, alpha):
-    """Whether ``statistic`` rejects at ``alpha`` beyond doubt after the draws so far (at least
-    EARLY_DRAWS): above all of them and, in the normal fit of their cube roots (``tail_z``), at
-    a p-value below EARLY_FACTOR x ``alpha``."""
+    """Whether ``statistic`` rejects at ``alpha`` beyond doubt after the draws so far: above all
+    of them and, in the normal fit of their cube roots (``tail_z``), at a p-value below
+    EARLY_FACTOR x ``alpha`` -- the normal tail from EARLY_DRAWS draws on, the t prediction
+    interval from FIRST_DRAWS (8 draws: 8.4 std of the cube roots at level 1 %)."""
     d = np.asarray(draws, float)
-    if d.size < EARLY_DRAWS or not statistic > d.max():
+    if d.size < FIRST_DRAWS or not statistic > d.max():
         return False
-    return tail_z(statistic, d) > stats.norm.isf(EARLY_FACTOR * alpha)
+    q = EARLY_FACTOR * alpha
+    z = tail_z(statistic, d)
+    if d.size >= EARLY_DRAWS and z > stats.norm.isf(q):
+        return True
+    return bool(z > stats.t.isf(q, d.size - 1) * math.sqrt(1.0 + 1.0 / d.size))
 
 
 def sequential_threshold(draws, alpha, complete):
