@@ -132,20 +132,42 @@ def refine(pm, test, p, active, refs, wts, bounds):
     Jacobian in the working model's parameters, factor bounds ``bounds`` kept).  Returns
     (p, chi2 before, chi2 after).  The CRE localizes and gives the start; the statistical
     estimate is the one the modal data and their std support best, whose std is the
-    Cramer-Rao bound (``uncertainty.crb``)."""
+    Cramer-Rao bound (``uncertainty.crb``).  When the fit from the CRE's start ends above the
+    model with the free factors at their nominal values (the CRE's optimum can lie in another
+    basin of the chi2 -- real data whose shapes dominate the CRE), the fit from there is
+    taken if it ends lower: a maximum-likelihood fit never ends worse than the nominal model."""
     w = working(pm, active, refs)
     act = np.asarray(w.indices(active), dtype=np.int64)
     lo, hi = np.asarray(w.bounds(bounds), float)[act].T
-    q = np.array(w.p(p), float)
+    q0 = np.array(w.p(p), float)
 
     def res(qq):
         return residual(w.model, qq, test, wts)
 
-    r = res(q)
-    c0 = c = float(r @ r)
-    if not np.isfinite(c) or act.size == 0:
-        return np.array(p, float), c0, c
+    r0 = res(q0)
+    c0 = float(r0 @ r0)
+    if not np.isfinite(c0) or act.size == 0:
+        return np.array(p, float), c0, c0
+    q, c = _levenberg_marquardt(res, q0, r0, act, lo, hi)
+    factor = np.array([pm.parameters[j].hyp.is_factor for j in active], dtype=bool)
+    if factor.any():
+        qn = q.copy()
+        qn[act[factor]] = np.clip(1.0, lo[factor], hi[factor]) - 1.0
+        rn = res(qn)
+        cn = float(rn @ rn)
+        if np.isfinite(cn) and cn < c:
+            qb, cb = _levenberg_marquardt(res, qn, rn, act, lo, hi)
+            if cb < c:
+                q, c = qb, cb
+    return w.full(q, p), c0, c
+
+
+def _levenberg_marquardt(res, q, r, act, lo, hi):
+    """(q, chi2) of Levenberg-Marquardt on ``res`` in the components ``act`` from ``q``
+    (residual ``r`` there), factors kept in [lo, hi]."""
+    c = float(r @ r)
     mu = 1e-3
+    done = False
     for _ in range(REFINE_ITERATIONS):
         J = np.empty((r.size, act.size))
         for k, j in enumerate(act):
@@ -169,4 +191,4 @@ def refine(pm, test, p, active, refs, wts, bounds):
             mu *= 4.0
         if not improved or done:
             break
-    return w.full(q, p), c0, c
+    return q, c
