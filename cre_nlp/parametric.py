@@ -24,7 +24,9 @@ import scipy.sparse.linalg as spla
 from .errors import InputError, SolverError
 from .hypotheses import kind_of
 
-DENSE_LIMIT = 1500  # below this many DOFs eigenproblems are solved densely
+#: up to this many DOFs eigenproblems are solved densely; above, by shift-invert Lanczos on the
+#: sparse LU of K (a 946-DOF model's 9 lowest modes: 0.16 s against 0.95 s dense, one thread)
+DENSE_LIMIT = 400
 
 
 def coo_from_blocks(dofs, blocks, n):
