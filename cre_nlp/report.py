@@ -6,6 +6,7 @@ import math
 import numpy as np
 
 from .testdata import mac
+from .uncertainty import beyond_text
 
 BAR = 40
 
@@ -60,8 +61,15 @@ def summary_text(res):
     if res.noise_floor is not None:
         nf = res.noise_floor
         src = ("assumed" if res.test.freq_std is None and res.test.shape_std is None else "stated")
-        out.append(f"noise floor from the {src} measurement std ({len(nf.eps_draws)} draws on the nominal model): "
-                   f"eps^q = {nf.eps:.4g}; best single parameter removes up to {100 * nf.removal:.1f}% from noise alone")
+        if nf.rule == "level" and nf.data:
+            out.append(f"noise test at level {nf.level:g} ({len(nf.eps_draws)} of at most {nf.planned} draws of the "
+                       f"{src} noise on the nominal model): the model's chi2 = {nf.data[0]:.4g}, p = "
+                       f"{nf.p_model:.3g}; the best candidates' likelihood ratio {nf.data[1]:.4g}, "
+                       f"p = {nf.p_lr(nf.data[1]):.3g}")
+        else:
+            out.append(f"noise floor from the {src} measurement std ({len(nf.eps_draws)} draws on the nominal "
+                       f"model): eps^q = {nf.eps:.4g}; best single parameter removes up to {100 * nf.removal:.1f}% "
+                       f"from noise alone")
     for msg in res.initial_pairing.messages:
         out.append(f"pairing (initial model): {msg}")
     out.append("")
@@ -99,6 +107,7 @@ def summary_text(res):
                     out.append(f"    {par.text}: {par.value(st.p_before[j]):.4g} -> {par.value(st.p_after[j]):.4g} {par.unit}")
     out.append("")
     out.append(f"Stopped: {res.stop_reason}")
+    out += _consistency_lines(res)
     out.append(f"Global error eps^q: {res.global_error_initial:.4g} -> {res.global_error_final:.4g}")
     fi = res.findings()
     if fi:
@@ -109,6 +118,27 @@ def summary_text(res):
         out.append("Findings: none (no parameter changed by more than 1%)")
     out.append(f"Total time {res.seconds:.2f} s")
     return "\n".join(out)
+
+
+def _consistency_lines(res):
+    """The updated model's residuals per test mode in the stated std, and the modes still
+    beyond it at the stop (with why the candidates did not explain them: the stop)."""
+    rows = res.mode_consistency
+    if not rows:
+        return []
+    out = [f"Residuals of the updated model in the stated std (noise scale {res.noise_scale:.3g}):",
+           f"  {'mode':>4} {'freq err/std':>12} {'shape chi2/dof':>15} {'p':>9}  beyond"]
+    for row in rows:
+        z = f"{row['freq_z']:+12.2f}" if math.isfinite(row["freq_z"]) else f"{'-':>12}"
+        sh = f"{row['shape_chi2']:>8.1f}/{row['dof']:<6d}" if row["dof"] else f"{'-':>15}"
+        out.append(f"  {row['mode']:>4} {z} {sh} {row['p_value']:>9.2g}  {'yes' if row['beyond'] else 'no'}")
+    left = beyond_text(rows)
+    if left:
+        out.append(f"Beyond the stated std at the stop: {left}. The candidates cannot explain it within this "
+                   f"strategy: {res.stop_reason}.")
+    else:
+        out.append("Every mode is within its stated std at the stop.")
+    return out
 
 
 def _num(x):
@@ -159,5 +189,8 @@ def result_dict(res):
         "stages": stages,
         "findings": res.findings(),
         "stop_reason": res.stop_reason,
+        "mode_consistency": [{k: (_num(v) if isinstance(v, float) else v) for k, v in row.items()}
+                             for row in res.mode_consistency],
+        "noise_scale": _num(res.noise_scale),
         "seconds": res.seconds,
     }

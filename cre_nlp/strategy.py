@@ -46,6 +46,7 @@ from .testdata import (
     mismatch,
     pair_modes,
 )
+from .uncertainty import beyond_text, mode_consistency, stds
 
 #: A stage's correction is kept only if the share of the stage objective E^2 it removes (at
 #: the stage's measurement norm, as the selection scored it) is at least this fraction of
@@ -201,6 +202,10 @@ class UpdateResult:
     formulation: str = "cre_joint"
     selection: str = "greedy"  # the selection the stages ran ("auto" resolved)
     mismatch: str | None = None  # why the test does not belong to the model (nothing fitted), or None
+    #: per test mode, the updated model's residuals in the stated (or assumed) std
+    #: (``uncertainty.mode_consistency``: freq_z, shape_chi2, dof, shape_ratio, p_value, beyond); () without std
+    mode_consistency: tuple = ()
+    noise_scale: float = float("nan")  # sqrt(chi2 / degrees of freedom) of those residuals
 
     # ------------------------------------------------------------ numbers
     @property
@@ -559,12 +564,21 @@ def _result(loc, form, run, floor, stop, n_fe, initial_modes, initial_pairing, i
         warnings.simplefilter("ignore", PairingWarning)
         updated_pairing = pair_modes(test.shapes, updated_modes.phi[final.sensor_idx, :], warn=False)
     say(f"final eps^q = {final.eps:.4g} ({stop})")
+    rows, scale = (), float("nan")
+    sd_test = loc.gate[1] if loc.gate is not None else test
+    sd = stds(sd_test)
+    if sd is not None and mismatch is None:
+        rows, scale = mode_consistency(wf.model, sd_test, wf.p(p), sd, n_params=len(active), level=settings.level)
+        left = beyond_text(rows)
+        if left:
+            say(f"beyond the stated std at the stop: {left}")
     return UpdateResult(model=pm, test=test, settings=settings, stages=tuple(stages), p=p, final=final,
                         initial_modes=initial_modes, updated_modes=updated_modes,
                         initial_pairing=initial_pairing, updated_pairing=updated_pairing,
                         noise_floor=floor, stop_reason=stop, seconds=time.perf_counter() - t_start,
                         initial_sensor_idx=idx_w0, active=tuple(active), refs=dict(refs), formulation=form.name,
-                        selection=loc.selection, mismatch=mismatch)
+                        selection=loc.selection, mismatch=mismatch, mode_consistency=tuple(rows),
+                        noise_scale=scale)
 
 
 def _value_text(par, factor):

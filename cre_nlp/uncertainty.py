@@ -26,6 +26,7 @@ All stds are in the parameters' own units (factor, kg, N/m, N m/rad).
 """
 from __future__ import annotations
 
+import math
 import warnings
 
 import numpy as np
@@ -108,6 +109,22 @@ def mode_consistency(pm, test, p, sd, n_params=0, level=0.01):
     dof_left = dof_total - n_params
     scale = float(np.sqrt(total / dof_left)) if dof_left > 0 else float("nan")
     return rows, scale
+
+
+def beyond_text(rows):
+    """The modes of ``mode_consistency``'s ``rows`` beyond their stated std, in words
+    ("mode 1: frequency residual +10.2 std, shape residual 3.4x its stated std")."""
+    out = []
+    for row in rows:
+        if not row["beyond"]:
+            continue
+        parts = []
+        if math.isfinite(row["freq_z"]) and abs(row["freq_z"]) > 3:
+            parts.append(f"frequency residual {row['freq_z']:+.1f} std")
+        if math.isfinite(row["shape_ratio"]):
+            parts.append(f"shape residual {row['shape_ratio']:.1f}x its stated std")
+        out.append(f"mode {row['mode']}: " + ", ".join(parts))
+    return "; ".join(out)
 
 
 def with_scaled_std(test, sd, scale):
