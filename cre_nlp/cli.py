@@ -72,6 +72,22 @@ def _staged_from_args(args, **defaults):
     return Staged(**kw)
 
 
+def _update_rule(args):
+    """``update``'s decision settings from --level and --min-gain."""
+    from .localizer.noise import draws_for
+
+    kw = {}
+    if args.level is not None:
+        if not (math.isfinite(args.level) and 0.0 < args.level < 0.5):
+            raise InputError(f"--level: a probability between 0 and 0.5 (e.g. 0.01), got {args.level!r}")
+        kw.update(floor_rule="level", level=args.level, noise_floor_draws=draws_for(args.level / 2))
+    if args.min_gain is not None:
+        if not (math.isfinite(args.min_gain) and 0.0 <= args.min_gain < 1.0):
+            raise InputError(f"--min-gain: a share of the CRE between 0 and 1 (e.g. 0.05), got {args.min_gain!r}")
+        kw["min_gain"] = args.min_gain
+    return kw
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse with the package's one-line errors: ``error: cre-nlp update: PROBLEM`` (exit 2)."""
 
@@ -142,6 +158,13 @@ def _parser():
     p_upd.add_argument("--updated-model", metavar="OUT", help="write the updated model (same JSON format)")
     p_upd.add_argument("--node-tol", type=float, metavar="METRES", help="UFF test: map test nodes to the nearest "
                        "model node within this distance (default: by id, else 1%% of the model's size)")
+    p_upd.add_argument("--level", type=float, default=None, metavar="P",
+                       help="decide with the noise test at level P, as diagnose does (the modal data's chi2 in "
+                            "their stated std and the candidates' likelihood ratio; up to 199 noise draws at "
+                            "P = 0.01); default: the CRE share rule against 8 draws")
+    p_upd.add_argument("--min-gain", type=float, default=None, metavar="SHARE",
+                       help="the smallest share of a stage's CRE a candidate must remove to be tried "
+                            "(default 0.05)")
     _add_solver_arguments(p_upd)
     p_dia = sub.add_parser("diagnose", help="what the model gets wrong, the cause in words, the model "
                            "extended, and the gain (MODEL JSON, TEST JSON or UFF)")
@@ -162,6 +185,9 @@ def _parser():
     p_dia.add_argument("--noise-scale", default=None, metavar="FACTOR|auto",
                        help="a factor on the stated (or assumed) std, or 'auto': estimated from the corrected "
                             "model's residuals and applied when above 1")
+    p_dia.add_argument("--posterior", default="0", metavar="N",
+                       help="N MCMC samples of the accepted parameters' posterior (e.g. 1000; needs emcee: "
+                            "pip install 'cre_nlp[posterior]'); default 0: none")
     p_dia.add_argument("--r", type=float, nargs="+", help="confidence r per stage (default: see README)")
     p_dia.add_argument("--max-stages", type=int, default=None)
     p_dia.add_argument("--updated-model", metavar="OUT",
@@ -256,7 +282,7 @@ def _update_from_args(args, progress):
 
     frame, candidates = io.load_model(args.model)
     test = io.load_test(args.test, model=frame, tol=args.node_tol)
-    result = update(frame, test, _staged_from_args(args), candidates=candidates, progress=progress,
+    result = update(frame, test, _staged_from_args(args, **_update_rule(args)), candidates=candidates, progress=progress,
                     formulation=_formulation_from_args(args), ipopt_options=ipopt_options(args.ipopt))
     if not hasattr(frame, "parametric"):  # FE matrices: the model file with the substructures' factors
         from .matrices import updated_model_dict
@@ -346,7 +372,8 @@ def _diagnose_from_args(args, progress):
     dg = diagnose(frame, test, kinds=kinds, strategy=strategy, noise=args.noise, held_out=held,
                   draws=args.draws, n_modes=args.n_modes, progress=progress,
                   formulation=_formulation_from_args(args), ipopt_options=ipopt_options(args.ipopt),
-                  level=args.level, noise_scale=_noise_scale(args.noise_scale))
+                  level=args.level, noise_scale=_noise_scale(args.noise_scale),
+                  posterior=_posterior(args.posterior))
     if dg.updated_model is None:
         return dg, None
     return dg, lambda: io.model_to_dict(dg.updated_model)
@@ -354,6 +381,8 @@ def _diagnose_from_args(args, progress):
 
 #: the most noise-resampling draws ``--draws`` takes (each is one refit)
 MAX_DRAWS = 1000
+#: the most posterior samples ``--posterior`` takes
+MAX_POSTERIOR = 100000
 
 
 def _noise_scale(text):
@@ -369,11 +398,23 @@ def _noise_scale(text):
     return v
 
 
+def _posterior(text):
+    """--posterior: a number of samples, 0 to ``MAX_POSTERIOR``."""
+    try:
+        v = int(text)
+    except ValueError:
+        v = -1
+    if not 0 <= v <= MAX_POSTERIOR:
+        raise InputError(f"--posterior: a number of samples between 0 and {MAX_POSTERIOR} (e.g. 1000), got {text!r}")
+    return v
+
+
 def _check_diagnose_options(args):
     """The diagnose options' ranges, before any solve: one line naming the option."""
     if not (math.isfinite(args.level) and 0.0 < args.level < 0.5):
         raise InputError(f"--level: a probability between 0 and 0.5 (e.g. 0.01), got {args.level!r}")
     _noise_scale(args.noise_scale)
+    _posterior(args.posterior)
     if not 0 <= args.draws <= MAX_DRAWS:
         raise InputError(f"--draws must be between 0 and {MAX_DRAWS}, got {args.draws}")
     if args.noise is not None:

@@ -50,9 +50,12 @@ from .extensions import apply, extend
 from .hypotheses import KINDS, kind
 from .localize import localize
 from .localizer.noise import LEVEL, draws_for, resampled
+from .posterior import require_emcee
+from .posterior import sample as sample_posterior
 from .strategy import EPS_SLACK, Fit, Staged, update
 from .testdata import PairingWarning, TestData, mac, pair_modes
 from .uncertainty import (
+    beyond_text,
     mode_consistency,
     result_uncertainties,
     stds,
@@ -116,6 +119,7 @@ class Diagnosis:
     mode_consistency: tuple = ()  # per mode, at the corrected model (uncertainty.mode_consistency)
     noise_scale: float = float("nan")  # estimated from the corrected model's residuals
     noise_scale_used: float = 1.0  # the factor applied to the stated (or assumed) std
+    posterior: object = None  # posterior.Posterior of the accepted parameters (diagnose(posterior=N)), or None
 
     @property
     def accepted(self):
@@ -141,6 +145,7 @@ class Diagnosis:
                                  for row in self.mode_consistency],
             "noise_scale": _num(self.noise_scale),
             "noise_scale_used": _num(self.noise_scale_used),
+            "posterior": None if self.posterior is None else self.posterior.to_dict(),
             "seconds": self.seconds,
         })
         return d
@@ -397,21 +402,6 @@ def _no_gain(gain, freq_std):
     return Fit(f0, m0).worse(Fit(f1, m1), freq_std)
 
 
-def _beyond_text(rows):
-    """The modes beyond their stated std, in words ("mode 1: shape residual 3.4x its stated std")."""
-    out = []
-    for row in rows:
-        if not row["beyond"]:
-            continue
-        parts = []
-        if math.isfinite(row["freq_z"]) and abs(row["freq_z"]) > 3:
-            parts.append(f"frequency residual {row['freq_z']:+.1f} std")
-        if math.isfinite(row["shape_ratio"]):
-            parts.append(f"shape residual {row['shape_ratio']:.1f}x its stated std")
-        out.append(f"mode {row['mode']}: " + ", ".join(parts))
-    return "; ".join(out)
-
-
 def _shapes_only(rows, level):
     """Whether the per-mode residuals ``rows`` exceed their std in the shapes alone: every
     frequency residual within the normal quantile of ``level`` (Bonferroni over the modes)."""
@@ -446,7 +436,7 @@ def _verdict(accepted, floor, source, gain, res, why=None, rows=(), level=LEVEL)
         noise = f", noise alone gives {floor.eps:.3g}" if floor is not None else ""
         if beyond and _shapes_only(rows, level):
             return "noise statement optimistic", (
-                f"The error (eps^q = {eps_before:.3g}{noise}) is in the shapes of {_beyond_text(rows)}, while every "
+                f"The error (eps^q = {eps_before:.3g}{noise}) is in the shapes of {beyond_text(rows)}, while every "
                 f"frequency agrees with the model within its stated std: an error of the model large enough to "
                 f"move the shapes beyond their std would move the frequencies too, so the stated shape std of "
                 f"mode{'s' if len(beyond) > 1 else ''} {', '.join(map(str, beyond))} is likely optimistic (e.g. an "
@@ -463,7 +453,7 @@ def _verdict(accepted, floor, source, gain, res, why=None, rows=(), level=LEVEL)
             f"mass distribution).")
     verdict = "parameter error" if all(h.kind_type.is_factor for h in accepted) else "model-form error"
     what = "; ".join(h.text for h in accepted)
-    left = _beyond_text(rows)
+    left = beyond_text(rows)
     return verdict, (f"{'Parameter' if verdict == 'parameter error' else 'Model-form'} error: {what}. "
                      f"eps^q {eps_before:.3g} -> {eps_after:.3g}"
                      + (f" (noise alone: {floor.eps:.3g})" if floor is not None else "")
@@ -474,7 +464,7 @@ def _verdict(accepted, floor, source, gain, res, why=None, rows=(), level=LEVEL)
 
 def diagnose(model, test, kinds=None, strategy=None, noise=None, held_out="auto", draws=0, n_modes=None,
              progress=None, formulation=None, ipopt_options=None, element_types=None, level=LEVEL,
-             noise_scale=None):
+             noise_scale=None, posterior=0):
     """Diagnose ``model`` (a frame, or FE matrices as a ParametricModel) against ``test``.
 
     ``kinds``: hypothesis kinds (default all: element, point_mass,
@@ -496,7 +486,9 @@ def diagnose(model, test, kinds=None, strategy=None, noise=None, held_out="auto"
     on the stated (or assumed) std, or "auto": the factor estimated from the
     corrected model's residuals (``Diagnosis.noise_scale``), applied and the
     diagnosis run again when it is above 1 (for an assumed noise, whatever
-    its value), up to ``AUTO_ROUNDS`` times.
+    its value), up to ``AUTO_ROUNDS`` times.  ``posterior``: the number of
+    MCMC samples of the accepted parameters' posterior (``posterior.sample``;
+    ``Diagnosis.posterior``), 0 for none; it needs emcee.
     Returns a ``Diagnosis``.
     """
     t0 = time.perf_counter()
@@ -507,6 +499,10 @@ def diagnose(model, test, kinds=None, strategy=None, noise=None, held_out="auto"
     if noise_scale is not None and noise_scale != "auto" and not (
             isinstance(noise_scale, (int, float)) and math.isfinite(noise_scale) and noise_scale > 0):
         raise InputError(f"noise_scale must be a positive number or 'auto', got {noise_scale!r}")
+    if not isinstance(posterior, (int, np.integer)) or isinstance(posterior, bool) or posterior < 0:
+        raise InputError(f"posterior must be a number of samples >= 0, got {posterior!r}")
+    if posterior:
+        require_emcee()
     args = {"kinds": kinds, "strategy": strategy, "held_out": held_out, "draws": draws, "say": say,
             "formulation": formulation, "ipopt_options": ipopt_options, "element_types": element_types, "level": level}
     scale = 1.0 if noise_scale in (None, "auto") else float(noise_scale)
@@ -521,6 +517,8 @@ def diagnose(model, test, kinds=None, strategy=None, noise=None, held_out="auto"
         say(f"noise scale {dg.noise_scale:.3g} estimated from the corrected model's residuals: the "
             f"{dg.noise_source} std times {scale:.3g} in all, diagnosed again")
         dg = _diagnose_scaled(model, test, noise, scale, args)
+    if posterior and dg.accepted:
+        dg = replace(dg, posterior=sample_posterior(dg, int(posterior), progress=say))
     return replace(dg, seconds=time.perf_counter() - t0)
 
 
@@ -675,11 +673,22 @@ def summary_text(dg):
     out.append("")
     out.append("3. The model, corrected and extended")
     acc = dg.accepted
+    post = dict(zip(dg.posterior.keys, dg.posterior.parameters)) if dg.posterior is not None else {}
     if acc:
         for h in acc:
-            bound = (f" (Cramer-Rao bound {h.crb:.3g}; the CRE estimate's std {h.std_fisher:.3g})"
+            bound = (f" (std {h.std_fisher:.3g}, Laplace at the estimate; Cramer-Rao bound {h.crb:.3g})"
                      if math.isfinite(h.crb) and math.isfinite(h.std_fisher) else "")
             out.append(f"  - {h.text}{bound}")
+            if h.key in post:
+                d = post[h.key]
+                u, sd = ("" if d["unit"] == "x" else f" {d['unit']}"), (float("nan") if d["std"] is None else d["std"])
+                out.append(f"      posterior median {d['median']:.4g}{u}, 90 % credible interval {d['q05']:.4g} .. "
+                           f"{d['q95']:.4g}{u} (posterior std {sd:.3g}; std_fisher {h.std_fisher:.3g})")
+        if dg.posterior is not None:
+            ps = dg.posterior
+            out.append(f"  (posterior by MCMC: {ps.n_samples} samples, {ps.walkers} walkers x {ps.steps} steps, "
+                       f"burn-in {ps.burn}, thinned by {ps.thin}; acceptance {ps.acceptance:.2f}; autocorrelation "
+                       f"time {ps.tau:.3g} steps; {ps.seconds:.1f} s" + (f"; {ps.warning}" if ps.warning else "") + ")")
         if dg.updated_model is not None:
             out.append("  (write it out with --updated-model OUT.json; it reloads with the same frequencies)")
     else:
