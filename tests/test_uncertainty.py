@@ -115,3 +115,39 @@ def test_diagnose_reports_its_level_p_values_and_uncertainties(tmp_path, capsys)
         assert main(["diagnose", str(tmp_path / "m.json"), str(tmp_path / "t.json"), "--quiet", *bad]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and what in err[0]
+
+
+def test_update_names_the_modes_its_stop_leaves_beyond_the_stated_std(tmp_path, capsys):
+    """Two effects (I_4 x 0.5 and 0.1 kg at node 15), noise-free data with a stated std, the
+    update allowed one stage: the corrected model leaves what the second effect does beyond the
+    std, and the report says which mode and why (the stop); allowed more stages, every mode
+    ends within its std."""
+    from cre_nlp import Staged, update
+
+    effect = next(e for e in EFFECTS if e.structure == "cantilever" and e.name == "two effects")
+    model, t = simulated(effect)
+    test = TestData(t.sensors, t.freq, t.shapes, freq_std=0.005 * t.freq,
+                    shape_std=0.03 * np.abs(t.shapes).max(axis=0) * np.ones_like(t.shapes), source="two")
+    from cre_nlp.extensions import extend
+
+    ext, cands = extend(model, kinds=("element", "point_mass"))
+    pm = ext.parametric(cands)
+    kw = {"floor_rule": "level", "noise_floor_draws": 199, "max_per_stage": 1}
+    one = update(pm, test, Staged(max_stages=1, **kw))
+    assert len(one.mode_consistency) == 5 and any(r["beyond"] for r in one.mode_consistency)
+    text = one.summary()
+    assert "Beyond the stated std at the stop: mode" in text and "reached max_stages" in text
+    full = update(pm, test, Staged(max_stages=4, **kw))
+    assert not any(r["beyond"] for r in full.mode_consistency), full.mode_consistency
+    assert "Every mode is within its stated std at the stop." in full.summary()
+    d = full.to_dict()
+    assert [r["mode"] for r in d["mode_consistency"]] == [1, 2, 3, 4, 5] and d["noise_scale"] < 0.1
+    assert {(f["kind"], f.get("element", f.get("node"))) for f in full.findings()} == {("element", 4),
+                                                                                       ("point_mass", 15)}
+    # the command line: --level chooses this rule; bad values are one-line errors
+    save_model(tmp_path / "m.json", model)
+    save_test(tmp_path / "t.json", test)
+    for bad in (["--level", "1.5"], ["--min-gain", "-0.1"]):
+        assert main(["update", str(tmp_path / "m.json"), str(tmp_path / "t.json"), "--quiet", *bad]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and bad[0] in err[0]
