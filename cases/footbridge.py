@@ -129,15 +129,20 @@ pm, test = load_footbridge()
 #   before fixing r: say so when quoting the result.)
 # - weighting "auto": the shape residuals are weighted by 1/std^2 of each
 #   channel (the std of the 58 channels differ by more than 5x).
-# - noise floor (8 Monte Carlo draws of the stated std on the nominal model,
-#   the library default): a substructure enters only if it removes more of the
-#   CRE than the best one removes from noise alone, and >= 5%.
+# - the noise test at level 1 % (as diagnose's): the model's chi2 in the stated std of the
+#   frequencies and shapes, and the likelihood ratio of the CRE's best candidates, against
+#   Monte Carlo draws of the stated noise on the nominal model; later stages need the nested
+#   likelihood ratio of maximum-likelihood fits; the accepted values are refined to the
+#   maximum likelihood at the end.  (The CRE share rule -- a candidate must remove more of the
+#   CRE than the best one removes from noise alone -- stopped after y1 with modes 1 and 4 at
+#   12 and 8 std of their frequency: the CRE of these data is dominated by the shapes.)
+# - min_gain = 1 %: a candidate is tried when freeing it alone removes >= 1 % of the stage's
+#   CRE; the likelihood ratio decides.
 # - max_per_stage = 1: forward selection; 5 modes (4 in cross-validation)
 #   cannot identify many of the 17 factors at once.
-# - max_stages = 3: every stage costs a joint NLP of 9460 field unknowns;
-#   with all 5 modes the update stops after one correction anyway (stage 2 is
-#   below the noise floor).
-strategy = Staged(r=0.1, max_stages=3, max_per_stage=1, selection="greedy")
+# - max_stages = 6: every stage costs a joint NLP of 9460 field unknowns.
+strategy = Staged(r=0.1, max_stages=6, max_per_stage=1, selection="greedy", floor_rule="level", level=0.01,
+                  noise_floor_draws=199, min_gain=0.01)
 # MUMPS ordering METIS (as the library default; faster than QAMD here, see studies/results/README.md)
 IPOPT_OPTIONS = {"mumps_pivot_order": 5}
 

@@ -73,13 +73,13 @@ def held_out(case, pm, test, k, strategy, progress=None):
 def table(rows, title):
     out = [title, "",
            ("| held-out mode | f measured (Hz) | f std (Hz) | error before (%) | error after (%) | "
-            "change / std | MAC before | MAC after | parameters changed |"),
-           "|---|---|---|---|---|---|---|---|---|"]
+            "error before / std | error after / std | MAC before | MAC after | parameters changed |"),
+           "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        worse = (r["abs_hz_after"] - r["abs_hz_before"]) / r["std"]
+        zb, za = (r["err_before"] * r["f"] / 100 / r["std"], r["err_after"] * r["f"] / 100 / r["std"])
         fe = f"FE {r['fe_before']}" + ("" if r["fe_after"] == r["fe_before"] else f" -> FE {r['fe_after']}")
         out.append(f"| {r['mode']} ({fe}) | {r['f']:.3f} | {r['std']:.3f} | {r['err_before']:+.2f} | "
-                   f"{r['err_after']:+.2f} | {worse:+.1f} | {r['mac_before']:.3f} | {r['mac_after']:.3f} | "
+                   f"{r['err_after']:+.2f} | {zb:+.1f} | {za:+.1f} | {r['mac_before']:.3f} | {r['mac_after']:.3f} | "
                    f"{r['changed']} |")
     return "\n".join(out)
 
@@ -90,12 +90,19 @@ def main(argv=None):
     ap.add_argument("--max-stages", type=int, default=None)
     ap.add_argument("--hold", type=int, nargs="+", default=None, help="held-out modes (1-based), default all")
     ap.add_argument("--no-full", action="store_true", help="skip the update with all 5 modes")
+    ap.add_argument("--rule", choices=("level", "share"), default="level",
+                    help="the stopping rule: the case's noise test at level 1 %% (default) or the CRE share "
+                         "rule against 8 noise draws (the library's update default)")
+    ap.add_argument("--no-all-free", action="store_true", help="skip the fit with all 17 factors free")
     ap.add_argument("--verbose", action="store_true", help="progress lines of every update")
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore", PairingWarning)
     case = load_case()
     pm, test = case.pm, case.test
     strategy = case.strategy
+    if args.rule == "share":
+        strategy = dataclasses.replace(strategy, floor_rule="z99", noise_floor_draws=8, min_gain=0.05,
+                                       max_stages=3)
     if args.r is not None:
         strategy = dataclasses.replace(strategy, r=(args.r,))
     if args.max_stages is not None:
@@ -103,7 +110,8 @@ def main(argv=None):
     say = (lambda s: print("    " + s, file=sys.stderr, flush=True)) if args.verbose else None
     hold = [h - 1 for h in (args.hold or range(1, test.n_modes + 1))]
     print(f"Footbridge leave-one-mode-out CV: r = {strategy.r}, max_stages = {strategy.max_stages}, "
-          f"max_per_stage = {strategy.max_per_stage}, noise floor draws = {strategy.noise_floor_draws}")
+          f"max_per_stage = {strategy.max_per_stage}, rule {strategy.floor_rule}, min_gain = {strategy.min_gain}, "
+          f"at most {strategy.noise_floor_draws} noise draws")
     rows = []
     for k in hold:
         r = held_out(case, pm, test, k, strategy, progress=say)
@@ -111,8 +119,8 @@ def main(argv=None):
         print(f"  held out mode {k + 1}: {r['seconds']:.0f} s; {r['changed']}; stop: {r['stop']}", file=sys.stderr,
               flush=True)
     print()
-    print(table(rows, "Held-out prediction (update with the other 4 modes). change / std: "
-                      "(|error after| - |error before|) in Hz over the held-out frequency's std; > 0 is worse."))
+    print(table(rows, "Held-out prediction (update with the other 4 modes); errors also in the held-out "
+                      "frequency's std."))
     better = sum(r["abs_hz_after"] < r["abs_hz_before"] for r in rows)
     worse = [r["mode"] for r in rows if r["abs_hz_after"] - r["abs_hz_before"] > r["std"]]
     print()
@@ -134,6 +142,44 @@ def main(argv=None):
         print()
         print(table(full, f"Update with all 5 modes (in-sample, not a prediction; {time.perf_counter() - t0:.0f} s; "
                           f"stop: {res.stop_reason})"))
+        print()
+        print("\n".join(consistency(res.mode_consistency, "The update's residuals (all 5 modes) in the stated std")))
+    if not args.no_all_free:
+        print()
+        print("\n".join(all_free(pm, test, strategy)))
+
+
+def consistency(rows, title):
+    out = [title, "", "| mode | frequency error / std | shape chi2 / dof | beyond its std (level 1 %) |",
+           "|---|---|---|---|"]
+    for r in rows:
+        out.append(f"| {r['mode']} | {r['freq_z']:+.1f} | {r['shape_chi2']:.0f} / {r['dof']} | "
+                   f"{'yes' if r['beyond'] else 'no'} |")
+    return out
+
+
+def all_free(pm, test, strategy):
+    """Can the candidates explain the data at all?  The maximum-likelihood fit (stated std)
+    with all 17 factors free within their bounds, from the nominal model; its residuals."""
+    from cre_nlp.localizer.lr import refine, weights
+    from cre_nlp.uncertainty import mode_consistency, stds
+
+    t0 = time.perf_counter()
+    all_ = tuple(range(pm.n_params))
+    p, c0, c1 = refine(pm, test, np.zeros(pm.n_params), all_, {}, weights(test), strategy.bounds)
+    rows, scale = mode_consistency(pm, test, p, stds(test), n_params=pm.n_params)
+    f, _, _ = paired(pm, test, p)
+    lohi = np.asarray(pm.factor_bounds(strategy.bounds), float)
+    at = [pm.parameters[j].key[0] for j in all_ if np.any(np.isclose(1 + p[j], lohi[j], rtol=1e-6))]
+    out = consistency(rows, f"All {pm.n_params} factors free (maximum likelihood in the stated std, from the nominal; "
+                            f"chi2 {c0:.0f} -> {c1:.0f}, noise scale {scale:.2f}; {time.perf_counter() - t0:.0f} s)")
+    out.append("")
+    out.append("frequency errors (%): " + ", ".join(f"{100 * (f[i] - test.freq[i]) / test.freq[i]:+.2f}"
+                                                   for i in range(test.n_modes)))
+    out.append("factors: " + ", ".join(f"{pm.parameters[j].key[0]} x{1 + p[j]:.3f}" for j in all_))
+    if at:
+        out.append(f"at a bound: {', '.join(at)}")
+    return out
 
 
 if __name__ == "__main__":
