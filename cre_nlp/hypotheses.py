@@ -195,6 +195,10 @@ class PointMass(Kind):
         return f"a mass of {value:.3g} kg missing at node {par.node}"
 
     def write(self, par, value, edits):
+        # an optimizer's bound tolerance (IPOPT relaxes bounds by 1e-8) can leave the nominal
+        # 0 kg a round-off below zero: that is no mass, not an invalid one
+        if 0.0 > value > -1e-6 * abs(par.scale):
+            value = 0.0
         edits.masses[par.node] = edits.masses.get(par.node, 0.0) + value
 
 
