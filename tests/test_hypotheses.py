@@ -107,6 +107,18 @@ def test_write_gathers_the_frame_edits(pm):
     assert apply(portal(), pm, p).point_masses == {11: par_of(pm, ("mass", 11)).scale}
 
 
+def test_a_mass_a_round_off_below_zero_is_no_mass(pm):
+    """An optimizer's bound tolerance leaves a point mass at -1e-9 of its scale: written as 0 kg
+    (the model stays valid); a mass clearly below zero is still refused."""
+    j = pm.param_index(("mass", 10))
+    p = [0.0] * pm.n_params
+    p[j] = -1e-9
+    assert apply(portal(), pm, p, keep=[j]).point_masses.get(10, 0.0) == 0.0
+    p[j] = -0.1
+    with pytest.raises(InputError, match="point mass at node 10: must be finite and >= 0"):
+        apply(portal(), pm, p, keep=[j])
+
+
 def test_only_springs_tie(pm):
     with pytest.raises(InputError, match=r"parameter \(8, 'I'\) is not a spring extension"):
         pm.tied([pm.param_index((8, "I"))])
