@@ -8,17 +8,14 @@ the updated model.  The held-out mode is paired by MAC among the FE modes
 held-out shape for the pairing only).  Then the same table for the update
 with all 5 modes (in-sample: not a prediction).
 
-Measured (2 cores; each update 25-95 s):
-- r = 0.1 (the case's): folds 1-4 stop at the noise floor without any
-  correction; fold 5 finds y1 x0.32, which does not act on mode 5.  Held-out
-  errors unchanged in all 5 folds: no gain, no loss.  All 5 modes: y1 x0.39.
-- r = 0.5 (the library default): Frame x0.90 with z1 x6-10 in every fold;
-  held out, mode 1 +20.0 -> +18.5%, mode 2 +2.4 -> +0.2% (better), modes 3,
-  4, 5 worse by 0.9-1.0 std; mean |error| 8.06% -> 7.98%.
+Then the maximum-likelihood fit (stated std) with all 17 factors free, from
+the nominal model: can any set of the candidates explain the data?  The
+figures: studies/results/README.md, "Steel footbridge".  ``--rule share``
+runs the CRE share rule instead of the case's noise test at level 1 %.
 
 Data: GPL-3.0, read at run time (see cases/footbridge.py; CRE_NLP_SMU_DATA).
-Run:  python studies/footbridge_cv.py [--r 0.1] [--max-stages 3] [--hold 1 2 ...]
-Each update takes 40-100 s on a 2-core machine.
+Run:  python studies/footbridge_cv.py [--rule level|share] [--r 0.1] [--max-stages N] [--hold 1 2 ...]
+Each update takes 3-8 min (rule level) or 40-100 s (rule share) on a 2-core machine.
 """
 import argparse
 import dataclasses

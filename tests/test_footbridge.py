@@ -5,6 +5,7 @@ the library's scorer for substructures, and one held-out-mode rotation of the cr
 The data (GPL-3.0) are not in the repository; they are read from
 ../shared/data/smu-ywang-structures/steel_pedestrian_bridge or $CRE_NLP_SMU_DATA.
 """
+import dataclasses
 import importlib.util
 import os
 import pathlib
@@ -153,16 +154,16 @@ def test_the_library_picks_the_symmetric_screener_for_the_substructures(case):
 
 
 def test_held_out_mode_5_is_not_predicted_worse(case):
-    """One rotation of studies/footbridge_cv.py (the full CV takes ~4 min): update with
-    modes 1-4, predict mode 5.  Measured: y1 x0.318 (the only fold of the five where the
-    update changes anything: with 4 modes the noise floor stops folds 1-4 before any
-    correction); held-out mode 5 stays at -1.02% (y1 does not act on it), while the
-    in-sample errors of modes 1 and 4 drop from +20.0% / +14.4% to +4.4% / +4.5% (and
-    mode 3 goes from -2.5% to -4.5%)."""
+    """One rotation of studies/footbridge_cv.py --rule share (the case's noise test at level
+    1 % takes 3-8 min per fold: the study): update with modes 1-4 under the CRE share rule,
+    predict mode 5.  Measured: y1 x0.318; held-out mode 5 stays at -1.02% (y1 does not act
+    on it), while the in-sample errors of modes 1 and 4 drop from +20.0% / +14.4% to
+    +4.4% / +4.5% (and mode 3 goes from -2.5% to -4.5%)."""
     pm, test = case.pm, case.test
+    share = dataclasses.replace(case.strategy, floor_rule="z99", noise_floor_draws=8, min_gain=0.05, max_stages=3)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", PairingWarning)
-        res = case.update_footbridge(pm, test.subset([0, 1, 2, 3]))
+        res = case.update_footbridge(pm, test.subset([0, 1, 2, 3]), strategy=share)
         idx = pm.sensor_index(test.sensors)
         before, after = pm.modes(10), pm.modes(10, p=res.p)
         pb = pair_modes(test.shapes, before.phi[idx, :], warn=False)
