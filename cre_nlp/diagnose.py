@@ -630,6 +630,27 @@ def _rejected_text(par, s):
 # --------------------------------------------------------------------------
 # the readable report
 # --------------------------------------------------------------------------
+def _corrected_lines(dg, acc):
+    """The accepted hypotheses with their std, bound and (when sampled) posterior."""
+    out = []
+    post = dict(zip(dg.posterior.keys, dg.posterior.parameters)) if dg.posterior is not None else {}
+    for h in acc:
+        bound = (f" (std {h.std_fisher:.3g}, Laplace at the estimate; Cramer-Rao bound {h.crb:.3g})"
+                 if math.isfinite(h.crb) and math.isfinite(h.std_fisher) else "")
+        out.append(f"  - {h.text}{bound}")
+        if h.key in post:
+            d = post[h.key]
+            u, sd = ("" if d["unit"] == "x" else f" {d['unit']}"), (float("nan") if d["std"] is None else d["std"])
+            out.append(f"      posterior median {d['median']:.4g}{u}, 90 % credible interval {d['q05']:.4g} .. "
+                       f"{d['q95']:.4g}{u} (posterior std {sd:.3g}; std_fisher {h.std_fisher:.3g})")
+    if dg.posterior is not None:
+        ps = dg.posterior
+        out.append(f"  (posterior by MCMC: {ps.n_samples} samples, {ps.walkers} walkers x {ps.steps} steps, "
+                   f"burn-in {ps.burn}, thinned by {ps.thin}; acceptance {ps.acceptance:.2f}; autocorrelation "
+                   f"time {ps.tau:.3g} steps; {ps.seconds:.1f} s" + (f"; {ps.warning}" if ps.warning else "") + ")")
+    return out
+
+
 def summary_text(dg):
     res, test = dg.result, dg.test
     g = dg.gain
@@ -673,22 +694,8 @@ def summary_text(dg):
     out.append("")
     out.append("3. The model, corrected and extended")
     acc = dg.accepted
-    post = dict(zip(dg.posterior.keys, dg.posterior.parameters)) if dg.posterior is not None else {}
     if acc:
-        for h in acc:
-            bound = (f" (std {h.std_fisher:.3g}, Laplace at the estimate; Cramer-Rao bound {h.crb:.3g})"
-                     if math.isfinite(h.crb) and math.isfinite(h.std_fisher) else "")
-            out.append(f"  - {h.text}{bound}")
-            if h.key in post:
-                d = post[h.key]
-                u, sd = ("" if d["unit"] == "x" else f" {d['unit']}"), (float("nan") if d["std"] is None else d["std"])
-                out.append(f"      posterior median {d['median']:.4g}{u}, 90 % credible interval {d['q05']:.4g} .. "
-                           f"{d['q95']:.4g}{u} (posterior std {sd:.3g}; std_fisher {h.std_fisher:.3g})")
-        if dg.posterior is not None:
-            ps = dg.posterior
-            out.append(f"  (posterior by MCMC: {ps.n_samples} samples, {ps.walkers} walkers x {ps.steps} steps, "
-                       f"burn-in {ps.burn}, thinned by {ps.thin}; acceptance {ps.acceptance:.2f}; autocorrelation "
-                       f"time {ps.tau:.3g} steps; {ps.seconds:.1f} s" + (f"; {ps.warning}" if ps.warning else "") + ")")
+        out += _corrected_lines(dg, acc)
         if dg.updated_model is not None:
             out.append("  (write it out with --updated-model OUT.json; it reloads with the same frequencies)")
     else:
