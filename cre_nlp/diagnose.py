@@ -635,8 +635,7 @@ def _corrected_lines(dg, acc):
     out = []
     post = dict(zip(dg.posterior.keys, dg.posterior.parameters)) if dg.posterior is not None else {}
     for h in acc:
-        bound = (f" (std {h.std_fisher:.3g}, Laplace at the estimate; Cramer-Rao bound {h.crb:.3g})"
-                 if math.isfinite(h.crb) and math.isfinite(h.std_fisher) else "")
+        bound = f" (Cramer-Rao bound {h.crb:.3g})" if math.isfinite(h.crb) else ""
         out.append(f"  - {h.text}{bound}")
         if h.key in post:
             d = post[h.key]
