@@ -202,11 +202,12 @@ def _refit(res, test, p_start, free, r, form=None):
     L = localize(w.model, test, r=r, p=q0, sensor_idx=idx, weighting=res.settings.weighting)
     if L.eps < 1e-6:  # already at round-off: nothing to refit
         return np.array(p_start, float)
-    sol = form.correct(w.model, test, act, q0, r, w.bounds(res.settings.bounds)[act], L=L)
+    bounds = w.bounds(res.settings.bounds)[act]
+    sol = form.correct(w.model, test, act, q0, r, bounds, L=L)
     if not sol.stats.success:
         return None
     q = q0.copy()
-    q[act] = sol.p_active
+    q[act] = sol.within(bounds)
     return w.full(q, p_start)
 
 

@@ -346,7 +346,8 @@ def _correct(loc, form, plan, r, settings, ipopt_options, t, say):
     # the stage's localization, unless the working model changed (a spring released)
     same = plan.L.U.shape[0] == w.model.n_dofs
     L = plan.L if same else loc.localize(plan.p_start, plan.active, plan.refs, r, G=plan.L.G)
-    sol = form.correct(w.model, test, act_w, q0, r, w.bounds(settings.bounds)[act_w], L=L,
+    bounds = w.bounds(settings.bounds)[act_w]
+    sol = form.correct(w.model, test, act_w, q0, r, bounds, L=L,
                        ipopt_options=ipopt_options, near_solution=plan.near_solution, scale=plan.L.objective)
     st = sol.stats
     values = (1 + np.asarray(sol.p_active, float)) * w.ref[act_w] - 1
@@ -360,7 +361,7 @@ def _correct(loc, form, plan, r, settings, ipopt_options, t, say):
         raise SolverError(f"stage {t + 1}: the correction ({form.name}) returned non-finite parameters: "
                           f"{failure_hint('Invalid_Number_Detected')}", st.status)
     q = q0.copy()
-    q[act_w] = sol.p_active
+    q[act_w] = sol.within(bounds)
     return w.full(q, plan.p_start), sol
 
 

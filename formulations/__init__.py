@@ -103,6 +103,13 @@ class Correction:
     orthogonality_residual: float = float("nan")
     info: dict = field(default_factory=dict)
 
+    def within(self, bounds):
+        """``p_active`` kept inside the factor ``bounds`` (n_active, 2) the correction was given:
+        a solver's bound tolerance (IPOPT relaxes bounds by 1e-8) can leave a value a
+        round-off outside, e.g. a point mass a hair below 0 kg."""
+        b = np.asarray(bounds, float).reshape(-1, 2)
+        return np.clip(np.asarray(self.p_active, float), b[:, 0] - 1.0, b[:, 1] - 1.0)
+
 
 @runtime_checkable
 class Formulation(Protocol):
