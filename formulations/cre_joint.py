@@ -80,13 +80,22 @@ class JointNLP:
     """
 
     def __init__(self, pm, test, active, p_fixed, sensor_idx, ipopt_options=None, orthogonality=True,
-                 measurement="guyan", symbolic="MX", warm_start=False, hessian="analytic"):
+                 measurement="guyan", symbolic="MX", warm_start=False, hessian="mode_blocks"):
         """``measurement``: "guyan" when the norm on the measured DOFs is the Guyan
         reduction K_r of a stiffness K_c (then ||x||^2_{K_r} = min z^T K_c z over
         z with Pi z = x, written with an auxiliary field z_i per mode so that the
         KKT matrix stays sparse), or "matrix" for a given (ideally diagonal) G.
-        ``hessian``: "analytic" (default: the Lagrangian's Hessian written out
-        block by block, ``_lagrangian_hessian``) or "casadi" (CasADi's AD)."""
+        ``hessian``: "mode_blocks" (default), "analytic" or "casadi".  "analytic" is
+        the Lagrangian's exact Hessian written out block by block
+        (``_lagrangian_hessian``), "casadi" the same by CasADi's AD.  "mode_blocks"
+        is "analytic" without the orthogonality constraints' curvature between
+        modes (nu_ij M(p) in the u_i u_j blocks): the objective, the constraints
+        and their Jacobians stay exact, so IPOPT converges to the same KKT point,
+        while the KKT matrix keeps one block per mode coupled only through p and
+        the orthogonality rows.  On the footbridge (946 DOFs, 5 modes) that block
+        at every mass DOF tripled the factor (3.3 M -> 10.5 M nonzeros) and an
+        IPOPT iteration took 1.6 s instead of 0.55 s, in about as many iterations
+        (studies/results/README.md)."""
         t0 = time.perf_counter()
         self.pm = pm
         self.active = np.asarray(active, dtype=int)
@@ -145,13 +154,14 @@ class JointNLP:
         k_diag = np.asarray(Kb.diagonal()).ravel()
         rs = ca.DM(1.0 / np.where(k_diag > 0, k_diag, 1.0))
         MU = ca.mtimes(Mp, U)
-        eq = (ca.mtimes(Kp, V) - ca.mtimes(MU, ca.DM(np.diag(self.lam)))) * ca.repmat(rs, 1, q)
+        # lam_i M u_i column by column: a product with diag(lam) as a dense DM would make every
+        # mode's equilibrium structurally depend on every other mode's u (and the KKT fill 5x)
+        eq = (ca.mtimes(Kp, V) - MU * ca.repmat(ca.DM(self.lam).T, n, 1)) * ca.repmat(rs, 1, q)
         g = [ca.vec(eq), *zcons]
         self.n_orth = n_pairs if (orthogonality and q > 1) else 0
         if self.n_orth:
-            # u_i^T M(p) u_j = 0, i < j, scaled by 1/sqrt(m_ii m_jj) at the warm start.  Its Hessian
-            # couples every pair of modes at every DOF: the KKT factorization grows like
-            # (q x separator)^3, which is what the MUMPS ordering option below is chosen for
+            # u_i^T M(p) u_j = 0, i < j, scaled by 1/sqrt(m_ii m_jj) at the warm start.  Its exact
+            # Hessian couples every pair of modes at every mass DOF (left out by hessian="mode_blocks")
             g.append(ca.vertcat(*[ca.dot(U[:, i], MU[:, j]) for i in range(q) for j in range(i + 1, q)]) * ospar)
         self.rs = np.asarray(rs).ravel()
         self.gb = Blocks([("eq", (n, q))] + ([("zc", (m, q))] if zcons else [])
@@ -169,7 +179,8 @@ class JointNLP:
         opts = {"ipopt": ip, "print_time": False, "error_on_fail": False}
         self.warm_start = warm_start
         gg = ca.vertcat(*g)
-        if hessian == "analytic":
+        self.hessian = hessian
+        if hessian in ("analytic", "mode_blocks"):
             # the Lagrangian is at most bilinear: its Hessian written out block by block.  CasADi's
             # own (sparsity detection + colouring over all n q unknowns) grows like n^2 and then
             # dominates the build (see studies/results/README.md)
@@ -179,7 +190,7 @@ class JointNLP:
                 [dm_sparse(d) for d in dM] if mass_free else None, inv_j, rs, ospar,
                 Kc_m, cz if measurement == "guyan" else None, Gs if measurement == "matrix" else None)
         elif hessian != "casadi":
-            raise ValueError(f"hessian must be 'analytic' or 'casadi', got {hessian!r}")
+            raise ValueError(f"hessian must be 'mode_blocks', 'analytic' or 'casadi', got {hessian!r}")
         # a cold solver (IPOPT's own barrier start) and, for dual warm starts, a second one on the
         # same expressions (made on first use): IPOPT's options are fixed when a solver is made,
         # and a small barrier start without multipliers failed (Error_In_Step_Computation)
@@ -230,7 +241,7 @@ class JointNLP:
             B[i][q + i] = B[q + i][i] = -aK
             B[q + i][q + i] = aK
             for j in range(q):
-                if j != i and nu:
+                if j != i and nu and self.hessian == "analytic":
                     B[i][j] = nu[(i, j)] * Mp
             cu, cv = [], []
             for k in range(na):

@@ -25,16 +25,13 @@ from __future__ import annotations
 import time
 
 import numpy as np
-import scipy.linalg as sla
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
+from cre_nlp.sensitivity import nelson
 from cre_nlp.testdata import pair_modes
 
 from . import Base, Correction, Stats, with_values
 
 NAME = "eigensensitivity"
-DENSE_LIMIT = 1500
 
 
 class Formulation(Base):
@@ -90,39 +87,13 @@ class Formulation(Base):
             phi, lam = Phi[:, i], Lam[i]
             dlam = np.array([phi @ (dk @ phi) - lam * (phi @ (dm @ phi)) for dk, dm in zip(dK, dM)])
             S[i, :] = -dlam / lam_m[i]  # model enters with a minus sign in the residual
-            dphi = self._nelson(K, M, lam, phi, dK, dM, dlam)
+            dphi = nelson(K, M, lam, phi, dK, dM, dlam)
             # derivative of phi_s / |phi_s|
             n_s = ph[:, i] / nph[i]
             d = dphi[idx, :] / nph[i]
             d = d - np.outer(n_s, n_s @ d)
             S[q + i * m: q + (i + 1) * m, :] = -d
         return res, S, pr
-
-    @staticmethod
-    def _nelson(K, M, lam, phi, dK, dM, dlam):
-        """Nelson's method: dphi (n, n_par) of an M-normalised mode."""
-        n = K.shape[0]
-        k = int(np.argmax(np.abs(phi)))
-        Mphi = M @ phi
-        F = np.column_stack([-(dk @ phi) + lam * (dm @ phi) + dl * Mphi for dk, dm, dl in zip(dK, dM, dlam)])
-        F[k, :] = 0.0
-        Z = (K - lam * M).tocsr() if sp.issparse(K) else K - lam * M
-        if n <= DENSE_LIMIT:
-            Zd = Z.toarray() if sp.issparse(Z) else np.array(Z)
-            Zd[k, :] = 0.0
-            Zd[:, k] = 0.0
-            Zd[k, k] = 1.0
-            V = sla.solve(Zd, F, assume_a="sym")
-        else:
-            keep = np.ones(n)
-            keep[k] = 0.0
-            D = sp.diags(keep)
-            Z = (D @ Z @ D + sp.csc_matrix(([1.0], ([k], [k])), shape=(n, n))).tocsc()
-            Z.sort_indices()
-            V = spla.splu(Z, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                          options={"SymmetricMode": True}).solve(F)
-        c = -(Mphi @ V) - 0.5 * np.array([phi @ (dm @ phi) for dm in dM])
-        return V + np.outer(phi, c)
 
     # ------------------------------------------------------------------ solve
     def correct(self, pm, test, active, p, r=None, bounds=None, *, L=None, ipopt_options=None,

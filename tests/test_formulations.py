@@ -206,7 +206,7 @@ def test_cre_joint_analytic_hessian_equals_casadi_ad(measurement):
     p = np.zeros(pm.n_params)
     act = [pm.param_index((8, "I")), pm.param_index((8, "A")), pm.param_index((3, "A"))]
     L = localize(pm, test, r=0.1, p=p, weighting="guyan" if measurement == "guyan" else "std")
-    a = JointNLP(pm, test, act, p, L.sensor_idx, measurement=measurement)
+    a = JointNLP(pm, test, act, p, L.sensor_idx, measurement=measurement, hessian="analytic")
     b = JointNLP(pm, test, act, p, L.sensor_idx, measurement=measurement, hessian="casadi")
     rng = np.random.default_rng(0)
     args = (rng.standard_normal(a.solver.size_in(0)[0]), rng.standard_normal(a.solver.size_in(1)[0]), 0.7,
@@ -215,3 +215,36 @@ def test_cre_joint_analytic_hessian_equals_casadi_ad(measurement):
     Hb = np.triu(b.solver.get_function("nlp_hess_l")(*args).full())
     assert np.array_equal(Ha != 0, Hb != 0)
     assert np.max(np.abs(Ha - Hb)) <= 1e-12 * np.max(np.abs(Hb))
+
+
+def test_cre_joint_mode_blocks_hessian_same_solution():
+    """The default Hessian ("mode_blocks": the exact one without the orthogonality
+    curvature between modes) has no u_i u_j block, and IPOPT reaches the same KKT point
+    as with the exact Hessian: the same parameters and fields to the solver's tolerance."""
+    from conftest import L_BEAM, N_EL, RHO, SENSORS, A, E, I
+
+    from cre_nlp import Frame2D
+    from formulations.cre_joint import JointNLP
+
+    beam = Frame2D.beam(L_BEAM, N_EL, E, A, I, RHO, clamp=0)
+    test = simulate_test(beam.with_factors({(8, "I"): 2.0, (3, "A"): 0.8}), SENSORS, 5, noise=(0.01, 0.03),
+                         seed=1)
+    pm = beam.parametric()
+    p = np.zeros(pm.n_params)
+    act = [pm.param_index((8, "I")), pm.param_index((3, "A"))]
+    L = localize(pm, test, r=0.1, p=p, weighting="std")
+    sols = {}
+    for h in ("mode_blocks", "analytic"):
+        nlp = JointNLP(pm, test, act, p, L.sensor_idx, measurement="matrix", hessian=h)
+        n, q = nlp.n, nlp.q
+        H = nlp.solver.get_function("nlp_hess_l").sparsity_out(0)
+        rows, cols = (np.asarray(v) for v in H.get_triplet())
+        u = (rows < n * q) & (cols < n * q)
+        cross = np.count_nonzero(u & (rows // n != cols // n))
+        assert (cross == 0) == (h == "mode_blocks")
+        sols[h] = nlp.solve(p[act], L.U, L.V, L.um, L.G, 0.1, lb=-0.9, ub=9.0)
+        assert sols[h].stats.success
+    a, b = sols["mode_blocks"], sols["analytic"]
+    assert a.orthogonality_residual < 1e-8
+    assert np.allclose(a.p_active, b.p_active, rtol=0, atol=1e-7)
+    assert np.max(np.abs(a.U - b.U)) <= 1e-6 * np.max(np.abs(b.U))
