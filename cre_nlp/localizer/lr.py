@@ -30,7 +30,9 @@ import math
 import warnings
 
 import numpy as np
+from scipy.optimize import least_squares
 
+from ..sensitivity import derivative_matrices, mode_derivatives
 from ..testdata import PairingWarning, pair_modes
 from .working import working
 
@@ -52,17 +54,19 @@ def weights(test):
     return 1.0 / fs, 1.0 / ss
 
 
-def residual(pm_w, q, test, wts):
-    """The whitened residual of the working model ``pm_w`` at ``q`` against ``test`` (weights
-    ``wts``): frequencies, then each mode's shape residual with the model's shape scaled to the
-    measured one by weighted least squares; chi2 is its squared norm."""
+def _paired(pm_w, q, test):
+    """(modes of ``pm_w`` at q, the pairing with ``test``'s modes, the sensor rows)."""
     n_mass = int(np.count_nonzero(abs(pm_w.M0).sum(axis=0)))
     modes = pm_w.modes(min(test.n_modes + 4, n_mass, pm_w.n_dofs), p=q)
     idx = pm_w.sensor_index(test.sensors, test.source)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", PairingWarning)
         pr = pair_modes(test.shapes, modes.phi[idx, :], warn=False)
-    f, phi = modes.freq[pr.fe], modes.phi[np.ix_(idx, pr.fe)]
+    return modes, pr, idx
+
+
+def _whitened(f, phi, test, wts):
+    """The whitened residual of model frequencies ``f`` and sensor shapes ``phi`` (paired)."""
     wf, ws = wts
     out = [(f - test.freq) * wf]
     for i in range(test.n_modes):
@@ -72,6 +76,42 @@ def residual(pm_w, q, test, wts):
         out.append(w * (y - a * m))
     r = np.concatenate(out)
     return r if np.all(np.isfinite(r)) else np.full_like(r, np.inf)
+
+
+def residual(pm_w, q, test, wts):
+    """The whitened residual of the working model ``pm_w`` at ``q`` against ``test`` (weights
+    ``wts``): frequencies, then each mode's shape residual with the model's shape scaled to the
+    measured one by weighted least squares; chi2 is its squared norm."""
+    modes, pr, idx = _paired(pm_w, q, test)
+    return _whitened(modes.freq[pr.fe], modes.phi[np.ix_(idx, pr.fe)], test, wts)
+
+
+def residual_jacobian(pm_w, q, test, wts, act):
+    """(residual, its Jacobian in q[act]) of ``residual``, from the modes' exact derivatives
+    (``cre_nlp.sensitivity``: dlam from the Rayleigh quotient, dphi by Nelson's method), the
+    pairing held and the shape scale's own derivative included.  A Jacobian that is not
+    finite (near-repeated modes) is None."""
+    modes, pr, idx = _paired(pm_w, q, test)
+    f, phi = modes.freq[pr.fe], modes.phi[np.ix_(idx, pr.fe)]
+    r = _whitened(f, phi, test, wts)
+    if not np.all(np.isfinite(r)):
+        return r, None
+    K, M = pm_w.K(q), pm_w.M(q)
+    dK, dM = derivative_matrices(pm_w, act)
+    wf, ws = wts
+    nq, m = test.n_modes, len(idx)
+    J = np.empty((r.size, len(act)))
+    for i in range(nq):
+        k = pr.fe[i]
+        dlam, dphi = mode_derivatives(K, M, modes.lam[k], modes.phi[:, k], dK, dM)
+        J[i] = wf[i] * dlam / (2.0 * (2.0 * np.pi) ** 2 * f[i])
+        mi, y, w = phi[:, i], test.shapes[:, i], ws[:, i]
+        dm = dphi[idx]
+        den = float(np.sum((w * mi) ** 2))
+        a = float(np.sum(w * w * mi * y)) / den if den > 0 else 0.0
+        da = ((w * w * y) @ dm - 2.0 * a * ((w * w * mi) @ dm)) / den if den > 0 else np.zeros(len(act))
+        J[nq + i * m: nq + (i + 1) * m] = -w[:, None] * (np.outer(mi, da) + a * dm)
+    return r, (J if np.all(np.isfinite(J)) else None)
 
 
 def residual_at(pm, test, p, active, refs, wts):
@@ -121,74 +161,95 @@ def statistics(pm, test, p, scores, wts, top=TOP):
     return float(r0 @ r0), (max(lrs) if lrs else 0.0)
 
 
-#: Levenberg-Marquardt iterations of ``refine`` at most, and its relative chi2 tolerance
-REFINE_ITERATIONS = 20
+#: the most residual evaluations of one fit of ``refine``, and its relative tolerances
+REFINE_EVALUATIONS = 200
 REFINE_TOL = 1e-10
 
 
 def refine(pm, test, p, active, refs, wts, bounds):
     """The maximum-likelihood values of the free parameters ``active`` under the stated noise,
-    from the CRE correction's p: Levenberg-Marquardt on the whitened residual (finite-difference
-    Jacobian in the working model's parameters, factor bounds ``bounds`` kept).  Returns
-    (p, chi2 before, chi2 after).  The CRE localizes and gives the start; the statistical
-    estimate is the one the modal data and their std support best, whose std is the
-    Cramer-Rao bound (``uncertainty.crb``).  When the fit from the CRE's start ends above the
-    model with the free factors at their nominal values (the CRE's optimum can lie in another
-    basin of the chi2 -- real data whose shapes dominate the CRE), the fit from there is
-    taken if it ends lower: a maximum-likelihood fit never ends worse than the nominal model."""
+    from the CRE correction's p: a bounded least-squares fit of the whitened residual (scipy's
+    trust-region reflective method, exact Jacobian from the modes' derivatives, factor bounds
+    ``bounds`` kept).  Returns (p, chi2 before, chi2 after).  The CRE localizes and gives the
+    start; the statistical estimate is the one the modal data and their std support best, whose
+    std is the Cramer-Rao bound (``uncertainty.crb``).  When the fit from the CRE's start ends
+    above the model with the free factors at their nominal values (the CRE's optimum can lie in
+    another basin of the chi2 -- real data whose shapes dominate the CRE), the fit from there
+    is taken if it ends lower: a maximum-likelihood fit never ends worse than the nominal model."""
     w = working(pm, active, refs)
     act = np.asarray(w.indices(active), dtype=np.int64)
     lo, hi = np.asarray(w.bounds(bounds), float)[act].T
     q0 = np.array(w.p(p), float)
-
-    def res(qq):
-        return residual(w.model, qq, test, wts)
-
-    r0 = res(q0)
+    r0 = residual(w.model, q0, test, wts)
     c0 = float(r0 @ r0)
     if not np.isfinite(c0) or act.size == 0:
         return np.array(p, float), c0, c0
-    q, c = _levenberg_marquardt(res, q0, r0, act, lo, hi)
+    q, c = _fit(w.model, test, wts, q0, c0, act, lo, hi)
     factor = np.array([pm.parameters[j].hyp.is_factor for j in active], dtype=bool)
     if factor.any():
         qn = q.copy()
         qn[act[factor]] = np.clip(1.0, lo[factor], hi[factor]) - 1.0
-        rn = res(qn)
+        rn = residual(w.model, qn, test, wts)
         cn = float(rn @ rn)
         if np.isfinite(cn) and cn < c:
-            qb, cb = _levenberg_marquardt(res, qn, rn, act, lo, hi)
+            qb, cb = _fit(w.model, test, wts, qn, cn, act, lo, hi)
             if cb < c:
                 q, c = qb, cb
     return w.full(q, p), c0, c
 
 
-def _levenberg_marquardt(res, q, r, act, lo, hi):
-    """(q, chi2) of Levenberg-Marquardt on ``res`` in the components ``act`` from ``q``
-    (residual ``r`` there), factors kept in [lo, hi]."""
-    c = float(r @ r)
-    mu = 1e-3
-    done = False
-    for _ in range(REFINE_ITERATIONS):
-        J = np.empty((r.size, act.size))
-        for k, j in enumerate(act):
-            h = 1e-6 * max(1.0, abs(1.0 + q[j]))
-            qq = q.copy()
-            qq[j] += h
-            J[:, k] = (res(qq) - r) / h
-        g, H = J.T @ r, J.T @ J
-        improved = False
-        for _ in range(8):
-            step = np.linalg.solve(H + mu * np.diag(np.diag(H) + 1e-12), -g)
-            qt = q.copy()
-            qt[act] = np.clip(1.0 + q[act] + step, lo, hi) - 1.0
-            rt = res(qt)
-            ct = float(rt @ rt)
-            if np.isfinite(ct) and ct < c:
-                improved, mu = True, max(mu / 3.0, 1e-9)
-                done = c - ct <= REFINE_TOL * max(c, 1.0)
-                q, r, c = qt, rt, ct
-                break
-            mu *= 4.0
-        if not improved or done:
-            break
+def _fit(pm_w, test, wts, q, c, act, lo, hi):
+    """(q, chi2) of the bounded least-squares fit of the whitened residual of ``pm_w`` in the
+    components ``act`` from ``q`` (chi2 ``c`` there), factors 1 + q kept in [lo, hi]; never
+    worse than the start."""
+    free = lo < hi
+    if not free.any():
+        return q, c
+    idx, lo_f, hi_f = act[free], lo[free], hi[free]
+    last = {}
+
+    def at(x):
+        qq = q.copy()
+        qq[idx] = x - 1.0
+        return qq
+
+    def fun(x):
+        key = x.tobytes()
+        if key not in last:
+            last.clear()
+            last[key] = (residual(pm_w, at(x), test, wts), None)
+        return last[key][0]
+
+    def jac(x):
+        key = x.tobytes()
+        r, J = last.get(key, (None, None))
+        if J is None:
+            r, J = residual_jacobian(pm_w, at(x), test, wts, idx)
+            if J is None:  # near-repeated modes: central differences
+                J = _fd_jacobian(lambda z: residual(pm_w, at(z), test, wts), x, lo_f, hi_f)
+            last.clear()
+            last[key] = (r, J)
+        return J
+
+    x0 = np.clip(1.0 + q[idx], lo_f, hi_f)
+    if not np.all(np.isfinite(fun(x0))):
+        return q, c
+    sol = least_squares(fun, x0, jac=jac, bounds=(lo_f, hi_f), method="trf", x_scale=1.0, ftol=REFINE_TOL,
+                        xtol=REFINE_TOL, gtol=REFINE_TOL, max_nfev=REFINE_EVALUATIONS)
+    r = fun(sol.x)
+    cs = float(r @ r)
+    if np.isfinite(cs) and cs < c:
+        return at(sol.x), cs
     return q, c
+
+
+def _fd_jacobian(fun, x, lo, hi):
+    """Central-difference Jacobian of ``fun`` at x (one-sided at a bound)."""
+    cols = []
+    for k in range(len(x)):
+        h = 1e-6 * max(1.0, abs(x[k]))
+        xp, xm = x.copy(), x.copy()
+        xp[k] = min(x[k] + h, hi[k])
+        xm[k] = max(x[k] - h, lo[k])
+        cols.append((fun(xp) - fun(xm)) / (xp[k] - xm[k]))
+    return np.array(cols).T
