@@ -68,6 +68,7 @@ class Localizer:
     def __init__(self, pm, test, settings, formulation):
         self.pm, self.test, self.settings, self.form = pm, test, settings, formulation
         self.gate = None  # rule "level": (NoiseFloor, the test with its std, lr.weights) once drawn
+        self._last_scores = None  # (L, key, scores) of the last ``score``
         self.selection = resolve_selection(settings.selection, pm, formulation, test)
         if formulation.own_localization and (self.selection != "greedy" or any(p.hyp.is_spring for p in pm.parameters)):
             raise InputError(f"formulation {formulation.name!r} localizes in its own basis: it runs with the greedy "
@@ -86,11 +87,19 @@ class Localizer:
         return localize(w.model, self.test, r=r, p=w.p(p), sensor_idx=idx, G=G, weighting=self.settings.weighting)
 
     def score(self, L, p, active, refs):
-        """Every candidate scored by the CRE it removes if freed alone, best first."""
+        """Every candidate scored by the CRE it removes if freed alone, best first (the last
+        scores are kept: rule "level" scores stage 1 before its draws, and the stage again)."""
+        key = (np.asarray(p, float).tobytes(), tuple(active), tuple(sorted(refs.items())))
+        last = self._last_scores
+        if last is not None and last[0] is L and last[1] == key:
+            return last[2]
         if self.form.own_localization:
             w = self.working(active, refs)
-            return self.form.score(w.model, self.test, L, w.p(p), w.indices(active), self.settings)
-        return score_candidates(self.pm, self.test, L, p, active, refs, self.settings)
+            scores = self.form.score(w.model, self.test, L, w.p(p), w.indices(active), self.settings)
+        else:
+            scores = score_candidates(self.pm, self.test, L, p, active, refs, self.settings)
+        self._last_scores = (L, key, scores)
+        return scores
 
     # ------------------------------------------------------------ one stage
     def plan(self, L, p, active, refs, need, eps_tol, say):

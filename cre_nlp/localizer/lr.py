@@ -86,18 +86,19 @@ def residual(pm_w, q, test, wts):
     return _whitened(modes.freq[pr.fe], modes.phi[np.ix_(idx, pr.fe)], test, wts)
 
 
-def residual_jacobian(pm_w, q, test, wts, act):
+def residual_jacobian(pm_w, q, test, wts, act, paired=None):
     """(residual, its Jacobian in q[act]) of ``residual``, from the modes' exact derivatives
     (``cre_nlp.sensitivity``: dlam from the Rayleigh quotient, dphi by Nelson's method), the
     pairing held and the shape scale's own derivative included.  A Jacobian that is not
-    finite (near-repeated modes) is None."""
-    modes, pr, idx = _paired(pm_w, q, test)
+    finite (near-repeated modes) is None.  ``paired``: ``_paired(pm_w, q, test)`` if known."""
+    modes, pr, idx = paired or _paired(pm_w, q, test)
     f, phi = modes.freq[pr.fe], modes.phi[np.ix_(idx, pr.fe)]
     r = _whitened(f, phi, test, wts)
     if not np.all(np.isfinite(r)):
         return r, None
     K, M = pm_w.K(q), pm_w.M(q)
-    dK, dM = derivative_matrices(pm_w, act)
+    act = tuple(int(j) for j in act)
+    dK, dM = pm_w.memo(("derivative_matrices", act), lambda: derivative_matrices(pm_w, act))
     wf, ws = wts
     nq, m = test.n_modes, len(idx)
     J = np.empty((r.size, len(act)))
@@ -217,18 +218,20 @@ def _fit(pm_w, test, wts, q, c, act, lo, hi):
         key = x.tobytes()
         if key not in last:
             last.clear()
-            last[key] = (residual(pm_w, at(x), test, wts), None)
+            paired = _paired(pm_w, at(x), test)
+            modes, pr, sidx = paired
+            last[key] = (_whitened(modes.freq[pr.fe], modes.phi[np.ix_(sidx, pr.fe)], test, wts), paired, None)
         return last[key][0]
 
     def jac(x):
+        fun(x)
         key = x.tobytes()
-        r, J = last.get(key, (None, None))
+        r, paired, J = last[key]
         if J is None:
-            r, J = residual_jacobian(pm_w, at(x), test, wts, idx)
+            r, J = residual_jacobian(pm_w, at(x), test, wts, idx, paired)
             if J is None:  # near-repeated modes: central differences
                 J = _fd_jacobian(lambda z: residual(pm_w, at(z), test, wts), x, lo_f, hi_f)
-            last.clear()
-            last[key] = (r, J)
+            last[key] = (r, paired, J)
         return J
 
     x0 = np.clip(1.0 + q[idx], lo_f, hi_f)
