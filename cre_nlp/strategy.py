@@ -25,6 +25,7 @@ fails (solver status, non-finite values) raises ``SolverError``.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -34,8 +35,8 @@ import numpy as np
 from .errors import InputError, SolverError
 from .localize import check_r, measurement_norm
 from .localizer import SELECTIONS, Localizer
-from .localizer.lr import refine, weights
 from .localizer.lr import statistics as lr_statistics
+from .localizer.lr import weights
 from .localizer.noise import LEVEL, NoiseFloor, draws_for, with_relative_std
 from .testdata import (
     PairingWarning,
@@ -304,15 +305,27 @@ def _prebuild(form, w0, test, settings, ipopt_options):
     return lambda: form.prepare(w0.model, test, weighting, ipopt_options)
 
 
+def _then(first, second):
+    """``first()`` (if any), then ``second()``."""
+    def both():
+        if first is not None:
+            first()
+        second()
+    return both
+
+
 def _noise_floor(loc, pm, test, settings, say, meanwhile=None, scores=None):
     """The noise floor on the nominal model (stated std, or the assumed one), or None.
-    ``scores``: the test's stage-1 candidates, for rule "level" (``localizer.lr``)."""
+    ``scores``: a function giving the test's stage-1 candidates, for rule "level"
+    (``localizer.lr``)."""
     floor_test, stated = test, "stated"
     if test.freq_std is None and test.shape_std is None and settings.assumed_noise and any(settings.assumed_noise):
         floor_test, stated = with_relative_std(test, *settings.assumed_noise), "assumed"
     data, wts = None, weights(floor_test)
     if scores is not None and wts is not None:
-        data = lr_statistics(pm, floor_test, np.zeros(pm.n_params), scores, wts)
+        # the test's own statistics (its stage-1 scores first), made while the first draws run
+        data = functools.cache(lambda: lr_statistics(pm, floor_test, np.zeros(pm.n_params), scores(), wts))
+        meanwhile = _then(meanwhile, data)
     weighting = settings.weighting
     if weighting == "auto":
         weighting = "std" if test.shape_std is not None else "guyan"
@@ -324,9 +337,10 @@ def _noise_floor(loc, pm, test, settings, say, meanwhile=None, scores=None):
                             data=data)
     if floor is not None and floor.rule == "level":
         loc.gate = (floor, floor_test, wts)
+        chi2, lr = data()
         say(f"noise test at level {settings.level:g} ({len(floor.eps_draws)} of at most {settings.noise_floor_draws} "
-            f"draws of the {stated} noise on the nominal model): the model's chi2 = {data[0]:.4g}, p = "
-            f"{floor.p_model:.3g}; the best candidates' likelihood ratio {data[1]:.4g}, p = {floor.p_lr(data[1]):.3g}")
+            f"draws of the {stated} noise on the nominal model): the model's chi2 = {chi2:.4g}, p = "
+            f"{floor.p_model:.3g}; the best candidates' likelihood ratio {lr:.4g}, p = {floor.p_lr(lr):.3g}")
     elif floor is not None:
         say(f"noise floor ({settings.noise_floor_draws} draws of the {stated} noise on the nominal model): "
             f"eps^q = {floor.eps:.3g}; the best single parameter removes up to {100 * floor.removal:.1f}% "
@@ -539,13 +553,16 @@ def update(model, test, strategy=None, candidates=None, progress=None, ipopt_opt
         sc = None
         if settings.floor_rule == "level":  # the test's own statistics at stage 1, for the sequential draws
             run.ahead = loc.localize(run.p, (), {}, settings.r_at(0))
-            sc = loc.score(run.ahead, run.p, (), {})
+            ahead = run.ahead
+
+            def sc():
+                return loc.score(ahead, run.p, (), {})
         floor = _noise_floor(loc, pm, test, settings, say, meanwhile=_prebuild(form, w0, test, settings,
                                                                              ipopt_options), scores=sc)
         need = settings.min_gain if floor is None else max(settings.min_gain, floor.removal)
         stop = _stages(loc, form, run, need, ipopt_options, n_fe, say, floor)
         if loc.gate is not None and run.active:  # rule "level": the estimate the stated noise supports best
-            run.p, c0, c1 = refine(pm, loc.gate[1], run.p, run.active, run.refs, loc.gate[2], settings.bounds)
+            run.p, c0, c1 = loc.ml_fit(run.p, run.active, run.refs)
             run.ahead = None
             say(f"maximum-likelihood refinement under the stated noise: chi2 {c0:.4g} -> {c1:.4g}; "
                 + ", ".join(f"{pm.parameters[j].key}: {_value_text(pm.parameters[j], 1 + run.p[j])}"

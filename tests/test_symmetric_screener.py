@@ -96,7 +96,12 @@ def test_agrees_with_screener(model, measured, p):
     for j in range(model.n_params):
         assert sym.objective(j, DELTAS) == pytest.approx(lib.objective(j, DELTAS), rel=1e-8), j
         for bounds in ((0.05, 10.0), (0.5, 1.5)):
-            assert sym.best(j, bounds) == pytest.approx(lib.best(j, bounds), rel=1e-8), (j, bounds)
+            # the same search on objectives equal to 1e-8: Brent's path may part at round-off, so
+            # the best factors agree to the search's resolution on log(factor) (SEARCH_XTOL) and the
+            # shares, flat at the minimum, far closer
+            (rs, fs), (rl, fl) = sym.best(j, bounds), lib.best(j, bounds)
+            assert rs == pytest.approx(rl, rel=1e-6, abs=1e-12), (j, bounds)
+            assert fs == pytest.approx(fl, rel=5 * scoring.SEARCH_XTOL), (j, bounds)
     # and a direct solve of the KKT systems with p_j changed
     for j in (1, 4, 5, 6, 7):
         for d in (-0.25, 0.8):
@@ -171,9 +176,9 @@ def test_search_1d_finds_the_minimum_and_skips_breakdowns():
         return np.where(np.isclose(f, 0.05), np.inf, np.where(f > 9.0, -1.0, vals))
 
     base = float(objective(np.zeros(1))[0])
-    got = scoring.search_1d(objective, base, f0, (0.05, 10.0), 5, 13)
-    assert got[1] == pytest.approx(target, rel=2e-3)
-    assert got[0] == pytest.approx((base - 1.0) / base, rel=1e-5)
+    got = scoring.search_1d(objective, base, f0, (0.05, 10.0), 13)
+    assert got[1] == pytest.approx(target, rel=1e-4)
+    assert got[0] == pytest.approx((base - 1.0) / base, rel=1e-8)
 
 
 # --------------------------------------------------------------------------- footbridge

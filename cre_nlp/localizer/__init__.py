@@ -21,7 +21,7 @@ import numpy as np
 from ..errors import InputError
 from ..localize import localize
 from .greedy import greedy_picks, score_candidates
-from .lr import candidate_lr, refine, weights, with_candidate
+from .lr import candidate_lr, refine, residual_at, weights, with_candidate
 from .lr import statistics as lr_statistics
 from .noise import NoiseFloor, decisive, has_std, map_draws, null_draws, upper
 from .sparse import sparse_stage
@@ -69,6 +69,7 @@ class Localizer:
         self.pm, self.test, self.settings, self.form = pm, test, settings, formulation
         self.gate = None  # rule "level": (NoiseFloor, the test with its std, lr.weights) once drawn
         self._last_scores = None  # (L, key, scores) of the last ``score``
+        self._fits = {}  # rule "level": the maximum-likelihood fit of each set of free parameters
         self.selection = resolve_selection(settings.selection, pm, formulation, test)
         if formulation.own_localization and (self.selection != "greedy" or any(p.hyp.is_spring for p in pm.parameters)):
             raise InputError(f"formulation {formulation.name!r} localizes in its own basis: it runs with the greedy "
@@ -139,9 +140,6 @@ class Localizer:
         floor, test, wts = self.gate
         threshold = floor.lr_threshold
 
-        bounds = self.settings.bounds
-        bases = {}
-
         def gate(s, p, active, refs):
             if not active:  # the first stage: the ratio along the candidate's direction, as in the draws
                 lr = candidate_lr(self.pm, test, p, active, refs, s, wts)
@@ -149,15 +147,26 @@ class Localizer:
             # later: the nested likelihood ratio, both sides at their maximum-likelihood values from
             # the CRE's -- the CRE estimate of the parameters so far may be biased beyond the noise,
             # and a candidate that only takes that bias up is no finding
-            key = (np.asarray(p, float).tobytes(), tuple(active), tuple(sorted(refs.items())))
-            if key not in bases:
-                bases[key] = refine(self.pm, test, p, active, refs, wts, bounds)
-            p_b, _, c_b = bases[key]
+            p_b, _, c_b = self.ml_fit(p, active, refs)
             q, on, refs2 = with_candidate(self.pm, p_b, active, refs, s)
-            lr = c_b - refine(self.pm, test, q, on, refs2, wts, bounds)[2]
+            lr = c_b - self.ml_fit(q, on, refs2)[2]
             return lr, bool(lr > threshold)
 
         return gate
+
+    def ml_fit(self, p, active, refs):
+        """(p, chi2 at p, chi2 at the fit): the maximum-likelihood fit of the free parameters
+        ``active`` under the stated noise of rule "level" (``lr.refine`` from p), made once per
+        set of free parameters: the set a stage's nested ratio fits with its candidate is the
+        next stage's base, and the last one is the final refinement."""
+        _, test, wts = self.gate
+        key = (tuple(sorted(int(j) for j in active)), tuple(sorted(refs.items())))
+        fit = self._fits.get(key)
+        if fit is None:
+            fit = self._fits[key] = refine(self.pm, test, p, active, refs, wts, self.settings.bounds)
+            return fit
+        r = residual_at(self.pm, test, p, active, refs, wts)
+        return fit[0], float(r @ r), fit[2]
 
     # ------------------------------------------------------------ the noise floor
     def noise_floor(self, test, p, r, G=None, weighting=None, meanwhile=None, data=None):
@@ -169,7 +178,9 @@ class Localizer:
         Rule "level": ``noise_floor_draws`` is the most drawn; with ``data`` = (chi2 of the
         model, largest likelihood ratio of its best candidates; ``lr.statistics``) of the
         test itself, the draws stop as soon as each test is decided (sequential Monte
-        Carlo test, ``_sequential``): a few draws for data within the noise."""
+        Carlo test, ``_sequential``): a few draws for data within the noise.  ``data`` may
+        be a function that returns them (the ``meanwhile`` work computes them while the
+        first draws run)."""
         settings = self.settings
         if not has_std(test) or settings.noise_floor_draws < 1:
             return None
@@ -199,14 +210,13 @@ class Localizer:
                           removal_draws=tuple(rem), rule=rule,
                           level=settings.level if level else None, planned=n,
                           chi2_draws=tuple(o[2] for o in out), lr_draws=tuple(o[3] for o in out),
-                          data=tuple(data) if level and data is not None else None)
+                          data=tuple(data() if callable(data) else data) if level and data is not None else None)
 
     def _sequential(self, one, draws, n, data, meanwhile):
         """The draws of ``one`` in growing batches until each test of rule "level" is decided:
         it cannot reject any more (a test at alpha with n draws rejects only if fewer than
         floor(alpha (n + 1)) draws reach the data's statistic), or it rejects beyond doubt
         (``noise.decisive``)."""
-        chi2_data, lr_data = data
         alpha = 0.5 * self.settings.level
         allowed = int(np.floor(alpha * (n + 1) + 1e-9))
         out, batch = [], 8
@@ -216,6 +226,7 @@ class Localizer:
                 break
             out += map_draws(one, take, meanwhile=meanwhile)
             meanwhile, batch = None, 2 * batch
+            chi2_data, lr_data = data() if callable(data) else data
             chi2 = [o[2] for o in out]
             lrs = [o[3] for o in out]
             done_model = sum(c >= chi2_data for c in chi2) >= allowed or decisive(chi2_data, chi2, alpha)

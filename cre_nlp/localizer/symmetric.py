@@ -394,7 +394,6 @@ class SymmetricScreener:
                 total += self._energy(i, self._F(i, deltas, dec))
         return total
 
-    def best(self, j, bounds=(0.05, 10.0), levels=5, points=13):
+    def best(self, j, bounds=(0.05, 10.0), points=13):
         """(share of the CRE removed, best factor) when p_j alone is freed."""
-        return search_1d(lambda d: self.objective(j, d), float(self.base.sum()), 1.0 + self.p[j],
-                         bounds, levels, points)
+        return search_1d(lambda d: self.objective(j, d), float(self.base.sum()), 1.0 + self.p[j], bounds, points)
