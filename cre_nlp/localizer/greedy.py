@@ -14,11 +14,13 @@ not taken as well.
 """
 from __future__ import annotations
 
+import multiprocessing
 from dataclasses import replace
 
 import numpy as np
 
 from .lr import TOP
+from .noise import map_draws, workers
 from .scoring import Screener, SpringScorer, ZoneMap, shortlist
 from .symmetric import SymmetricScreener
 from .working import working
@@ -55,13 +57,38 @@ def score_candidates(pm, test, L, p, active, refs, settings):
     scorer.prepare(cand)
     fb = w.bounds(settings.bounds)
     scores = []
-    for k in cand:
-        rem, fac = scorer.best(k, tuple(fb[k]))
+    for k, (rem, fac) in zip(cand, _best_of_each(wm, scorer, cand, fb)):
         s = zones.record(wm, k, rem, fac)
         scores.append(replace(s, index=int(w.keep_p[k]), factor_alone=float(fac * w.ref[k])))
     scores += _score_rigid_springs(pm, test, L, p, active, refs, settings, w)
     scores.sort(key=lambda s: -s.removal)
     return scores
+
+
+#: a model with at least this many DOFs and candidates has its candidates scored on all cores
+PARALLEL_DOFS, PARALLEL_CANDIDATES = 500, 8
+
+
+def _best_of_each(pm_w, scorer, cand, fb):
+    """``scorer.best`` of every candidate, in order.  On a large model they are shared among
+    the cores (``noise.map_draws``: forked processes that inherit the scorer; the same numbers
+    as in one process), largest candidates first to the least loaded core; not from a process
+    that is itself one of those workers (a noise draw)."""
+    n = min(workers(), len(cand))
+    if (n < 2 or pm_w.n_dofs < PARALLEL_DOFS or len(cand) < PARALLEL_CANDIDATES
+            or multiprocessing.current_process().daemon):
+        return [scorer.best(k, tuple(fb[k])) for k in cand]
+    t = pm_w.triplets("K")
+    pairs = np.unique(t.owner.astype(np.int64) * pm_w.n_dofs + t.rows)  # (candidate, DOF) once each
+    size = np.bincount(pairs // pm_w.n_dofs, minlength=pm_w.n_params)[cand].astype(float)  # its DOFs
+    chunks, load = [[] for _ in range(n)], np.zeros(n)
+    for i in np.argsort(-size, kind="stable"):
+        c = int(np.argmin(load))
+        chunks[c].append(cand[i])
+        load[c] += size[i] ** 3  # the decomposition's cost grows like the candidate's rank cubed
+    parts = map_draws(lambda chunk: [scorer.best(k, tuple(fb[k])) for k in chunk], [c for c in chunks if c])
+    best = {k: b for chunk, part in zip([c for c in chunks if c], parts) for k, b in zip(chunk, part)}
+    return [best[k] for k in cand]
 
 
 def _score_rigid_springs(pm, test, L, p, active, refs, settings, w):
