@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sp
@@ -389,15 +390,22 @@ class Frame2D:
         np.add.at(d, edofs.reshape(-1), np.einsum("eii->ei", ka + kb).reshape(-1))
         return {lab: d[i] for lab, i in index.items()}
 
+    @cached_property
+    def _element_rows(self):
+        """({element id: row}, element lengths), computed once per model (derived data)."""
+        return {e.id: k for k, e in enumerate(self.elements)}, self.element_geometry()[0]
+
     def hinge_stiffness(self, node, element, dof="rz"):
         """The element's own rotational stiffness 4 EI/L at its end at ``node`` (N m/rad): what
         a rigid hinge spring there is scaled by."""
-        k = [e.id for e in self.elements].index(element)
+        rows, lengths = self._element_rows
+        if element not in rows:
+            raise InputError(f"{self.source}: hinge_stiffness: unknown element {element}")
+        k = rows[element]
         e = self.elements[k]
-        L = self.element_geometry()[0][k]
         if node not in e.nodes or dof != "rz":
             raise InputError(f"{self.source}: element {element} has no end rotation {dof!r} at node {node}")
-        return 4.0 * e.E * e.I / L
+        return 4.0 * e.E * e.I / lengths[k]
 
     def mass_scale(self):
         """Reference mass (kg) of a point-mass parameter: 5 % of the structure's mass."""
