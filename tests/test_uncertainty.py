@@ -151,3 +151,37 @@ def test_update_names_the_modes_its_stop_leaves_beyond_the_stated_std(tmp_path, 
         assert main(["update", str(tmp_path / "m.json"), str(tmp_path / "t.json"), "--quiet", *bad]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and bad[0] in err[0]
+
+
+def test_residual_jacobian_is_the_derivative_and_refine_reaches_the_minimum():
+    """The exact Jacobian of the whitened residual (Rayleigh quotient and Nelson's method,
+    the shape scale profiled) against central differences, with a stiffness and a mass
+    parameter free; and the maximum-likelihood fit ends where the chi2's gradient vanishes
+    (projected on the bounds) with the hidden factor close to its value."""
+    from cre_nlp.localizer import lr
+
+    beam = cantilever()
+    pm = beam.parametric()
+    test = simulate_test(beam.with_factors({(8, "I"): 2.0}), CANTILEVER_SENSORS, 5, noise=MODERATE_NOISE, seed=4)
+    wts = lr.weights(test)
+    act = [pm.param_index((8, "I")), pm.param_index((3, "A")), pm.param_index((12, "I"))]
+    q = np.zeros(pm.n_params)
+    q[act] = [0.6, -0.1, 0.05]
+    r, J = lr.residual_jacobian(pm, q, test, wts, act)
+    assert np.array_equal(r, lr.residual(pm, q, test, wts))
+    for c, j in enumerate(act):
+        h = 1e-5
+        qp, qm = q.copy(), q.copy()
+        qp[j] += h
+        qm[j] -= h
+        fd = (lr.residual(pm, qp, test, wts) - lr.residual(pm, qm, test, wts)) / (2 * h)
+        # central differences of an eigen-solution to 1e-12: error O(h^2) + 1e-12 / h
+        assert np.max(np.abs(J[:, c] - fd)) <= 1e-5 * np.max(np.abs(fd)), j
+    i8 = pm.param_index((8, "I"))
+    p, c0, c1 = lr.refine(pm, test, np.zeros(pm.n_params), (i8,), {}, wts, (0.05, 10.0))
+    assert c1 < c0
+    r1, J1 = lr.residual_jacobian(pm, p, test, wts, [i8])
+    assert float(r1 @ r1) == pytest.approx(c1, rel=1e-12)
+    assert abs(float(J1[:, 0] @ r1)) <= 1e-6 * np.linalg.norm(J1[:, 0]) * np.linalg.norm(r1)  # stationary
+    # within 3 Cramer-Rao stds of these data (about 0.14 for I_8 alone at 0.5 % / 3 %)
+    assert 1 + p[i8] == pytest.approx(2.0, abs=0.45)
