@@ -553,10 +553,10 @@ def update(model, test, strategy=None, candidates=None, progress=None, ipopt_opt
         sc = None
         if settings.floor_rule == "level":  # the test's own statistics at stage 1, for the sequential draws
             run.ahead = loc.localize(run.p, (), {}, settings.r_at(0))
-            ahead = run.ahead
+            ahead, p0 = run.ahead, run.p.copy()
 
             def sc():
-                return loc.score(ahead, run.p, (), {})
+                return loc.score(ahead, p0, (), {})
         floor = _noise_floor(loc, pm, test, settings, say, meanwhile=_prebuild(form, w0, test, settings,
                                                                              ipopt_options), scores=sc)
         need = settings.min_gain if floor is None else max(settings.min_gain, floor.removal)
