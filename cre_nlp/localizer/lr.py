@@ -65,15 +65,20 @@ def _paired(pm_w, q, test):
     return modes, pr, idx
 
 
+def _shape_scale(m, y, w):
+    """(den, a): the weighted least-squares scale a of model shape m onto measured y (weights
+    w), and its denominator sum (w m)^2 (a = 0 when it is 0)."""
+    den = float(np.sum((w * m) ** 2))
+    return den, (float(np.sum(w * w * m * y)) / den if den > 0 else 0.0)
+
+
 def _whitened(f, phi, test, wts):
     """The whitened residual of model frequencies ``f`` and sensor shapes ``phi`` (paired)."""
     wf, ws = wts
     out = [(f - test.freq) * wf]
     for i in range(test.n_modes):
         m, y, w = phi[:, i], test.shapes[:, i], ws[:, i]
-        den = float(np.sum((w * m) ** 2))
-        a = float(np.sum(w * w * m * y)) / den if den > 0 else 0.0
-        out.append(w * (y - a * m))
+        out.append(w * (y - _shape_scale(m, y, w)[1] * m))
     r = np.concatenate(out)
     return r if np.all(np.isfinite(r)) else np.full_like(r, np.inf)
 
@@ -108,8 +113,7 @@ def residual_jacobian(pm_w, q, test, wts, act, paired=None):
         J[i] = wf[i] * dlam / (2.0 * (2.0 * np.pi) ** 2 * f[i])
         mi, y, w = phi[:, i], test.shapes[:, i], ws[:, i]
         dm = dphi[idx]
-        den = float(np.sum((w * mi) ** 2))
-        a = float(np.sum(w * w * mi * y)) / den if den > 0 else 0.0
+        den, a = _shape_scale(mi, y, w)
         da = ((w * w * y) @ dm - 2.0 * a * ((w * w * mi) @ dm)) / den if den > 0 else np.zeros(len(act))
         J[nq + i * m: nq + (i + 1) * m] = -w[:, None] * (np.outer(mi, da) + a * dm)
     return r, (J if np.all(np.isfinite(J)) else None)
