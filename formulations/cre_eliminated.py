@@ -30,6 +30,11 @@ from . import Base, Correction, Stats, stage_localization, with_values
 NAME = "cre_eliminated"
 
 
+#: a projected gradient this small (objective scaled to the stage's CRE) is a minimum where
+#: L-BFGS-B's line search fails on rounding (on the cantilever with noise: 5e-12)
+ROUNDING_SLOPE = 1e-9
+
+
 class Formulation(Base):
     name = NAME
 
@@ -78,8 +83,12 @@ class Formulation(Base):
         b = np.asarray(bounds, float).reshape(len(active), 2) - 1.0
         res = minimize(fs, p[active], jac=True, method=self.method, bounds=list(map(tuple, b)),
                        options={"maxiter": self.max_iter, "gtol": self.gtol, "ftol": self.ftol, "maxls": 40})
-        # L-BFGS-B stops on a relative reduction test ("ABNORMAL" near round-off is success too)
-        ok = bool(res.success) or (res.fun < 1e-10 and np.all(np.isfinite(res.x)))
+        # L-BFGS-B stops on a relative reduction test; its line search fails ("ABNORMAL") where
+        # rounding hides any decrease: a success too when the objective is at round-off or the
+        # projected gradient (of the objective scaled to the stage's CRE) is below ROUNDING_SLOPE
+        x, jac = np.asarray(res.x, float), np.asarray(res.jac, float)
+        pg = np.where(((x <= b[:, 0]) & (jac > 0)) | ((x >= b[:, 1]) & (jac < 0)), 0.0, jac)
+        ok = bool(res.success) or bool(np.all(np.isfinite(x)) and (res.fun < 1e-10 or np.abs(pg).max() <= ROUNDING_SLOPE))
         J = float(res.fun) * scale
         secs = time.perf_counter() - t0
         stats = Stats(status=str(res.message), success=ok, iterations=int(res.nit), seconds=secs, objective=J)
