@@ -27,6 +27,22 @@ and solves with it, by the method chosen by size in ``choose_method``:
   factorization of K; solves with other right-hand sides (candidate scoring)
   factorize A_i as in "direct", once per mode, on first use.
 
+A Guyan norm G = K_r (the paper's choice) is dense on the sensors: in A_i it
+is a dense m x m block, which the factorization must order last, and whose
+fill reaches every row (at 10^4 DOFs and 1,170 sensors: 8.9 M nonzeros).  When
+G is the Guyan reduction of A_i's own K (checked, ``is_guyan``), the
+factorization uses instead the sparse system with the slave DOFs' static
+displacements s as extra unknowns: since x_m^T K_r x_m = min_s [x_m; s]^T K
+[x_m; s],
+
+    [[c Pi^T K_mm Pi, Z_i, c Pi^T K_ms],
+     [Z_i,           -K,   0         ],  [u; w; s] = [b_u; b_w; 0]
+     [c K_sm Pi,      0,   c K_ss    ]]
+
+has the same (u, w) for any right-hand side, and K's pattern in every block:
+2.0 M nonzeros at 10^4 DOFs, factorized 6x faster (``augmented``).  Its
+solves are checked against A_i itself like the others.
+
 Every consumer (localization, candidate scoring, the eliminated CRE, the
 Monte Carlo loops) goes through one ``CRESystem`` per parameter point, so a
 factorization is made once and reused.
@@ -47,6 +63,10 @@ DIRECT_LIMIT = 50000
 DENSE_NORM_SENSORS = 300
 #: relative residual of a KKT solve that is accepted (else refined once, then a pivoting LU)
 SOLVE_TOL = 1e-9
+#: sensors from which a Guyan norm is factorized through K (the sparse augmented system)
+AUGMENTED_SENSORS = 100
+#: relative agreement of G with K's Guyan reduction for the augmented system to be used
+GUYAN_MATCH = 1e-9
 
 
 def choose_method(n, method="auto", G=None):
@@ -82,6 +102,50 @@ def measurement_block(n, idx, G, c):
     return (Pt @ sp.csc_matrix(c * np.asarray(G)) @ Pt.T).tocsc()
 
 
+def is_guyan(K, idx, G, tol=GUYAN_MATCH):
+    """Whether G is the Guyan reduction of K on the DOFs ``idx`` (K_mm - K_ms K_ss^-1 K_sm),
+    checked on three random vectors to relative ``tol``."""
+    K = sp.csc_matrix(K)
+    n, idx = K.shape[0], np.asarray(idx, dtype=np.int64)
+    slave = np.setdiff1d(np.arange(n), idx)
+    G = np.asarray(G, float)
+    if G.shape != (len(idx), len(idx)) or not slave.size:
+        return False
+    x = np.random.default_rng(0).standard_normal((len(idx), 3))
+    Kss = K[slave][:, slave].tocsc()
+    try:
+        y = spla.splu(Kss).solve(np.asarray((K[slave][:, idx] @ x), float))
+    except RuntimeError:  # K_ss singular: no Guyan reduction
+        return False
+    Kr_x = K[idx][:, idx] @ x - K[idx][:, slave] @ y
+    return bool(np.abs(Kr_x - G @ x).max() <= tol * max(np.abs(Kr_x).max(), 1e-300))
+
+
+class _Augmented:
+    """A_i with the Guyan norm through K's slave block (see the module's text): the constant
+    blocks, and the ordering of [u; w; s] (K's fill-reducing order, each DOF's w, s, u)."""
+
+    def __init__(self, K, idx, c, lu_K):
+        n = K.shape[0]
+        self.n, self.slave = n, np.setdiff1d(np.arange(n), idx)
+        m, ns = len(idx), len(self.slave)
+        Em = sp.csc_matrix((np.ones(m), (idx, np.arange(m))), shape=(n, m))
+        Es = sp.csc_matrix((np.ones(ns), (self.slave, np.arange(ns))), shape=(n, ns))
+        KEs = K @ Es
+        self.uu = (c * (Em @ (Em.T @ K @ Em) @ Em.T)).tocsc()
+        self.us = (c * (Em @ (Em.T @ KEs))).tocsc()
+        self.ss = (c * (Es.T @ KEs)).tocsc()
+        order = np.argsort(lu_K.perm_c)
+        s_of = np.full(n, -1, dtype=np.int64)
+        s_of[self.slave] = 2 * n + np.arange(ns)
+        per_dof = np.stack([n + order, s_of[order], order], axis=1).ravel()  # w, s, u of each DOF
+        self.perm = per_dof[per_dof >= 0]
+
+    def matrix(self, K, Z):
+        """The augmented matrix of one mode (unknowns u, w, s; not reordered)."""
+        return sp.bmat([[self.uu, Z, self.us], [Z, -K, None], [self.us.T, None, self.ss]], format="csc")
+
+
 def kkt_matrix(K, M, lam, A11):
     """A_i for one mode (sparse, CSC, sorted indices); ``A11`` from ``measurement_block``."""
     Z = (K - lam * M).tocsc()
@@ -108,7 +172,8 @@ class CRESystem:
         self._fac = [None] * self.q
         self._A11 = None
         self._checked = [False] * self.q  # the ordered factorization of mode i passed its residual check
-        self._order = self._inverse_order = None
+        self._order = None
+        self._aug = None  # the augmented system (``_augmented``), False when it does not apply
         self.factorizations = 0  # counts the KKT factorizations made (for tests and benchmarks)
 
     # ------------------------------------------------------------ pieces
@@ -131,13 +196,24 @@ class CRESystem:
                 self.lu_K = spla.splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                                       options={"SymmetricMode": True})
             self._order = kkt_ordering(self.lu_K, self.idx, self.n)
-            self._inverse_order = np.argsort(self._order)
         return self._order
 
-    def factor(self, i, pivoting=False):
-        """The factorization of A_i (made on first use, then reused)."""
+    def _augmented(self):
+        """The augmented system for a Guyan norm of this K on many sensors, or None."""
+        if self._aug is None:
+            self._aug = False
+            off = self.G - np.diag(np.diag(self.G))
+            if len(self.idx) >= AUGMENTED_SENSORS and np.count_nonzero(off) and is_guyan(self.K, self.idx, self.G):
+                self._perm()
+                self._aug = _Augmented(self.K, self.idx, self.c, self.lu_K)
+        return self._aug or None
+
+    def factor(self, i, pivoting=False, last=None):
+        """The factorization of A_i (made on first use, then reused): (kind, factor,
+        ordering).  ``last``: unknowns of [u; w] ordered last in a new factorization without
+        pivoting (``inverse_block``)."""
         f = self._fac[i]
-        if f is None or (pivoting and f[0] == "ordered"):
+        if f is None or (pivoting and f[0] in ("ordered", "augmented")):
             self.factorizations += 1
             if self.method == "dense":
                 A = self.matrix(i).toarray()
@@ -147,55 +223,101 @@ class CRESystem:
                     raise SolverError(f"CRE localization: KKT system of mode {i + 1} is singular") from None
                 if not np.all(np.isfinite(inv)):
                     raise SolverError(f"CRE localization: KKT system of mode {i + 1} is singular")
-                f = ("inverse", inv)
+                f = ("inverse", inv, None)
             elif pivoting:
                 try:
-                    f = ("pivoting", spla.splu(self.matrix(i), permc_spec="COLAMD"))
+                    f = ("pivoting", spla.splu(self.matrix(i), permc_spec="COLAMD"), None)
                 except RuntimeError as exc:
                     raise SolverError(f"CRE localization: KKT system of mode {i + 1} is singular ({exc})") from None
             else:
-                perm = self._perm()
-                A = self.matrix(i)[perm][:, perm].tocsc()
+                aug = self._augmented()
+                if aug is not None:
+                    kind, A, perm = "augmented", aug.matrix(self.K, (self.K - self.lam[i] * self.M).tocsc()), aug.perm
+                else:
+                    kind, A, perm = "ordered", self.matrix(i), self._perm()
+                if last is not None:  # moved last in their own order (each DOF's w before its u)
+                    at_end = np.zeros(A.shape[0], dtype=bool)
+                    at_end[np.asarray(last)] = True
+                    perm = np.concatenate([perm[~at_end[perm]], perm[at_end[perm]]])
+                A = A[perm][:, perm].tocsc()
                 A.sort_indices()
                 try:
-                    f = ("ordered", spla.splu(A, permc_spec="NATURAL", diag_pivot_thresh=0.0,
-                                              options={"SymmetricMode": True}))
+                    f = (kind, spla.splu(A, permc_spec="NATURAL", diag_pivot_thresh=0.0,
+                                         options={"SymmetricMode": True}), perm)
                 except RuntimeError:  # a zero pivot: the pivoting LU
                     return self.factor(i, pivoting=True)
+                self._checked[i] = False
             self._fac[i] = f
         return f
 
     def solve(self, i, rhs):
         """A_i^-1 rhs (rhs: (2n,) or (2n, k)), checked by its residual."""
         rhs = np.asarray(rhs, float)
-        kind, f = self.factor(i)
-        if kind == "inverse":
-            x = f @ rhs
-        elif kind == "pivoting":
-            x = f.solve(rhs)
+        f = self.factor(i)
+        if f[0] == "inverse":
+            x = f[1] @ rhs
+        elif f[0] == "pivoting":
+            x = f[1].solve(rhs)
         else:
             x = self._ordered_solve(i, f, rhs)
         if not np.all(np.isfinite(x)):
             raise SolverError(f"CRE localization: KKT solve of mode {i + 1} gave non-finite values")
         return x
 
+    def _raw(self, f, rhs):
+        """A solve with a factorization without pivoting (of A_i or its augmented system)."""
+        _, lu, perm = f
+        full = np.zeros((len(perm),) + rhs.shape[1:])
+        full[: 2 * self.n] = rhs
+        x = np.empty_like(full)
+        x[perm] = lu.solve(full[perm])
+        return x[: 2 * self.n]
+
     def _ordered_solve(self, i, f, rhs):
         """Solve without pivoting; the first solve of each factorization is checked by its
         residual (a factorization's backward error does not depend on the right-hand side)."""
-        perm, inv = self._perm(), self._inverse_order
-        x = f.solve(rhs[perm])[inv]
+        x = self._raw(f, rhs)
         if self._checked[i]:
             return x
         A = self.matrix(i)
         scale = max(float(np.abs(rhs).max()), 1e-300)
         r = rhs - A @ x
         if np.abs(r).max() > SOLVE_TOL * scale:
-            x = x + f.solve(r[perm])[inv]  # one step of refinement
+            x = x + self._raw(f, r)  # one step of refinement
             r = rhs - A @ x
             if np.abs(r).max() > SOLVE_TOL * scale:  # not accurate without pivoting: factorize with it
                 return self.factor(i, pivoting=True)[1].solve(rhs)
         self._checked[i] = True
         return x
+
+    def inverse_block(self, i, rows):
+        """(A_i^-1)[rows][:, rows] for a few unknowns ``rows`` of [u; w].
+
+        Made before A_i is factorized, the factorization orders ``rows`` last: with
+        A = L U and the trailing blocks L_22, U_22, the Schur complement of the other
+        unknowns is L_22 U_22, and (A^-1)_22 its inverse -- no solve (on the 10^4-DOF frame,
+        for the 260 unknowns of 80 candidates, 0.1 s instead of 2.7 s of solves).  The
+        factorization's accuracy is checked by a solve's residual first (``_ordered_solve``).
+        Otherwise: solves with unit columns."""
+        rows = np.asarray(rows, dtype=np.int64)
+        k = len(rows)
+        if self._fac[i] is None and self.method != "dense":
+            f = self.factor(i, last=rows)
+            self.solve(i, np.random.default_rng(i).standard_normal(2 * self.n))  # the residual check
+            lu = f[1]
+            if self._fac[i] is f and f[0] != "pivoting" and np.array_equal(lu.perm_r, np.arange(lu.shape[0])):
+                S = lu.L[-k:, -k:].toarray() @ lu.U[-k:, -k:].toarray()
+                try:
+                    inv = np.linalg.inv(S)
+                except np.linalg.LinAlgError:
+                    inv = None
+                if inv is not None:
+                    tail = f[2][-k:]  # ``rows`` in the factorization's order
+                    order = np.argsort(tail)[np.searchsorted(np.sort(tail), rows)]  # each row's place in it
+                    return inv[np.ix_(order, order)]
+        e = np.zeros((2 * self.n, k))
+        e[rows, np.arange(k)] = 1.0
+        return self.solve(i, e)[rows]
 
     # ------------------------------------------------------------ the pairs
     def pairs(self, um):

@@ -93,3 +93,70 @@ def test_ordered_factorization_gives_the_pivoting_lu_solution(weighting):
         assert ordered._fac[i][0] == "ordered"
         ref = ordered.factor(i, pivoting=True)[1].solve(rhs)
         assert np.abs(x - ref).max() <= 1e-9 * np.abs(ref).max()
+
+
+def _guyan_system(monkeypatch, sensors_from=10):
+    """The 153-DOF frame's KKT systems with the Guyan norm, the augmented factorization on
+    from ``sensors_from`` sensors (21 here)."""
+    import cre_nlp.kkt as kkt
+
+    monkeypatch.setattr(kkt, "AUGMENTED_SENSORS", sensors_from)
+    model = building(5, 3)
+    test = simulate_test(model.with_factors({(40, "I"): 0.8}), list(building_sensors(5, 3)), 6,
+                         noise=MODERATE_NOISE, seed=1)
+    pm = model.parametric()
+    idx = pm.sensor_index(test.sensors)
+    G = measurement_norm(pm.factor_K(), pm.n_dofs, idx, test, "guyan")
+    return pm, test, idx, G, (lambda: CRESystem(pm.K(), pm.M(), test.lam, idx, G, R / (1 - R), method="direct",
+                                                lu_K=pm.factor_K()))
+
+
+def test_guyan_norm_is_recognised_only_when_it_is_the_reduction_of_K():
+    from cre_nlp.kkt import is_guyan
+
+    model = building(5, 3)
+    pm = model.parametric()
+    test = simulate_test(model, list(building_sensors(5, 3)), 6, noise=(0.0, 0.0), seed=0)
+    idx = pm.sensor_index(test.sensors)
+    G = measurement_norm(pm.factor_K(), pm.n_dofs, idx, test, "guyan")
+    assert is_guyan(pm.K(), idx, G)
+    assert not is_guyan(pm.K(), idx, 1.001 * G)  # 0.1 % off: another stiffness's reduction
+    assert not is_guyan(pm.K(), idx, np.diag(np.diag(G)))
+    assert not is_guyan(pm.K(), idx[:-1], G[:-1, :-1])  # not the reduction on fewer sensors
+
+
+def test_augmented_guyan_factorization_gives_the_pivoting_lu_solution(monkeypatch):
+    pm, test, idx, G, make = _guyan_system(monkeypatch)
+    system = make()
+    rhs = np.random.default_rng(0).standard_normal((2 * pm.n_dofs, 5))
+    for i in range(test.n_modes):
+        x = system.solve(i, rhs)
+        assert system._fac[i][0] == "augmented"
+        ref = system.factor(i, pivoting=True)[1].solve(rhs)
+        assert np.abs(x - ref).max() <= 1e-9 * np.abs(ref).max()
+    # a norm that is not K's reduction keeps the dense block
+    other = CRESystem(pm.K(), pm.M(), test.lam, idx, 1.01 * G, R / (1 - R), method="direct", lu_K=pm.factor_K())
+    other.solve(0, rhs)
+    assert other._fac[0][0] == "ordered"
+
+
+@pytest.mark.parametrize("augmented", [True, False])
+def test_inverse_block_from_the_trailing_factors_equals_the_solves(monkeypatch, augmented):
+    pm, test, idx, G, make = _guyan_system(monkeypatch, sensors_from=10 if augmented else 10**6)
+    n = pm.n_dofs
+    dofs = np.array([3, 17, 18, 40, 41, 42, 90, n - 1])
+    rows = np.concatenate([dofs, n + dofs])[::-1]  # any order
+    e = np.zeros((2 * n, len(rows)))
+    e[rows, np.arange(len(rows))] = 1.0
+    fresh, solved = make(), make()
+    for i in range(test.n_modes):
+        block = fresh.inverse_block(i, rows)  # a new factorization: its trailing block
+        assert fresh._fac[i][0] == ("augmented" if augmented else "ordered")
+        assert np.array_equal(np.sort(fresh._fac[i][2][-len(rows):]), np.sort(rows))
+        ref = solved.solve(i, e)[rows]
+        assert np.abs(block - ref).max() <= 1e-9 * np.abs(ref).max()
+        again = solved.inverse_block(i, rows)  # already factorized: by solves
+        assert np.abs(again - ref).max() <= 1e-12 * np.abs(ref).max()
+        # the reordered factorization serves every later solve
+        rhs = np.random.default_rng(i).standard_normal(2 * n)
+        assert np.abs(fresh.solve(i, rhs) - solved.solve(i, rhs)).max() <= 1e-9 * np.abs(solved.solve(i, rhs)).max()

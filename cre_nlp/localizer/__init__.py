@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import InputError
-from ..localize import localize
+from ..localize import localize, measurement_norm
 from .greedy import greedy_picks, score_candidates
 from .lr import candidate_lr, refine, residual_at, weights, with_candidate
 from .lr import statistics as lr_statistics
@@ -188,6 +188,8 @@ class Localizer:
         wm, q = w.model, w.p(p)
         idx = wm.sensor_index(test.sensors, test.source)
         G = G if w.is_plain else None
+        if G is None and weighting == "guyan":  # every draw's norm: K_r of the nominal working model
+            G = measurement_norm(wm.factor_K(q), wm.n_dofs, idx, test, "guyan")
 
         level = settings.floor_rule == "level"
 

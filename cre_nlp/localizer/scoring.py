@@ -17,6 +17,11 @@ Q = U_e^T A^-1 U_e, S = Pi A^-1 U_e,
 
     Pi u(d) = Pi u(0) - S (I + d D Q)^-1 d D x_e(0).
 
+Only (G um)^T S is needed, and since A is symmetric and x(0) = A^-1 [c Pi^T G um; 0],
+it is x_e(0)^T / c: no solve.  Q is the candidates' block of A^-1, taken from the
+trailing factors of a factorization that orders their DOFs last
+(``CRESystem.inverse_block``; by solves when A_i is already factorized).
+
 Each trial costs a (2k x 2k) solve (k = rank of the parameter); the 1-D
 minimization over d is a batched grid search on log(factor), refined by
 Brent's method (``search_1d``).
@@ -260,14 +265,11 @@ class Screener:
         blocks = [(j, *self._reduced(j)) for j in js]
         union = np.unique(np.concatenate([b[1] for b in blocks]))
         nu = len(union)
-        rows = np.concatenate([union, n + union, self.idx])  # the rows of A^-1 used below
+        rows = np.concatenate([union, n + union])  # the unknowns (u and w) of the candidates' DOFs
         mus = {j: np.zeros((q, 2 * b[2].shape[1]), complex) for j, *b in blocks}
         gss = {j: np.zeros_like(mus[j]) for j in mus}
         for i, lam in enumerate(self.test.lam):
-            rhs = np.zeros((2 * n, 2 * nu))
-            rhs[union, np.arange(nu)] = 1.0
-            rhs[n + union, nu + np.arange(nu)] = 1.0
-            X = self.system.solve(i, rhs)[rows]  # (2 nu + m, 2 nu)
+            X = self.system.inverse_block(i, rows)  # (2 nu, 2 nu)
             by_size = {}
             for j, dofs, R, dkr, dmr in blocks:
                 by_size.setdefault(R.shape[1], []).append((j, dofs, R, dkr, dmr))
@@ -286,16 +288,17 @@ class Screener:
             Rb = np.zeros((2 * len(dofs), 2 * rho))
             Rb[: len(dofs), :rho] = R
             Rb[len(dofs):, rho:] = R
-            Xj = np.hstack([X[:, pos] @ R, X[:, nu + pos] @ R])  # A^-1 U_e on the used rows
-            Q, S = Rb.T @ Xj[ru], Xj[2 * nu:]
+            Xj = np.hstack([X[:, pos] @ R, X[:, nu + pos] @ R])  # A^-1 U_e on the candidates' rows
+            Q = Rb.T @ Xj[ru]
+            xe = Rb.T @ self.x0[i][np.concatenate([dofs, self.n + dofs])]
             D = np.zeros((2 * rho, 2 * rho))
             dz = dkr - lam * dmr
             D[:rho, rho:] = dz
             D[rho:, :rho] = dz
             D[rho:, rho:] = -dkr
             DQ.append(D @ Q)
-            Dx.append(D @ (Rb.T @ self.x0[i][np.concatenate([dofs, self.n + dofs])]))
-            SG.append(S.T @ self.Gum[i])
+            Dx.append(D @ xe)
+            SG.append(xe / self.c)  # S^T G um = Rb^T U_e^T A^-1 [Pi^T G um; 0] = Rb^T U_e^T x0 / c
         mu, V = np.linalg.eig(np.array(DQ))
         g = np.linalg.solve(V, np.array(Dx)[:, :, None])[:, :, 0]
         svg = np.einsum("jak,ja->jk", V, np.array(SG))  # (S V)^T G um
