@@ -98,7 +98,7 @@ def test_ordered_factorization_gives_the_pivoting_lu_solution(weighting):
 def _guyan_system(monkeypatch, sensors_from=10):
     """The 153-DOF frame's KKT systems with the Guyan norm, the augmented factorization on
     from ``sensors_from`` sensors (21 here)."""
-    import cre_nlp.kkt as kkt
+    from cre_nlp import kkt
 
     monkeypatch.setattr(kkt, "AUGMENTED_SENSORS", sensors_from)
     model = building(5, 3)
@@ -142,7 +142,7 @@ def test_augmented_guyan_factorization_gives_the_pivoting_lu_solution(monkeypatc
 
 @pytest.mark.parametrize("augmented", [True, False])
 def test_inverse_block_from_the_trailing_factors_equals_the_solves(monkeypatch, augmented):
-    pm, test, idx, G, make = _guyan_system(monkeypatch, sensors_from=10 if augmented else 10**6)
+    pm, test, _, _, make = _guyan_system(monkeypatch, sensors_from=10 if augmented else 10**6)
     n = pm.n_dofs
     dofs = np.array([3, 17, 18, 40, 41, 42, 90, n - 1])
     rows = np.concatenate([dofs, n + dofs])[::-1]  # any order

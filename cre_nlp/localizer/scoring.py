@@ -264,7 +264,6 @@ class Screener:
         n, q = self.n, self.test.n_modes
         blocks = [(j, *self._reduced(j)) for j in js]
         union = np.unique(np.concatenate([b[1] for b in blocks]))
-        nu = len(union)
         rows = np.concatenate([union, n + union])  # the unknowns (u and w) of the candidates' DOFs
         mus = {j: np.zeros((q, 2 * b[2].shape[1]), complex) for j, *b in blocks}
         gss = {j: np.zeros_like(mus[j]) for j in mus}
