@@ -332,7 +332,7 @@ def _noise_floor(loc, pm, test, settings, say, meanwhile=None, scores=None):
     p0, G = np.zeros(pm.n_params), None
     if loc.working((), {}).is_plain:  # the draws are weighted like the test itself
         G = measurement_norm(pm.factor_K(p0), pm.n_dofs, pm.sensor_index(test.sensors, test.source), test,
-                             settings.weighting)
+                             settings.weighting, K=pm.K(p0))
     floor = loc.noise_floor(floor_test, p0, settings.r_at(0), G=G, weighting=weighting, meanwhile=meanwhile,
                             data=data)
     if floor is not None and floor.rule == "level":

@@ -160,3 +160,17 @@ def test_inverse_block_from_the_trailing_factors_equals_the_solves(monkeypatch, 
         # the reordered factorization serves every later solve
         rhs = np.random.default_rng(i).standard_normal(2 * n)
         assert np.abs(fresh.solve(i, rhs) - solved.solve(i, rhs)).max() <= 1e-9 * np.abs(solved.solve(i, rhs)).max()
+
+
+def test_guyan_stiffness_from_the_trailing_factors_equals_the_inverse_flexibility():
+    from cre_nlp.localize import SCHUR_SENSORS, guyan_stiffness
+
+    model = building(7, 11)  # 759 DOFs, 99 sensors
+    pm = model.parametric(parameters=[])
+    idx = pm.sensor_index(list(building_sensors(7, 11)))
+    assert len(idx) >= SCHUR_SENSORS
+    lu = pm.factor_K()
+    by_schur = guyan_stiffness(lu, pm.n_dofs, idx, pm.K())
+    by_solves = guyan_stiffness(lu, pm.n_dofs, idx)
+    assert np.abs(by_schur - by_solves).max() <= 1e-10 * np.abs(by_solves).max()
+    assert np.array_equal(by_schur, by_schur.T)

@@ -189,7 +189,7 @@ class Localizer:
         idx = wm.sensor_index(test.sensors, test.source)
         G = G if w.is_plain else None
         if G is None and weighting == "guyan":  # every draw's norm: K_r of the nominal working model
-            G = measurement_norm(wm.factor_K(q), wm.n_dofs, idx, test, "guyan")
+            G = measurement_norm(wm.factor_K(q), wm.n_dofs, idx, test, "guyan", K=wm.K(q))
 
         level = settings.floor_rule == "level"
 
