@@ -63,8 +63,10 @@ DIRECT_LIMIT = 50000
 DENSE_NORM_SENSORS = 300
 #: relative residual of a KKT solve that is accepted (else refined once, then a pivoting LU)
 SOLVE_TOL = 1e-9
-#: sensors from which a Guyan norm is factorized through K (the sparse augmented system)
-AUGMENTED_SENSORS = 100
+#: sensors from which a Guyan norm is factorized through K (the sparse augmented system): the
+#: 6 modes' factorizations and inverse blocks of the building frames took 0.07 s dense vs 0.12 s
+#: augmented at 49 sensors (357 DOFs), 0.22 vs 0.17 s at 99 (759), 3.2 vs 1.1 s at 360 (3,000)
+AUGMENTED_SENSORS = 75
 #: relative agreement of G with K's Guyan reduction for the augmented system to be used
 GUYAN_MATCH = 1e-9
 
