@@ -189,6 +189,10 @@ class JointNLP:
                 X, x, par, int(gg.numel()), U, V, Kp, Mp, [dm_sparse(d) for d in dK],
                 [dm_sparse(d) for d in dM] if mass_free else None, inv_j, rs, ospar,
                 Kc_m, cz if measurement == "guyan" else None, Gs if measurement == "matrix" else None)
+            if self.n_orth:
+                opts["jac_g"] = self._constraint_jacobian(
+                    X, x, par, gg, ca.vertcat(*g[:-1]), U, MU, [dm_sparse(d) for d in dM] if mass_free else None,
+                    ospar, na, bool(zvars))
         elif hessian != "casadi":
             raise ValueError(f"hessian must be 'mode_blocks', 'analytic' or 'casadi', got {hessian!r}")
         # a cold solver (IPOPT's own barrier start) and, for dual warm starts, a second one on the
@@ -278,6 +282,25 @@ class JointNLP:
         K = self.Kb + sum((pj * d for pj, d in zip(p_active, self.dK)), sp.csc_matrix(self.Kb.shape))
         M = self.Mb + sum((pj * d for pj, d in zip(p_active, self.dM)), sp.csc_matrix(self.Mb.shape))
         return sp.csc_matrix(K), sp.csc_matrix(M)
+
+    def _constraint_jacobian(self, X, x, par, gg, g_rest, U, MU, dMs, ospar, na, has_z):
+        """The constraints' Jacobian: CasADi's for the equilibrium and measurement rows, the
+        orthogonality rows written out (d(u_i^T M u_j)/du_i = M u_j, /du_j = M u_i, /dp_l =
+        u_i^T dM_l u_j).  CasADi's own Jacobian of the pairs' dot products was 100x larger: on
+        the footbridge (946 DOFs, 5 modes) 101,846 nodes, 0.12 s per evaluation and 5.8 s to
+        build, against 711 nodes and 0.01 s without those rows."""
+        n, q = self.n, self.q
+        pairs = [(i, j) for i in range(q) for j in range(i + 1, q)]
+        rows = []
+        dMU = [ca.mtimes(d, U) for d in dMs] if dMs is not None else []
+        for k, (i, j) in enumerate(pairs):
+            blocks = [X(1, n) for _ in range(q)]
+            blocks[i], blocks[j] = MU[:, j].T, MU[:, i].T
+            dp = (ca.horzcat(*[ca.dot(U[:, i], d[:, j]) for d in dMU]) if dMU else X(1, na))
+            parts = [ca.horzcat(*blocks), X(1, n * q), dp] + ([X(1, n * q)] if has_z else [])
+            rows.append(ca.horzcat(*parts) * ospar[k])
+        jac = ca.vertcat(ca.jacobian(g_rest, x), *rows)
+        return ca.Function("nlp_jac_g", [x, par], [gg, jac], ["x", "p"], ["g", "jac_g_x"])
 
     def pair_multipliers(self, U0, V0, um, G, c, jscale):
         """The constraint multipliers at a start (U0, V0) that are the admissible pairs at p0

@@ -215,6 +215,13 @@ def test_cre_joint_analytic_hessian_equals_casadi_ad(measurement):
     Hb = np.triu(b.solver.get_function("nlp_hess_l")(*args).full())
     assert np.array_equal(Ha != 0, Hb != 0)
     assert np.max(np.abs(Ha - Hb)) <= 1e-12 * np.max(np.abs(Hb))
+    # the constraints' Jacobian with the orthogonality rows written out, against CasADi's
+    Ja = a.solver.get_function("nlp_jac_g")(*args[:2])[1].full()
+    Jb = b.solver.get_function("nlp_jac_g")(*args[:2])[1].full()
+    at_p = 2 * a.n * a.q + np.arange(len(act))  # x = [U, V, p(, Z)]
+    assert a.n_orth == 10 and np.count_nonzero(Ja[-a.n_orth:, at_p])  # the mass terms are there
+    assert np.array_equal(Ja != 0, Jb != 0)
+    assert np.max(np.abs(Ja - Jb)) <= 1e-12 * np.max(np.abs(Jb))
 
 
 def test_cre_joint_mode_blocks_hessian_same_solution():
