@@ -87,11 +87,16 @@ def test_ordered_factorization_gives_the_pivoting_lu_solution(weighting):
     idx = pm.sensor_index(test.sensors)
     G = measurement_norm(pm.factor_K(), pm.n_dofs, idx, test, weighting)
     ordered = CRESystem(pm.K(), pm.M(), test.lam, idx, G, R / (1 - R), method="direct", lu_K=pm.factor_K())
-    rhs = np.random.default_rng(0).standard_normal((2 * pm.n_dofs, 5))
-    for i in range(test.n_modes):
-        x = ordered.solve(i, rhs)
-        assert ordered._fac[i][0] == "ordered"
-        ref = ordered.factor(i, pivoting=True)[1].solve(rhs)
+    _assert_gives_the_pivoting_lu_solution(ordered, test.n_modes, "ordered")
+
+
+def _assert_gives_the_pivoting_lu_solution(system, n_modes, kind):
+    """Every mode's factorization is of ``kind`` and solves as the pivoting LU does (1e-9)."""
+    rhs = np.random.default_rng(0).standard_normal((2 * system.n, 5))
+    for i in range(n_modes):
+        x = system.solve(i, rhs)
+        assert system._fac[i][0] == kind
+        ref = system.factor(i, pivoting=True)[1].solve(rhs)
         assert np.abs(x - ref).max() <= 1e-9 * np.abs(ref).max()
 
 
@@ -127,16 +132,10 @@ def test_guyan_norm_is_recognised_only_when_it_is_the_reduction_of_K():
 
 def test_augmented_guyan_factorization_gives_the_pivoting_lu_solution(monkeypatch):
     pm, test, idx, G, make = _guyan_system(monkeypatch)
-    system = make()
-    rhs = np.random.default_rng(0).standard_normal((2 * pm.n_dofs, 5))
-    for i in range(test.n_modes):
-        x = system.solve(i, rhs)
-        assert system._fac[i][0] == "augmented"
-        ref = system.factor(i, pivoting=True)[1].solve(rhs)
-        assert np.abs(x - ref).max() <= 1e-9 * np.abs(ref).max()
+    _assert_gives_the_pivoting_lu_solution(make(), test.n_modes, "augmented")
     # a norm that is not K's reduction keeps the dense block
     other = CRESystem(pm.K(), pm.M(), test.lam, idx, 1.01 * G, R / (1 - R), method="direct", lu_K=pm.factor_K())
-    other.solve(0, rhs)
+    other.solve(0, np.ones(2 * pm.n_dofs))
     assert other._fac[0][0] == "ordered"
 
 
