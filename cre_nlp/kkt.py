@@ -104,6 +104,16 @@ def measurement_block(n, idx, G, c):
     return (Pt @ sp.csc_matrix(c * np.asarray(G)) @ Pt.T).tocsc()
 
 
+def trailing_schur(lu, k):
+    """The Schur complement of all but the last ``k`` unknowns of a matrix factorized by
+    SuperLU without pivoting (``lu``): the trailing blocks' product L_22 U_22 (dense k x k);
+    None if SuperLU did pivot (a zero diagonal) or the product is not finite."""
+    if not np.array_equal(lu.perm_r, np.arange(lu.shape[0])):
+        return None
+    S = lu.L[-k:, -k:].toarray() @ lu.U[-k:, -k:].toarray()
+    return S if np.all(np.isfinite(S)) else None
+
+
 def is_guyan(K, idx, G, tol=GUYAN_MATCH):
     """Whether G is the Guyan reduction of K on the DOFs ``idx`` (K_mm - K_ms K_ss^-1 K_sm),
     checked on three random vectors to relative ``tol``."""
@@ -306,9 +316,8 @@ class CRESystem:
         if self._fac[i] is None and self.method != "dense":
             f = self.factor(i, last=rows)
             self.solve(i, np.random.default_rng(i).standard_normal(2 * self.n))  # the residual check
-            lu = f[1]
-            if self._fac[i] is f and f[0] != "pivoting" and np.array_equal(lu.perm_r, np.arange(lu.shape[0])):
-                S = lu.L[-k:, -k:].toarray() @ lu.U[-k:, -k:].toarray()
+            S = trailing_schur(f[1], k) if self._fac[i] is f and f[0] != "pivoting" else None
+            if S is not None:
                 try:
                     inv = np.linalg.inv(S)
                 except np.linalg.LinAlgError:

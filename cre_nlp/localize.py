@@ -26,7 +26,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .errors import InputError
-from .kkt import DIRECT_LIMIT, CRESystem
+from .kkt import DIRECT_LIMIT, CRESystem, trailing_schur
 
 
 def check_r(r):
@@ -92,13 +92,12 @@ def guyan_stiffness(lu, n, idx, K=None):
         A = sp.csc_matrix(K)[perm][:, perm].tocsc()
         A.sort_indices()
         try:
-            f = spla.splu(A, permc_spec="NATURAL", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+            G = trailing_schur(spla.splu(A, permc_spec="NATURAL", diag_pivot_thresh=0.0,
+                                         options={"SymmetricMode": True}), m)
         except RuntimeError:
-            f = None
-        if f is not None and np.array_equal(f.perm_r, np.arange(n)):
-            G = f.L[-m:, -m:].toarray() @ f.U[-m:, -m:].toarray()
-            if np.all(np.isfinite(G)):
-                return 0.5 * (G + G.T)
+            G = None
+        if G is not None:
+            return 0.5 * (G + G.T)
     rhs = np.zeros((n, m))
     rhs[idx, np.arange(len(idx))] = 1.0
     X = lu.solve(rhs)
