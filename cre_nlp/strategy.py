@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import InputError, SolverError
-from .localize import check_r, measurement_norm
+from .localize import check_r
 from .localizer import SELECTIONS, Localizer
 from .localizer.lr import statistics as lr_statistics
 from .localizer.lr import weights
@@ -329,12 +329,8 @@ def _noise_floor(loc, pm, test, settings, say, meanwhile=None, scores=None):
     weighting = settings.weighting
     if weighting == "auto":
         weighting = "std" if test.shape_std is not None else "guyan"
-    p0, G = np.zeros(pm.n_params), None
-    if loc.working((), {}).is_plain:  # the draws are weighted like the test itself
-        G = measurement_norm(pm.factor_K(p0), pm.n_dofs, pm.sensor_index(test.sensors, test.source), test,
-                             settings.weighting, K=pm.K(p0))
-    floor = loc.noise_floor(floor_test, p0, settings.r_at(0), G=G, weighting=weighting, meanwhile=meanwhile,
-                            data=data)
+    p0 = np.zeros(pm.n_params)
+    floor = loc.noise_floor(floor_test, p0, settings.r_at(0), weighting=weighting, meanwhile=meanwhile, data=data)
     if floor is not None and floor.rule == "level":
         loc.gate = (floor, floor_test, wts)
         chi2, lr = data()

@@ -188,8 +188,11 @@ class Localizer:
         wm, q = w.model, w.p(p)
         idx = wm.sensor_index(test.sensors, test.source)
         G = G if w.is_plain else None
-        if G is None and weighting == "guyan":  # every draw's norm: K_r of the nominal working model
-            G = measurement_norm(wm.factor_K(q), wm.n_dofs, idx, test, "guyan", K=wm.K(q))
+        if G is None and (w.is_plain or weighting == "guyan"):
+            # one norm for every draw: the test's own (the model is the working model), or K_r of
+            # the nominal working model
+            G = measurement_norm(wm.factor_K(q), wm.n_dofs, idx, self.test,
+                                 settings.weighting if w.is_plain else "guyan", K=wm.K(q))
 
         level = settings.floor_rule == "level"
 
