@@ -492,6 +492,8 @@ def diagnose(model, test, kinds=None, strategy=None, noise=None, held_out="auto"
     ``Diagnosis.posterior``), 0 for none; it needs emcee.
     Returns a ``Diagnosis``.
     """
+    from formulations.casadi_tools import check_ipopt_options
+
     t0 = time.perf_counter()
     say = progress or (lambda s: None)
     if not (isinstance(level, (int, float)) and 0 < level < 0.5):
@@ -504,6 +506,7 @@ def diagnose(model, test, kinds=None, strategy=None, noise=None, held_out="auto"
         raise InputError(f"posterior must be a number of samples >= 0, got {posterior!r}")
     if posterior:
         require_emcee()
+    check_ipopt_options(ipopt_options)
     args = {"kinds": kinds, "strategy": strategy, "held_out": held_out, "draws": draws, "say": say,
             "formulation": formulation, "ipopt_options": ipopt_options, "element_types": element_types, "level": level}
     scale = 1.0 if noise_scale in (None, "auto") else float(noise_scale)

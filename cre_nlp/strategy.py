@@ -524,8 +524,10 @@ def update(model, test, strategy=None, candidates=None, progress=None, ipopt_opt
     ``stop_reason`` and ``mismatch``; a failed correction raises ``SolverError``.
     """
     from formulations import resolve
+    from formulations.casadi_tools import check_ipopt_options
 
     t_start = time.perf_counter()
+    check_ipopt_options(ipopt_options)
     settings = _settings(strategy, test, noise_floor_draws)
     pm = _as_parametric(model, candidates)
     form = resolve(formulation)

@@ -117,6 +117,20 @@ def ipopt_solver(name, problem, opts):
         raise InputError(f"--ipopt: IPOPT rejected the options: {why}") from None
 
 
+def check_ipopt_options(options):
+    """Raise ``InputError`` now, not after the localization, when IPOPT or CasADi
+    reject ``options`` ({name: value}, IPOPT's own names): they are tried on a
+    one-variable problem (a few milliseconds)."""
+    if not options:
+        return
+    x = ca.MX.sym("x")
+    quiet = {**options, "print_level": 0, "sb": "yes"}
+    solver = ipopt_solver("check_options", {"x": x, "f": (x - 1) ** 2}, {"ipopt": quiet, "print_time": False,
+                                                                          "error_on_fail": False})
+    solver(x0=0.0)
+    check_status(str(solver.stats().get("return_status", "")), options)
+
+
 def check_status(status, options):
     """An IPOPT status that means the options themselves were invalid -> ``InputError``."""
     from cre_nlp.errors import InputError

@@ -494,7 +494,8 @@ class _Hang(BaseException):
 
 
 def _on_alarm(signum, frame):
-    raise _Hang()
+    where = traceback.extract_stack(frame)[-4:]
+    raise _Hang(" <- ".join(f"{os.path.basename(f.filename)}:{f.lineno} {f.name}" for f in reversed(where)))
 
 
 def run_cli(argv):
@@ -504,7 +505,7 @@ def run_cli(argv):
     err, out, caught = io.StringIO(), io.StringIO(), []
     previous = signal.signal(signal.SIGALRM, _on_alarm)
     start = time.perf_counter()
-    status, failure = None, None
+    status, failure, stuck = None, None, ""
     try:
         signal.alarm(CASE_TIMEOUT)
         with warnings.catch_warnings(record=True) as caught, contextlib.redirect_stderr(err), \
@@ -514,14 +515,16 @@ def run_cli(argv):
                 status = main(argv)
             except SystemExit as exc:
                 status, failure = exc.code, "usage"
-    except _Hang:
-        failure = "hang"
+    except _Hang as exc:
+        failure, stuck = "hang", str(exc)
     except BaseException as exc:  # noqa: BLE001 -- any escaping exception is the finding
         failure = "traceback: " + " ".join("".join(traceback.format_exception_only(type(exc), exc)).split())
     finally:
         signal.alarm(0)
         signal.signal(signal.SIGALRM, previous)
     stderr = err.getvalue() + "".join(f"warning: {w.message}\n" for w in caught or ())
+    if stuck:
+        stderr += f"stuck at: {stuck}\n"
     return status, failure, stderr, time.perf_counter() - start
 
 
@@ -587,8 +590,14 @@ def results(tmp_path_factory):
 # --------------------------------------------------------------------------
 # Tests
 # --------------------------------------------------------------------------
+def _said(r):
+    """What a failed case gave: its failure (a hang with where it was stuck) or its stderr."""
+    text = f"hang, {r.stderr.strip()}" if r.failure == "hang" else (r.failure or r.stderr).strip()
+    return text[:300]
+
+
 def _failures(results, prefix):
-    return [f"{r.case.name}: {r.outcome} (status {r.status}, {r.seconds:.1f} s): {(r.failure or r.stderr).strip()[:300]!r}"
+    return [f"{r.case.name}: {r.outcome} (status {r.status}, {r.seconds:.1f} s): {_said(r)!r}"
             for r in results if r.case.name.startswith(prefix) and r.case.name not in OUTSIDE
             and r.outcome in FAILURES + ("failed control",)]
 

@@ -93,6 +93,28 @@ def test_diagnose_refits_go_through_the_formulation(calls):
     assert calls["built"] and all(calls["built"])
 
 
+@pytest.mark.parametrize("call", ["update", "diagnose"])
+@pytest.mark.parametrize("options, words", [({"no_such_option": 1}, "no_such_option"),
+                                            ({"max_iter": "many"}, "type mismatch")])
+def test_options_ipopt_rejects_are_an_error_before_any_work(monkeypatch, call, options, words):
+    """IPOPT options are checked on entry: the localization never runs for options the
+    correction would reject only after it."""
+    import cre_nlp.strategy
+    from cre_nlp.errors import InputError
+
+    def reached(*a, **kw):
+        raise AssertionError("the localization ran before the options were checked")
+
+    monkeypatch.setattr(cre_nlp.strategy, "Localizer", reached)
+    effect = next(e for e in EFFECTS if e.structure == "cantilever" and e.name == "flexible joint")
+    model, test = simulated(effect, seed=0)
+    run = update if call == "update" else diagnose
+    with pytest.raises(InputError, match=words):
+        run(model, test, ipopt_options=options)
+    with pytest.raises(AssertionError, match="localization ran"):  # valid options pass the check
+        run(model, test, ipopt_options={"max_iter": 200, "tol": 1e-9})
+
+
 def _imports(path):
     """Project modules imported anywhere in ``path`` (function-level imports included)."""
     tree = ast.parse(path.read_text())
