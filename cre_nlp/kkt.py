@@ -186,6 +186,8 @@ class CRESystem:
         self._checked = [False] * self.q  # the ordered factorization of mode i passed its residual check
         self._order = None
         self._aug = None  # the augmented system (``_augmented``), False when it does not apply
+        self._reserved = np.zeros(0, dtype=np.int64)  # unknowns every inverse block also covers
+        self._blocks = [None] * self.q  # per mode: (sorted unknowns, their block of A_i^-1)
         self.factorizations = 0  # counts the KKT factorizations made (for tests and benchmarks)
 
     # ------------------------------------------------------------ pieces
@@ -302,16 +304,40 @@ class CRESystem:
         self._checked[i] = True
         return x
 
+    def blocks_by_schur(self):
+        """Whether inverse blocks will come from trailing factors (sparse, no mode factorized
+        yet), so that reserving more unknowns costs a larger trailing block, not solves."""
+        return self.method != "dense" and all(f is None for f in self._fac)
+
+    def reserve(self, rows):
+        """Unknowns of [u; w] that the next inverse blocks also cover (e.g. the spring
+        extensions' DOFs next to the candidates'): one factorization serves both."""
+        self._reserved = np.union1d(self._reserved, np.asarray(rows, dtype=np.int64))
+
+    def covers(self, i, rows):
+        """Whether mode i's inverse block is made and covers ``rows``."""
+        b = self._blocks[i]
+        return b is not None and np.isin(np.asarray(rows, dtype=np.int64), b[0]).all()
+
     def inverse_block(self, i, rows):
         """(A_i^-1)[rows][:, rows] for a few unknowns ``rows`` of [u; w].
 
-        Made before A_i is factorized, the factorization orders ``rows`` last: with
-        A = L U and the trailing blocks L_22, U_22, the Schur complement of the other
-        unknowns is L_22 U_22, and (A^-1)_22 its inverse -- no solve (on the 10^4-DOF frame,
-        for the 260 unknowns of 80 candidates, 0.1 s instead of 2.7 s of solves).  The
-        factorization's accuracy is checked by a solve's residual first (``_ordered_solve``).
-        Otherwise: solves with unit columns."""
+        Made before A_i is factorized, the factorization orders ``rows`` (with the
+        ``reserve``d ones) last: with A = L U and the trailing blocks L_22, U_22, the Schur
+        complement of the other unknowns is L_22 U_22, and (A^-1)_22 its inverse -- no
+        solve (on the 10^4-DOF frame, for the 260 unknowns of 80 candidates, 0.1 s instead
+        of 2.7 s of solves).  The factorization's accuracy is checked by a solve's residual
+        first (``_ordered_solve``).  Otherwise: solves with unit columns.  The block is
+        kept: a later request within it costs nothing."""
         rows = np.asarray(rows, dtype=np.int64)
+        if not self.covers(i, rows):
+            self._blocks[i] = self._make_block(i, np.union1d(rows, self._reserved))
+        have, inv = self._blocks[i]
+        at = np.searchsorted(have, rows)
+        return inv[np.ix_(at, at)]
+
+    def _make_block(self, i, rows):
+        """(rows, (A_i^-1)[rows][:, rows]) for sorted ``rows`` (``inverse_block``)."""
         k = len(rows)
         if self._fac[i] is None and self.method != "dense":
             f = self.factor(i, last=rows)
@@ -325,10 +351,10 @@ class CRESystem:
                 if inv is not None:
                     tail = f[2][-k:]  # ``rows`` in the factorization's order
                     order = np.argsort(tail)[np.searchsorted(np.sort(tail), rows)]  # each row's place in it
-                    return inv[np.ix_(order, order)]
+                    return rows, inv[np.ix_(order, order)]
         e = np.zeros((2 * self.n, k))
         e[rows, np.arange(k)] = 1.0
-        return self.solve(i, e)[rows]
+        return rows, self.solve(i, e)[rows]
 
     # ------------------------------------------------------------ the pairs
     def pairs(self, um):

@@ -189,6 +189,9 @@ class JointNLP:
                 X, x, par, int(gg.numel()), U, V, Kp, Mp, [dm_sparse(d) for d in dK],
                 [dm_sparse(d) for d in dM] if mass_free else None, inv_j, rs, ospar,
                 Kc_m, cz if measurement == "guyan" else None, Gs if measurement == "matrix" else None)
+            opts["grad_f"] = self._objective_gradient(
+                X, x, par, J, U, V, Kp, [dm_sparse(d) for d in dK], inv_j, R, Gs if measurement == "matrix" else None,
+                (Z, X(sK, kc_nz), cz) if measurement == "guyan" else None)
             if self.n_orth:
                 opts["jac_g"] = self._constraint_jacobian(
                     X, x, par, gg, ca.vertcat(*g[:-1]), U, MU, [dm_sparse(d) for d in dM] if mass_free else None,
@@ -268,6 +271,28 @@ class JointNLP:
         H = ca.blockcat(B)
         return ca.Function("nlp_hess_l", [x, par, lf, lg], [ca.triu(H)],
                            ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+
+    def _objective_gradient(self, X, x, par, J, U, V, Kp, dK, inv_j, R, Gs, guyan):
+        """``grad_f`` for IPOPT: (x, p) -> (f, its gradient), written out: with W_i = u_i - v_i,
+        d/du_i = (K + K^T) W_i / jscale (+ the measurement term on the sensors' rows),
+        d/dv_i = -(K + K^T) W_i / jscale, d/dp_k = sum_i W_i^T dK_k W_i / jscale, and for the
+        Guyan norm's auxiliary fields d/dz_i = c (K_c + K_c^T) z_i / jscale.  CasADi's reverse
+        mode through K(p)'s nonzeros took 1.2 s per evaluation at 10^4 DOFs."""
+        n, m = self.n, self.m
+        W = U - V
+        gW = inv_j * (ca.mtimes(Kp, W) + ca.mtimes(Kp.T, W))
+        gU = gW
+        if Gs is not None:
+            E = ca.DM(ca.Sparsity.triplet(n, m, [int(v) for v in self.idx], list(range(m))), 1.0)
+            gU = gU + ca.mtimes(E, ca.mtimes(Gs + Gs.T, R))
+        gp = [inv_j * ca.sum1(ca.sum2(W * ca.mtimes(d, W))) for d in dK]
+        parts = [ca.vec(gU), ca.vec(-gW), *gp]
+        if guyan is not None:
+            Z, Kc, cz = guyan
+            parts.append(ca.vec(cz * (ca.mtimes(Kc, Z) + ca.mtimes(Kc.T, Z))))
+        # dense: IPOPT's gradient is a dense array, filled from the output's nonzeros in order (a
+        # parameter without stiffness, e.g. a point mass, has a structurally zero entry)
+        return ca.Function("nlp_grad_f", [x, par], [J, ca.densify(ca.vertcat(*parts))], ["x", "p"], ["f", "grad_f_x"])
 
     def _orth_residual(self, x):
         q = self.q

@@ -191,10 +191,10 @@ def test_reduced_on_a_larger_frame_matches_full_field_and_recovers_the_change():
 
 
 @pytest.mark.parametrize("measurement", ["guyan", "matrix"])
-def test_cre_joint_analytic_hessian_equals_casadi_ad(measurement):
-    """The written-out Lagrangian Hessian (default) against CasADi's AD one, at a random
-    point, multipliers and NLP parameters: I and A (stiffness and mass) free,
-    orthogonality constraints on, both measurement norms."""
+def test_cre_joint_analytic_derivatives_equal_casadi_ad(measurement):
+    """The written-out Lagrangian Hessian (default), constraint Jacobian and objective
+    gradient against CasADi's AD ones, at a random point, multipliers and NLP parameters:
+    I and A (stiffness and mass) free, orthogonality constraints on, both measurement norms."""
     from conftest import L_BEAM, N_EL, RHO, SENSORS, A, E, I
 
     from cre_nlp import Frame2D
@@ -222,6 +222,13 @@ def test_cre_joint_analytic_hessian_equals_casadi_ad(measurement):
     assert a.n_orth == 10 and np.count_nonzero(Ja[-a.n_orth:, at_p])  # the mass terms are there
     assert np.array_equal(Ja != 0, Jb != 0)
     assert np.max(np.abs(Ja - Jb)) <= 1e-12 * np.max(np.abs(Jb))
+    # the objective's gradient written out, against CasADi's
+    grad = a.solver.get_function("nlp_grad_f")
+    assert grad.sparsity_out(1).is_dense()  # IPOPT reads it as a dense array
+    fa, ga = (v.full().ravel() for v in grad(*args[:2]))
+    fb, gb = (v.full().ravel() for v in b.solver.get_function("nlp_grad_f")(*args[:2]))
+    assert fa == pytest.approx(fb, rel=1e-14) and np.count_nonzero(ga[at_p]) == len(act)
+    assert np.max(np.abs(ga - gb)) <= 1e-12 * np.max(np.abs(gb))
 
 
 def test_cre_joint_mode_blocks_hessian_same_solution():

@@ -61,6 +61,33 @@ def test_bordered_spring_scores_equal_the_per_spring_models(effect, noise):
 
 
 @pytest.mark.parametrize("effect", SPRING_EFFECTS, ids=[e.name for e in SPRING_EFFECTS])
+def test_bordered_spring_terms_from_the_inverse_block_equal_the_solves(effect):
+    """Springs reserved on a sparse system: their terms come from its block of A^-1 (and the
+    sensor term from x0), equal to those of two solves per spring."""
+    pm, test, w, p, L = _stage(effect, MODERATE_NOISE)
+    by_solves = SpringScorer(pm, w, test, L, p)
+    by_block = SpringScorer(pm, w, test, L, p)
+    for scorer in (by_solves, by_block):
+        scorer.system = CRESystem(w.model.K(w.p(p)), w.model.M(w.p(p)), test.lam, L.sensor_idx, L.G,
+                                  R / (1 - R), method="direct")
+    assert by_block.system.blocks_by_schur()
+    by_block.system.reserve(by_block.rows(w.rigid))
+    for i in range(test.n_modes):  # a few unknowns, as the candidates' screener asks for its own
+        by_block.system.inverse_block(i, by_block.rows(w.rigid)[:3])
+    by_solves.prepare(w.rigid)
+    by_block.prepare(w.rigid)
+    assert all(by_block.system.covers(i, by_block.rows(w.rigid)) for i in range(test.n_modes))
+    assert not any(by_solves.system.covers(i, by_solves.rows(w.rigid)) for i in range(test.n_modes))
+    for k in range(len(w.rigid)):
+        for a, b in zip(by_block._cache[k], by_solves._cache[k]):
+            assert np.allclose(a, b, rtol=1e-8, atol=1e-10 * np.abs(b).max()), pm.parameters[w.rigid[k]].key
+    for j in w.rigid:
+        bounds = pm.parameters[j].bounds
+        assert by_block.best(j, bounds, SPRING_SCREEN_REF)[0] == pytest.approx(
+            by_solves.best(j, bounds, SPRING_SCREEN_REF)[0], abs=1e-9)
+
+
+@pytest.mark.parametrize("effect", SPRING_EFFECTS, ids=[e.name for e in SPRING_EFFECTS])
 def test_first_order_spring_rank_is_the_stiff_limit_of_the_exact_score(effect):
     """first_order() * kdd = lim k (E^2(rigid) - E^2(k)) as k -> infinity."""
     pm, test, w, p, L = _stage(effect)

@@ -54,13 +54,18 @@ def score_candidates(pm, test, L, p, active, refs, settings):
     on = set(w.indices(active))
     cand = shortlist(wm, L, test.lam, [k for k in range(wm.n_params) if k not in on], settings.screen, zones)
     scorer = make_scorer(wm, test, L, q)
+    springs = _rigid_springs(pm, test, L, p, settings, w)
+    system = getattr(scorer, "system", None)
+    if springs is not None and system is not None and springs[0].system is system and system.blocks_by_schur():
+        system.reserve(springs[0].rows(springs[1]))  # the springs' block of A^-1 comes with the candidates'
     scorer.prepare(cand)
     fb = w.bounds(settings.bounds)
     scores = []
     for k, (rem, fac) in zip(cand, _best_of_each(wm, scorer, cand, fb)):
         s = zones.record(wm, k, rem, fac)
         scores.append(replace(s, index=int(w.keep_p[k]), factor_alone=float(fac * w.ref[k])))
-    scores += _score_rigid_springs(pm, test, L, p, active, refs, settings, w)
+    if springs is not None:
+        scores += _score_springs(pm, L, settings, *springs)
     scores.sort(key=lambda s: -s.removal)
     return scores
 
@@ -91,19 +96,24 @@ def _best_of_each(pm_w, scorer, cand, fb):
     return [best[k] for k in cand]
 
 
-def _score_rigid_springs(pm, test, L, p, active, refs, settings, w):
-    """Selection records of the rigid spring extensions: all ranked by the first-order
-    decrease and by the map, the leading ones scored exactly by bordering (``SpringScorer``)."""
+def _rigid_springs(pm, test, L, p, settings, w):
+    """(SpringScorer, the springs it scores exactly) of the rigid spring extensions, or None:
+    all ranked by the first-order decrease and by the map, the leading ones kept."""
     if not w.rigid:
-        return []
-    zones = ZoneMap(pm, L)
+        return None
     scorer = SpringScorer(pm, w, test, L, p)
     limit = settings.screen // 2
     rigid = list(w.rigid)
     if len(rigid) > limit:
         g = scorer.first_order()
         by_g = [rigid[k] for k in np.argsort(-np.abs(g))[: limit // 2]]
-        rigid = list(dict.fromkeys(by_g + zones.order(rigid)[: limit - len(by_g)]))
+        rigid = list(dict.fromkeys(by_g + ZoneMap(pm, L).order(rigid)[: limit - len(by_g)]))
+    return scorer, rigid
+
+
+def _score_springs(pm, L, settings, scorer, rigid):
+    """Selection records of the springs ``rigid``, scored exactly by bordering (``SpringScorer``)."""
+    zones = ZoneMap(pm, L)
     scorer.prepare(rigid)
     out = []
     for j in rigid:

@@ -371,10 +371,27 @@ class SpringScorer:
             out += b1 * b1 + 2.0 * b1 * b2
         return out / np.maximum(np.abs(self.kdd), 1e-300)
 
+    def _support(self, ks):
+        """The working model's DOFs where springs ``ks``' bordering columns are not zero."""
+        parts = [self.kc[:, ks].tocoo().row, self.mc[:, ks].tocoo().row]
+        return np.unique(np.concatenate(parts)).astype(np.int64)
+
+    def rows(self, js):
+        """The unknowns of [u; w] the bordering of springs ``js`` touches (``CRESystem.reserve``)."""
+        d = self._support([self.pos[j] for j in js])
+        return np.concatenate([d, self.nt + d])
+
     def prepare(self, js):
-        """The bordering terms of springs ``js`` at once: one solve per mode with 2 columns each."""
+        """The bordering terms of springs ``js`` at once: from the system's block of A^-1 on
+        their DOFs when it has one (``CRESystem.reserve``), else one solve per mode with 2
+        columns each.  The sensor term needs no solve either way: A is symmetric and
+        x0 = A^-1 [c Pi^T G um; 0], so c (G um)^T Pi A^-1 B = x0^T B."""
         ks = [self.pos[j] for j in dict.fromkeys(js) if self.pos[j] not in self._cache]
         if not ks:
+            return
+        rows = self.rows([self.rigid[k] for k in ks])
+        if all(self.system.covers(i, rows) for i in range(self.test.n_modes)):
+            self._prepare_from_block(ks, rows)
             return
         nt = self.nt
         kc, mc = self.kc[:, ks].toarray(), self.mc[:, ks].toarray()
@@ -392,6 +409,27 @@ class SpringScorer:
                 got[k].append((self.kdd[k] - lam * self.mdd[k], Bk.T @ Yk, np.array([b1[k], b2[k]]),
                                self.c * (self.Gum[:, i] @ Yk[self.idx, :])))
         for k, terms in got.items():  # stacked over modes: a (q,), B^T Y (q, 2, 2), beta (q, 2), h (q, 2)
+            self._cache[k] = tuple(np.array(t) for t in zip(*terms))
+
+    def _prepare_from_block(self, ks, rows):
+        """``prepare`` with B^T A^-1 B from the inverse block on ``rows`` (no solve)."""
+        kc, mc = self.kc[:, ks].toarray(), self.mc[:, ks].toarray()
+        got = {k: [] for k in ks}
+        for i, lam in enumerate(self.test.lam):
+            b1, b2 = self._betas(i)
+            z = kc - lam * mc
+            B = np.zeros((len(rows), 2 * len(ks)))  # the bordering columns on ``rows`` only
+            half = len(rows) // 2
+            B[half:, 0::2] = z[rows[:half]]
+            B[:half, 1::2] = z[rows[:half]]
+            B[half:, 1::2] = -kc[rows[:half]]
+            Y = self.system.inverse_block(i, rows) @ B
+            h = self.x0[rows, i] @ B
+            for c, k in enumerate(ks):
+                Bk, Yk = B[:, 2 * c:2 * c + 2], Y[:, 2 * c:2 * c + 2]
+                got[k].append((self.kdd[k] - lam * self.mdd[k], Bk.T @ Yk, np.array([b1[k], b2[k]]),
+                               h[2 * c:2 * c + 2]))
+        for k, terms in got.items():
             self._cache[k] = tuple(np.array(t) for t in zip(*terms))
 
     def _terms(self, k):
