@@ -43,7 +43,7 @@ import warnings
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy import stats
+from scipy import special
 
 from .errors import InputError
 from .extensions import apply, extend
@@ -406,7 +406,7 @@ def _no_gain(gain, freq_std):
 def _shapes_only(rows, level):
     """Whether the per-mode residuals ``rows`` exceed their std in the shapes alone: every
     frequency residual within the normal quantile of ``level`` (Bonferroni over the modes)."""
-    z = stats.norm.isf(0.5 * level / max(len(rows), 1))
+    z = -special.ndtri(0.5 * level / max(len(rows), 1))
     return all(not math.isfinite(r["freq_z"]) or abs(r["freq_z"]) <= z for r in rows)
 
 

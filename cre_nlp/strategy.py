@@ -423,8 +423,7 @@ def _judge(loc, L, fit, p, active, plan, r, need, n_fe, t, say):
     correction's start ``plan.p_start``, and never less than ``need``), must not raise
     eps^q by more than ``EPS_SLACK`` of it, and must not make the frequency errors or the MAC clearly worse (``Fit.worse``)."""
     refs = plan.refs
-    start = loc.localize(plan.p_start, plan.active, refs, r, G=L.G)
-    bar = min(max(need, 1.0 - start.objective / L.objective), 1.0)
+    bar = min(max(need, _expected_removal(loc, L, plan, r)), 1.0)
     L1 = loc.localize(p, active, refs, r)
     same_norm = loc.localize(p, active, refs, r, G=L.G)
     w = loc.working(active, refs)
@@ -441,6 +440,15 @@ def _judge(loc, L, fit, p, active, plan, r, need, n_fe, t, say):
         why = (f"it removed {100 * removal:.1f}% of the stage's error E^2, where the selection required "
                f"{100 * bar:.1f}% (beyond the noise; at least {100 * KEEP_SHARE:.0f}% of that must be realized)")
     return L1, fit1, why
+
+
+def _expected_removal(loc, L, plan, r):
+    """The share of the stage's E^2 removed at the correction's start: a single greedy pick's
+    exact score (the screeners' closed form of that very localization), else relocalized."""
+    if len(plan.picked) == 1 and plan.scores and not plan.near_solution and np.isfinite(plan.picked[0].removal):
+        return float(plan.picked[0].removal)
+    start = loc.localize(plan.p_start, plan.active, plan.refs, r, G=L.G)
+    return 1.0 - start.objective / L.objective
 
 
 @dataclass

@@ -30,7 +30,7 @@ import math
 import warnings
 
 import numpy as np
-from scipy import stats
+from scipy import special
 
 from .localizer.eliminated import EliminatedCRE
 from .localizer.lr import FLOOR
@@ -100,7 +100,7 @@ def mode_consistency(pm, test, p, sd, n_params=0, level=0.01):
             dof = len(m) - 1
         stat = (z * z if np.isfinite(z) else 0.0) + (chi2 if np.isfinite(chi2) else 0.0)
         k = (1 if np.isfinite(z) else 0) + dof
-        pv = float(stats.chi2.sf(stat, k)) if k else float("nan")
+        pv = float(special.chdtrc(k, stat)) if k else float("nan")
         rows.append({"mode": i + 1, "freq_z": z, "shape_chi2": chi2, "dof": dof,
                      "shape_ratio": float(np.sqrt(chi2 / dof)) if dof else float("nan"),
                      "p_value": pv, "beyond": bool(k and pv < level / test.n_modes)})

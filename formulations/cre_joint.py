@@ -47,7 +47,7 @@ IPOPT_DEFAULTS = {
     "max_iter": 500,
     "print_level": 0,
     "sb": "yes",
-    "mu_strategy": "monotone",
+    "mu_strategy": "adaptive",
     # MUMPS ordering: METIS (nested dissection): faster than QAMD per IPOPT iteration on every model
     # measured, and far faster than "auto" and PORD (see studies/results/README.md)
     "mumps_pivot_order": 5,

@@ -200,3 +200,26 @@ def test_guyan_stiffness_from_the_trailing_factors_equals_the_inverse_flexibilit
     by_solves = guyan_stiffness(lu, pm.n_dofs, idx)
     assert np.abs(by_schur - by_solves).max() <= 1e-10 * np.abs(by_solves).max()
     assert np.array_equal(by_schur, by_schur.T)
+
+
+@pytest.mark.parametrize("name", ["stiffness up", "flexible joint", "missing mass"])
+def test_a_single_picks_score_is_the_share_its_start_removes(monkeypatch, name):
+    """The stage's check takes a single greedy pick's exact score as the share removed at the
+    correction's start: it equals the relocalization there with the stage's norm."""
+    from cre_nlp import strategy
+    from cre_nlp.diagnose import diagnose
+
+    pairs, expected = [], strategy._expected_removal
+
+    def both(loc, L, plan, r):
+        start = loc.localize(plan.p_start, plan.active, plan.refs, r, G=L.G)
+        pairs.append((expected(loc, L, plan, r), 1.0 - start.objective / L.objective, len(plan.picked)))
+        return pairs[-1][0]
+
+    monkeypatch.setattr(strategy, "_expected_removal", both)
+    effect = next(e for e in EFFECTS if e.structure == "portal" and e.name == name)
+    model, test = simulated(effect, noise=MODERATE_NOISE, seed=0)
+    diagnose(model, test, draws=0)
+    assert pairs and all(n == 1 for *_, n in pairs)
+    for score, relocalized, _ in pairs:
+        assert 0.5 < relocalized < 1.0 and score == pytest.approx(relocalized, abs=1e-9)

@@ -234,11 +234,11 @@ def test_distinct_noisy_modes_pass_the_checks():
 # ---------------------------------------------------------------- failed solves
 def test_too_few_iterations_is_a_solver_error_with_the_status_and_a_hint(model, test, tmp_path, capsys):
     with pytest.raises(SolverError, match="try fewer modes or --ipopt max_iter") as err:
-        update(model, test, ipopt_options={"max_iter": 1})
+        update(model, test, ipopt_options={"max_iter": 0})
     assert err.value.status == "Maximum_Iterations_Exceeded"
     assert "Maximum_Iterations_Exceeded" in str(err.value) and "stage 1" in str(err.value)
     mpath, tpath = _files(tmp_path, model, test)
-    rc = main(["update", mpath, tpath, "--ipopt", "max_iter=1", "--quiet"])
+    rc = main(["update", mpath, tpath, "--ipopt", "max_iter=0", "--quiet"])
     cap = capsys.readouterr()
     lines = cap.err.strip().splitlines()
     assert rc == 3 and len(lines) == 1 and lines[0].startswith("solver error: stage 1")

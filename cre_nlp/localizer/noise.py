@@ -28,7 +28,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats
+from scipy import special
 from threadpoolctl import threadpool_limits
 
 from ..testdata import TestData, pair_modes
@@ -98,9 +98,9 @@ def decisive(statistic, draws, alpha):
         return False
     q = EARLY_FACTOR * alpha
     z = tail_z(statistic, d)
-    if d.size >= EARLY_DRAWS and z > stats.norm.isf(q):
+    if d.size >= EARLY_DRAWS and z > -special.ndtri(q):
         return True
-    return bool(z > stats.t.isf(q, d.size - 1) * math.sqrt(1.0 + 1.0 / d.size))
+    return bool(z > -special.stdtrit(d.size - 1, q) * math.sqrt(1.0 + 1.0 / d.size))
 
 
 def sequential_threshold(draws, alpha, complete):
@@ -113,7 +113,7 @@ def sequential_threshold(draws, alpha, complete):
     if d.size < 3:
         return float(d.max()) if d.size else float("inf")
     c = np.cbrt(d)
-    q = float((c.mean() + stats.norm.isf(alpha) * c.std(ddof=1)) ** 3)
+    q = float((c.mean() + -special.ndtri(alpha) * c.std(ddof=1)) ** 3)
     return max(float(d.max()), q)
 
 
@@ -123,7 +123,7 @@ def sequential_p(statistic, draws, complete):
     d = np.asarray(draws, float)
     if complete or d.size == 0 or not statistic > d.max():
         return p_value(statistic, d)
-    return float(min(p_value(statistic, d), stats.norm.sf(tail_z(statistic, d))))
+    return float(min(p_value(statistic, d), special.ndtr(-tail_z(statistic, d))))
 
 
 def own_modes(pm, test, p, idx):

@@ -313,15 +313,16 @@ class SymmetricScreener:
         low = 2 * rho < m
         gram = rho * rho + 2 * rho * m < nm * (rho + m)  # per-trial cost of T^T (Y^T Y) T vs (Xm - Y T)
         dec = []
+        rows = np.concatenate([self.idx, self.mass])  # only the sensors' and the masses' rows are used
         for i in range(self.test.n_modes):
             if rho == 0:
                 dec.append(None)
                 continue
             W = self._z_solve(i, dofs, B)
             nu, V = np.linalg.eigh(_sym(B.T @ W[dofs]))
-            WV = W @ V
-            Bx = WV[self.idx].T
-            Y = self.sqm[:, None] * WV[self.mass]
+            WV = W[rows] @ V
+            Bx = WV[:m].T
+            Y = self.sqm[:, None] * WV[m:]
             if low:
                 U = np.hstack([Bx.T, self.Xm[i].T @ Y])  # (m, 2 rho)
                 AU = self.A0inv[i] @ U
