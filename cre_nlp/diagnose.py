@@ -371,8 +371,11 @@ def _gain(model, res, keep, accepted, held_out, r):
         w = res.working(keep)
         f1, e1, m1, _ = compare(w.model, test, p=w.p(res.p))
         eps_after = res.global_error_final
-    eps_before = localize(pm_before, test, r=res.stages[0].r if res.stages else r,
-                          weighting=res.settings.weighting).eps
+    if res.stages and not res.stages[0].active and not np.any(res.stages[0].p_before):
+        eps_before = res.stages[0].localization.eps  # the nominal model (its extensions rigid or empty)
+    else:
+        eps_before = localize(pm_before, test, r=res.stages[0].r if res.stages else r,
+                              weighting=res.settings.weighting).eps
     ho = _held_out_modes(held_out, test)
     held = _held_out(model if is_frame else res.model, res, keep, ho, r) if ho and accepted else [
         {"mode": k + 1, "frequency_error_pct": [float(e0[k]), float(e0[k])], "mac": [float(m0[k]), float(m0[k])],

@@ -47,12 +47,19 @@ IPOPT_DEFAULTS = {
     "max_iter": 500,
     "print_level": 0,
     "sb": "yes",
-    "mu_strategy": "adaptive",
+    "mu_strategy": "monotone",
     # MUMPS ordering: METIS (nested dissection): faster than QAMD per IPOPT iteration on every model
     # measured, and far faster than "auto" and PORD (see studies/results/README.md)
     "mumps_pivot_order": 5,
 }
 
+
+#: the barrier strategy of an NLP with several free parameters (one NLP over every parameter, or
+#: a stage that frees several): IPOPT's adaptive barrier took 33 iterations for the footbridge's
+#: four corrections where the monotone one took 47 (the same values).  With one free parameter the
+#: start is the screener's exact 1-D optimum, and the monotone barrier from mu_init converges in
+#: 3 iterations where the adaptive one took 4-5 (the 10^4-DOF frame; studies/results/README.md).
+SEVERAL_FREE = {"mu_strategy": "adaptive"}
 
 #: IPOPT options of a dual warm start (the multipliers of the previous stage's solution)
 WARM_OPTIONS = {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-8, "warm_start_slack_bound_push": 1e-8,
@@ -84,7 +91,9 @@ class JointNLP:
         """``measurement``: "guyan" when the norm on the measured DOFs is the Guyan
         reduction K_r of a stiffness K_c (then ||x||^2_{K_r} = min z^T K_c z over
         z with Pi z = x, written with an auxiliary field z_i per mode so that the
-        KKT matrix stays sparse), or "matrix" for a given (ideally diagonal) G.
+        KKT matrix stays sparse), "diagonal" for a given diagonal G (the std
+        weighting's), or "matrix" for any given G (its m x m block is dense in every
+        mode's Hessian: 1.4 M entries per mode at 1,170 sensors).
         ``hessian``: "mode_blocks" (default), "analytic" or "casadi".  "analytic" is
         the Lagrangian's exact Hessian written out block by block
         (``_lagrangian_hessian``), "casadi" the same by CasADi's AD.  "mode_blocks"
@@ -119,7 +128,8 @@ class JointNLP:
         V = X.sym("V", n, q)
         # NLP parameters: measured shapes (m x q), c K_r / jscale (m x m), 1/jscale
         um = X.sym("um", m, q)
-        Gs = X.sym("Gs", m, m)
+        Gd = X.sym("Gd", m)
+        Gs = ca.diag(Gd) if measurement == "diagonal" else X.sym("Gs", m, m)
         inv_j = X.sym("inv_jscale")
         n_pairs = q * (q - 1) // 2
         ospar = X.sym("oscale", max(n_pairs, 1))
@@ -135,8 +145,8 @@ class JointNLP:
         W = U - V
         cre = ca.sum1(ca.sum2(W * ca.mtimes(Kp, W)))
         R = U[self.idx.tolist(), :] - um
-        if measurement not in ("guyan", "matrix"):
-            raise ValueError(f"measurement must be 'guyan' or 'matrix', got {measurement!r}")
+        if measurement not in ("guyan", "matrix", "diagonal"):
+            raise ValueError(f"measurement must be 'guyan', 'matrix' or 'diagonal', got {measurement!r}")
         self.measurement = measurement
         zvars, zcons = [], []
         if measurement == "guyan":
@@ -148,7 +158,7 @@ class JointNLP:
             mpar = [kc_nz, cz]
         else:
             meas = ca.sum1(ca.sum2(R * ca.mtimes(Gs, R)))
-            mpar = [ca.vec(Gs)]
+            mpar = [Gd] if measurement == "diagonal" else [ca.vec(Gs)]
         J = (cre * inv_j) + meas
 
         k_diag = np.asarray(Kb.diagonal()).ravel()
@@ -172,10 +182,11 @@ class JointNLP:
         self.xb = Blocks([("U", (n, q)), ("V", (n, q)), ("p", (na,))] + ([("Z", (n, q))] if zvars else []))
         self.pb = Blocks([("um", (m, q))]
                          + ([("Kc_nz", (sK.nnz(),)), ("c_over_jscale", (1,))] if measurement == "guyan"
-                            else [("Gs", (m, m))])
+                            else [("Gd", (m,))] if measurement == "diagonal" else [("Gs", (m, m))])
                          + [("inv_jscale", (1,)), ("oscale", (max(n_pairs, 1),))])
         self.ipopt_options = dict(ipopt_options or {})
-        ip = {**IPOPT_DEFAULTS, **self.ipopt_options}
+        barrier = SEVERAL_FREE if na > 1 else {}
+        ip = {**IPOPT_DEFAULTS, **barrier, **self.ipopt_options}
         opts = {"ipopt": ip, "print_time": False, "error_on_fail": False}
         self.warm_start = warm_start
         gg = ca.vertcat(*g)
@@ -188,9 +199,9 @@ class JointNLP:
             opts["hess_lag"] = self._lagrangian_hessian(
                 X, x, par, int(gg.numel()), U, V, Kp, Mp, [dm_sparse(d) for d in dK],
                 [dm_sparse(d) for d in dM] if mass_free else None, inv_j, rs, ospar,
-                Kc_m, cz if measurement == "guyan" else None, Gs if measurement == "matrix" else None)
+                Kc_m, cz if measurement == "guyan" else None, Gs if measurement != "guyan" else None)
             opts["grad_f"] = self._objective_gradient(
-                X, x, par, J, U, V, Kp, [dm_sparse(d) for d in dK], inv_j, R, Gs if measurement == "matrix" else None,
+                X, x, par, J, U, V, Kp, [dm_sparse(d) for d in dK], inv_j, R, Gs if measurement != "guyan" else None,
                 (Z, X(sK, kc_nz), cz) if measurement == "guyan" else None)
             if self.n_orth:
                 opts["jac_g"] = self._constraint_jacobian(
@@ -202,7 +213,7 @@ class JointNLP:
         # same expressions (made on first use): IPOPT's options are fixed when a solver is made,
         # and a small barrier start without multipliers failed (Error_In_Step_Computation)
         self._problem = {"x": x, "f": J, "g": gg, "p": par}
-        self._warm_opts = {**opts, "ipopt": {**IPOPT_DEFAULTS, **WARM_OPTIONS, **(ipopt_options or {})}}
+        self._warm_opts = {**opts, "ipopt": {**IPOPT_DEFAULTS, **barrier, **WARM_OPTIONS, **(ipopt_options or {})}}
         self._warm_solver = None
         self._cold_opts, self._cold_solver = opts, None
         if not warm_start:  # the only solver: made now (a rejected IPOPT option is an error at once)
@@ -389,6 +400,11 @@ class JointNLP:
             rhs[self.idx, :] = G @ res0
             Kc.sort_indices()
             start = {"Z": spla.splu(Kc.tocsc(), permc_spec="MMD_AT_PLUS_A").solve(rhs)}
+        elif self.measurement == "diagonal":
+            G = np.asarray(G, float)
+            if np.count_nonzero(G - np.diag(np.diag(G))):
+                raise ValueError("this NLP's measurement norm is diagonal: G has off-diagonal entries")
+            meas, start = {"Gd": (c / jscale) * np.diag(G)}, {}
         else:
             meas, start = {"Gs": (c / jscale) * 0.5 * (G + G.T)}, {}
         fixed = self.pb.pack({"um": um, **meas, "inv_jscale": 1.0 / jscale, "oscale": osc})
@@ -470,9 +486,16 @@ class Formulation(Base):
         self._last = None
         self.builds = 0
 
-    def _nlp(self, pm, test, params, p_base, sensor_idx, weighting, ipopt_options):
-        """The ``JointNLP`` over ``params`` (built on first use, the last one kept)."""
-        measurement = "guyan" if weighting == "guyan" else "matrix"
+    def _nlp(self, pm, test, params, p_base, sensor_idx, weighting, ipopt_options, G=None):
+        """The ``JointNLP`` over ``params`` (built on first use, the last one kept): the
+        Guyan norm through its auxiliary fields, a diagonal norm (the std weighting's, or
+        ``G`` when diagonal) as a diagonal, any other ``G`` as a dense block."""
+        if weighting == "guyan":
+            measurement = "guyan"
+        elif G is None or not np.count_nonzero(np.asarray(G) - np.diag(np.diag(G))):
+            measurement = "diagonal"
+        else:
+            measurement = "matrix"
         key = (id(pm), tuple(params), p_base.tobytes(), measurement, repr(ipopt_options), id(test))
         nlp = self._nlps.get(key)
         if nlp is None:
@@ -509,7 +532,7 @@ class Formulation(Base):
         else:
             params = active
             p_base = with_values(p, active, 0.0)
-        nlp = self._nlp(pm, test, params, p_base, L.sensor_idx, L.weighting, ipopt_options)
+        nlp = self._nlp(pm, test, params, p_base, L.sensor_idx, L.weighting, ipopt_options, G=L.G)
         # warm start fields that match p (the caller may have moved newcomers off L.p)
         L0 = L if np.array_equal(L.p, p) else localize(pm, test, r=r, p=p, sensor_idx=L.sensor_idx, G=L.G)
         pos = {j: k for k, j in enumerate(params)}

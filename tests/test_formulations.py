@@ -190,7 +190,7 @@ def test_reduced_on_a_larger_frame_matches_full_field_and_recovers_the_change():
     assert found[0]["factor"] == pytest.approx(0.5, rel=5e-3)
 
 
-@pytest.mark.parametrize("measurement", ["guyan", "matrix"])
+@pytest.mark.parametrize("measurement", ["guyan", "matrix", "diagonal"])
 def test_cre_joint_analytic_derivatives_equal_casadi_ad(measurement):
     """The written-out Lagrangian Hessian (default), constraint Jacobian and objective
     gradient against CasADi's AD ones, at a random point, multipliers and NLP parameters:
@@ -247,11 +247,12 @@ def test_cre_joint_mode_blocks_hessian_same_solution():
     p = np.zeros(pm.n_params)
     act = [pm.param_index((8, "I")), pm.param_index((3, "A"))]
     L = localize(pm, test, r=0.1, p=p, weighting="std")
-    sols = {}
+    sols, hnnz = {}, {}
     for h in ("mode_blocks", "analytic"):
         nlp = JointNLP(pm, test, act, p, L.sensor_idx, measurement="matrix", hessian=h)
         n, q = nlp.n, nlp.q
         H = nlp.solver.get_function("nlp_hess_l").sparsity_out(0)
+        hnnz[h] = H.nnz()
         rows, cols = (np.asarray(v) for v in H.get_triplet())
         u = (rows < n * q) & (cols < n * q)
         cross = np.count_nonzero(u & (rows // n != cols // n))
@@ -262,3 +263,13 @@ def test_cre_joint_mode_blocks_hessian_same_solution():
     assert a.orthogonality_residual < 1e-8
     assert np.allclose(a.p_active, b.p_active, rtol=0, atol=1e-7)
     assert np.max(np.abs(a.U - b.U)) <= 1e-6 * np.max(np.abs(b.U))
+    # the std weighting's diagonal norm as a diagonal: a diagonal block in the Hessian, the same solution
+    d = JointNLP(pm, test, act, p, L.sensor_idx, measurement="diagonal")
+    m = len(L.sensor_idx)
+    dense_block = m * (m + 1) // 2 - m  # the upper triangle's off-diagonal part of each mode's G block
+    assert d.solver.get_function("nlp_hess_l").sparsity_out(0).nnz() <= hnnz["mode_blocks"] - q * dense_block + q * m
+    c = d.solve(p[act], L.U, L.V, L.um, L.G, 0.1, lb=-0.9, ub=9.0)
+    assert c.stats.success and np.allclose(c.p_active, a.p_active, rtol=0, atol=1e-7)
+    assert np.max(np.abs(c.U - a.U)) <= 1e-6 * np.max(np.abs(a.U))
+    with pytest.raises(ValueError, match="diagonal"):
+        d.solve(p[act], L.U, L.V, L.um, L.G + 1e-3 * np.max(L.G), 0.1, lb=-0.9, ub=9.0)
