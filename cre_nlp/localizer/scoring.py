@@ -390,46 +390,29 @@ class SpringScorer:
         if not ks:
             return
         rows = self.rows([self.rigid[k] for k in ks])
-        if all(self.system.covers(i, rows) for i in range(self.test.n_modes)):
-            self._prepare_from_block(ks, rows)
-            return
-        nt = self.nt
-        kc, mc = self.kc[:, ks].toarray(), self.mc[:, ks].toarray()
+        half = len(rows) // 2  # u rows, then the same DOFs' w rows
+        by_block = all(self.system.covers(i, rows) for i in range(self.test.n_modes))
+        kc, mc = self.kc[:, ks].toarray()[rows[:half]], self.mc[:, ks].toarray()[rows[:half]]
         got = {k: [] for k in ks}
         for i, lam in enumerate(self.test.lam):
             b1, b2 = self._betas(i)
             z = kc - lam * mc
-            B = np.zeros((2 * nt, 2 * len(ks)))
-            B[nt:, 0::2] = z
-            B[:nt, 1::2] = z
-            B[nt:, 1::2] = -kc
-            Y = self.system.solve(i, B)
-            for c, k in enumerate(ks):
-                Bk, Yk = B[:, 2 * c:2 * c + 2], Y[:, 2 * c:2 * c + 2]
-                got[k].append((self.kdd[k] - lam * self.mdd[k], Bk.T @ Yk, np.array([b1[k], b2[k]]),
-                               self.c * (self.Gum[:, i] @ Yk[self.idx, :])))
-        for k, terms in got.items():  # stacked over modes: a (q,), B^T Y (q, 2, 2), beta (q, 2), h (q, 2)
-            self._cache[k] = tuple(np.array(t) for t in zip(*terms))
-
-    def _prepare_from_block(self, ks, rows):
-        """``prepare`` with B^T A^-1 B from the inverse block on ``rows`` (no solve)."""
-        kc, mc = self.kc[:, ks].toarray(), self.mc[:, ks].toarray()
-        got = {k: [] for k in ks}
-        for i, lam in enumerate(self.test.lam):
-            b1, b2 = self._betas(i)
-            z = kc - lam * mc
-            B = np.zeros((len(rows), 2 * len(ks)))  # the bordering columns on ``rows`` only
-            half = len(rows) // 2
-            B[half:, 0::2] = z[rows[:half]]
-            B[:half, 1::2] = z[rows[:half]]
-            B[half:, 1::2] = -kc[rows[:half]]
-            Y = self.system.inverse_block(i, rows) @ B
+            B = np.zeros((len(rows), 2 * len(ks)))  # the bordering columns on ``rows`` (zero elsewhere)
+            B[half:, 0::2] = z
+            B[:half, 1::2] = z
+            B[half:, 1::2] = -kc
+            if by_block:
+                Y = self.system.inverse_block(i, rows) @ B
+            else:
+                full = np.zeros((2 * self.nt, B.shape[1]))
+                full[rows] = B
+                Y = self.system.solve(i, full)[rows]
             h = self.x0[rows, i] @ B
             for c, k in enumerate(ks):
                 Bk, Yk = B[:, 2 * c:2 * c + 2], Y[:, 2 * c:2 * c + 2]
                 got[k].append((self.kdd[k] - lam * self.mdd[k], Bk.T @ Yk, np.array([b1[k], b2[k]]),
                                h[2 * c:2 * c + 2]))
-        for k, terms in got.items():
+        for k, terms in got.items():  # stacked over modes: a (q,), B^T Y (q, 2, 2), beta (q, 2), h (q, 2)
             self._cache[k] = tuple(np.array(t) for t in zip(*terms))
 
     def _terms(self, k):
