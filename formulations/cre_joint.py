@@ -66,6 +66,12 @@ WARM_OPTIONS = {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-8, "
                 "warm_start_mult_bound_push": 1e-8, "mu_init": 1e-6}
 
 
+def is_diagonal(G):
+    """Whether the matrix G has no off-diagonal entry."""
+    G = np.asarray(G)
+    return not np.count_nonzero(G - np.diag(np.diag(G)))
+
+
 @dataclass(frozen=True)
 class JointSolution:
     p_active: np.ndarray
@@ -128,8 +134,8 @@ class JointNLP:
         V = X.sym("V", n, q)
         # NLP parameters: measured shapes (m x q), c K_r / jscale (m x m), 1/jscale
         um = X.sym("um", m, q)
-        Gd = X.sym("Gd", m)
-        Gs = ca.diag(Gd) if measurement == "diagonal" else X.sym("Gs", m, m)
+        Gd = X.sym("Gd", m) if measurement == "diagonal" else None
+        Gs = ca.diag(Gd) if Gd is not None else X.sym("Gs", m, m)
         inv_j = X.sym("inv_jscale")
         n_pairs = q * (q - 1) // 2
         ospar = X.sym("oscale", max(n_pairs, 1))
@@ -196,13 +202,14 @@ class JointNLP:
             # own (sparsity detection + colouring over all n q unknowns) grows like n^2 and then
             # dominates the build (see studies/results/README.md)
             Kc_m = X(sK, kc_nz) if measurement == "guyan" else None
+            dKs = [dm_sparse(d) for d in dK]
             opts["hess_lag"] = self._lagrangian_hessian(
-                X, x, par, int(gg.numel()), U, V, Kp, Mp, [dm_sparse(d) for d in dK],
+                X, x, par, int(gg.numel()), U, V, Kp, Mp, dKs,
                 [dm_sparse(d) for d in dM] if mass_free else None, inv_j, rs, ospar,
                 Kc_m, cz if measurement == "guyan" else None, Gs if measurement != "guyan" else None)
             opts["grad_f"] = self._objective_gradient(
-                X, x, par, J, U, V, Kp, [dm_sparse(d) for d in dK], inv_j, R, Gs if measurement != "guyan" else None,
-                (Z, X(sK, kc_nz), cz) if measurement == "guyan" else None)
+                X, x, par, J, U, V, Kp, dKs, inv_j, R, Gs if measurement != "guyan" else None,
+                (Z, Kc_m, cz) if measurement == "guyan" else None)
             if self.n_orth:
                 opts["jac_g"] = self._constraint_jacobian(
                     X, x, par, gg, ca.vertcat(*g[:-1]), U, MU, [dm_sparse(d) for d in dM] if mass_free else None,
@@ -213,7 +220,7 @@ class JointNLP:
         # same expressions (made on first use): IPOPT's options are fixed when a solver is made,
         # and a small barrier start without multipliers failed (Error_In_Step_Computation)
         self._problem = {"x": x, "f": J, "g": gg, "p": par}
-        self._warm_opts = {**opts, "ipopt": {**IPOPT_DEFAULTS, **barrier, **WARM_OPTIONS, **(ipopt_options or {})}}
+        self._warm_opts = {**opts, "ipopt": {**ip, **WARM_OPTIONS, **self.ipopt_options}}
         self._warm_solver = None
         self._cold_opts, self._cold_solver = opts, None
         if not warm_start:  # the only solver: made now (a rejected IPOPT option is an error at once)
@@ -402,7 +409,7 @@ class JointNLP:
             start = {"Z": spla.splu(Kc.tocsc(), permc_spec="MMD_AT_PLUS_A").solve(rhs)}
         elif self.measurement == "diagonal":
             G = np.asarray(G, float)
-            if np.count_nonzero(G - np.diag(np.diag(G))):
+            if not is_diagonal(G):
                 raise ValueError("this NLP's measurement norm is diagonal: G has off-diagonal entries")
             meas, start = {"Gd": (c / jscale) * np.diag(G)}, {}
         else:
@@ -492,7 +499,7 @@ class Formulation(Base):
         ``G`` when diagonal) as a diagonal, any other ``G`` as a dense block."""
         if weighting == "guyan":
             measurement = "guyan"
-        elif G is None or not np.count_nonzero(np.asarray(G) - np.diag(np.diag(G))):
+        elif G is None or is_diagonal(G):
             measurement = "diagonal"
         else:
             measurement = "matrix"
