@@ -27,6 +27,7 @@ from .hypotheses import (
     POINT_MASS,
     SUPPORT_SPRING,
 )
+from .sparse_lu import symmetric_lu
 
 DOF_NAMES = ("ux", "uy", "rz")
 #: keys of model-extension parameters: ("mass", node), ("spring", node, dof), ("hinge", node, element)
@@ -237,7 +238,6 @@ def _weak_pivot(K):
     """None if every pivot of K, scaled to a unit diagonal and factorised by sparse LU in a
     symmetric ordering, is above ``PIVOT_TOLERANCE``; else the smallest pivot (0.0 for an
     exactly singular K or a zero diagonal entry)."""
-    import scipy.sparse.linalg as spla
 
     K = sp.csc_matrix(K)
     K.sort_indices()
@@ -248,7 +248,7 @@ def _weak_pivot(K):
     Ks = (scale @ K @ scale).tocsc()
     Ks.sort_indices()
     try:
-        lu = spla.splu(Ks, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+        lu = symmetric_lu(Ks)
     except RuntimeError:
         return 0.0
     ratio = float(np.min(np.abs(lu.U.diagonal())))

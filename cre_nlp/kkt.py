@@ -54,6 +54,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .errors import SolverError
+from .sparse_lu import symmetric_lu
 
 #: DOFs up to which the KKT systems are solved densely
 DENSE_LIMIT = 120
@@ -207,8 +208,7 @@ class CRESystem:
             if self.lu_K is None:
                 K = self.K.copy()
                 K.sort_indices()
-                self.lu_K = spla.splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                                      options={"SymmetricMode": True})
+                self.lu_K = symmetric_lu(K)
             self._order = kkt_ordering(self.lu_K, self.idx, self.n)
         return self._order
 
@@ -256,8 +256,7 @@ class CRESystem:
                 A = A[perm][:, perm].tocsc()
                 A.sort_indices()
                 try:
-                    f = (kind, spla.splu(A, permc_spec="NATURAL", diag_pivot_thresh=0.0,
-                                         options={"SymmetricMode": True}), perm)
+                    f = (kind, symmetric_lu(A, "NATURAL"), perm)
                 except RuntimeError:  # a zero pivot: the pivoting LU
                     return self.factor(i, pivoting=True)
                 self._checked[i] = False

@@ -61,9 +61,9 @@ import time
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from .errors import InputError, SolverError
+from .sparse_lu import symmetric_lu
 
 #: the automatic deflation space holds the modes of (K, M) below RATIO * max(lam)
 RATIO = 3.0
@@ -82,8 +82,7 @@ def factor_stiffness(K):
     K = sp.csc_matrix(K, dtype=float)
     K.sort_indices()
     try:
-        return spla.splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                         options={"SymmetricMode": True})
+        return symmetric_lu(K)
     except RuntimeError:
         raise InputError("CRE localization (pcg): the stiffness matrix is singular: the structure is a "
                          "mechanism (add supports or check connectivity)") from None

@@ -23,10 +23,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from .errors import InputError
 from .kkt import DIRECT_LIMIT, CRESystem, trailing_schur
+from .sparse_lu import symmetric_lu
 
 
 def check_r(r):
@@ -92,8 +92,7 @@ def guyan_stiffness(lu, n, idx, K=None):
         A = sp.csc_matrix(K)[perm][:, perm].tocsc()
         A.sort_indices()
         try:
-            G = trailing_schur(spla.splu(A, permc_spec="NATURAL", diag_pivot_thresh=0.0,
-                                         options={"SymmetricMode": True}), m)
+            G = trailing_schur(symmetric_lu(A, "NATURAL"), m)
         except RuntimeError:
             G = None
         if G is not None:

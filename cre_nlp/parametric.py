@@ -23,6 +23,7 @@ import scipy.sparse.linalg as spla
 
 from .errors import InputError, SolverError
 from .hypotheses import kind_of
+from .sparse_lu import symmetric_lu
 
 #: up to this many DOFs eigenproblems are solved densely; above, by shift-invert Lanczos on the
 #: sparse LU of K (a 946-DOF model's 9 lowest modes: 0.16 s against 0.95 s dense, one thread)
@@ -563,8 +564,7 @@ class ParametricModel:
             K = self.K(p)
             K.sort_indices()
             try:
-                lu = spla.splu(K, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                               options={"SymmetricMode": True})
+                lu = symmetric_lu(K)
             except RuntimeError:
                 raise self._singular_error() from None
             # pivot j belongs to column argsort(perm_c)[j] of K (SuperLU: Pr K Pc = L U, Pc[i, perm_c[i]] = 1)

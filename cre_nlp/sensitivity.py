@@ -21,7 +21,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
+
+from .sparse_lu import symmetric_lu
 
 #: DOFs up to which K - lam M is solved densely
 DENSE_LIMIT = 300
@@ -48,8 +49,7 @@ def nelson(K, M, lam, phi, dK, dM, dlam):
         D = sp.diags(keep)
         Z = (D @ Z @ D + sp.csc_matrix(([1.0], ([k], [k])), shape=(n, n))).tocsc()
         Z.sort_indices()
-        V = spla.splu(Z, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                      options={"SymmetricMode": True}).solve(F)
+        V = symmetric_lu(Z).solve(F)
     c = -(Mphi @ V) - 0.5 * np.array([phi @ (dm @ phi) for dm in dM])
     return V + np.outer(phi, c)
 

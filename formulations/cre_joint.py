@@ -23,9 +23,9 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from cre_nlp.errors import SolverError
+from cre_nlp.sparse_lu import symmetric_lu
 
 from . import Base, Correction, Stats, stage_localization, with_values
 from .casadi_tools import (
@@ -406,7 +406,7 @@ class JointNLP:
             rhs = np.zeros((n, q))
             rhs[self.idx, :] = G @ res0
             Kc.sort_indices()
-            start = {"Z": spla.splu(Kc.tocsc(), permc_spec="MMD_AT_PLUS_A").solve(rhs)}
+            start = {"Z": symmetric_lu(Kc.tocsc()).solve(rhs)}
         elif self.measurement == "diagonal":
             G = np.asarray(G, float)
             if not is_diagonal(G):
