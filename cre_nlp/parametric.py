@@ -279,8 +279,8 @@ class ParametricModel:
             return self, p
         w = np.zeros(self.n_params)
         w[indices] = p[indices]
-        K0 = (self.K0 + self.triplets("K").matrix(self.n_dofs, weights=w)).tocsc()
-        M0 = (self.M0 + self.triplets("M").matrix(self.n_dofs, weights=w)).tocsc()
+        K0 = (self.K0 + self._weighted("K", w)).tocsc()
+        M0 = (self.M0 + self._weighted("M", w)).tocsc()
         params = list(self.parameters)
         for j in indices:
             params[j] = params[j].rebased(p[j])
@@ -347,7 +347,7 @@ class ParametricModel:
         # remove the rigid springs' own stiffness before tying (their energy is zero once tied)
         w = np.zeros(self.n_params)
         w[rigid] = 1.0
-        K0 = (T.T @ (self.K0 - self.triplets("K").matrix(n, weights=w)) @ T).tocsc()
+        K0 = (T.T @ (self.K0 - self._weighted("K", w)) @ T).tocsc()
         M0 = (T.T @ self.M0 @ T).tocsc()
         K0.eliminate_zeros()
         zt = self.zones.trip
@@ -441,13 +441,27 @@ class ParametricModel:
         p = self._p(p)
         if not np.any(p):
             return self.K0
-        return (self.K0 + self.triplets("K").matrix(self.n_dofs, weights=p)).tocsc()
+        return (self.K0 + self._weighted("K", p)).tocsc()
 
     def M(self, p=None):
         p = self._p(p)
         if not np.any(p):
             return self.M0
-        return (self.M0 + self.triplets("M").matrix(self.n_dofs, weights=p)).tocsc()
+        return (self.M0 + self._weighted("M", p)).tocsc()
+
+    def _weighted(self, which, w):
+        """sum_j w_j dK_j ("K") or dM_j ("M"), sparse: from the triplets of every parameter
+        once they are made, else from those of the parameters with w_j != 0 alone (a working
+        model with one spring freed among 10^4 candidates needs K(p) long before, or without,
+        the others' triplets)."""
+        nz = np.flatnonzero(w)
+        if which in self._cache or len(nz) > self.n_params // 4:
+            return self.triplets(which).matrix(self.n_dofs, weights=w)
+        parts = [self.parameters[j].triplets(which) for j in nz]
+        rows = np.concatenate([r for r, _, _ in parts] or [np.zeros(0, dtype=np.int64)])
+        cols = np.concatenate([c for _, c, _ in parts] or [np.zeros(0, dtype=np.int64)])
+        vals = np.concatenate([v * w[j] for j, (_, _, v) in zip(nz, parts)] or [np.zeros(0)])
+        return sp.csc_matrix((vals, (rows, cols)), shape=(self.n_dofs, self.n_dofs))
 
     def zone_energies(self, X, p=None, Y=None):
         """(n_zones, n_cols): x^T K_s(p) y for every zone s."""
