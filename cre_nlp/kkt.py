@@ -85,13 +85,18 @@ def choose_method(n, method="auto", G=None):
     return "direct" if n <= DIRECT_LIMIT and not dense_norm else "pcg"
 
 
-def kkt_ordering(lu_K, idx, n):
+def kkt_ordering(lu_K, idx, n, sensors_last=True):
     """The symmetric ordering of A_i's unknowns [u; w]: K's fill-reducing order (from its
-    factorization ``lu_K``), sensors last, each DOF's w before its u."""
+    factorization ``lu_K``), each DOF's w before its u, and the sensors last when
+    ``sensors_last`` (a norm G with off-diagonal entries couples them all: its block is
+    dense).  A diagonal G adds nothing to K's pattern, so K's order serves as it is: at
+    9,990 DOFs and 1,170 sensors, 1.0 M nonzeros and 0.09 s per factorization instead of
+    8.9 M and 1.8 s with the sensors last."""
     order = np.argsort(lu_K.perm_c)
-    sensor = np.zeros(n, dtype=bool)
-    sensor[idx] = True
-    order = np.concatenate([order[~sensor[order]], order[sensor[order]]])
+    if sensors_last:
+        sensor = np.zeros(n, dtype=bool)
+        sensor[idx] = True
+        order = np.concatenate([order[~sensor[order]], order[sensor[order]]])
     perm = np.empty(2 * n, dtype=np.int64)
     perm[0::2] = n + order
     perm[1::2] = order
@@ -209,7 +214,8 @@ class CRESystem:
                 K = self.K.copy()
                 K.sort_indices()
                 self.lu_K = symmetric_lu(K)
-            self._order = kkt_ordering(self.lu_K, self.idx, self.n)
+            off = self.G - np.diag(np.diag(self.G))
+            self._order = kkt_ordering(self.lu_K, self.idx, self.n, sensors_last=bool(np.count_nonzero(off)))
         return self._order
 
     def _augmented(self):
