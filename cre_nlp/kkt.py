@@ -231,9 +231,9 @@ class CRESystem:
     def factor(self, i, pivoting=False, last=None):
         """The factorization of A_i (made on first use, then reused): (kind, factor,
         ordering).  ``last``: unknowns of [u; w] ordered last in a new factorization without
-        pivoting (``inverse_block``)."""
+        pivoting, which replaces the one made before (``inverse_block``)."""
         f = self._fac[i]
-        if f is None or (pivoting and f[0] in ("ordered", "augmented")):
+        if f is None or (pivoting and f[0] in ("ordered", "augmented")) or (last is not None and not pivoting):
             self.factorizations += 1
             if self.method == "dense":
                 A = self.matrix(i).toarray()
@@ -310,9 +310,9 @@ class CRESystem:
         return x
 
     def blocks_by_schur(self):
-        """Whether inverse blocks will come from trailing factors (sparse, no mode factorized
-        yet), so that reserving more unknowns costs a larger trailing block, not solves."""
-        return self.method != "dense" and all(f is None for f in self._fac)
+        """Whether inverse blocks will come from trailing factors (sparse, and no mode needed
+        the pivoting LU), so that reserving more unknowns costs a larger trailing block, not solves."""
+        return self.method != "dense" and not any(f is not None and f[0] == "pivoting" for f in self._fac)
 
     def reserve(self, rows):
         """Unknowns of [u; w] that the next inverse blocks also cover (e.g. the spring
@@ -327,13 +327,13 @@ class CRESystem:
     def inverse_block(self, i, rows):
         """(A_i^-1)[rows][:, rows] for a few unknowns ``rows`` of [u; w].
 
-        Made before A_i is factorized, the factorization orders ``rows`` (with the
-        ``reserve``d ones) last: with A = L U and the trailing blocks L_22, U_22, the Schur
+        A new factorization of A_i (also when one in another order serves its pairs) orders
+        ``rows`` (with the ``reserve``d ones) last: with A = L U and the trailing blocks L_22, U_22, the Schur
         complement of the other unknowns is L_22 U_22, and (A^-1)_22 its inverse -- no
         solve (on the 10^4-DOF frame, for the 260 unknowns of 80 candidates, 0.1 s instead
         of 2.7 s of solves).  The factorization's accuracy is checked by a solve's residual
-        first (``_ordered_solve``).  Otherwise: solves with unit columns.  The block is
-        kept: a later request within it costs nothing."""
+        first (``_ordered_solve``).  Otherwise (dense, or the pivoting LU): solves with unit
+        columns.  The block is kept: a later request within it costs nothing."""
         rows = np.asarray(rows, dtype=np.int64)
         if not self.covers(i, rows):
             self._blocks[i] = self._make_block(i, np.union1d(rows, self._reserved))
@@ -344,7 +344,11 @@ class CRESystem:
     def _make_block(self, i, rows):
         """(rows, (A_i^-1)[rows][:, rows]) for sorted ``rows`` (``inverse_block``)."""
         k = len(rows)
-        if self._fac[i] is None and self.method != "dense":
+        made = self._fac[i]
+        if self.method != "dense" and (made is None or made[0] != "pivoting"):
+            # a new factorization with ``rows`` last, also when mode i is factorized already (for
+            # its pairs): one factorization costs far less than k solves (at 9,990 DOFs, 0.1-0.3 s
+            # against 2-3 s for the 600 unknowns of the screened candidates and springs)
             f = self.factor(i, last=rows)
             self.solve(i, np.random.default_rng(i).standard_normal(2 * self.n))  # the residual check
             S = trailing_schur(f[1], k) if self._fac[i] is f and f[0] != "pivoting" else None
