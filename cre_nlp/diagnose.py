@@ -228,15 +228,18 @@ def resample_std(res, noise, draws=8, seed=1):
     return {j: (float(np.std(v, ddof=1)) if len(v) >= 2 else float("nan")) for j, v in vals.items()}
 
 
-def _held_out(frame_or_pm, res, keep, modes, r):
-    """Refit the accepted set without each held-out mode; predict it."""
+def _held_out(frame_or_pm, res, keep, modes, r, before):
+    """Refit the accepted set without each held-out mode; predict it.  ``before``: the
+    nominal frame's (frequency errors %, MAC) of every test mode (``compare``), or None."""
     test = res.test
+    if before is None:
+        _, e0, m0, _ = compare(frame_or_pm, test)
+    else:
+        e0, m0 = before
     out = []
     for k in modes:
         others = [i for i in range(test.n_modes) if i != k]
         t_fit = test.subset(others)
-        base_pm = frame_or_pm.parametric() if hasattr(frame_or_pm, "parametric") else frame_or_pm
-        _, e0, m0, _ = compare(base_pm, test)
         if keep:
             res_k = replace(res, test=t_fit)
             p = _refit(res_k, t_fit, res.p.copy(), keep, r)
@@ -377,7 +380,7 @@ def _gain(model, res, keep, accepted, held_out, r):
         eps_before = localize(pm_before, test, r=res.stages[0].r if res.stages else r,
                               weighting=res.settings.weighting).eps
     ho = _held_out_modes(held_out, test)
-    held = _held_out(model if is_frame else res.model, res, keep, ho, r) if ho and accepted else [
+    held = _held_out(model if is_frame else res.model, res, keep, ho, r, (e0, m0) if is_frame else None) if ho and accepted else [
         {"mode": k + 1, "frequency_error_pct": [float(e0[k]), float(e0[k])], "mac": [float(m0[k]), float(m0[k])],
          "refit_converged": True} for k in ho]
     gain = {
