@@ -11,6 +11,14 @@ are factorized with an inverse block of the u and w unknowns of every 37th DOF
 block and once with the augmented system; printed: the median over ``--repeat`` runs of
 the time for the 6 modes, and the nonzeros of one factorization.  The choice between the
 two is ``kkt.AUGMENTED_SENSORS`` (by the number of sensors).
+
+    python benchmarks/bench_kkt.py --relax             # 357, 759, 3,000 and 9,990 DOFs
+
+``--relax``: SuperLU's supernode relaxation for the factorizations without pivoting
+(``cre_nlp.sparse_lu.RELAX``) against SuperLU's own default: the stiffness K's
+factorization and the same 6 systems with their inverse blocks (Guyan norm, the
+choice of ``kkt``), alternating the two settings; printed: medians, their ratio, and
+the largest relative difference between the two settings' inverse blocks.
 """
 from __future__ import annotations
 
@@ -26,7 +34,7 @@ if ROOT not in sys.path:
 
 import numpy as np
 
-from cre_nlp import kkt
+from cre_nlp import kkt, sparse_lu
 from cre_nlp.benchmarks import building, building_sensors
 from cre_nlp.localize import measurement_norm
 from cre_nlp.testdata import simulate_test
@@ -59,15 +67,66 @@ def one(bays, storeys, repeat):
     return n, len(idx), out
 
 
+def _timed(fn):
+    t0 = time.perf_counter()
+    out = fn()
+    return time.perf_counter() - t0, out
+
+
+def one_relax(bays, storeys, repeat):
+    model = building(bays, storeys)
+    pm = model.parametric(parameters=[])
+    test = simulate_test(model, list(building_sensors(bays, storeys)), 6, noise=(0.0, 0.0), seed=0)
+    idx = np.asarray(pm.sensor_index(test.sensors))
+    n, K, M = pm.n_dofs, pm.K(), pm.M()
+    K.sort_indices()
+    lu_K = pm.factor_K()
+    G = measurement_norm(lu_K, n, idx, test, "guyan", K=K)
+    rows = np.concatenate([np.arange(0, n, 37), n + np.arange(0, n, 37)])
+
+    def systems():
+        s = kkt.CRESystem(K, M, test.lam, idx, G, 0.1 / 0.9, method="direct", lu_K=lu_K)
+        return [s.inverse_block(i, rows) for i in range(s.q)]
+
+    times = {"default": ([], []), "RELAX": ([], [])}
+    blocks = {}
+    saved = sparse_lu.RELAX
+    try:
+        for _ in range(repeat):
+            for name, relax in (("default", None), ("RELAX", saved)):
+                sparse_lu.RELAX = relax
+                tk, _ = _timed(lambda: sparse_lu.symmetric_lu(K))
+                ts, blocks[name] = _timed(systems)
+                times[name][0].append(tk)
+                times[name][1].append(ts)
+    finally:
+        sparse_lu.RELAX = saved
+    diff = max(float(np.abs(a - b).max() / np.abs(a).max()) for a, b in zip(blocks["default"], blocks["RELAX"]))
+    med = {k: (statistics.median(v[0]), statistics.median(v[1])) for k, v in times.items()}
+    print(f"{n:6d} {1000 * med['default'][0]:10.1f} {1000 * med['RELAX'][0]:10.1f} "
+          f"{med['default'][0] / med['RELAX'][0]:6.2f} {med['default'][1]:10.3f} {med['RELAX'][1]:11.3f} "
+          f"{med['default'][1] / med['RELAX'][1]:6.2f} {diff:10.1e}", flush=True)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sizes", nargs="+", default=["5x7", "7x11", "10x11", "16x20"], help="bays x storeys")
+    ap.add_argument("--sizes", nargs="+", default=None,
+                    help="bays x storeys (default 5x7 7x11 10x11 16x20; with --relax 5x7 7x11 16x20 24x45)")
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--relax", action="store_true", help="SuperLU's relaxation: default against sparse_lu.RELAX")
     args = ap.parse_args(argv)
-    print(f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}, "
-          f"load average {os.getloadavg()[0]:.2f}; augmented from {kkt.AUGMENTED_SENSORS} sensors")
+    threads = f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}"
+    if args.relax:
+        print(f"{threads}, load average {os.getloadavg()[0]:.2f}; RELAX = {sparse_lu.RELAX}; medians of {args.repeat}")
+        print(f"{'DOFs':>6} {'K dflt ms':>10} {'K RELAX ms':>10} {'ratio':>6} {'CRE dflt s':>10} "
+              f"{'CRE RELAX s':>11} {'ratio':>6} {'block diff':>10}")
+        for size in args.sizes or ["5x7", "7x11", "16x20", "24x45"]:
+            bays, storeys = (int(x) for x in size.lower().split("x"))
+            one_relax(bays, storeys, args.repeat)
+        return
+    print(f"{threads}, load average {os.getloadavg()[0]:.2f}; augmented from {kkt.AUGMENTED_SENSORS} sensors")
     print(f"{'DOFs':>6} {'sensors':>8} {'dense block s':>14} {'nnz':>10} {'augmented s':>12} {'nnz':>10}")
-    for size in args.sizes:
+    for size in args.sizes or ["5x7", "7x11", "10x11", "16x20"]:
         bays, storeys = (int(v) for v in size.lower().split("x"))
         n, m, out = one(bays, storeys, args.repeat)
         (td, nd, _), (ta, na, _) = out["dense block"], out["augmented"]
