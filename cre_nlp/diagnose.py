@@ -380,7 +380,8 @@ def _gain(model, res, keep, accepted, held_out, r):
         eps_before = localize(pm_before, test, r=res.stages[0].r if res.stages else r,
                               weighting=res.settings.weighting).eps
     ho = _held_out_modes(held_out, test)
-    held = _held_out(model if is_frame else res.model, res, keep, ho, r, (e0, m0) if is_frame else None) if ho and accepted else [
+    before = (e0, m0) if is_frame else None  # the nominal frame's, as compared above
+    held = _held_out(model if is_frame else res.model, res, keep, ho, r, before) if ho and accepted else [
         {"mode": k + 1, "frequency_error_pct": [float(e0[k]), float(e0[k])], "mac": [float(m0[k]), float(m0[k])],
          "refit_converged": True} for k in ho]
     gain = {

@@ -72,6 +72,12 @@ AUGMENTED_SENSORS = 75
 GUYAN_MATCH = 1e-9
 
 
+def is_diagonal(G):
+    """Whether the matrix G has no off-diagonal entry."""
+    G = np.asarray(G)
+    return not np.count_nonzero(G - np.diag(np.diag(G)))
+
+
 def choose_method(n, method="auto", G=None):
     """The solver for a model of ``n`` DOFs: "dense", "direct" or "pcg"."""
     if method != "auto":
@@ -81,7 +87,7 @@ def choose_method(n, method="auto", G=None):
     if n <= DENSE_LIMIT:
         return "dense"
     G = None if G is None else np.asarray(G)
-    dense_norm = G is not None and np.count_nonzero(G - np.diag(np.diag(G))) and len(G) > DENSE_NORM_SENSORS
+    dense_norm = G is not None and not is_diagonal(G) and len(G) > DENSE_NORM_SENSORS
     return "direct" if n <= DIRECT_LIMIT and not dense_norm else "pcg"
 
 
@@ -214,16 +220,14 @@ class CRESystem:
                 K = self.K.copy()
                 K.sort_indices()
                 self.lu_K = symmetric_lu(K)
-            off = self.G - np.diag(np.diag(self.G))
-            self._order = kkt_ordering(self.lu_K, self.idx, self.n, sensors_last=bool(np.count_nonzero(off)))
+            self._order = kkt_ordering(self.lu_K, self.idx, self.n, sensors_last=not is_diagonal(self.G))
         return self._order
 
     def _augmented(self):
         """The augmented system for a Guyan norm of this K on many sensors, or None."""
         if self._aug is None:
             self._aug = False
-            off = self.G - np.diag(np.diag(self.G))
-            if len(self.idx) >= AUGMENTED_SENSORS and np.count_nonzero(off) and is_guyan(self.K, self.idx, self.G):
+            if len(self.idx) >= AUGMENTED_SENSORS and not is_diagonal(self.G) and is_guyan(self.K, self.idx, self.G):
                 self._perm()
                 self._aug = _Augmented(self.K, self.idx, self.c, self.lu_K)
         return self._aug or None

@@ -25,6 +25,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from cre_nlp.errors import SolverError
+from cre_nlp.kkt import is_diagonal
 from cre_nlp.sparse_lu import symmetric_lu
 
 from . import Base, Correction, Stats, stage_localization, with_values
@@ -64,12 +65,6 @@ SEVERAL_FREE = {"mu_strategy": "adaptive"}
 #: IPOPT options of a dual warm start (the multipliers of the previous stage's solution)
 WARM_OPTIONS = {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-8, "warm_start_slack_bound_push": 1e-8,
                 "warm_start_mult_bound_push": 1e-8, "mu_init": 1e-6}
-
-
-def is_diagonal(G):
-    """Whether the matrix G has no off-diagonal entry."""
-    G = np.asarray(G)
-    return not np.count_nonzero(G - np.diag(np.diag(G)))
 
 
 @dataclass(frozen=True)
