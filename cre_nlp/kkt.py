@@ -95,9 +95,8 @@ def kkt_ordering(lu_K, idx, n, sensors_last=True):
     """The symmetric ordering of A_i's unknowns [u; w]: K's fill-reducing order (from its
     factorization ``lu_K``), each DOF's w before its u, and the sensors last when
     ``sensors_last`` (a norm G with off-diagonal entries couples them all: its block is
-    dense).  A diagonal G adds nothing to K's pattern, so K's order serves as it is: at
-    9,990 DOFs and 1,170 sensors, 1.0 M nonzeros and 0.09 s per factorization instead of
-    8.9 M and 1.8 s with the sensors last."""
+    dense).  A diagonal G adds nothing to K's pattern, so K's order serves as it is (at
+    10^4 DOFs a ninth of the fill of the sensors-last order; studies/results/README.md)."""
     order = np.argsort(lu_K.perm_c)
     if sensors_last:
         sensor = np.zeros(n, dtype=bool)
@@ -351,8 +350,7 @@ class CRESystem:
         made = self._fac[i]
         if self.method != "dense" and (made is None or made[0] != "pivoting"):
             # a new factorization with ``rows`` last, also when mode i is factorized already (for
-            # its pairs): one factorization costs far less than k solves (at 9,990 DOFs, 0.1-0.3 s
-            # against 2-3 s for the 600 unknowns of the screened candidates and springs)
+            # its pairs): one factorization costs far less than k solves with unit columns
             f = self.factor(i, last=rows)
             self.solve(i, np.random.default_rng(i).standard_normal(2 * self.n))  # the residual check
             S = trailing_schur(f[1], k) if self._fac[i] is f and f[0] != "pivoting" else None

@@ -9,10 +9,10 @@ from __future__ import annotations
 
 import scipy.sparse.linalg as spla
 
-#: SuperLU's supernode relaxation (the ``relax`` of ``scipy.sparse.linalg.splu``).  Measured
-#: on the building frames (one thread, median of 3): K of 9,990 DOFs 97 ms with SuperLU's
-#: default, 25 ms with 2; the CRE system of that frame (28,800 unknowns) 0.62 s vs 0.27 s;
-#: K of 3,000 DOFs 12.8 vs 5.4 ms; equal below 400 DOFs (benchmarks/bench_kkt.py --relax)
+#: SuperLU's supernode relaxation (the ``relax`` of ``scipy.sparse.linalg.splu``): on the
+#: building frames several times faster than SuperLU's default for K and about twice for the
+#: CRE systems at 10^4 DOFs, equal below 400 DOFs (benchmarks/bench_kkt.py --relax;
+#: studies/results/README.md)
 RELAX = 2
 
 
