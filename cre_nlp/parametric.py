@@ -380,15 +380,30 @@ class ParametricModel:
         return idx[key]
 
     def triplets(self, which):
+        """Every parameter's dK ("K") or dM ("M") triplets, in parameter order (made once)."""
         t = self._cache.get(which)
         if t is None:
-            parts = []
-            for j, p in enumerate(self.parameters):
-                r, c, v = p.triplets(which)
-                parts.append((r, c, v, np.full(len(v), j, dtype=np.int64)))
-            t = Triplets.concat(parts, self.n_params)
-            self._cache[which] = t
+            t = self._cache[which] = self._all_triplets(which)
         return t
+
+    def _all_triplets(self, which):
+        # dense blocks of one size stacked into one call, then back in parameter order (the
+        # same arrays as one call per parameter: 17,690 candidates at 10^4 DOFs took 1.8 s so)
+        parts, sizes = [], {}
+        for j, par in enumerate(self.parameters):
+            if par.dofs is not None:
+                sizes.setdefault(len(par.dofs), []).append(j)
+            else:
+                r, c, v = par.triplets(which)
+                parts.append((r, c, v, np.full(len(v), j, dtype=np.int64)))
+        for js in sizes.values():
+            pars = [self.parameters[j] for j in js]
+            blocks = np.stack([par.dK if which == "K" else par.dM for par in pars])
+            parts.append(_block_triplets(np.stack([par.dofs for par in pars]), blocks,
+                                         owner=np.asarray(js, dtype=np.int64)))
+        t = Triplets.concat(parts, self.n_params)
+        order = np.argsort(t.owner, kind="stable")
+        return Triplets(t.rows[order], t.cols[order], t.vals[order], t.owner[order], self.n_params)
 
     def factor_bounds(self, default):
         """(n_params, 2) factor bounds: each parameter's own, else ``default``."""
