@@ -190,6 +190,7 @@ class CRESystem:
         self.c = float(c)
         self.n = self.K.shape[0]
         self.q = len(self.lam)
+        self.diagonal = is_diagonal(self.G)  # a diagonal norm: K's order, no augmented system
         self.method = choose_method(self.n, method, self.G)
         self.lu_K = lu_K
         self._fac = [None] * self.q
@@ -219,14 +220,14 @@ class CRESystem:
                 K = self.K.copy()
                 K.sort_indices()
                 self.lu_K = symmetric_lu(K)
-            self._order = kkt_ordering(self.lu_K, self.idx, self.n, sensors_last=not is_diagonal(self.G))
+            self._order = kkt_ordering(self.lu_K, self.idx, self.n, sensors_last=not self.diagonal)
         return self._order
 
     def _augmented(self):
         """The augmented system for a Guyan norm of this K on many sensors, or None."""
         if self._aug is None:
             self._aug = False
-            if len(self.idx) >= AUGMENTED_SENSORS and not is_diagonal(self.G) and is_guyan(self.K, self.idx, self.G):
+            if len(self.idx) >= AUGMENTED_SENSORS and not self.diagonal and is_guyan(self.K, self.idx, self.G):
                 self._perm()
                 self._aug = _Augmented(self.K, self.idx, self.c, self.lu_K)
         return self._aug or None
