@@ -133,7 +133,8 @@ class Diagnosis:
         d.update({
             "noise_floor": None if self.noise_floor is None else float(self.noise_floor.eps),
             "noise_floor_max": None if self.noise_floor is None else float(self.noise_floor.eps_threshold),
-            "noise": {"frequency": self.noise[0], "shape": self.noise[1], "source": self.noise_source},
+            "noise": {"frequency": self.noise[0], "shape": self.noise[1], "source": self.noise_source,
+                      "draws": noise_draws_text(self.test)},
             "verdict": self.verdict,
             "verdict_text": self.verdict_text,
             "hypotheses": [h.to_dict() for h in self.hypotheses],
@@ -263,6 +264,13 @@ def _held_out(frame_or_pm, res, keep, modes, r, before):
 # --------------------------------------------------------------------------
 # the command
 # --------------------------------------------------------------------------
+def noise_draws_text(test):
+    """How the noise test draws the test's noise (``noise.null_draws``)."""
+    if test.segments is not None:
+        return f"from the scatter of its {len(test.segments[0])} record parts (correlations kept)"
+    return "independent per frequency and shape component"
+
+
 def _noise_used(test, noise):
     """(frequency, shape) relative std of the noise floor and the uncertainties, and where it comes from."""
     if test.freq_std is not None or test.shape_std is not None:
@@ -677,7 +685,7 @@ def summary_text(dg):
     e0 = g["global_error"][0]
     if dg.noise_floor is not None:
         nf = dg.noise_floor
-        src = ("stated in the test" if dg.noise_source == "stated" else
+        src = (f"stated in the test, drawn {noise_draws_text(test)}" if dg.noise_source == "stated" else
                f"assumed: {100 * dg.noise[0]:.2g}% on frequencies, {100 * dg.noise[1]:.2g}% on shapes; "
                "state frequency_std/shape_std or use --noise")
         if nf.rule == "level":

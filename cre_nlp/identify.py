@@ -38,6 +38,8 @@ import scipy.fft as sfft
 import scipy.signal as ssig
 
 from .errors import InputError
+from .io import segments_to_list
+from .testdata import MIN_SEGMENTS
 
 #: defaults of the pole picking; see ``identify``
 PICKING = {"err_fn": 0.01, "err_xi": 0.05, "err_phi": 0.02,  # stability between orders (pyOMA2 SC_apply)
@@ -151,6 +153,7 @@ class Identification:
     method: str = "SSI-cov (pyOMA2)"
     seconds: float = 0.0
     source: str = "records"
+    segments: tuple | None = None  # (freq (S, m), shapes (S, l, m)) on each record part, NaN: missed
 
     @property
     def n_modes(self):
@@ -180,8 +183,11 @@ class Identification:
                           "shape_std": [float(self.shape_std[r, i]) for r in rows]})
         ident = {"method": self.method, "source": self.source, "channels": [self.channels[r] for r in rows],
                  "settings": self.settings, "std": self.std_method, "seconds": round(self.seconds, 2)}
-        return {"sensors": [{"node": int(n), "dof": str(d)} for n, d in sensors], "modes": modes,
-                "identification": ident}
+        out = {"sensors": [{"node": int(n), "dof": str(d)} for n, d in sensors], "modes": modes,
+               "identification": ident}
+        if self.segments is not None and len(self.segments[0]) >= MIN_SEGMENTS:
+            out["segments"] = segments_to_list(self.segments[0], self.segments[1][:, rows, :])
+        return out
 
     def to_dict(self):
         return {"method": self.method, "source": self.source, "channels": list(self.channels),
@@ -345,6 +351,7 @@ def identify(records, *, n_modes=None, band=None, br=None, ordmax=None, segments
     # ---- scatter over record segments, each at its mode's order
     fs_, xs_, ss_ = [[] for _ in range(m)], [[] for _ in range(m)], [[] for _ in range(m)]
     top = max(e[3] for e in est) * step
+    seg_f, seg_s = np.full((segments or 0, m), np.nan), np.full((segments or 0, l, m), np.nan)
     for s in range(segments or 0):
         Fs, Xs, Ps = _poles(y[s * seg_len:(s + 1) * seg_len], fs, br, top, step, pick["xi_max"])
         for i, e in enumerate(est):
@@ -359,6 +366,7 @@ def identify(records, *, n_modes=None, band=None, br=None, ordmax=None, segments
             fs_[i].append(Fs[k, o])
             xs_[i].append(Xs[k, o])
             ss_[i].append(_scaled(real_shape(Ps[k, o]), shapes[:, i]))
+            seg_f[s, i], seg_s[s, :, i] = fs_[i][-1], ss_[i][-1]
         say(f"identify: segment {s + 1}/{segments}")
     fstd, xstd, sstd, used = np.zeros(m), np.zeros(m), np.zeros((l, m)), []
     for i, e in enumerate(est):
@@ -394,7 +402,7 @@ def identify(records, *, n_modes=None, band=None, br=None, ordmax=None, segments
     return Identification(freq=freq, damping=damp, shapes=shapes, mpc=np.array([mpc(cplx[:, i]) for i in range(m)]),
                           freq_std=fstd, damping_std=xstd, shape_std=sstd, channels=tuple(records.channels),
                           stabilization=stab, settings=settings, std_method=std_method, seconds=seconds,
-                          source=src)
+                          source=src, segments=(seg_f, seg_s) if segments else None)
 
 
 #: parametric-bootstrap draws for the stds of modes identified from FRFs

@@ -21,8 +21,12 @@ Test file::
                 "frequency_std": 0.05, "shape_std": [...]}, ...]}   (std optional)
 
 A test file written by ``cre-nlp identify`` also holds per mode ``damping``,
-``damping_std`` and ``mpc`` (checked, unused by the CRE) and an
-``"identification"`` object (method, settings, how each std was obtained).
+``damping_std`` and ``mpc`` (checked, unused by the CRE), an
+``"identification"`` object (method, settings, how each std was obtained) and
+``"segments"``: the same modes identified on each part of the record,
+``[{"modes": [{"frequency": f, "shape": [...]} or null, ...]}, ...]`` (null: the
+part missed the mode), whose scatter the noise test draws from
+(``TestData.segments``).
 
 Test files named ``*.uff`` / ``*.unv`` are universal files instead (see ``cre_nlp.uff``).
 
@@ -435,28 +439,62 @@ def test_from_dict(data, source="test data"):
     """``TestData`` from the parsed JSON structure of a test file (admissible values:
     ``FREQUENCY_RANGE`` and the constants after it)."""
     ck = _Checker(source)
-    ck.obj(data, "", ("sensors", "modes"), ("identification",))
+    ck.obj(data, "", ("sensors", "modes"), ("identification", "segments"))
     if "identification" in data:  # how the modes were identified (cre-nlp identify): kept for the reader
         ck.obj(data["identification"], "identification", any_keys=True)
     sensors = _parse_sensors(ck, data["sensors"])
     n = len(sensors)
     count = f"there {'is' if n == 1 else 'are'} {n} sensor{'' if n == 1 else 's'}"
-    freq, shapes, fstd, sstd = [], [], [], []
+    freq, shapes, fstd, sstd, factors = [], [], [], [], []
     for k, item in enumerate(ck.lst(data["modes"], "modes", nonempty=True)):
-        f, shape, f_std, s_std = _parse_mode(ck, item, f"mode {k + 1}", n, count)
+        f, shape, f_std, s_std, factor = _parse_mode(ck, item, f"mode {k + 1}", n, count)
         freq.append(f)
         shapes.append(shape)
         fstd.append(f_std)
         sstd.append(s_std)
+        factors.append(factor)
     for key, vals in (("frequency_std", fstd), ("shape_std", sstd)):
         have = [v is not None for v in vals]
         if any(have) and not all(have):
             k = have.index(not have[0])
             ck.bad(f"mode {k + 1}", f"{'has' if have[k] else 'has no'} {key} but mode 1 "
                                      f"{'has' if have[0] else 'has none'}; give it for every mode or none")
+    segments = None
+    if "segments" in data:
+        if fstd[0] is None or sstd[0] is None:
+            ck.bad("segments", "need frequency_std and shape_std in every mode (the scatter is theirs)")
+        segments = _parse_segments(ck, data["segments"], len(freq), n, count, factors)
     return TestData(tuple(sensors), np.array(freq), np.array(shapes).T,
                     np.array(fstd) if fstd[0] is not None else None,
-                    np.array(sstd).T if sstd[0] is not None else None, source=source)
+                    np.array(sstd).T if sstd[0] is not None else None, source=source, segments=segments)
+
+
+def _parse_segments(ck, items, m, n, count, factors):
+    """``"segments"``: one object per record part, ``{"modes": [{"frequency": f, "shape": [...]}
+    or null (the part missed the mode), one per mode]}``; (freq (S, m), shapes (S, n, m)) with
+    NaN where missed, each mode's shapes rescaled as its own (``factors``)."""
+    from .testdata import MIN_SEGMENTS
+
+    items = ck.lst(items, "segments", nonempty=True)
+    if len(items) < MIN_SEGMENTS:
+        ck.bad("segments", f"has {len(items)} parts; a scatter needs at least {MIN_SEGMENTS}")
+    fseg, sseg = np.full((len(items), m), np.nan), np.full((len(items), n, m), np.nan)
+    for j, part in enumerate(items):
+        where = f"segments: part {j + 1}"
+        ck.obj(part, where, ("modes",))
+        modes = ck.lst(part["modes"], f"{where}: modes")
+        if len(modes) != m:
+            ck.bad(f"{where}: modes", f"has {len(modes)} entries; the test has {m} modes (null for a mode "
+                                      f"the part missed)")
+        for i, item in enumerate(modes):
+            if item is None:
+                continue
+            w = f"{where}, mode {i + 1}"
+            ck.obj(item, w, ("frequency", "shape"))
+            f = ck.number(item["frequency"], f"{w}: frequency", positive=True)
+            fseg[j, i] = f
+            sseg[j, :, i] = np.array(ck.numbers(item["shape"], f"{w}: shape", n, "values", count)) * factors[i]
+    return fseg, sseg
 
 
 #: the DOF names a test file's sensors may have: a plane or space frame's, or "dof" (a matrix
@@ -484,8 +522,8 @@ IDENTIFIED_KEYS = ("damping", "damping_std", "mpc")
 
 
 def _parse_mode(ck, item, where, n, count):
-    """(frequency, shape, frequency_std or None, shape_std or None) of one mode, checked
-    and, when its scale is extreme, rescaled (``SHAPE_SCALE_BAND``)."""
+    """(frequency, shape, frequency_std or None, shape_std or None, the rescaling factor) of
+    one mode, checked and, when its scale is extreme, rescaled (``SHAPE_SCALE_BAND``)."""
     ck.obj(item, where, ("frequency", "shape"), ("frequency_std", "shape_std") + IDENTIFIED_KEYS)
     for key in IDENTIFIED_KEYS:  # identified damping and MPC: checked, not used by the CRE
         if key in item:
@@ -520,7 +558,9 @@ def _parse_mode(ck, item, where, n, count):
         factor = 2.0 ** -math.frexp(peak)[1]  # exact: only the exponent changes
         shape = [v * factor for v in shape]
         s_std = None if s_std is None else [v * factor for v in s_std]
-    return f, shape, f_std, s_std
+    else:
+        factor = 1.0
+    return f, shape, f_std, s_std, factor
 
 
 test_from_dict.__test__ = False  # not a pytest test
@@ -537,7 +577,17 @@ def test_to_dict(test):
             m["shape_std"] = [float(v) for v in test.shape_std[:, i]]
         modes.append(m)
     sensors = [{"node": _plain_int(n, "sensor node", test.source), "dof": str(d)} for n, d in test.sensors]
-    return {"sensors": sensors, "modes": modes}
+    out = {"sensors": sensors, "modes": modes}
+    if test.segments is not None:
+        out["segments"] = segments_to_list(*test.segments)
+    return out
+
+
+def segments_to_list(fseg, sseg):
+    """The ``"segments"`` list of a test file from (freq (S, m), shapes (S, n, m)), NaN = missed."""
+    return [{"modes": [None if not math.isfinite(fseg[j, i]) else
+                       {"frequency": float(fseg[j, i]), "shape": [float(v) for v in sseg[j, :, i]]}
+                       for i in range(fseg.shape[1])]} for j in range(fseg.shape[0])]
 
 
 test_to_dict.__test__ = False

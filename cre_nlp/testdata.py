@@ -67,7 +67,14 @@ class PairingWarning(UserWarning):
 class TestData:
     """Measured modes: ``sensors`` list of (node, dof); ``freq`` (n_modes,) Hz;
     ``shapes`` (n_sensors, n_modes); optional ``freq_std`` (Hz) and
-    ``shape_std`` (same shape as ``shapes``, same units)."""
+    ``shape_std`` (same shape as ``shapes``, same units).
+
+    ``segments`` (optional, with the std): the same modes identified on S
+    equal parts of the record, ``(freq (S, n_modes) Hz, shapes (S, n_sensors,
+    n_modes))`` in the units of ``shapes``, NaN where a part missed a mode.
+    Their scatter / sqrt(S) is the error of the whole record's estimate, with
+    its correlations between components and modes; the noise test draws its
+    noise from it (``cre_nlp.localizer.noise.null_draws``)."""
 
     __test__ = False  # not a pytest class
 
@@ -77,6 +84,7 @@ class TestData:
     freq_std: np.ndarray | None = None
     shape_std: np.ndarray | None = None
     source: str = "test data"
+    segments: tuple | None = None
 
     def __post_init__(self):
         src = self.source
@@ -121,6 +129,8 @@ class TestData:
             if ss.shape != shapes.shape or not np.all(np.isfinite(ss)) or np.any(ss < 0):
                 raise InputError(f"{src}: shape_std must be finite, >= 0 and shaped like the shapes")
             object.__setattr__(self, "shape_std", ss)
+        if self.segments is not None:
+            object.__setattr__(self, "segments", _checked_segments(self, src))
 
     @property
     def n_modes(self):
@@ -135,7 +145,44 @@ class TestData:
         modes = list(modes)
         return TestData(self.sensors, self.freq[modes], self.shapes[:, modes],
                         None if self.freq_std is None else self.freq_std[modes],
-                        None if self.shape_std is None else self.shape_std[:, modes], self.source)
+                        None if self.shape_std is None else self.shape_std[:, modes], self.source,
+                        None if self.segments is None else (self.segments[0][:, modes],
+                                                            self.segments[1][:, :, modes]))
+
+
+#: the fewest record parts whose scatter is a std (``TestData.segments``)
+MIN_SEGMENTS = 3
+#: a part's frequency of a mode within this ratio of the whole record's: the same mode
+SEGMENT_FREQUENCY_RATIO = 1.2
+
+
+def _checked_segments(test, src):
+    """``test.segments`` as (freq (S, m), shapes (S, n, m)) float arrays, checked."""
+    try:
+        fseg, sseg = (np.asarray(a, float) for a in test.segments)
+    except (TypeError, ValueError):
+        raise InputError(f"{src}: segments must be (frequencies (S, n_modes), shapes (S, n_sensors, "
+                         f"n_modes)) arrays") from None
+    n, m = test.shapes.shape
+    if fseg.ndim != 2 or fseg.shape[1] != m or sseg.shape != (fseg.shape[0], n, m):
+        raise InputError(f"{src}: segments have shapes {fseg.shape} and {sseg.shape}, expected (S, {m}) and "
+                         f"(S, {n}, {m})")
+    if fseg.shape[0] < MIN_SEGMENTS:
+        raise InputError(f"{src}: {fseg.shape[0]} segments are too few for a scatter; give at least "
+                         f"{MIN_SEGMENTS}")
+    if test.freq_std is None or test.shape_std is None:
+        raise InputError(f"{src}: segments need frequency_std and shape_std for every mode")
+    missed = ~np.isfinite(fseg)
+    if np.any(np.isinf(fseg)) or np.any(np.isinf(sseg)) or np.any(np.isnan(sseg) != missed[:, None, :]):
+        raise InputError(f"{src}: segments: a part's mode must have a finite frequency and shape, or neither")
+    ratio = np.where(missed, 1.0, fseg / test.freq[None, :])
+    if np.any(~(ratio > 0)) or np.any(np.maximum(ratio, 1 / np.maximum(ratio, 1e-300)) > SEGMENT_FREQUENCY_RATIO):
+        k, i = np.argwhere(~(ratio > 0) | (np.maximum(ratio, 1 / np.maximum(ratio, 1e-300))
+                                          > SEGMENT_FREQUENCY_RATIO))[0]
+        raise InputError(f"{src}: segment {k + 1}, mode {i + 1}: frequency {fseg[k, i]:.6g} Hz is not the "
+                         f"whole record's mode at {test.freq[i]:.6g} Hz (beyond a ratio of "
+                         f"{SEGMENT_FREQUENCY_RATIO:g})")
+    return fseg, sseg
 
 
 def mac(a, b):

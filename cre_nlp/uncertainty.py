@@ -128,9 +128,10 @@ def beyond_text(rows):
 
 
 def with_scaled_std(test, sd, scale):
-    """``test`` with the std ``sd`` = (frequency, shape) times ``scale``, stated."""
+    """``test`` with the std ``sd`` = (frequency, shape) times ``scale``, stated (its record
+    parts, if any, kept: the noise draws scale them to the std, ``SegmentNoise``)."""
     return TestData(test.sensors, test.freq, test.shapes, freq_std=scale * np.asarray(sd[0], float),
-                    shape_std=scale * np.asarray(sd[1], float), source=test.source)
+                    shape_std=scale * np.asarray(sd[1], float), source=test.source, segments=test.segments)
 
 
 # ------------------------------------------------------------------ Fisher

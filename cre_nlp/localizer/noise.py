@@ -138,10 +138,64 @@ def has_std(test):
     return test.freq_std is not None or test.shape_std is not None
 
 
+class SegmentNoise:
+    """The error of an estimate made on a whole record, drawn from its parts' scatter
+    (``TestData.segments``): the same procedure as the identification, repeated on noise.
+
+    With D the S parts' deviations from their mean (frequencies relative, shapes in the
+    test's units; zero where a part missed the mode), each draw makes S new parts
+    G D / sqrt(S - 1) (G standard normal, S x S: each part has D's sample covariance,
+    correlations between components and modes included), takes their mean as the error
+    and their own scatter / sqrt(S) as its stated std, as the identification did.  The
+    part of the stated std beyond the parts' scatter (the model-order scatter of
+    ``cre-nlp identify``) is added as independent noise, in quadrature, to both.  A
+    stated std below the parts' scatter (``--noise-scale``) scales that component's
+    deviations down to it.
+
+    Measured on identified records of the portal frame (studies/results/README.md): the
+    identification's shape errors are correlated (close modes exchange a little of their
+    shapes), and a likelihood ratio of 22 along such a direction is p = 4e-5 against
+    independent noise of the same std, p = 0.2-0.3 against these draws."""
+
+    def __init__(self, test):
+        fseg, sseg = test.segments
+        S, m = fseg.shape
+        D = np.concatenate([fseg / test.freq[None, :], sseg.reshape(S, -1)], axis=1)
+        found = np.isfinite(D)
+        k = found.sum(axis=0)
+        mean = np.where(k > 0, np.nansum(D, axis=0) / np.maximum(k, 1), 0.0)
+        D = np.where(found, D - mean, 0.0)
+        seg_sd = np.sqrt(np.sum(D * D, axis=0) / np.maximum(k - 1, 1)) / math.sqrt(S)
+        stated = np.concatenate([test.freq_std / test.freq, test.shape_std.reshape(-1)])
+        scale = np.where(seg_sd > stated, stated / np.where(seg_sd > 0, seg_sd, 1.0), 1.0)
+        self.D = D * scale[None, :] / math.sqrt(S - 1)
+        self.rest = np.sqrt(np.maximum(stated ** 2 - (scale * seg_sd) ** 2, 0.0))
+        self.n_parts, self.n_modes, self.shape = S, m, sseg.shape[1:]
+
+    def draw(self, rng):
+        """(relative frequency errors (m,), shape errors (n, m), their stated std, the same)."""
+        S, m = self.n_parts, self.n_modes
+        parts = rng.standard_normal((S, S)) @ self.D
+        err = parts.mean(axis=0) + self.rest * rng.standard_normal(self.rest.shape)
+        sd = np.hypot(parts.std(axis=0, ddof=1) / math.sqrt(S), self.rest)
+        return err[:m], err[m:].reshape(self.shape), sd[:m], sd[m:].reshape(self.shape)
+
+
 def null_draws(pm, test, p, idx, draws, seed):
     """``draws`` TestData: the model's own modes at p with the test's stated noise
-    (frequency std relative, shape std rescaled to the model's shape units)."""
+    (frequency std relative, shape std rescaled to the model's shape units); from the
+    parts' scatter when the test has ``segments`` (``SegmentNoise``)."""
     f_model, s_model = own_modes(pm, test, p, idx)
+    if test.segments is not None and draws > 0:
+        noise = SegmentNoise(test)
+        # the model's shapes in the test's scale and sign (least squares), for the errors' signs
+        a = np.sum(s_model * test.shapes, axis=0) / np.sum(test.shapes * test.shapes, axis=0)
+        rng = np.random.default_rng(seed)
+        for _ in range(draws):
+            ef, es, sf, ss = noise.draw(rng)
+            yield TestData(test.sensors, f_model * (1 + ef), s_model + es * a[None, :], freq_std=sf * f_model,
+                           shape_std=ss * np.abs(a)[None, :], source="noise draw")
+        return
     rel_f = np.zeros(test.n_modes) if test.freq_std is None else test.freq_std / test.freq
     if test.shape_std is None:
         sd = np.zeros_like(test.shapes)
