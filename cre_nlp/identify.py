@@ -12,15 +12,20 @@ orders (``pyoma2.functions.gen.SC_apply``).  Around it, this module
   (br n_channels) x n_samples matrices;
 * picks the physical modes deterministically: stable poles clustered by
   frequency and shape, clusters kept when present over a good share of the
-  orders, with damping and MPC (modal phase collinearity) limits;
+  orders, with damping and MPC (modal phase collinearity) limits; each mode is
+  its cluster's most nearly real pole among those of the middle half of its
+  frequencies (``_estimate``);
 * makes each shape real (the closest real vector), scales it to a largest
   component of +1;
 * states each uncertainty from the data, independent of their units: the
   scatter of the same modes identified on ``segments`` consecutive parts of the
   record (the full-record estimate has that scatter / sqrt(segments), as its
-  Hankel is the segments' mean), added in quadrature to the scatter of the
-  estimate over the model orders of its stable cluster (a model-order bias the
-  segments cannot see).
+  Hankel is the segments' mean), added in quadrature to the scatter over the
+  model orders of the poles it was chosen among (a model-order bias the
+  segments cannot see).  The segments' modes go into the test file
+  (``"segments"``): the noise test of ``diagnose`` draws the noise from their
+  scatter, with its correlations between components and modes
+  (``cre_nlp.localizer.noise.SegmentNoise``).
 
 Frequencies in Hz, damping ratios (fraction of critical), shapes unit-free.
 """
@@ -255,18 +260,31 @@ def _clusters(Fn, Xi, Phi, Lab, band, pick):
 
 
 def _estimate(Fn, Xi, Phi, members):
-    """A cluster's estimate from its upper half of orders: (freq, damping,
-    complex shape, order-scatter of freq, of damping, of the real shape)."""
-    upper = members[len(members) // 2:]
-    f = np.array([Fn[k, o] for o, k in upper])
-    xi = np.array([Xi[k, o] for o, k in upper])
-    j = int(np.argsort(f)[len(f) // 2])
-    o, k = upper[j]
+    """A cluster's estimate: (freq, damping, complex shape, the order at which it was found, and
+    the scatter of freq, of damping and of the real shape over the model orders), from its
+    most nearly real pole (highest MPC) among those whose frequency lies in the interquartile
+    range of the cluster's, over all its orders; the scatter is over those poles.
+
+    Near the Nyquist frequency, noise poles beside a mode pull its pole at some orders (the
+    cantilever's mode 5 at 0.7 x Nyquist, one seed: -0.6 % at orders 26-32, -0.2 to 0 % at
+    the others), and such poles are also the least real.  Measured on the records study's
+    ambient records (cantilever and portal, exact and changed, 10 seeds each, 220 modes):
+    the median-frequency pole of the upper half of the orders gave errors up to 0.61 % in
+    frequency and 3.1e-4 in 1 - MAC; the median of all orders 0.22 % and 2.2e-3 (its pole
+    was a pulled one); this rule 0.22 % and 2.8e-4 (the portal's median 1 - MAC 5.8e-6,
+    against 6.8e-6 and 8.4e-6)."""
+    f = np.array([Fn[k, o] for o, k in members])
+    xi = np.array([Xi[k, o] for o, k in members])
+    q1, q3 = np.percentile(f, [25, 75])
+    middle = [j for j in range(len(members)) if q1 <= f[j] <= q3] or list(range(len(members)))
+    j = max(middle, key=lambda jj: mpc(Phi[members[jj][1], members[jj][0]]))
+    o, k = members[j]
     phi = Phi[k, o]
     ref = real_shape(phi)
-    shapes = np.array([_scaled(real_shape(Phi[kk, oo]), ref) for oo, kk in upper])
+    # the model-order scatter: over the poles it was chosen among
+    shapes = np.array([_scaled(real_shape(Phi[members[jj][1], members[jj][0]]), ref) for jj in middle])
     spread = (lambda a: a.std(axis=0, ddof=1) if len(a) > 1 else np.zeros(a.shape[1:]))
-    return f[j], xi[j], phi, o, float(spread(f)), float(spread(xi)), spread(shapes)
+    return f[j], xi[j], phi, o, float(spread(f[middle])), float(spread(xi[middle])), spread(shapes)
 
 
 def _scaled(shape, ref):
@@ -390,11 +408,14 @@ def identify(records, *, n_modes=None, band=None, br=None, ordmax=None, segments
     fewer = [i + 1 for i, k in enumerate(used) if k < 3]
     std_method = {
         "frequency": "scatter of the mode identified on each of the record's segments / sqrt(segments), "
-                     "added in quadrature to its scatter over the model orders of its stable cluster",
+                     "added in quadrature to its scatter over the model orders of the poles it was chosen "
+                     "among (the middle half of its cluster's frequencies)",
         "shape": "the same, per component, each segment's real shape least-squares scaled onto the "
                  "full record's",
         "damping": "the same as the frequency",
         "segments_found": used,
+        "segments": "each segment's modes are in the test file's \"segments\" (null where it missed one): "
+                    "diagnose draws the noise from their scatter, correlations kept",
         "summary": f"scatter over {segments} record segments (/sqrt({segments})) and over model orders"
                    + (f"; modes {fewer} found in < 3 segments: default stds (1 % freq, 0.05 shape)"
                       if fewer else ""),
@@ -456,6 +477,24 @@ def identify_from_frf(records, *, n_modes=None, band=None, max_order=None, draws
         return np.hypot(d.std(axis=0, ddof=1), d.mean(axis=0) - centre)
 
     fstd, xstd, sstd = spread(fs_, freq), spread(xs_, damp), spread(ss_, shapes)
+    # the fit's form: the same modes fitted on narrower and wider bands (their rms change)
+    bands = _band_variants(d["settings"]["band"], records.freq)
+    vf, vx, vs = [], [], []
+    for b in bands:
+        try:
+            v = identify_frf(records, n_modes=m, band=b, max_order=kw["max_order"])
+        except InputError:
+            continue
+        bf = np.asarray(v["frequency"])
+        k = [int(np.argmin(abs(bf - f))) for f in freq]
+        if len(set(k)) < m:
+            continue
+        vf.append(bf[k])
+        vx.append(np.asarray(v["damping"])[k])
+        vs.append(np.array([_scaled(np.asarray(v["shapes"])[:, j], shapes[:, i]) for i, j in enumerate(k)]).T)
+    if vf:
+        rms = (lambda a, c: np.sqrt(np.mean((np.asarray(a, float) - c) ** 2, axis=0)))
+        fstd, xstd, sstd = np.hypot(fstd, rms(vf, freq)), np.hypot(xstd, rms(vx, damp)), np.hypot(sstd, rms(vs, shapes))
     st = d["stabilization"]
     n_ord = len(st["orders"])
     width = max([len(v) for v in st["frequency"]] + [1])
@@ -477,13 +516,39 @@ def identify_from_frf(records, *, n_modes=None, band=None, max_order=None, draws
                      f"mean's shift from the estimate (the estimator's bias) added in quadrature",
         "shape": "the same, per component, each draw's real shape least-squares scaled onto the identified one",
         "damping": "the same as the frequency",
+        "band": f"added in quadrature to each: the rms change of the estimate fitted on {len(vf)} other bands "
+                f"({', '.join(f'{a:g}-{b:g} Hz' for a, b in bands)}), the fit's form error, which the "
+                f"bootstrap of the noise cannot see",
         "residual_rms": s.tolist(),
-        "summary": f"parametric bootstrap over {len(fs_)} draws of the FRF residual",
+        "summary": f"parametric bootstrap over {len(fs_)} draws of the FRF residual, and the change over "
+                   f"{len(vf)} other analysis bands",
     }
     return Identification(freq=freq, damping=damp, shapes=shapes, mpc=np.asarray(d["mpc"]), freq_std=fstd,
                           damping_std=xstd, shape_std=sstd, channels=tuple(records.channels), stabilization=stab,
                           settings=settings, std_method=std_method, method=d["method"],
                           seconds=time.perf_counter() - t0, source=src)
+
+
+#: the other analysis bands of an FRF identification's form error: the upper end x 0.9, x 0.95
+#: and x 1.05 (within the records), the lower end x 1.1 (when above 0 Hz)
+FRF_BAND_FACTORS = ((1.0, 0.9), (1.0, 0.95), (1.0, 1.05), (1.1, 1.0))
+
+
+def _band_variants(band, axis):
+    """The bands of ``FRF_BAND_FACTORS`` around ``band`` (Hz) within the frequency ``axis``.
+
+    Measured on the cantilever's FRFs (4 modes in 10-160 Hz, 2 % noise, 4 seeds each exact
+    and with I_8 x 2): the bootstrap's shape std alone gave errors of 3.1-3.7 std rms
+    (35 % beyond 2.58), with these bands' change added 1.5-1.6 (4 %)."""
+    lo, hi = float(axis[0]), float(axis[-1])
+    out = []
+    for a, b in FRF_BAND_FACTORS:
+        f1, f2 = band[0] * a, band[1] * b
+        if f1 == band[0] and f2 == band[1]:
+            continue
+        if lo <= f1 < f2 <= hi and (a == 1.0 or band[0] > 0):
+            out.append((f1, f2))
+    return out
 
 
 def _replace_data(records, data):

@@ -18,7 +18,9 @@ What it does, per structure, hidden effect and seed
    frequency error, MAC, and the errors in units of the stated std
    (frequency z; shape: rms of the component errors / their std, after the
    least-squares scale).
-4. ``cre-nlp diagnose MODEL.json TEST.json``: verdict and findings.
+4. ``cre-nlp diagnose MODEL.json TEST.json``: verdict and findings; with
+   ``--independent`` also without the test file's record parts (its noise then
+   drawn independently per component, as for a test without them).
 
 Structures
 - ``cantilever``: the paper's cantilever (Ladeveze et al. 1994, Fig. 1; 15
@@ -28,7 +30,11 @@ Structures
   function type 4): excitation at the tip (node 15 uy), 1 % damping,
   0-200 Hz at 0.05 Hz, complex noise of 2 % of each channel's rms; the 4
   modes in 10-160 Hz, identified by LSCF + LSFD (sdypy-EMA), stds by a
-  parametric bootstrap of the fit residual.
+  parametric bootstrap of the fit residual.  Its shape std are 3-4 times
+  optimistic (the fit's form error, which the bootstrap cannot see), and taken
+  as stated the exact model is judged "noise statement optimistic": diagnosed
+  with ``--noise-scale auto`` (the std rescaled from the residuals), as that
+  verdict advises.
 - ``portal``: the steel portal frame of ``cases/portal_frame.py`` (14
   sensors), 6 modes, band 0-360 Hz, 1000 Hz, 100 s (f1 = 20.1 Hz); hidden:
   the beam-to-column joint at node 6 semi-rigid, k = 5 EI / L_beam
@@ -36,8 +42,8 @@ Structures
 
 Run from the repository root:
     python studies/identify_records.py [--seeds 0 1 2 ...] [--fixtures]
-``--fixtures`` also writes seed 0's identified test files to
-tests/data/identified/ (the suite's fixtures).  Writes
+``--fixtures`` also writes seed 0's identified test files (and those of
+``EXTRA_FIXTURES``) to tests/data/identified/ (the suite's fixtures).  Writes
 studies/results/identify_records.csv and prints a table.
 """
 from __future__ import annotations
@@ -68,6 +74,10 @@ from cre_nlp.records import write_records
 
 NOISE = 0.03  # channel noise, fraction of each channel's rms
 FIXTURES = ROOT / "tests" / "data" / "identified"
+#: test files kept as fixtures beside seed 0's: the exact portal of seed 1, whose
+#: identification errors are correlated enough to fool a noise test that draws them
+#: independently (tests/test_identify.py)
+EXTRA_FIXTURES = {("portal", "exact", 1)}
 
 
 def cantilever():
@@ -87,7 +97,7 @@ CASES = {
                                          {"kind": "element", "element": 8, "type": "I", "value": 2.0})}},
     "cantilever-frf": {"model": cantilever, "sensors": [(n, "uy") for n in (3, 5, 7, 9, 11, 13, 15)],
                        "n_modes": 4, "frf": {"reference": (15, "uy"), "df": 0.05, "f_max": 200.0, "noise": 0.02},
-                       "band": (10.0, 160.0), "fmt": "uff",
+                       "band": (10.0, 160.0), "fmt": "uff", "diagnose_args": ["--noise-scale", "auto"],
                        "variants": {"exact": (lambda m: m, None),
                                     "I8x2": (lambda m: m.with_factors({(8, "I"): 2.0}),
                                              {"kind": "element", "element": 8, "type": "I", "value": 2.0})}},
@@ -115,7 +125,29 @@ def _found(finding, truth):
     return all(finding.get(k) == truth[k] for k in keys)
 
 
-def run_one(case, variant, seed, work, fixtures=False):
+def _diagnosis(model_path, test_path, out, c, truth):
+    """``cre-nlp diagnose MODEL TEST``: the row's verdict, findings, right, value and time."""
+    t0 = time.perf_counter()
+    status, _, err = _cli(["diagnose", model_path, test_path, "--json", out, "--quiet",
+                           *c.get("diagnose_args", [])])
+    dg = json.loads(out.read_text()) if status == 0 else {"verdict": f"error: {err.strip()}", "findings": []}
+    findings = dg["findings"]
+    row = {"verdict": dg["verdict"], "diagnose_s": time.perf_counter() - t0,
+           "findings": "; ".join(f"{f['kind']} {({k: f[k] for k in ('element', 'type', 'node') if k in f})} "
+                                 f"{f['value']:.4g}" for f in findings)}
+    if truth is None:
+        row["right"] = dg["verdict"] == "adequate"
+        row["value"] = row["value_err_pct"] = row["value_std"] = None
+    else:
+        hit = [f for f in findings if _found(f, truth)]
+        row["right"] = len(findings) == 1 and bool(hit)
+        row["value"] = hit[0]["value"] if hit else None
+        row["value_std"] = hit[0]["std"] if hit else None
+        row["value_err_pct"] = 100 * (hit[0]["value"] / truth["value"] - 1) if hit else None
+    return row
+
+
+def run_one(case, variant, seed, work, fixtures=False, independent=False):
     c = CASES[case]
     model = c["model"]()
     make_real, truth = c["variants"][variant]
@@ -162,39 +194,29 @@ def run_one(case, variant, seed, work, fixtures=False):
         zf.append((m["frequency"] - f_all[i]) / m["frequency_std"])
         zs.append(float(np.sqrt(np.mean(((e - ph) / s) ** 2))))
         zall.extend(((e - ph) / s).tolist())
-    dg_path = work / f"{tag}_diagnosis.json"
-    t0 = time.perf_counter()
-    status, _, err = _cli(["diagnose", model_path, test_path, "--json", dg_path, "--quiet"])
-    t_dg = time.perf_counter() - t0
-    dg = json.loads(dg_path.read_text()) if status == 0 else {"verdict": f"error: {err.strip()}", "findings": []}
-    findings = dg["findings"]
+    dg = _diagnosis(model_path, test_path, work / f"{tag}_diagnosis.json", c, truth)
     row = {"case": case, "variant": variant, "seed": seed, "n_modes": n,
            "max_freq_err_pct": 100 * max(abs(v) for v in df), "min_mac": min(macs),
            "max_abs_freq_z": max(abs(v) for v in zf), "max_shape_z_rms": max(zs),
-           "verdict": dg["verdict"],
-           "findings": "; ".join(f"{f['kind']} {({k: f[k] for k in ('element', 'type', 'node') if k in f})} "
-                                 f"{f['value']:.4g}" for f in findings),
-           "identify_s": t_id, "diagnose_s": t_dg,
+           "identify_s": t_id,
            "freq_z": " ".join(f"{v:.3f}" for v in zf), "shape_z2_sum": float(np.sum(np.square(zall))),
-           "shape_z_n": len(zall), "shape_z_tail": int(np.sum(np.abs(zall) > 2.576))}
-    if truth is None:
-        row["right"] = dg["verdict"] == "adequate"
-        row["value"] = row["value_err_pct"] = row["value_std"] = None
-    else:
-        hit = [f for f in findings if _found(f, truth)]
-        row["right"] = len(findings) == 1 and bool(hit)
-        row["value"] = hit[0]["value"] if hit else None
-        row["value_std"] = hit[0]["std"] if hit else None
-        row["value_err_pct"] = 100 * (hit[0]["value"] / truth["value"] - 1) if hit else None
-    if fixtures and seed == 0:
+           "shape_z_n": len(zall), "shape_z_tail": int(np.sum(np.abs(zall) > 2.576)), **dg}
+    if independent and "segments" in test:  # the same test, its noise drawn independently per component
+        flat = work / f"{tag}_independent.json"
+        flat.write_text(json.dumps({k: v for k, v in test.items() if k != "segments"}))
+        ind = _diagnosis(model_path, flat, work / f"{tag}_independent_diagnosis.json", c, truth)
+        row.update({f"independent_{k}": ind[k] for k in ("verdict", "findings", "right")})
+    if fixtures and (seed == 0 or (case, variant, seed) in EXTRA_FIXTURES):
         FIXTURES.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(test_path, FIXTURES / f"{case}_{variant}.json")
+        shutil.copyfile(test_path, FIXTURES / (f"{case}_{variant}.json" if seed == 0 else
+                                               f"{case}_{variant}_seed{seed}.json"))
     return row
 
 
 FIELDS = ["case", "variant", "seed", "n_modes", "max_freq_err_pct", "min_mac", "max_abs_freq_z", "max_shape_z_rms",
           "verdict", "findings", "right", "value", "value_std", "value_err_pct", "identify_s", "diagnose_s",
-          "freq_z", "shape_z2_sum", "shape_z_n", "shape_z_tail", "error"]
+          "freq_z", "shape_z2_sum", "shape_z_n", "shape_z_tail", "independent_verdict", "independent_findings",
+          "independent_right", "error"]
 
 
 def main(argv=None):
@@ -203,13 +225,15 @@ def main(argv=None):
     ap.add_argument("--cases", nargs="+", default=list(CASES))
     ap.add_argument("--fixtures", action="store_true", help="write seed 0's test files to tests/data/identified")
     ap.add_argument("--out", default=str(ROOT / "studies" / "results" / "identify_records.csv"))
+    ap.add_argument("--independent", action="store_true",
+                    help="also diagnose each test file without its record parts (noise drawn independently)")
     args = ap.parse_args(argv)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for case in args.cases:
             for variant in CASES[case]["variants"]:
                 for seed in args.seeds:
-                    row = run_one(case, variant, seed, Path(tmp), args.fixtures)
+                    row = run_one(case, variant, seed, Path(tmp), args.fixtures, args.independent)
                     rows.append(row)
                     if "error" in row:
                         print(f"{case:10s} {variant:6s} seed {seed}: {row['error']}", flush=True)
@@ -218,8 +242,10 @@ def main(argv=None):
                           f"MAC >= {row['min_mac']:.5f}, |z_f| <= {row['max_abs_freq_z']:.2f}, shape z rms <= "
                           f"{row['max_shape_z_rms']:.2f}; identify {row['identify_s']:.1f} s; {row['verdict']}"
                           f"{': ' + row['findings'] if row['findings'] else ''} -> "
-                          f"{'right' if row['right'] else 'WRONG'} (diagnose {row['diagnose_s']:.1f} s)",
-                          flush=True)
+                          f"{'right' if row['right'] else 'WRONG'} (diagnose {row['diagnose_s']:.1f} s)"
+                          + (f"; noise drawn independently: {row['independent_verdict']} -> "
+                             f"{'right' if row['independent_right'] else 'WRONG'}"
+                             if "independent_verdict" in row else ""), flush=True)
     os.makedirs(os.path.dirname(args.out), exist_ok=True)
     with open(args.out, "w", newline="") as fh:
         w = csv.DictWriter(fh, FIELDS)
@@ -240,7 +266,10 @@ def main(argv=None):
                   f"{max(r['max_freq_err_pct'] for r in rs):.3f} %; min MAC {min(r['min_mac'] for r in rs):.5f}; "
                   f"z rms freq {np.sqrt(np.mean(zf ** 2)):.2f} ({np.sum(np.abs(zf) > 2.576)}/{len(zf)} beyond "
                   f"2.58), shape {np.sqrt(zs2 / zsn):.2f} ({zst}/{zsn}); identify median {np.median(t):.1f} s "
-                  f"(max {max(t):.1f} s)" + (f"; values {min(vals):.4g} .. {max(vals):.4g}" if vals else ""))
+                  f"(max {max(t):.1f} s)" + (f"; values {min(vals):.4g} .. {max(vals):.4g}" if vals else "")
+                  + (f"; noise drawn independently: right {sum(bool(r['independent_right']) for r in rs)}/"
+                     f"{sum('independent_right' in r for r in rs)}" if any('independent_right' in r for r in rs)
+                     else ""))
     print(f"written {args.out}")
 
 

@@ -23,6 +23,7 @@ from cre_nlp.cli import main
 from cre_nlp.errors import InputError
 from cre_nlp.identify import hankel, identify, mac, mpc, real_shape
 from cre_nlp.records import Records, write_records
+from cre_nlp.testdata import TestData
 
 pytest.importorskip("pyoma2")
 
@@ -227,6 +228,7 @@ def _fixture(name):
 
 
 @pytest.mark.parametrize("name", ["cantilever_exact", "cantilever_I8x2", "portal_exact", "portal_joint",
+                                  "portal_exact_seed1",
                                   "cantilever-frf_exact", "cantilever-frf_I8x2"])
 def test_identified_fixture_loads_with_its_identification(name):
     test = _fixture(name)
@@ -235,26 +237,31 @@ def test_identified_fixture_loads_with_its_identification(name):
     ident = data["identification"]
     if "frf" in name:
         assert ident["method"].startswith("LSCF") and ident["settings"]["bootstrap_draws"] == 20
+        assert "4 other analysis bands" in ident["std"]["summary"] and test.segments is None
     else:
         assert ident["method"].startswith("SSI-cov") and ident["settings"]["segments"] == 16
+        # each mode found in most of the 16 record parts, their scatter kept for the noise test
+        assert test.segments[0].shape == (16, test.n_modes)
+        assert np.all(np.isfinite(test.segments[0]).sum(axis=0) >= 12)
     assert all(0.005 < m["damping"] < 0.03 and m["mpc"] > 0.99 for m in data["modes"])
 
 
 @pytest.mark.parametrize("variant", ["exact", "I8x2"])
 def test_identified_frf_cantilever_diagnosis(variant):
     """FRFs of an impact test (modes 2-5): the exact model adequate, I_8 x 2 found within 1 %
-    (the study's 10 seeds: 2.002-2.008).  The shape std of LSFD are 3-4 times optimistic
-    (studies/results/README.md): taken as stated, the exact model's verdict is "noise
-    statement optimistic", with the std rescaled from the residuals (noise_scale="auto")
-    "adequate".  With I_8 x 2 the rescaled std still leave one extra finding, a joint at
-    node 5 as stiff as 25 times the element's 4 EI / L, which is a false finding; it is
-    bounded here so that a flexible one would fail."""
+    (the study's 10 seeds: 1.998-2.023).  The shape std (bootstrap and analysis bands) are
+    still about 1.5 times optimistic (the study: shape errors of 1.51-1.65 std rms):
+    taken as stated, the exact model's verdict is "noise statement optimistic", with the
+    std rescaled from the residuals (noise_scale="auto", here by 1.6) "adequate".  With
+    I_8 x 2 the rescaled std leave in 4 of the study's 10 seeds (this one among them) one
+    or two extra findings, joints 24-54 times as stiff as the element's 4 EI / L, which are
+    false findings; they are bounded here so that a flexible one would fail."""
     test = _fixture(f"cantilever-frf_{variant}")
     if variant == "exact":
         assert diagnose(cantilever(), test).verdict == "noise statement optimistic"
         dg = diagnose(cantilever(), test, noise_scale="auto")
         assert dg.verdict == "adequate", dg.verdict_text
-        assert dg.noise_scale_used > 2
+        assert dg.noise_scale_used > 1.3
     else:
         dg = diagnose(cantilever(), test, noise_scale="auto")
         (h,) = [h for h in dg.accepted if h.kind == "element"]
@@ -270,15 +277,15 @@ def test_identified_exact_cantilever_is_adequate():
 
 
 def test_identified_cantilever_finds_element_8():
-    """I of element 8 doubled.  Tolerance 5 %: the Cramer-Rao std of the factor for this
-    fixture's stated stds (frequencies and shapes, I_8 alone free) is 0.014; the CRE's
-    estimates have 2.4 times that RMSE over the study's 10 seeds (1.97-2.07,
-    studies/results/README.md); 5 % is 3.7 Cramer-Rao stds."""
+    """I of element 8 doubled.  Tolerance 3.5 %: the Cramer-Rao std of the factor for this
+    fixture's stated stds (frequencies and shapes, I_8 alone free) is 0.014; the
+    maximum-likelihood values of the study's 10 seeds have about that RMSE (0.7 %,
+    1.982-2.022, studies/results/README.md); 3.5 % is 5 Cramer-Rao stds."""
     dg = diagnose(cantilever(), _fixture("cantilever_I8x2"), draws=0)
     assert dg.verdict == "parameter error", dg.verdict_text
     (h,) = dg.accepted
     assert h.kind == "element" and h.location == {"element": 8, "type": "I"}
-    assert h.value == pytest.approx(2.0, rel=0.05)
+    assert h.value == pytest.approx(2.0, rel=0.035)
 
 
 def test_identified_exact_portal_is_adequate():
@@ -286,10 +293,29 @@ def test_identified_exact_portal_is_adequate():
     assert dg.verdict == "adequate", dg.verdict_text
 
 
+def test_identified_errors_are_drawn_with_their_correlations():
+    """The exact portal of seed 1 (``portal_exact_seed1.json``, from the records study): its
+    identified shapes err mostly along a few directions (close modes 3 and 4, 5.6 % apart,
+    exchange a little of their shapes), which the per-component std cannot tell.  Drawn
+    independently per component, that noise gives a likelihood ratio beyond every draw to a
+    change of element 2's A (19.6, where 199 draws at level 0.01 stay below 13.5) and the
+    exact model is "corrected"; drawn from the 16 record parts' scatter
+    (``TestData.segments``), it is adequate (p = 0.33).  Level 0.05 (39 draws) keeps this
+    short."""
+    test = _fixture("portal_exact_seed1")
+    assert test.segments is not None and test.segments[0].shape == (16, 6)
+    dg = diagnose(portal(), test, level=0.05)
+    assert dg.verdict == "adequate", dg.verdict_text
+    assert "16 record parts" in dg.to_dict()["noise"]["draws"]
+    independent = TestData(test.sensors, test.freq, test.shapes, test.freq_std, test.shape_std, source=test.source)
+    wrong = diagnose(portal(), independent, level=0.05)
+    assert wrong.verdict != "adequate" and wrong.accepted, wrong.verdict_text
+
+
 def test_identified_portal_finds_the_joint():
     """Joint at node 6 with k = 5 EI / L_beam; tolerance 10 %: a joint's stiffness is less well
     determined than an element factor (the frequencies move with k / (k + 4 EI / L)); the
-    study's 10 seeds gave it within 0.9 %."""
+    study's 10 seeds gave it within 1.2 %."""
     dg = diagnose(portal(), _fixture("portal_joint"), draws=0)
     assert dg.verdict == "model-form error", dg.verdict_text
     (h,) = dg.accepted

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from cre_nlp import load_test
-from cre_nlp.io import save_test
 from cre_nlp.errors import InputError
+from cre_nlp.io import save_test
 from cre_nlp.localizer.noise import SegmentNoise
 from cre_nlp.testdata import TestData
 from cre_nlp.uncertainty import with_scaled_std

@@ -154,8 +154,10 @@ class SegmentNoise:
 
     Measured on identified records of the portal frame (studies/results/README.md): the
     identification's shape errors are correlated (close modes exchange a little of their
-    shapes), and a likelihood ratio of 22 along such a direction is p = 4e-5 against
-    independent noise of the same std, p = 0.2-0.3 against these draws."""
+    shapes).  In one record a likelihood ratio of 19.6 along such a direction was beyond
+    all 199 draws of independent noise of the same std (the largest 13.5), and p = 0.33
+    against these draws; over 10 records of the exact portal, 4 were not judged adequate
+    with independent draws, none with these."""
 
     def __init__(self, test):
         fseg, sseg = test.segments
