@@ -437,7 +437,9 @@ def identify_from_frf(records, *, n_modes=None, band=None, max_order=None, draws
     residues) and state their stds by a parametric bootstrap: the FRFs the
     fitted modal model gives, plus complex Gaussian noise of each channel's
     residual rms, identified again ``draws`` times (their scatter and their mean's shift
-    from the estimate, in quadrature).  Returns an ``Identification``."""
+    from the estimate, in quadrature), plus in quadrature the largest change of the
+    estimate fitted on other bands (``_band_variants``: the fit's form error).  Returns
+    an ``Identification``."""
     from .frf import MAX_ORDER, identify_frf
 
     t0 = time.perf_counter()
@@ -477,7 +479,7 @@ def identify_from_frf(records, *, n_modes=None, band=None, max_order=None, draws
         return np.hypot(d.std(axis=0, ddof=1), d.mean(axis=0) - centre)
 
     fstd, xstd, sstd = spread(fs_, freq), spread(xs_, damp), spread(ss_, shapes)
-    # the fit's form: the same modes fitted on narrower and wider bands (their rms change)
+    # the fit's form: the same modes fitted on narrower and wider bands (their largest change)
     bands = _band_variants(d["settings"]["band"], records.freq)
     vf, vx, vs = [], [], []
     for b in bands:
@@ -493,8 +495,9 @@ def identify_from_frf(records, *, n_modes=None, band=None, max_order=None, draws
         vx.append(np.asarray(v["damping"])[k])
         vs.append(np.array([_scaled(np.asarray(v["shapes"])[:, j], shapes[:, i]) for i, j in enumerate(k)]).T)
     if vf:
-        rms = (lambda a, c: np.sqrt(np.mean((np.asarray(a, float) - c) ** 2, axis=0)))
-        fstd, xstd, sstd = np.hypot(fstd, rms(vf, freq)), np.hypot(xstd, rms(vx, damp)), np.hypot(sstd, rms(vs, shapes))
+        most = (lambda a, c: np.max(np.abs(np.asarray(a, float) - c), axis=0))
+        fstd, xstd, sstd = (np.hypot(fstd, most(vf, freq)), np.hypot(xstd, most(vx, damp)),
+                            np.hypot(sstd, most(vs, shapes)))
     st = d["stabilization"]
     n_ord = len(st["orders"])
     width = max([len(v) for v in st["frequency"]] + [1])
@@ -516,7 +519,7 @@ def identify_from_frf(records, *, n_modes=None, band=None, max_order=None, draws
                      f"mean's shift from the estimate (the estimator's bias) added in quadrature",
         "shape": "the same, per component, each draw's real shape least-squares scaled onto the identified one",
         "damping": "the same as the frequency",
-        "band": f"added in quadrature to each: the rms change of the estimate fitted on {len(vf)} other bands "
+        "band": f"added in quadrature to each: the largest change of the estimate fitted on {len(vf)} other bands "
                 f"({', '.join(f'{a:g}-{b:g} Hz' for a, b in bands)}), the fit's form error, which the "
                 f"bootstrap of the noise cannot see",
         "residual_rms": s.tolist(),
@@ -538,8 +541,10 @@ def _band_variants(band, axis):
     """The bands of ``FRF_BAND_FACTORS`` around ``band`` (Hz) within the frequency ``axis``.
 
     Measured on the cantilever's FRFs (4 modes in 10-160 Hz, 2 % noise, 4 seeds each exact
-    and with I_8 x 2): the bootstrap's shape std alone gave errors of 3.1-3.7 std rms
-    (35 % beyond 2.58), with these bands' change added 1.5-1.6 (4 %)."""
+    and with I_8 x 2, 224 shape components): the bootstrap's shape std alone gave errors of
+    3.1-3.7 std rms (35 % beyond 2.58); with the rms change over these bands added, 1.55
+    (4 %); with their largest change, 1.10 (1 of 224).  The largest change does not shrink
+    when bands that change little are added (two more gave the same 1.10; their rms fell)."""
     lo, hi = float(axis[0]), float(axis[-1])
     out = []
     for a, b in FRF_BAND_FACTORS:

@@ -30,11 +30,8 @@ Structures
   function type 4): excitation at the tip (node 15 uy), 1 % damping,
   0-200 Hz at 0.05 Hz, complex noise of 2 % of each channel's rms; the 4
   modes in 10-160 Hz, identified by LSCF + LSFD (sdypy-EMA), stds by a
-  parametric bootstrap of the fit residual.  Its shape std are 3-4 times
-  optimistic (the fit's form error, which the bootstrap cannot see), and taken
-  as stated the exact model is judged "noise statement optimistic": diagnosed
-  with ``--noise-scale auto`` (the std rescaled from the residuals), as that
-  verdict advises.
+  parametric bootstrap of the fit residual and the largest change over 4
+  other analysis bands (the fit's form error, which the bootstrap cannot see).
 - ``portal``: the steel portal frame of ``cases/portal_frame.py`` (14
   sensors), 6 modes, band 0-360 Hz, 1000 Hz, 100 s (f1 = 20.1 Hz); hidden:
   the beam-to-column joint at node 6 semi-rigid, k = 5 EI / L_beam
@@ -97,7 +94,7 @@ CASES = {
                                          {"kind": "element", "element": 8, "type": "I", "value": 2.0})}},
     "cantilever-frf": {"model": cantilever, "sensors": [(n, "uy") for n in (3, 5, 7, 9, 11, 13, 15)],
                        "n_modes": 4, "frf": {"reference": (15, "uy"), "df": 0.05, "f_max": 200.0, "noise": 0.02},
-                       "band": (10.0, 160.0), "fmt": "uff", "diagnose_args": ["--noise-scale", "auto"],
+                       "band": (10.0, 160.0), "fmt": "uff",
                        "variants": {"exact": (lambda m: m, None),
                                     "I8x2": (lambda m: m.with_factors({(8, "I"): 2.0}),
                                              {"kind": "element", "element": 8, "type": "I", "value": 2.0})}},
@@ -125,11 +122,10 @@ def _found(finding, truth):
     return all(finding.get(k) == truth[k] for k in keys)
 
 
-def _diagnosis(model_path, test_path, out, c, truth):
+def _diagnosis(model_path, test_path, out, truth):
     """``cre-nlp diagnose MODEL TEST``: the row's verdict, findings, right, value and time."""
     t0 = time.perf_counter()
-    status, _, err = _cli(["diagnose", model_path, test_path, "--json", out, "--quiet",
-                           *c.get("diagnose_args", [])])
+    status, _, err = _cli(["diagnose", model_path, test_path, "--json", out, "--quiet"])
     dg = json.loads(out.read_text()) if status == 0 else {"verdict": f"error: {err.strip()}", "findings": []}
     findings = dg["findings"]
     row = {"verdict": dg["verdict"], "diagnose_s": time.perf_counter() - t0,
@@ -194,7 +190,7 @@ def run_one(case, variant, seed, work, fixtures=False, independent=False):
         zf.append((m["frequency"] - f_all[i]) / m["frequency_std"])
         zs.append(float(np.sqrt(np.mean(((e - ph) / s) ** 2))))
         zall.extend(((e - ph) / s).tolist())
-    dg = _diagnosis(model_path, test_path, work / f"{tag}_diagnosis.json", c, truth)
+    dg = _diagnosis(model_path, test_path, work / f"{tag}_diagnosis.json", truth)
     row = {"case": case, "variant": variant, "seed": seed, "n_modes": n,
            "max_freq_err_pct": 100 * max(abs(v) for v in df), "min_mac": min(macs),
            "max_abs_freq_z": max(abs(v) for v in zf), "max_shape_z_rms": max(zs),
@@ -204,7 +200,7 @@ def run_one(case, variant, seed, work, fixtures=False, independent=False):
     if independent and "segments" in test:  # the same test, its noise drawn independently per component
         flat = work / f"{tag}_independent.json"
         flat.write_text(json.dumps({k: v for k, v in test.items() if k != "segments"}))
-        ind = _diagnosis(model_path, flat, work / f"{tag}_independent_diagnosis.json", c, truth)
+        ind = _diagnosis(model_path, flat, work / f"{tag}_independent_diagnosis.json", truth)
         row.update({f"independent_{k}": ind[k] for k in ("verdict", "findings", "right")})
     if fixtures and (seed == 0 or (case, variant, seed) in EXTRA_FIXTURES):
         FIXTURES.mkdir(parents=True, exist_ok=True)

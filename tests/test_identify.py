@@ -18,7 +18,7 @@ import pytest
 
 from cre_nlp import Frame2D, diagnose, load_test
 from cre_nlp.ambient import exact_modes, simulate_ambient
-from cre_nlp.benchmarks import CANTILEVER, PORTAL, portal
+from cre_nlp.benchmarks import PORTAL, portal
 from cre_nlp.cli import main
 from cre_nlp.errors import InputError
 from cre_nlp.identify import hankel, identify, mac, mpc, real_shape
@@ -248,26 +248,21 @@ def test_identified_fixture_loads_with_its_identification(name):
 
 @pytest.mark.parametrize("variant", ["exact", "I8x2"])
 def test_identified_frf_cantilever_diagnosis(variant):
-    """FRFs of an impact test (modes 2-5): the exact model adequate, I_8 x 2 found within 1 %
-    (the study's 10 seeds: 1.998-2.023).  The shape std (bootstrap and analysis bands) are
-    still about 1.5 times optimistic (the study: shape errors of 1.51-1.65 std rms):
-    taken as stated, the exact model's verdict is "noise statement optimistic", with the
-    std rescaled from the residuals (noise_scale="auto", here by 1.6) "adequate".  With
-    I_8 x 2 the rescaled std leave in 4 of the study's 10 seeds (this one among them) one
-    or two extra findings, joints 24-54 times as stiff as the element's 4 EI / L, which are
-    false findings; they are bounded here so that a flexible one would fail."""
+    """FRFs of an impact test (modes 2-5), the std as stated: the exact model adequate and
+    I_8 x 2 found alone within 1 % (the study's 10 seeds: 1.999-2.015; the Cramer-Rao std
+    of the factor is 0.1 %, the values scatter up to 0.75 % as the shape std are still a
+    little optimistic, errors of 1.06-1.19 std rms).  The stated shape std include the largest change of the
+    fit over 4 other bands (the fit's form error); with the bootstrap of the noise alone
+    they were 3-4 times optimistic and the exact model's verdict was "noise statement
+    optimistic" (studies/results/README.md)."""
     test = _fixture(f"cantilever-frf_{variant}")
+    dg = diagnose(cantilever(), test)
     if variant == "exact":
-        assert diagnose(cantilever(), test).verdict == "noise statement optimistic"
-        dg = diagnose(cantilever(), test, noise_scale="auto")
         assert dg.verdict == "adequate", dg.verdict_text
-        assert dg.noise_scale_used > 1.3
     else:
-        dg = diagnose(cantilever(), test, noise_scale="auto")
-        (h,) = [h for h in dg.accepted if h.kind == "element"]
+        assert dg.verdict == "parameter error", dg.verdict_text
+        (h,) = dg.accepted
         assert h.location == {"element": 8, "type": "I"} and h.value == pytest.approx(2.0, rel=0.01)
-        rigid = 10 * 4 * CANTILEVER["E"] * CANTILEVER["I"] / (CANTILEVER["length"] / CANTILEVER["n_elements"])
-        assert all(x.kind == "hinge_spring" and x.value > rigid for x in dg.accepted if x is not h)
 
 
 def test_identified_exact_cantilever_is_adequate():
