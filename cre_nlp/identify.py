@@ -523,8 +523,8 @@ def identify_from_frf(records, *, n_modes=None, band=None, max_order=None, draws
                 f"({', '.join(f'{a:g}-{b:g} Hz' for a, b in bands)}), the fit's form error, which the "
                 f"bootstrap of the noise cannot see",
         "residual_rms": s.tolist(),
-        "summary": f"parametric bootstrap over {len(fs_)} draws of the FRF residual, and the change over "
-                   f"{len(vf)} other analysis bands",
+        "summary": f"parametric bootstrap over {len(fs_)} draws of the FRF residual, and the largest change "
+                   f"over {len(vf)} other analysis bands",
     }
     return Identification(freq=freq, damping=damp, shapes=shapes, mpc=np.asarray(d["mpc"]), freq_std=fstd,
                           damping_std=xstd, shape_std=sstd, channels=tuple(records.channels), stabilization=stab,

@@ -64,7 +64,7 @@ from .jsonfile import known as _known
 from .jsonfile import plain_int as _plain_int
 from .jsonfile import read_json as _read_json
 from .jsonfile import write_json as _write_json
-from .testdata import TestData
+from .testdata import MIN_SEGMENTS, TestData
 
 __all__ = [
     "load_model",
@@ -473,8 +473,6 @@ def _parse_segments(ck, items, m, n, count, factors):
     """``"segments"``: one object per record part, ``{"modes": [{"frequency": f, "shape": [...]}
     or null (the part missed the mode), one per mode]}``; (freq (S, m), shapes (S, n, m)) with
     NaN where missed, each mode's shapes rescaled as its own (``factors``)."""
-    from .testdata import MIN_SEGMENTS
-
     items = ck.lst(items, "segments", nonempty=True)
     if len(items) < MIN_SEGMENTS:
         ck.bad("segments", f"has {len(items)} parts; a scatter needs at least {MIN_SEGMENTS}")
