@@ -458,17 +458,11 @@ def identify_from_frf(records, *, n_modes=None, band=None, max_order=None, draws
         data = np.array(records.data, complex)
         noise = s * (rng.standard_normal(fitted.shape) + 1j * rng.standard_normal(fitted.shape))
         data[:len(fitted)] = fitted + noise
-        try:
-            b = identify_frf(_replace_data(records, data), n_modes=m, **kw)
-        except InputError:
-            continue
-        bf = np.asarray(b["frequency"])
-        k = [int(np.argmin(abs(bf - f))) for f in freq]
-        if len(set(k)) < m:
-            continue
-        fs_.append(bf[k])
-        xs_.append(np.asarray(b["damping"])[k])
-        ss_.append(np.array([_scaled(np.asarray(b["shapes"])[:, j], shapes[:, i]) for i, j in enumerate(k)]).T)
+        got = _matched(lambda data=data: identify_frf(_replace_data(records, data), n_modes=m, **kw), freq, shapes)
+        if got is not None:
+            fs_.append(got[0])
+            xs_.append(got[1])
+            ss_.append(got[2])
     if len(fs_) < 5:
         raise InputError(f"{src}: only {len(fs_)} of {draws} bootstrap identifications found the {m} modes; "
                          f"the stds cannot be stated (narrow the band or lower --n-modes)")
@@ -481,19 +475,10 @@ def identify_from_frf(records, *, n_modes=None, band=None, max_order=None, draws
     fstd, xstd, sstd = spread(fs_, freq), spread(xs_, damp), spread(ss_, shapes)
     # the fit's form: the same modes fitted on narrower and wider bands (their largest change)
     bands = _band_variants(d["settings"]["band"], records.freq)
-    vf, vx, vs = [], [], []
-    for b in bands:
-        try:
-            v = identify_frf(records, n_modes=m, band=b, max_order=kw["max_order"])
-        except InputError:
-            continue
-        bf = np.asarray(v["frequency"])
-        k = [int(np.argmin(abs(bf - f))) for f in freq]
-        if len(set(k)) < m:
-            continue
-        vf.append(bf[k])
-        vx.append(np.asarray(v["damping"])[k])
-        vs.append(np.array([_scaled(np.asarray(v["shapes"])[:, j], shapes[:, i]) for i, j in enumerate(k)]).T)
+    refits = [_matched(lambda b=b: identify_frf(records, n_modes=m, band=b, max_order=kw["max_order"]), freq, shapes)
+              for b in bands]
+    refits = [g for g in refits if g is not None]
+    vf, vx, vs = ([g[i] for g in refits] for i in range(3))
     if vf:
         most = (lambda a, c: np.max(np.abs(np.asarray(a, float) - c), axis=0))
         fstd, xstd, sstd = (np.hypot(fstd, most(vf, freq)), np.hypot(xstd, most(vx, damp)),
@@ -530,6 +515,23 @@ def identify_from_frf(records, *, n_modes=None, band=None, max_order=None, draws
                           damping_std=xstd, shape_std=sstd, channels=tuple(records.channels), stabilization=stab,
                           settings=settings, std_method=std_method, method=d["method"],
                           seconds=time.perf_counter() - t0, source=src)
+
+
+def _matched(fit, freq, shapes):
+    """(frequencies, damping, shapes scaled onto ``shapes``) of the modes of another FRF
+    identification ``fit()`` nearest each of ``freq``; None when it fails or two of ``freq``
+    take the same mode."""
+    try:
+        d = fit()
+    except InputError:
+        return None
+    f = np.asarray(d["frequency"])
+    k = [int(np.argmin(abs(f - v))) for v in freq]
+    if len(set(k)) < len(freq):
+        return None
+    phi = np.asarray(d["shapes"])
+    return (f[k], np.asarray(d["damping"])[k],
+            np.array([_scaled(phi[:, j], shapes[:, i]) for i, j in enumerate(k)]).T)
 
 
 #: the other analysis bands of an FRF identification's form error: the upper end x 0.9, x 0.95
