@@ -176,9 +176,10 @@ def _checked_segments(test, src):
     if np.any(np.isinf(fseg)) or np.any(np.isinf(sseg)) or np.any(np.isnan(sseg) != missed[:, None, :]):
         raise InputError(f"{src}: segments: a part's mode must have a finite frequency and shape, or neither")
     ratio = np.where(missed, 1.0, fseg / test.freq[None, :])
-    if np.any(~(ratio > 0)) or np.any(np.maximum(ratio, 1 / np.maximum(ratio, 1e-300)) > SEGMENT_FREQUENCY_RATIO):
-        k, i = np.argwhere(~(ratio > 0) | (np.maximum(ratio, 1 / np.maximum(ratio, 1e-300))
-                                          > SEGMENT_FREQUENCY_RATIO))[0]
+    with np.errstate(divide="ignore"):
+        off = ~(ratio > 0) | (np.maximum(ratio, 1.0 / ratio) > SEGMENT_FREQUENCY_RATIO)
+    if off.any():
+        k, i = np.argwhere(off)[0]
         raise InputError(f"{src}: segment {k + 1}, mode {i + 1}: frequency {fseg[k, i]:.6g} Hz is not the "
                          f"whole record's mode at {test.freq[i]:.6g} Hz (beyond a ratio of "
                          f"{SEGMENT_FREQUENCY_RATIO:g})")
