@@ -53,7 +53,7 @@ from .localizer.noise import LEVEL, draws_for, resampled
 from .posterior import require_emcee
 from .posterior import sample as sample_posterior
 from .strategy import EPS_SLACK, Fit, Staged, update
-from .testdata import PairingWarning, TestData, mac, pair_modes
+from .testdata import PairingWarning, TestData, covering_modes, mac, pair_modes
 from .uncertainty import (
     beyond_text,
     mode_consistency,
@@ -172,7 +172,7 @@ def _pct(a, b):
 # --------------------------------------------------------------------------
 def _modes_at_sensors(pm, test, n_fe, p=None):
     idx = pm.sensor_index(test.sensors, test.source)
-    modes = pm.modes(min(n_fe, int(np.count_nonzero(abs(pm.M0).sum(axis=0)))), p=p)
+    modes = covering_modes(pm, test, p=p, n=n_fe)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", PairingWarning)
         pr = pair_modes(test.shapes, modes.phi[idx, :], warn=False)
@@ -181,7 +181,6 @@ def _modes_at_sensors(pm, test, n_fe, p=None):
 
 def compare(pm, test, n_fe=None, p=None):
     """Frequencies (paired), errors in %, paired MAC of a parametric model (at ``p``) against the test."""
-    n_fe = n_fe or min(max(test.n_modes + 4, 2 * test.n_modes), pm.n_dofs)
     modes, idx, pr = _modes_at_sensors(pm, test, n_fe, p)
     f = modes.freq[pr.fe]
     m = np.diag(mac(test.shapes, modes.phi[np.ix_(idx, pr.fe)]))

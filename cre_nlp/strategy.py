@@ -43,6 +43,7 @@ from .testdata import (
     TestData,
     check_modes,
     check_order,
+    covering_modes,
     mac,
     mismatch,
     pair_modes,
@@ -285,13 +286,11 @@ def _settings(strategy, test, noise_floor_draws):
     return settings
 
 
-def _n_fe(pm, test):
-    """How many model modes are computed to pair with the test's."""
+def _check_mass(pm, test):
+    """A one-line error when the model has fewer DOFs with mass than the test has modes."""
     n_mass = int(np.count_nonzero(abs(pm.M0).sum(axis=0)))
-    n_fe = min(max(test.n_modes + 4, 2 * test.n_modes), pm.n_dofs, n_mass)
-    if n_fe < test.n_modes:
+    if min(n_mass, pm.n_dofs) < test.n_modes:
         raise InputError(f"{test.source}: {test.n_modes} measured modes but the model has only {n_mass} DOFs with mass")
-    return n_fe
 
 
 def _prebuild(form, w0, test, settings, ipopt_options):
@@ -541,11 +540,12 @@ def update(model, test, strategy=None, candidates=None, progress=None, ipopt_opt
     form = resolve(formulation)
     say = progress or (lambda s: None)
     loc = Localizer(pm, test, settings, form)
-    n_fe = _n_fe(pm, test)
+    _check_mass(pm, test)
     check_modes(test)
     w0 = loc.working((), {})
     idx_w0 = w0.model.sensor_index(test.sensors, test.source)
-    initial_modes = w0.model.modes(n_fe)
+    initial_modes = covering_modes(w0.model, test)
+    n_fe = len(initial_modes.lam)  # the model modes the pairing looks at, from here on
     fit = Fit.of(test, initial_modes, idx_w0, "the initial model")
     initial_pairing = pair_modes(test.shapes, initial_modes.phi[idx_w0, :])
     check_order(test, initial_pairing)

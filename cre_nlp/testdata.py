@@ -209,6 +209,32 @@ class Pairing:
         return bool(np.any(self.fe != np.sort(self.fe)))
 
 
+#: model modes are computed at least up to this factor above the test's highest frequency
+#: for the pairing (``covering_modes``): a test may skip modes its sensors cannot see
+#: (local ones: the space frame's modes 5-16, at most 20 % of their largest component at a
+#: sensor, between its modes 4 and 17)
+COVER_RATIO = 1.1
+
+
+def pairing_count(test):
+    """How many model modes the pairing starts from: max(n + 4, 2 n) for n test modes."""
+    return max(test.n_modes + 4, 2 * test.n_modes)
+
+
+def covering_modes(pm, test, p=None, n=None):
+    """The lowest modes of ``pm`` (at ``p``) to pair ``test`` with: ``n`` (default
+    ``pairing_count``), doubled until the highest passes ``COVER_RATIO`` x the test's
+    highest frequency or every mode with mass is in."""
+    cap = min(int(np.count_nonzero(abs(pm.M0).sum(axis=0))), pm.n_dofs)
+    k = min(n or pairing_count(test), cap)
+    top = COVER_RATIO * float(np.max(test.freq))
+    while True:
+        modes = pm.modes(k, p=p)
+        if k >= cap or modes.freq[-1] >= top:
+            return modes
+        k = min(2 * k, cap)
+
+
 def pair_modes(test_shapes, fe_shapes, ambiguous_gap=0.1, low_mac=0.5, warn=True):
     """Pair test modes to FE modes by maximum total MAC (Hungarian assignment).
 

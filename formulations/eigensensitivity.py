@@ -27,7 +27,7 @@ import time
 import numpy as np
 
 from cre_nlp.sensitivity import nelson
-from cre_nlp.testdata import pair_modes
+from cre_nlp.testdata import covering_modes, pair_modes
 
 from . import Base, Correction, Stats, with_values
 
@@ -102,8 +102,7 @@ class Formulation(Base):
         active = list(active)
         p = np.asarray(p, float)
         idx = L.sensor_idx if L is not None else pm.sensor_index(test.sensors, test.source)
-        n_mass = int(np.count_nonzero(abs(pm.M0).sum(axis=0)))
-        n_fe = min(test.n_modes + self.extra_modes, pm.n_dofs, n_mass)
+        n_fe = len(covering_modes(pm, test, p=p, n=test.n_modes + self.extra_modes).lam)
         b = (np.tile([0.05, 10.0], (len(active), 1)) if bounds is None
              else np.asarray(bounds, float).reshape(len(active), 2)) - 1.0
         wf, ws = self._weights(test)

@@ -10,7 +10,13 @@ from cre_nlp.benchmarks import EFFECTS, STRUCTURES, simulated
 from cre_nlp.cli import main
 from cre_nlp.diagnose import diagnose
 from cre_nlp.io import load_model, save_model, save_test
-from cre_nlp.testdata import MODERATE_NOISE, simulate_test
+from cre_nlp.testdata import (
+    COVER_RATIO,
+    MODERATE_NOISE,
+    covering_modes,
+    pairing_count,
+    simulate_test,
+)
 
 SPACE = [e for e in EFFECTS if e.structure == "space frame"]
 
@@ -42,6 +48,32 @@ def test_exact_space_frame_is_adequate_noise_free_and_noisy():
         test = simulate_test(model, list(sensors), n_modes, noise=noise, seed=3)
         dg = diagnose(model, test, noise=noise, draws=0)
         assert dg.verdict == "adequate" and not dg.findings(), (noise, [h["text"] for h in dg.findings()])
+
+
+def test_a_test_that_skips_local_modes_pairs_with_the_model():
+    """The horizontal sensors see modes 1-4 and 17 of the space frame; modes 5-16 are local
+    (at most 20 % of their largest component at a sensor).  A test of modes 1-4 and 17 pairs
+    with the model's modes 1-4 and 17 (the pairing looks beyond the first max(n + 4, 2 n)
+    model modes until it passes 1.1 x the test's highest frequency), and the exact model is
+    adequate at 0.5 % / 3 % noise.  Before, only the first 10 were looked at and the exact
+    model was judged a model-form error."""
+    build, sensors, _ = STRUCTURES["space frame"]
+    model = build()
+    test = simulate_test(model, list(sensors), 5, noise=MODERATE_NOISE, seed=0, mode_list=[0, 1, 2, 3, 16])
+    modes = covering_modes(model.parametric(), test)
+    assert len(modes.lam) > 17 and modes.freq[-1] >= COVER_RATIO * test.freq.max()
+    dg = diagnose(model, test)
+    assert list(dg.result.initial_pairing.fe) == [0, 1, 2, 3, 16]
+    assert dg.verdict == "adequate" and not dg.findings(), dg.verdict_text
+
+
+def test_covering_modes_computes_no_more_when_the_first_reach():
+    """The cantilever's 5 modes: its first 10 model modes reach 4 times the test's highest
+    frequency, so no more are computed (the pairing of every benchmark test is unchanged)."""
+    build, sensors, n_modes = STRUCTURES["cantilever"]
+    model = build()
+    test = simulate_test(model, list(sensors), n_modes)
+    assert len(covering_modes(model.parametric(), test).lam) == pairing_count(test) == 10
 
 
 @pytest.mark.parametrize("noise_model", ["multiplicative", "channel"])

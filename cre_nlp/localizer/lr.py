@@ -33,7 +33,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from ..sensitivity import derivative_matrices, mode_derivatives
-from ..testdata import PairingWarning, pair_modes
+from ..testdata import PairingWarning, covering_modes, pair_modes
 from .working import working
 
 #: the best-ranked candidates (by the CRE they remove) whose likelihood ratio is computed
@@ -56,8 +56,7 @@ def weights(test):
 
 def _paired(pm_w, q, test):
     """(modes of ``pm_w`` at q, the pairing with ``test``'s modes, the sensor rows)."""
-    n_mass = int(np.count_nonzero(abs(pm_w.M0).sum(axis=0)))
-    modes = pm_w.modes(min(test.n_modes + 4, n_mass, pm_w.n_dofs), p=q)
+    modes = covering_modes(pm_w, test, p=q, n=test.n_modes + 4)
     idx = pm_w.sensor_index(test.sensors, test.source)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", PairingWarning)

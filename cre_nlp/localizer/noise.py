@@ -31,7 +31,7 @@ import numpy as np
 from scipy import special
 from threadpoolctl import threadpool_limits
 
-from ..testdata import TestData, pair_modes
+from ..testdata import TestData, covering_modes, pair_modes
 
 #: one-sided normal quantile of the noise-floor thresholds (99 %)
 FLOOR_QUANTILE_Z = 2.33
@@ -128,8 +128,7 @@ def sequential_p(statistic, draws, complete):
 
 def own_modes(pm, test, p, idx):
     """The model's own modes at p paired to the test: (frequencies, shapes at the sensors)."""
-    n_mass = int(np.count_nonzero(abs(pm.M0).sum(axis=0)))
-    modes = pm.modes(min(test.n_modes + 4, n_mass), p=p)
+    modes = covering_modes(pm, test, p=p, n=test.n_modes + 4)
     pr = pair_modes(test.shapes, modes.phi[idx, :], warn=False)
     return modes.freq[pr.fe], modes.phi[np.ix_(idx, pr.fe)]
 
