@@ -221,12 +221,19 @@ def pairing_count(test):
     return max(test.n_modes + 4, 2 * test.n_modes)
 
 
+#: the pairing computes at most this many model modes per test mode (``covering_modes``): a
+#: test beyond them (given in rad/s, or of another structure) is left to ``mismatch``
+MAX_COVER_MODES = 10
+
+
 def covering_modes(pm, test, p=None, n=None):
     """The lowest modes of ``pm`` (at ``p``) to pair ``test`` with: ``n`` (default
     ``pairing_count``), doubled until the highest passes ``COVER_RATIO`` x the test's
-    highest frequency or every mode with mass is in."""
-    cap = min(int(np.count_nonzero(abs(pm.M0).sum(axis=0))), pm.n_dofs)
-    k = min(n or pairing_count(test), cap)
+    highest frequency, every mode with mass is in, or ``MAX_COVER_MODES`` per test mode."""
+    k = n or pairing_count(test)
+    cap = min(int(np.count_nonzero(abs(pm.M0).sum(axis=0))), pm.n_dofs,
+              max(k, MAX_COVER_MODES * test.n_modes))
+    k = min(k, cap)
     top = COVER_RATIO * float(np.max(test.freq))
     while True:
         modes = pm.modes(k, p=p)
