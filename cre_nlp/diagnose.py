@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import math
 import time
-import warnings
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -53,7 +52,7 @@ from .localizer.noise import LEVEL, draws_for, resampled
 from .posterior import require_emcee
 from .posterior import sample as sample_posterior
 from .strategy import EPS_SLACK, Fit, Staged, update
-from .testdata import PairingWarning, TestData, covering_modes, mac, pair_modes
+from .testdata import TestData, mac, paired_model_modes
 from .uncertainty import (
     beyond_text,
     mode_consistency,
@@ -170,18 +169,9 @@ def _pct(a, b):
 # --------------------------------------------------------------------------
 # the pieces
 # --------------------------------------------------------------------------
-def _modes_at_sensors(pm, test, n_fe, p=None):
-    idx = pm.sensor_index(test.sensors, test.source)
-    modes = covering_modes(pm, test, p=p, n=n_fe)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", PairingWarning)
-        pr = pair_modes(test.shapes, modes.phi[idx, :], warn=False)
-    return modes, idx, pr
-
-
 def compare(pm, test, n_fe=None, p=None):
     """Frequencies (paired), errors in %, paired MAC of a parametric model (at ``p``) against the test."""
-    modes, idx, pr = _modes_at_sensors(pm, test, n_fe, p)
+    modes, idx, pr = paired_model_modes(pm, test, p, n_fe)
     f = modes.freq[pr.fe]
     m = np.diag(mac(test.shapes, modes.phi[np.ix_(idx, pr.fe)]))
     return f, _pct(f, test.freq), m, pr

@@ -242,6 +242,18 @@ def covering_modes(pm, test, p=None, n=None):
         k = min(2 * k, cap)
 
 
+def paired_model_modes(pm, test, p=None, n=None):
+    """(the modes of ``pm`` at ``p`` to pair ``test`` with (``covering_modes``, from ``n``),
+    the sensor rows, their pairing with the test's modes), pairing warnings silenced: the one
+    pairing of a model's modes that every comparison with the test uses."""
+    modes = covering_modes(pm, test, p=p, n=n)
+    idx = pm.sensor_index(test.sensors, test.source)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PairingWarning)
+        pr = pair_modes(test.shapes, modes.phi[idx, :], warn=False)
+    return modes, idx, pr
+
+
 def pair_modes(test_shapes, fe_shapes, ambiguous_gap=0.1, low_mac=0.5, warn=True):
     """Pair test modes to FE modes by maximum total MAC (Hungarian assignment).
 

@@ -34,7 +34,7 @@ from scipy import special
 
 from .localizer.eliminated import EliminatedCRE
 from .localizer.lr import FLOOR
-from .testdata import PairingWarning, TestData, covering_modes, pair_modes
+from .testdata import TestData, paired_model_modes
 
 #: relative finite-difference step on the parameters (their p, 1 + p the factor)
 STEP = 1e-4
@@ -69,11 +69,7 @@ def _positive(sd, values):
 
 def paired_modes(pm, test, p, n_extra=4):
     """(frequencies, shapes at the sensors) of ``pm`` at ``p`` paired to the test's modes."""
-    modes = covering_modes(pm, test, p=p, n=test.n_modes + n_extra)
-    idx = pm.sensor_index(test.sensors, test.source)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", PairingWarning)
-        pr = pair_modes(test.shapes, modes.phi[idx, :], warn=False)
+    modes, idx, pr = paired_model_modes(pm, test, p, test.n_modes + n_extra)
     return modes.freq[pr.fe], modes.phi[np.ix_(idx, pr.fe)]
 
 

@@ -203,7 +203,7 @@ class Localizer:
             return L.eps, (sc[0].removal if sc else 0.0), chi2, lr
 
         n = settings.noise_floor_draws
-        draws = null_draws(wm, test, q, idx, n, settings.seed)
+        draws = null_draws(wm, test, q, n, settings.seed)
         rule = settings.floor_rule
         if rule != "level" or data is None:
             out = map_draws(one, draws, meanwhile=meanwhile)

@@ -27,13 +27,12 @@ distributions are drawn by ``noise.null_draws``.
 from __future__ import annotations
 
 import math
-import warnings
 
 import numpy as np
 from scipy.optimize import least_squares
 
 from ..sensitivity import derivative_matrices, mode_derivatives
-from ..testdata import PairingWarning, covering_modes, pair_modes
+from ..testdata import paired_model_modes
 from .working import working
 
 #: the best-ranked candidates (by the CRE they remove) whose likelihood ratio is computed
@@ -56,11 +55,7 @@ def weights(test):
 
 def _paired(pm_w, q, test):
     """(modes of ``pm_w`` at q, the pairing with ``test``'s modes, the sensor rows)."""
-    modes = covering_modes(pm_w, test, p=q, n=test.n_modes + 4)
-    idx = pm_w.sensor_index(test.sensors, test.source)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", PairingWarning)
-        pr = pair_modes(test.shapes, modes.phi[idx, :], warn=False)
+    modes, idx, pr = paired_model_modes(pm_w, test, q, test.n_modes + 4)
     return modes, pr, idx
 
 

@@ -31,7 +31,7 @@ import numpy as np
 from scipy import special
 from threadpoolctl import threadpool_limits
 
-from ..testdata import TestData, covering_modes, pair_modes
+from ..testdata import TestData, paired_model_modes
 
 #: one-sided normal quantile of the noise-floor thresholds (99 %)
 FLOOR_QUANTILE_Z = 2.33
@@ -126,10 +126,9 @@ def sequential_p(statistic, draws, complete):
     return float(min(p_value(statistic, d), special.ndtr(-tail_z(statistic, d))))
 
 
-def own_modes(pm, test, p, idx):
+def own_modes(pm, test, p):
     """The model's own modes at p paired to the test: (frequencies, shapes at the sensors)."""
-    modes = covering_modes(pm, test, p=p, n=test.n_modes + 4)
-    pr = pair_modes(test.shapes, modes.phi[idx, :], warn=False)
+    modes, idx, pr = paired_model_modes(pm, test, p, test.n_modes + 4)
     return modes.freq[pr.fe], modes.phi[np.ix_(idx, pr.fe)]
 
 
@@ -182,11 +181,11 @@ class SegmentNoise:
         return err[:m], err[m:].reshape(self.shape), sd[:m], sd[m:].reshape(self.shape)
 
 
-def null_draws(pm, test, p, idx, draws, seed):
+def null_draws(pm, test, p, draws, seed):
     """``draws`` TestData: the model's own modes at p with the test's stated noise
     (frequency std relative, shape std rescaled to the model's shape units); from the
     parts' scatter when the test has ``segments`` (``SegmentNoise``)."""
-    f_model, s_model = own_modes(pm, test, p, idx)
+    f_model, s_model = own_modes(pm, test, p)
     if test.segments is not None and draws > 0:
         noise = SegmentNoise(test)
         # the model's shapes in the test's scale and sign (least squares), for the errors' signs

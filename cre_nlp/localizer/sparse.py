@@ -164,7 +164,7 @@ def fisher_weights(pm, test, r, p, idx, G, candidates, scale):
     data's sensitivity to p_j.  With these weights, (alpha w_j)^2 / 2 is
     (to second order) the share of the CRE that freeing p_j alone removes
     when its gradient just reaches the L1 threshold."""
-    f, s = own_modes(pm, test, p, idx)
+    f, s = own_modes(pm, test, p)
     exact = TestData(test.sensors, f, s, source="model's own modes")
     _, _, H = EliminatedCRE(pm, exact, r, idx, G).evaluate(p, candidates)
     w = np.sqrt(np.maximum(np.diag(H), 0.0) / scale)
@@ -178,7 +178,7 @@ def noise_gradients(pm, test, r, p, idx, G, candidates, draws=8, seed=0):
     if not has_std(test):
         return None
     return np.asarray([EliminatedCRE(pm, t, r, idx, G).evaluate(p, candidates, hessian=False)[1]
-                       for t in null_draws(pm, test, p, idx, draws, seed)])
+                       for t in null_draws(pm, test, p, draws, seed)])
 
 
 def _candidates(pm, L, active, allowed, limit=MAX_CANDIDATES):
