@@ -86,6 +86,9 @@ class Hypothesis:
     p_value: float = float("nan")  # against the best candidates' on noise alone (rule "level")
     std_fisher: float = float("nan")  # Laplace std of the estimate (uncertainty.result_uncertainties)
     crb: float = float("nan")  # Cramer-Rao bound of the modal data (uncertainty.crb)
+    #: the candidates the data cannot tell from it (``localizer.greedy.choose``): dicts with their
+    #: location, kind, value, unit, the chi2 of their fit above this one's and a sentence
+    alternatives: tuple = ()
 
     @property
     def kind_type(self):
@@ -95,7 +98,8 @@ class Hypothesis:
         d = {**self.location, "kind": self.kind, "value": _num(self.value), "unit": self.unit,
              "std": _num(self.std), "std_fisher": _num(self.std_fisher), "crb": _num(self.crb),
              "error_removed": _num(self.error_removed), "test_statistic": _num(self.test_statistic),
-             "p_value": _num(self.p_value), "accepted": self.accepted, "text": self.text}
+             "p_value": _num(self.p_value), "accepted": self.accepted, "text": self.text,
+             "alternatives": [dict(a) for a in self.alternatives]}
         return d
 
 
@@ -314,23 +318,33 @@ def _hypotheses(res, keep, std, threshold, unc=None):
         stat, pv = _statistic(floor, picked)
         sf, cb = unc.get(j, (float("nan"), float("nan")))
         shown = sf if math.isfinite(sf) else std.get(j)
+        alts = _alternatives(res.model, picked, keep)
         hyps.append(Hypothesis(kind=par.kind, key=par.key, value=v, unit=par.unit, std=std.get(j, float("nan")),
                                error_removed=float(removal), accepted=True,
-                               text=par.sentence(res.p[j], shown), location=_location(par),
-                               test_statistic=stat, p_value=pv, std_fisher=sf, crb=cb))
+                               text=par.sentence(res.p[j], shown) + _alternatives_text(alts), location=_location(par),
+                               test_statistic=stat, p_value=pv, std_fisher=sf, crb=cb, alternatives=alts))
     taken = {h.key for h in hyps}
     tried = {s.index: st.rejected for st in res.stages if st.rejected for s in st.selected}
+    first = res.stages[0].selected[0] if res.stages and res.stages[0].selected else None
+    c_first = first.chi2 if first is not None else float("nan")
+    twins = {a[0] for a in (first.alternatives if first is not None else ())}
     for s in (res.stages[0].scores[:10] if res.stages else ()):
         par = res.model.parameters[s.index]
         if par.key in taken:
             continue
         stat, pv = _statistic(floor, s)
+        above = s.chi2 - c_first
         if s.index in tried:
             why = f", but its refit was rejected: {tried[s.index]}"
         elif math.isfinite(pv) and pv > floor.alpha:
             why = f", its likelihood ratio {stat:.3g} has p = {pv:.2g} against noise alone, above the test's {floor.alpha:.2g}"
         elif s.removal < threshold:
             why = f", below the noise test's {100 * threshold:.1f}%"
+        elif s.index in twins and first.index in keep:
+            why = f", but the data cannot tell it from {res.model.parameters[first.index].text} (chi2 +{above:.2g})"
+        elif math.isfinite(above) and above > 0 and first.index in keep:
+            why = (f", but its maximum-likelihood fit's chi2 is {above:.3g} above that of "
+                   f"{res.model.parameters[first.index].text}")
         elif keep:
             why = ", but is not needed once the accepted ones are fitted"
         else:
@@ -341,6 +355,28 @@ def _hypotheses(res, keep, std, threshold, unc=None):
                                f"of the CRE alone{why})", location=_location(par),
                                test_statistic=stat, p_value=pv))
     return hyps
+
+
+def _alternatives(pm, picked, keep):
+    """The candidates the data cannot tell from the pick ``picked`` (a Selection), as dicts;
+    those accepted themselves (``keep``) left out."""
+    out = []
+    for j, value, above in (getattr(picked, "alternatives", ()) if picked is not None else ()):
+        if j in keep:
+            continue
+        par = pm.parameters[j]
+        words = (f"{par.text} at {value:.3g} times the model's" if par.hyp.is_factor
+                 else par.hyp.candidate_sentence(par, value))
+        out.append({**_location(par), "kind": par.kind, "value": _num(value), "unit": par.unit,
+                    "chi2_above": _num(above), "text": words})
+    return tuple(out)
+
+
+def _alternatives_text(alts):
+    if not alts:
+        return ""
+    return ("; the data cannot tell it from " + ", ".join(f"{a['text']} (chi2 +{a['chi2_above']:.2g})" for a in alts)
+            + " (their maximum-likelihood fits are within the noise of this one's)")
 
 
 def _held_out_modes(held_out, test):

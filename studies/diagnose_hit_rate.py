@@ -10,7 +10,10 @@ axis) and for the exact model ("null"), ``--seeds`` noisy tests
 when every hidden cause is accepted with the right kind and place; its value
 is *within tolerance* when |value - true| <= 20 % (elements, masses) or 30 %
 (springs) -- the tests' bounds.  *Wrong* counts runs that accept anything
-else.  For the null rows, the hit is the verdict "adequate".
+else.  *In the set*: every hidden cause is accepted or reported among the
+alternatives the data cannot tell from an accepted one
+(``Hypothesis.alternatives``); *alternatives* is how many were reported.  For
+the null rows, the hit is the verdict "adequate".
 
     python studies/diagnose_hit_rate.py --seeds 50 --workers 2 --out diag_runs.csv
     python studies/diagnose_hit_rate.py --structure "space frame" --noise-model channel --seeds 20 --workers 2 \
@@ -31,7 +34,7 @@ import numpy as np
 import resumable
 
 FIELDS = ["structure", "effect", "seed", "verdict", "hit", "within_tol", "wrong", "max_rel_err", "seconds",
-          "accepted"]
+          "accepted", "in_set", "alternatives"]
 
 
 def _one(structure, effect_name, seed, noise, noise_model="multiplicative"):
@@ -51,7 +54,8 @@ def _one(structure, effect_name, seed, noise, noise_model="multiplicative"):
         hit = dg.verdict == "adequate"
         return {"structure": structure, "effect": "null", "seed": seed, "verdict": dg.verdict, "hit": int(hit),
                 "within_tol": int(hit), "wrong": int(bool(acc)), "max_rel_err": "",
-                "seconds": time.perf_counter() - t0, "accepted": "; ".join(h["text"] for h in acc)}
+                "seconds": time.perf_counter() - t0, "accepted": "; ".join(h["text"] for h in acc),
+                "in_set": int(hit), "alternatives": sum(len(h["alternatives"]) for h in acc)}
     eff = next(e for e in EFFECTS if e.structure == structure and e.name == effect_name)
     model, test = simulated(eff, noise=noise, seed=seed, noise_model=noise_model)
     dg = diagnose(model, test, draws=0)
@@ -68,9 +72,12 @@ def _one(structure, effect_name, seed, noise, noise_model="multiplicative"):
         if rel > (0.30 if ex.kind.endswith("spring") else 0.20):
             within = False
     wrong = any(not any(ex.matches(h) for ex in exp) for h in acc)
+    named = acc + [a for h in acc for a in h["alternatives"]]
+    in_set = all(any(ex.matches(h) for h in named) for ex in exp)
     return {"structure": structure, "effect": effect_name, "seed": seed, "verdict": dg.verdict, "hit": int(hit),
             "within_tol": int(hit and within), "wrong": int(wrong), "max_rel_err": max(errs) if errs else "",
-            "seconds": time.perf_counter() - t0, "accepted": "; ".join(h["text"] for h in acc)}
+            "seconds": time.perf_counter() - t0, "accepted": "; ".join(h["text"] for h in acc),
+            "in_set": int(in_set), "alternatives": sum(len(h["alternatives"]) for h in acc)}
 
 
 def table(path):
@@ -80,15 +87,20 @@ def table(path):
     for r in rows:
         groups.setdefault((r["structure"], r["effect"]), []).append(r)
     out = [("| structure | hidden effect | runs | found (kind + place) | value within tol. | wrong findings | "
-            "median / 95th pct rel. error | median time s |"), "|---|---|---|---|---|---|---|---|"]
+            "found or among the alternatives | mean alternatives | median / 95th pct rel. error | median time s |"),
+           "|---|---|---|---|---|---|---|---|---|---|"]
     for (s, e), rs in groups.items():
         n = len(rs)
         errs = np.array([float(r["max_rel_err"]) for r in rs if r["max_rel_err"] not in ("", None)])
         err = f"{100 * np.median(errs):.1f}% / {100 * np.percentile(errs, 95):.1f}%" if errs.size else "-"
         found = sum(int(r["hit"]) for r in rs)
         label = "none (exact model): verdict adequate" if e == "null" else e
+        in_set = [int(r["in_set"]) for r in rs if r.get("in_set") not in ("", None)]
+        alts = [float(r["alternatives"]) for r in rs if r.get("alternatives") not in ("", None)]
         out.append(f"| {s} | {label} | {n} | {found}/{n} | {sum(int(r['within_tol']) for r in rs)}/{n} | "
-                   f"{sum(int(r['wrong']) for r in rs)}/{n} | {err} | "
+                   f"{sum(int(r['wrong']) for r in rs)}/{n} | "
+                   f"{f'{sum(in_set)}/{len(in_set)}' if in_set else '-'} | "
+                   f"{f'{np.mean(alts):.2f}' if alts else '-'} | {err} | "
                    f"{np.median([float(r['seconds']) for r in rs]):.1f} |")
     return "\n".join(out)
 

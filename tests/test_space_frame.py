@@ -92,6 +92,42 @@ def test_corner_mass_found_in_noisy_data(noise_model):
     assert dg.verdict == "model-form error"
 
 
+def test_semi_rigid_joint_chosen_by_the_data_over_its_twins():
+    """0.5 % / 3 % noise per component, seed 1: the CRE removed by the beam element next to the
+    joint (element 28's I_y), the joint itself and the column below (element 16's I_y) differs by
+    0.2 %; the joint's maximum-likelihood fit has a chi2 about 110 below element 28's (the
+    best-ranked, taken before) and 4 below element 16's.  The joint is taken, within 20 % (the
+    hit-rate study's tolerance for springs is 30 %), and element 28 is not reported as an
+    alternative: its fit is far beyond the noise of the joint's."""
+    effect = next(e for e in SPACE if e.name == "semi-rigid joint")
+    model, test = simulated(effect, noise=MODERATE_NOISE, seed=1)
+    dg = diagnose(model, test, draws=0)
+    (matches,), acc = _found(dg, effect)
+    assert len(acc) == 1 and len(matches) == 1, [h["text"] for h in acc]
+    h = matches[0]
+    assert abs(h["value"] - effect.expected()[0].value) <= 0.2 * effect.expected()[0].value
+    assert all(a.get("element") != 28 for a in h["alternatives"]), h["alternatives"]
+    first = dg.result.stages[0].selected[0]
+    others = {dg.result.model.parameters[s.index].key: s.chi2 for s in dg.result.stages[0].scores[:6]}
+    assert others[(28, "Iy")] - first.chi2 > 50.0
+
+
+def test_twins_the_data_cannot_tell_apart_are_reported():
+    """Seed 3 (per component): the joint's and element 16's fits are within a chi2 of 1, below
+    the margin z^2 = 5.41 of the 1 % level: the accepted joint names element 16's I_y (x 0.05)
+    as the alternative the data cannot tell it from, in its text and in the JSON report."""
+    effect = next(e for e in SPACE if e.name == "semi-rigid joint")
+    model, test = simulated(effect, noise=MODERATE_NOISE, seed=3)
+    dg = diagnose(model, test, draws=0)
+    (h,) = dg.findings()
+    assert effect.expected()[0].matches(h)
+    (alt,) = h["alternatives"]
+    assert alt["kind"] == "element" and alt["element"] == 16 and alt["type"] == "Iy"
+    assert 0.0 <= alt["chi2_above"] <= 5.41 and alt["value"] == pytest.approx(0.05, abs=0.01)
+    assert "cannot tell it from element 16" in h["text"]
+    assert json.loads(json.dumps(dg.to_dict()))["findings"][0]["alternatives"][0]["element"] == 16
+
+
 def test_space_frame_from_the_command_line(tmp_path, capsys):
     """A "dim": 3 model file and a JSON test: diagnose finds the semi-rigid joint about ry, the
     report draws the frame (an oblique view), and the written model (its hinge about ry) loads

@@ -21,7 +21,14 @@ import numpy as np
 from ..errors import InputError
 from ..localize import localize, measurement_norm
 from .greedy import greedy_picks, score_candidates
-from .lr import candidate_lr, refine, residual_at, weights, with_candidate
+from .lr import (
+    alternative_margin,
+    candidate_lr,
+    refine,
+    residual_at,
+    weights,
+    with_candidate,
+)
 from .lr import statistics as lr_statistics
 from .noise import NoiseFloor, decisive, has_std, map_draws, null_draws, upper
 from .sparse import sparse_stage
@@ -110,7 +117,7 @@ class Localizer:
             if not sp_.proceed:
                 return Plan(L, (), (), tuple(active), np.array(p, float), dict(refs), stop=sp_.stop_reason)
             return Plan(L, (), sp_.picked, tuple(sp_.support), sp_.p, dict(refs), near_solution=True)
-        scores, picked, p_start, refs2 = greedy_picks(self, L, p, active, refs, need, self._gate())
+        scores, picked, p_start, refs2 = greedy_picks(self, L, p, active, refs, need, self._gate(), self._fit())
         if not picked and self.gate is not None and scores and scores[0].removal >= need:
             floor = self.gate[0]
             tried = [s for s in scores if np.isfinite(s.test_statistic)]
@@ -153,6 +160,23 @@ class Localizer:
             return lr, bool(lr > threshold)
 
         return gate
+
+    def _fit(self):
+        """Rule "level": the maximum-likelihood fit with a candidate freed, as (candidate, p,
+        active, refs) -> (chi2, the candidate's value), the parameters so far at their own
+        fit (``ml_fit``); its ``margin`` is ``lr.alternative_margin`` at the test's level.
+        Else None."""
+        if self.gate is None:
+            return None
+
+        def fit(s, p, active, refs):
+            base = self.ml_fit(p, active, refs)[0] if active else np.asarray(p, float)
+            q, on, refs2 = with_candidate(self.pm, base, active, refs, s)
+            p_fit, _, c = self.ml_fit(q, on, refs2)
+            return c, self.pm.parameters[s.index].value(p_fit[s.index])
+
+        fit.margin = alternative_margin(self.settings.level)
+        return fit
 
     def ml_fit(self, p, active, refs):
         """(p, chi2 at p, chi2 at the fit): the maximum-likelihood fit of the free parameters

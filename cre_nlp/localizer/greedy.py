@@ -11,6 +11,16 @@ With ``max_per_stage`` > 1 the later picks of a stage are conditional: each
 pick is set to its 1-D optimum, the model relocalized and the candidates
 screened again, so that a parameter merely mimicking one already picked is
 not taken as well.
+
+Under rule "level" (a stated noise) the likelihood-ratio test decides whether
+the stage finds anything: whether one of the ``lr.TOP`` best-ranked passes
+it.  Which candidate is taken is then the data's choice (``choose``): the CRE
+removed by near twins differs by less than a percent (a column's stiffness, the
+joint above it, the base below), while their maximum-likelihood fits under the
+stated noise can differ by a chi2 of hundreds.  Among the ``CHOICE``
+best-ranked candidates that pass the test, the one whose fit has the least
+chi2 is taken; those within ``lr.alternative_margin`` of it are recorded as
+what the data cannot tell it from.
 """
 from __future__ import annotations
 
@@ -25,6 +35,8 @@ from .scoring import Screener, SpringScorer, ZoneMap, shortlist
 from .symmetric import SymmetricScreener
 from .working import working
 
+#: the best-ranked candidates among which the maximum-likelihood fits choose (rule "level")
+CHOICE = 6
 #: a released spring is screened around this factor of its rigid nominal (1e-3 to 1e6 times it)
 SPRING_SCREEN_REF = 1e-6
 
@@ -132,17 +144,19 @@ def reason(s, n_screened, par, conditional=False):
             f"best of {n_screened} candidates; {where}")
 
 
-def greedy_picks(loc, L, p, active, refs, need, gate=None):
+def greedy_picks(loc, L, p, active, refs, need, gate=None, fit=None):
     """The stage's conditional picks: (scores, picked, p_start, refs) with the picks at
     their 1-D optima in p_start (springs also as the nominal of the working model).
-    ``gate``: rule "level"'s likelihood-ratio test (``Localizer._gate``): the pick is the
-    best-ranked of the ``lr.TOP`` best that passes it, each tried one's statistic recorded."""
+    ``gate``: rule "level"'s likelihood-ratio test (``Localizer._gate``): a pick is made when
+    one of the ``lr.TOP`` best-ranked passes it, each tried one's statistic recorded.
+    ``fit``: the maximum-likelihood fit with a candidate freed (``Localizer._fit``): the pick is
+    then the one the data support best among the ``CHOICE`` best-ranked that pass (``choose``)."""
     settings, pm = loc.settings, loc.pm
     scores = loc.score(L, p, active, refs)
     picked, p_try, refs_try = [], np.array(p, float), dict(refs)
     more = scores
     while more and more[0].removal >= need and len(picked) < settings.max_per_stage:
-        s, more = _next(more, need, gate, p_try, list(active) + [q.index for q in picked], refs_try)
+        s, more = _next(more, need, gate, p_try, list(active) + [q.index for q in picked], refs_try, fit)
         if not picked:
             scores = more if gate is not None else scores
         if s is None:
@@ -159,7 +173,7 @@ def greedy_picks(loc, L, p, active, refs, need, gate=None):
     return scores, picked, p_try, refs_try
 
 
-def _next(more, need, gate, p, active, refs):
+def _next(more, need, gate, p, active, refs, fit=None):
     """(the next pick or None, ``more`` with the likelihood ratios computed written in)."""
     if gate is None:
         return more[0], more
@@ -170,5 +184,34 @@ def _next(more, need, gate, p, active, refs):
         lr, ok = gate(s, p, active, refs)
         more[k] = replace(s, test_statistic=float(lr))
         if ok:
-            return more[k], more
+            return (choose(more, k, need, gate, fit, p, active, refs) if fit is not None else more[k]), more
     return None, more
+
+
+def choose(more, k, need, gate, fit, p, active, refs):
+    """The pick once ``more[k]``, the best-ranked candidate that passes the test, is found:
+    among the ``CHOICE`` best-ranked that remove at least ``need`` and pass it, the one whose
+    maximum-likelihood fit (``fit``: candidate, p, active, refs -> (chi2, its value)) has the
+    least chi2, with ``alternatives`` = the others within ``fit.margin`` of it (index, value,
+    chi2 above).  ``more`` gets the statistics and chi2 computed written in."""
+    passing = [k]
+    for i in range(k + 1, min(CHOICE, len(more))):
+        s = more[i]
+        if s.removal < need:
+            break
+        lr, ok = gate(s, p, active, refs)
+        more[i] = replace(s, test_statistic=float(lr))
+        if ok:
+            passing.append(i)
+    if len(passing) == 1:  # no other candidate explains more than noise: nothing to choose
+        return more[k]
+    fits = {}
+    for i in passing:
+        fits[i] = fit(more[i], p, active, refs)
+        more[i] = replace(more[i], chi2=float(fits[i][0]))
+    order = sorted(passing, key=lambda i: (fits[i][0], i))
+    best, c = order[0], fits[order[0]][0]
+    alts = tuple((more[i].index, float(fits[i][1]), float(fits[i][0] - c)) for i in order[1:]
+                 if fits[i][0] - c <= fit.margin)
+    more[best] = replace(more[best], alternatives=alts)
+    return more[best]

@@ -30,6 +30,7 @@ import math
 
 import numpy as np
 from scipy.optimize import least_squares
+from scipy.special import ndtri
 
 from ..sensitivity import derivative_matrices, mode_derivatives
 from ..testdata import paired_model_modes
@@ -151,6 +152,16 @@ def candidate_lr(pm, test, p, active, refs, s, wts, base=None, point=False):
     if not (np.isfinite(dd) and dd > 0):
         return 0.0
     return float((r0 @ d) ** 2 / dd)
+
+
+def alternative_margin(level):
+    """The chi2 within which another candidate's maximum-likelihood fit is reported as one the
+    data cannot tell from the pick: z^2 with z the normal (1 - ``level``) quantile (5.41 at 1 %).
+    Linearized, with s the distance (in std) between two candidates' predictions, the truth's
+    chi2 exceeds the other's by -s^2 + 2 s Z (Z standard normal); that exceeds z^2 with
+    probability at most ``level``, reached at s = z.  The truth is left out of the reported set
+    at most at ``level`` per candidate that fits better than it."""
+    return float(ndtri(1.0 - level) ** 2)
 
 
 def statistics(pm, test, p, scores, wts, top=TOP):

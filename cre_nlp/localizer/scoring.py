@@ -61,6 +61,9 @@ class Selection:
     reason: str
     value_alone: float = float("nan")  # physical value at factor_alone (factor, kg, N/m, N m/rad)
     test_statistic: float = float("nan")  # its likelihood ratio (rule "level", ``lr``), if computed
+    chi2: float = float("nan")  # chi2 of the maximum-likelihood fit with it freed (rule "level"), if computed
+    #: the candidates the data cannot tell from it (``greedy.choose``): (index, value, chi2 above its own)
+    alternatives: tuple = ()
 
 
 class ZoneMap:
