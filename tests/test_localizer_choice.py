@@ -71,3 +71,17 @@ def test_a_lone_passing_candidate_is_not_refitted():
     fit.margin = 5.0
     s = choose(more, 1, 0.5, gate, fit, None, (), {})
     assert s.index == 1 and s.alternatives == ()
+
+
+def test_no_fit_consistent_with_the_data_keeps_the_cre_pick():
+    """Two effects: each single fit leaves a chi2 far above the model test's threshold, and the
+    least of them is a compromise; the best-ranked that passes stays the pick, with no
+    alternatives."""
+    more = _cands(4)
+    gate = lambda s, p, a, r: (100.0, True)
+    fit = _fit({0: 18820.0, 1: 18452.0, 2: 19822.0, 3: 18090.0})
+    fit.consistent = 170.0
+    s = choose(more, 0, 0.5, gate, fit, None, (), {})
+    assert s.index == 0 and s.alternatives == ()
+    fit.consistent = 20000.0  # were they consistent, the least chi2 would be taken
+    assert choose(_cands(4), 0, 0.5, gate, fit, None, (), {}).index == 3

@@ -164,8 +164,9 @@ class Localizer:
     def _fit(self):
         """Rule "level": the maximum-likelihood fit with a candidate freed, as (candidate, p,
         active, refs) -> (chi2, the candidate's value), the parameters so far at their own
-        fit (``ml_fit``); its ``margin`` is ``lr.alternative_margin`` at the test's level.
-        Else None."""
+        fit (``ml_fit``); its ``margin`` is ``lr.alternative_margin`` at the test's level, and
+        ``consistent`` the chi2 below which a fitted model is consistent with the data (the
+        noise test's own threshold for the model's chi2).  Else None."""
         if self.gate is None:
             return None
 
@@ -176,6 +177,7 @@ class Localizer:
             return c, self.pm.parameters[s.index].value(p_fit[s.index])
 
         fit.margin = alternative_margin(self.settings.level)
+        fit.consistent = self.gate[0].chi2_threshold
         return fit
 
     def ml_fit(self, p, active, refs):

@@ -19,8 +19,13 @@ removed by near twins differs by less than a percent (a column's stiffness, the
 joint above it, the base below), while their maximum-likelihood fits under the
 stated noise can differ by a chi2 of hundreds.  Among the ``CHOICE``
 best-ranked candidates that pass the test, the one whose fit has the least
-chi2 is taken; those within ``lr.alternative_margin`` of it are recorded as
-what the data cannot tell it from.
+chi2 is taken, if that fit is consistent with the data (its chi2 within the
+noise test's threshold for the model's); those within
+``lr.alternative_margin`` of it are recorded as what the data cannot tell it
+from.  When no fit with one more parameter is consistent with the data (two
+effects or more, each explaining part), a single fit's chi2 favours a
+compromise, and the CRE's localization keeps the choice: the best-ranked that
+passes.
 """
 from __future__ import annotations
 
@@ -134,14 +139,22 @@ def _score_springs(pm, L, settings, scorer, rigid):
     return out
 
 
-def reason(s, n_screened, par, conditional=False):
-    """Why a candidate was picked, in words."""
+def reason(s, n_screened, par, conditional=False, pm=None):
+    """Why a candidate was picked, in words (``pm``: the model, to name its alternatives)."""
     where = (f"its zone ranks {s.zone_rank} in the error map with {100 * s.zone_share:.1f}% of eps^2"
              if s.zone_rank > 0 else "its zone is not in the error map")
     best = (f"best factor {s.factor_alone:.3f}" if par.hyp.is_factor else f"best value {s.value_alone:.3g} {par.unit}")
     of = "of the CRE left once the stage's earlier picks are set" if conditional else "of the stage's CRE"
-    return (f"freeing it alone removes {100 * s.removal:.1f}% {of} ({best}), "
-            f"best of {n_screened} candidates; {where}")
+    out = f"freeing it alone removes {100 * s.removal:.1f}% {of} ({best}), "
+    if np.isfinite(s.chi2):
+        out += (f"of the {CHOICE} best-ranked of {n_screened} candidates, the one passing the noise test that the "
+                f"modal data fit best (chi2 {s.chi2:.4g})")
+        if s.alternatives and pm is not None:
+            out += "; the data cannot tell it from " + ", ".join(
+                f"{pm.parameters[j].text} (chi2 +{above:.2g})" for j, _, above in s.alternatives)
+    else:
+        out += f"best of {n_screened} candidates"
+    return out + f"; {where}"
 
 
 def greedy_picks(loc, L, p, active, refs, need, gate=None, fit=None):
@@ -162,7 +175,7 @@ def greedy_picks(loc, L, p, active, refs, need, gate=None, fit=None):
         if s is None:
             break
         par = pm.parameters[s.index]
-        picked.append(replace(s, reason=reason(s, len(more), par, conditional=bool(picked))))
+        picked.append(replace(s, reason=reason(s, len(more), par, conditional=bool(picked), pm=pm)))
         p_try[s.index] = s.factor_alone - 1.0
         if par.hyp.is_spring:
             refs_try[s.index] = s.factor_alone
@@ -193,7 +206,9 @@ def choose(more, k, need, gate, fit, p, active, refs):
     among the ``CHOICE`` best-ranked that remove at least ``need`` and pass it, the one whose
     maximum-likelihood fit (``fit``: candidate, p, active, refs -> (chi2, its value)) has the
     least chi2, with ``alternatives`` = the others within ``fit.margin`` of it (index, value,
-    chi2 above).  ``more`` gets the statistics and chi2 computed written in."""
+    chi2 above) -- provided that fit is consistent with the data (chi2 at most
+    ``fit.consistent``); else ``more[k]``.  ``more`` gets the statistics and chi2 computed
+    written in."""
     passing = [k]
     for i in range(k + 1, min(CHOICE, len(more))):
         s = more[i]
@@ -211,6 +226,8 @@ def choose(more, k, need, gate, fit, p, active, refs):
         more[i] = replace(more[i], chi2=float(fits[i][0]))
     order = sorted(passing, key=lambda i: (fits[i][0], i))
     best, c = order[0], fits[order[0]][0]
+    if not c <= getattr(fit, "consistent", float("inf")):  # no single fit explains the data: the CRE's pick
+        return more[k]
     alts = tuple((more[i].index, float(fits[i][1]), float(fits[i][0] - c)) for i in order[1:]
                  if fits[i][0] - c <= fit.margin)
     more[best] = replace(more[best], alternatives=alts)

@@ -352,7 +352,12 @@ class NoiseFloor:
     @property
     def model_rejected(self):
         """Rule "level": the model is not consistent with the data at ``alpha``."""
-        return bool(self.data[0] > sequential_threshold(self.chi2_draws, self.alpha, self.complete))
+        return bool(self.data[0] > self.chi2_threshold)
+
+    @property
+    def chi2_threshold(self):
+        """Rule "level": the chi2 of a model consistent with the data at ``alpha`` is at most this."""
+        return sequential_threshold(self.chi2_draws, self.alpha, self.complete)
 
     @property
     def lr_threshold(self):
