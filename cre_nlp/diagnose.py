@@ -326,7 +326,7 @@ def _hypotheses(res, keep, std, threshold, unc=None):
     taken = {h.key for h in hyps}
     tried = {s.index: st.rejected for st in res.stages if st.rejected for s in st.selected}
     first = res.stages[0].selected[0] if res.stages and res.stages[0].selected else None
-    c_first = first.chi2 if first is not None else float("nan")
+    c_first = first.chi2 if first is not None and first.chosen == "fit" else float("nan")
     twins = {a[0] for a in (first.alternatives if first is not None else ())}
     for s in (res.stages[0].scores[:10] if res.stages else ()):
         par = res.model.parameters[s.index]

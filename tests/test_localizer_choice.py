@@ -46,7 +46,7 @@ def test_the_least_chi2_among_those_that_pass_is_taken():
     chi2 = {0: 220.0, 1: 10.0, 2: 107.0, 3: 111.0, 4: 0.0, 5: 300.0, 6: 0.0, 7: 0.0}
     s = choose(more, 0, 0.5, gate, _fit(chi2), None, (), {})
     assert CHOICE == 6
-    assert s.index == 2 and s.chi2 == 107.0
+    assert s.index == 2 and s.chi2 == 107.0 and s.chosen == "fit"
     assert s.alternatives == ((3, pytest.approx(1.3), pytest.approx(4.0)),)
     assert more[1].chi2 != more[1].chi2  # failing the test: not fitted (nan)
     assert more[0].chi2 == 220.0 and math.isnan(more[7].test_statistic)
@@ -70,7 +70,7 @@ def test_a_lone_passing_candidate_is_not_refitted():
 
     fit.margin = 5.0
     s = choose(more, 1, 0.5, gate, fit, None, (), {})
-    assert s.index == 1 and s.alternatives == ()
+    assert s.index == 1 and s.alternatives == () and s.chosen == "rank"
 
 
 def test_no_fit_consistent_with_the_data_keeps_the_cre_pick():
@@ -82,6 +82,6 @@ def test_no_fit_consistent_with_the_data_keeps_the_cre_pick():
     fit = _fit({0: 18820.0, 1: 18452.0, 2: 19822.0, 3: 18090.0})
     fit.consistent = 170.0
     s = choose(more, 0, 0.5, gate, fit, None, (), {})
-    assert s.index == 0 and s.alternatives == ()
+    assert s.index == 0 and s.alternatives == () and s.chosen == "rank: no consistent fit"
     fit.consistent = 20000.0  # were they consistent, the least chi2 would be taken
     assert choose(_cands(4), 0, 0.5, gate, fit, None, (), {}).index == 3

@@ -146,12 +146,15 @@ def reason(s, n_screened, par, conditional=False, pm=None):
     best = (f"best factor {s.factor_alone:.3f}" if par.hyp.is_factor else f"best value {s.value_alone:.3g} {par.unit}")
     of = "of the CRE left once the stage's earlier picks are set" if conditional else "of the stage's CRE"
     out = f"freeing it alone removes {100 * s.removal:.1f}% {of} ({best}), "
-    if np.isfinite(s.chi2):
+    if s.chosen == "fit":
         out += (f"of the {CHOICE} best-ranked of {n_screened} candidates, the one passing the noise test that the "
                 f"modal data fit best (chi2 {s.chi2:.4g})")
         if s.alternatives and pm is not None:
             out += "; the data cannot tell it from " + ", ".join(
                 f"{pm.parameters[j].text} (chi2 +{above:.2g})" for j, _, above in s.alternatives)
+    elif s.chosen != "rank":
+        out += (f"best of {n_screened} candidates (no maximum-likelihood fit of it or of the other best-ranked "
+                f"that pass the noise test is consistent with the data: chi2 {s.chi2:.4g} at best)")
     else:
         out += f"best of {n_screened} candidates"
     return out + f"; {where}"
@@ -227,8 +230,9 @@ def choose(more, k, need, gate, fit, p, active, refs):
     order = sorted(passing, key=lambda i: (fits[i][0], i))
     best, c = order[0], fits[order[0]][0]
     if not c <= getattr(fit, "consistent", float("inf")):  # no single fit explains the data: the CRE's pick
+        more[k] = replace(more[k], chosen="rank: no consistent fit")
         return more[k]
     alts = tuple((more[i].index, float(fits[i][1]), float(fits[i][0] - c)) for i in order[1:]
                  if fits[i][0] - c <= fit.margin)
-    more[best] = replace(more[best], alternatives=alts)
+    more[best] = replace(more[best], alternatives=alts, chosen="fit")
     return more[best]

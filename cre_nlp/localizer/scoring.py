@@ -64,6 +64,9 @@ class Selection:
     chi2: float = float("nan")  # chi2 of the maximum-likelihood fit with it freed (rule "level"), if computed
     #: the candidates the data cannot tell from it (``greedy.choose``): (index, value, chi2 above its own)
     alternatives: tuple = ()
+    #: how it was picked (``greedy.choose``): "rank" (the best-ranked that passes), "fit" (the least chi2 of
+    #: those that pass) or "rank: no consistent fit" (no fit was consistent with the data)
+    chosen: str = "rank"
 
 
 class ZoneMap:
