@@ -361,14 +361,12 @@ def _alternatives(pm, picked, keep):
     """The candidates the data cannot tell from the pick ``picked`` (a Selection), as dicts;
     those accepted themselves (``keep``) left out."""
     out = []
-    for j, value, above in (getattr(picked, "alternatives", ()) if picked is not None else ()):
+    for j, value, above in (picked.alternatives if picked is not None else ()):
         if j in keep:
             continue
         par = pm.parameters[j]
-        words = (f"{par.text} at {value:.3g} times the model's" if par.hyp.is_factor
-                 else par.hyp.candidate_sentence(par, value))
         out.append({**_location(par), "kind": par.kind, "value": _num(value), "unit": par.unit,
-                    "chi2_above": _num(above), "text": words})
+                    "chi2_above": _num(above), "text": _candidate_text(par, value)})
     return tuple(out)
 
 
@@ -665,10 +663,15 @@ def _location(par):
     return d
 
 
-def _rejected_text(par, s):
+def _candidate_text(par, value):
+    """A candidate not accepted at ``value`` (its factor, or kg, N/m, N m/rad), in words."""
     if par.hyp.is_factor:
-        return f"{par.text} at {s.factor_alone:.3g} times the model's"
-    return par.hyp.candidate_sentence(par, s.value_alone)
+        return f"{par.text} at {value:.3g} times the model's"
+    return par.hyp.candidate_sentence(par, value)
+
+
+def _rejected_text(par, s):
+    return _candidate_text(par, s.factor_alone if par.hyp.is_factor else s.value_alone)
 
 
 # --------------------------------------------------------------------------

@@ -36,6 +36,7 @@ def _fit(chi2):
         return chi2[s.index], 1.0 + 0.1 * s.index
 
     fit.margin = alternative_margin(0.01)
+    fit.consistent = float("inf")
     return fit
 
 

@@ -229,7 +229,7 @@ def choose(more, k, need, gate, fit, p, active, refs):
         more[i] = replace(more[i], chi2=float(fits[i][0]))
     order = sorted(passing, key=lambda i: (fits[i][0], i))
     best, c = order[0], fits[order[0]][0]
-    if not c <= getattr(fit, "consistent", float("inf")):  # no single fit explains the data: the CRE's pick
+    if not c <= fit.consistent:  # no single fit explains the data: the CRE's pick
         more[k] = replace(more[k], chosen="rank: no consistent fit")
         return more[k]
     alts = tuple((more[i].index, float(fits[i][1]), float(fits[i][0] - c)) for i in order[1:]
