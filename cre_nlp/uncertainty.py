@@ -34,7 +34,8 @@ from scipy import special
 
 from .localizer.eliminated import EliminatedCRE
 from .localizer.lr import FLOOR
-from .testdata import TestData, paired_model_modes
+from .localizer.noise import own_modes
+from .testdata import TestData
 
 #: relative finite-difference step on the parameters (their p, 1 + p the factor)
 STEP = 1e-4
@@ -67,12 +68,6 @@ def _positive(sd, values):
     return np.maximum(sd, FLOOR * top)
 
 
-def paired_modes(pm, test, p, n_extra=4):
-    """(frequencies, shapes at the sensors) of ``pm`` at ``p`` paired to the test's modes."""
-    modes, idx, pr = paired_model_modes(pm, test, p, test.n_modes + n_extra)
-    return modes.freq[pr.fe], modes.phi[np.ix_(idx, pr.fe)]
-
-
 def mode_consistency(pm, test, p, sd, n_params=0, level=0.01):
     """Per-mode residuals of ``pm`` at ``p`` in the std ``sd`` = (frequency, shape):
     (list of {mode, freq_z, shape_chi2, dof, shape_ratio, p_value, beyond}, noise_scale).
@@ -81,7 +76,7 @@ def mode_consistency(pm, test, p, sd, n_params=0, level=0.01):
     ``p_value``: of freq_z^2 + shape_chi2 against chi-square(dof + 1);
     ``beyond``: the mode fails its stated std at ``level`` (Bonferroni over the modes).
     """
-    f, phi = paired_modes(pm, test, p)
+    f, phi = own_modes(pm, test, p)
     fs, ss = _positive(sd[0], test.freq), _positive(sd[1], test.shapes)
     rows, total, dof_total = [], 0.0, 0
     for i in range(test.n_modes):
@@ -133,7 +128,7 @@ def with_scaled_std(test, sd, scale):
 def _jacobian(pm_w, test, p_full, to_w, js, sd):
     """The whitened residual Jacobian of the modal data in p_full[js] (each shape's scale profiled out)."""
     fs, ss = _positive(sd[0], test.freq), _positive(sd[1], test.shapes)
-    _, s0 = paired_modes(pm_w, test, to_w(p_full))
+    _, s0 = own_modes(pm_w, test, to_w(p_full))
     cols = []
     for j in js:
         h = STEP * (abs(1.0 + p_full[j]) or 1.0)  # relative: a spring's factor on its rigid nominal is tiny
@@ -141,7 +136,7 @@ def _jacobian(pm_w, test, p_full, to_w, js, sd):
         for sign in (1.0, -1.0):
             q = np.array(p_full, float)
             q[j] += sign * h
-            f, s = paired_modes(pm_w, test, to_w(q))
+            f, s = own_modes(pm_w, test, to_w(q))
             s = s * np.sign(np.sum(s * s0, axis=0))[None, :]  # the same sign as at the estimate
             out.append((f, s))
         df = (out[0][0] - out[1][0]) / (2 * h)
