@@ -30,7 +30,8 @@ def main(argv=None):
     spec = importlib.util.spec_from_file_location("garteur_truss", ROOT / "cases" / "garteur_truss.py")
     case = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(case)
-    from cre_nlp import io, simulate_test
+    from cre_nlp.io import models as io
+    from cre_nlp import simulate_test
 
     with tempfile.TemporaryDirectory() as tmp:
         tmp = pathlib.Path(tmp)
@@ -40,7 +41,7 @@ def main(argv=None):
         times = []
         for _ in range(args.repeat):
             t0 = time.perf_counter()
-            subprocess.run([sys.executable, "-m", "cre_nlp.cli", "update", str(model), str(test), "--json", str(out),
+            subprocess.run([sys.executable, "-m", "cre_nlp.cli.app", "update", str(model), str(test), "--json", str(out),
                             "--quiet"], check=True, stdout=subprocess.DEVNULL)
             times.append(time.perf_counter() - t0)
         rep = json.loads(out.read_text())

@@ -32,10 +32,10 @@ import time
 import numpy as np
 import scipy.sparse.linalg as spla
 
-from cre_nlp.fe import Element, Frame2D
-from cre_nlp.krylov import solve_pairs_pcg
-from cre_nlp.localize import localize, measurement_norm, normalise_shapes
-from cre_nlp.testdata import TestData, simulate_test
+from cre_nlp.model.frame2d import Element, Frame2D
+from cre_nlp.localize.krylov import solve_pairs_pcg
+from cre_nlp.localize.error_map import localize, measurement_norm, normalise_shapes
+from cre_nlp.data.testdata import TestData, simulate_test
 
 # steel: HEB 300 columns, IPE 400 beams; bays 6 m, storeys 3.5 m
 STEEL = {"E": 2.1e11, "rho": 7850.0}
@@ -251,7 +251,7 @@ def bench_frame(dofs, repeat, n_modes=10, n_sensors=40, noise=(0.0, 0.0)):
 
 def space_for_dofs(target, split=20):
     """Bays (n, n - 1), storeys and mesh of a ``space_building`` with about ``target`` free DOFs."""
-    from cre_nlp.benchmarks import space_building  # noqa: F401  (the frame these sizes are for)
+    from cre_nlp.lab.structures import space_building  # noqa: F401  (the frame these sizes are for)
 
     best = None
     for n in range(1, 30):
@@ -266,10 +266,10 @@ def space_for_dofs(target, split=20):
 
 
 def bench_space(dofs, repeat, n_modes=10, noise=(0.0, 0.0)):
-    """As ``bench_frame``, on a space frame (``cre_nlp.benchmarks.space_building``): one base
+    """As ``bench_frame``, on a space frame (``cre_nlp.lab.structures.space_building``): one base
     column's I_y halved in the "real" structure, ux, uy, uz at the corners of evenly spaced
     floors, 10 modes; eigsh shift-invert vs localize(method="pcg"), their ratio in the same run."""
-    from cre_nlp.benchmarks import space_building, space_joint
+    from cre_nlp.lab.structures import space_building, space_joint
 
     bays, storeys, split = space_for_dofs(dofs)
     t0 = time.perf_counter()

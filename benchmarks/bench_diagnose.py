@@ -6,7 +6,7 @@
 
 Run with OPENBLAS_NUM_THREADS=1: the timings are meant single-threaded.
 
-The structures are ``cre_nlp.benchmarks.building(bays, storeys)``: steel frames (HEB 300
+The structures are ``cre_nlp.lab.structures.building(bays, storeys)``: steel frames (HEB 300
 columns, IPE 400 beams, 6 m bays, 3.5 m storeys, bases clamped, every member in 2 elements)
 of about 50, 150, 350, 750, 3000 and 10^4 free DOFs (``BUILDING_SIZES``).  The "real"
 structure hides one flexible beam-to-column joint (``building_joint_effect``: a rotational
@@ -51,7 +51,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
-from cre_nlp.benchmarks import BUILDING_SIZES
+from cre_nlp.lab.structures import BUILDING_SIZES
 
 #: nominal size -> (bays, storeys)
 SIZES = dict(zip((50, 150, 350, 750, 3000, 10000), BUILDING_SIZES))
@@ -88,15 +88,10 @@ def run_case(bays, storeys, noise):
     import warnings
 
     import cre_nlp
-    from cre_nlp.benchmarks import (
-        BUILDING_MODES,
-        building,
-        building_joint_effect,
-        building_sensors,
-    )
-    from cre_nlp.diagnose import diagnose
-    from cre_nlp.extensions import extend
-    from cre_nlp.testdata import MODERATE_NOISE, simulate_test
+    from cre_nlp.lab.structures import BUILDING_MODES, building, building_joint_effect, building_sensors
+    from cre_nlp.pipeline.diagnose import diagnose
+    from cre_nlp.hypotheses.frame import extend
+    from cre_nlp.data.testdata import MODERATE_NOISE, simulate_test
 
     model = building(bays, storeys)
     effect = building_joint_effect(bays, storeys)
@@ -200,7 +195,7 @@ def main(argv=None):
     import casadi
 
     import cre_nlp
-    from cre_nlp.benchmarks import building_dofs
+    from cre_nlp.lab.structures import building_dofs
 
     print(f"python {sys.version.split()[0]}, casadi {casadi.__version__}, {os.cpu_count()} cpus, "
           f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}, "

@@ -2,9 +2,9 @@
 
 The record: the paper's cantilever (15 elements, 7 uy sensors, 5 modes below
 180 Hz, f1 = 2.52 Hz: 2,000 periods of mode 1) under ambient loading
-(``cre_nlp.ambient.simulate_ambient``), 1-2 % modal damping, 3 % channel
+(``cre_nlp.data.simulate.simulate_ambient``), 1-2 % modal damping, 3 % channel
 noise, seed 0.  Each variant runs ``--repeat`` times in this process; printed:
-median wall time, the ratio to ``cre_nlp.identify.identify``'s median
+median wall time, the ratio to ``cre_nlp.identify.ssi.identify``'s median
 measured in the same run, and the largest frequency error of the 5 modes
 against the exact ones (the pole nearest each exact frequency at the highest
 order, for pyOMA2's runs, which pick no modes themselves).
@@ -38,8 +38,8 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from cre_nlp import Frame2D
-from cre_nlp.ambient import exact_modes, simulate_ambient
-from cre_nlp.identify import identify
+from cre_nlp.data.simulate import exact_modes, simulate_ambient
+from cre_nlp.identify.ssi import identify
 
 SENSORS = [(n, "uy") for n in (3, 5, 7, 9, 11, 13, 15)]
 

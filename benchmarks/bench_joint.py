@@ -39,8 +39,8 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
-from cre_nlp.localize import localize
-from cre_nlp.testdata import simulate_test
+from cre_nlp.localize.error_map import localize
+from cre_nlp.data.testdata import simulate_test
 from formulations.cre_joint import JointNLP
 
 
@@ -132,7 +132,7 @@ def truss(repeat):
          timed(pm, test, active, repeat, truth=truth))
     # the NLP as the staged update solves it: stage 1 frees up to 4 parameters, started at their
     # screened (1-D optimal) values
-    from cre_nlp.strategy import Staged, update
+    from cre_nlp.pipeline.update import Staged, update
 
     builds, solves, its = [], [], []
     for _ in range(repeat):

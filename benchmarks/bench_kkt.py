@@ -1,10 +1,10 @@
 """The admissible-pair factorizations with a Guyan norm: its dense block versus the
-augmented system through K's slave DOFs (``cre_nlp.kkt``), on the building frames.
+augmented system through K's slave DOFs (``cre_nlp.localize.kkt``), on the building frames.
 
     python benchmarks/bench_kkt.py                     # 357, 759, 1,056 and 3,000 DOFs
     python benchmarks/bench_kkt.py --sizes 5x7 24x45   # bays x storeys
 
-Run with OPENBLAS_NUM_THREADS=1.  For each frame (``cre_nlp.benchmarks.building``, its
+Run with OPENBLAS_NUM_THREADS=1.  For each frame (``cre_nlp.lab.structures.building``, its
 sensors ``building_sensors``, 6 noise-free modes, r = 0.1), the KKT systems of the 6 modes
 are factorized with an inverse block of the u and w unknowns of every 37th DOF
 (``CRESystem.inverse_block``, as the Woodbury screening does), once with the dense Guyan
@@ -15,7 +15,7 @@ two is ``kkt.AUGMENTED_SENSORS`` (by the number of sensors).
     python benchmarks/bench_kkt.py --relax             # 357, 759, 3,000 and 9,990 DOFs
 
 ``--relax``: SuperLU's supernode relaxation for the factorizations without pivoting
-(``cre_nlp.sparse_lu.RELAX``) against SuperLU's own default: the stiffness K's
+(``cre_nlp.model.linalg.RELAX``) against SuperLU's own default: the stiffness K's
 factorization and the same 6 systems with their inverse blocks (Guyan norm, the
 choice of ``kkt``), alternating the two settings; printed: medians, their ratio, and
 the largest relative difference between the two settings' inverse blocks.
@@ -34,10 +34,11 @@ if ROOT not in sys.path:
 
 import numpy as np
 
-from cre_nlp import kkt, sparse_lu
-from cre_nlp.benchmarks import building, building_sensors
-from cre_nlp.localize import measurement_norm
-from cre_nlp.testdata import simulate_test
+from cre_nlp.localize import kkt
+from cre_nlp.model import linalg as sparse_lu
+from cre_nlp.lab.structures import building, building_sensors
+from cre_nlp.localize.error_map import measurement_norm
+from cre_nlp.data.testdata import simulate_test
 
 
 def one(bays, storeys, repeat):

@@ -12,7 +12,7 @@ The data are GPL-3.0.  They are NOT part of this repository and nothing is
 copied from them: ``cases/footbridge.json`` (the model) and
 ``cases/footbridge_test.json`` (the test) name the .mat files by their path
 relative to this folder, ``../../shared/data/smu-ywang-structures/
-steel_pedestrian_bridge``, and ``cre_nlp.matrices`` reads them at run time.
+steel_pedestrian_bridge``, and ``cre_nlp.io.matrices`` reads them at run time.
 The environment variable ``CRE_NLP_SMU_DATA``, or ``load_footbridge(data_dir)``,
 points at another copy of that folder instead.
 
@@ -48,8 +48,8 @@ from threadpoolctl import threadpool_limits
 
 from cre_nlp import Staged, update
 from cre_nlp.errors import InputError
-from cre_nlp.matrices import load_mat_test, load_matrix_model
-from cre_nlp.testdata import PairingWarning, pair_modes
+from cre_nlp.io.matrices import load_mat_test, load_matrix_model
+from cre_nlp.data.testdata import PairingWarning, pair_modes
 
 ENV_VAR = "CRE_NLP_SMU_DATA"
 CASE_DIR = pathlib.Path(__file__).resolve().parent

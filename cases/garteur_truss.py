@@ -15,7 +15,7 @@ the six column joints (nodes 5, 6, 29, 30, 53, 54) -- and q = 10 modes.
 ``NOISE``: None for exact data, or (frequency, shape) relative std; the
 paper's level is PAPER_NOISE = (0.02, 0.10), seeded by ``SEED``.
 
-Selection: ``Staged(selection="sparse")`` (cre_nlp/localizer/sparse.py): one L1
+Selection: ``Staged(selection="sparse")`` (cre_nlp/select/sparse.py): one L1
 joint fit of all 156 candidates in the eliminated CRE, refit and pruned,
 then the joint CasADi/IPOPT NLP on its support.  The greedy one-at-a-time
 selection takes parameters that mimic Table 1's (A_9, A_11 for A_7, A_8).
@@ -28,7 +28,7 @@ import os
 import pathlib
 
 from cre_nlp import Element, Frame2D, InputError, Staged, update
-from cre_nlp.testdata import PAPER_NOISE, simulate_test  # noqa: F401
+from cre_nlp.data.testdata import PAPER_NOISE, simulate_test  # noqa: F401
 
 NOISE = None
 SEED = 0

@@ -4,13 +4,13 @@ with the correction written as one joint CasADi/IPOPT NLP.
 
     from cre_nlp import Frame2D, simulate_test, update, diagnose
 """
-from .diagnose import diagnose
-from .errors import CreError, InputError, SolverError
-from .fe import Element, Frame2D
-from .io import load_model, load_test
-from .parametric import ParametricModel
-from .strategy import Staged, update
-from .testdata import TestData, simulate_test
+from cre_nlp.pipeline.diagnose import diagnose
+from cre_nlp.errors import CreError, InputError, SolverError
+from cre_nlp.model.frame2d import Element, Frame2D
+from cre_nlp.io.models import load_model, load_test
+from cre_nlp.model.parametric import ParametricModel
+from cre_nlp.pipeline.update import Staged, update
+from cre_nlp.data.testdata import TestData, simulate_test
 
 __version__ = "0.1.0"
 __all__ = ["CreError", "Element", "Frame2D", "InputError", "ParametricModel", "SolverError", "Staged", "TestData",

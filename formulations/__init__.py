@@ -26,9 +26,9 @@ formulation that needs it computes it when not given.  It returns a
 ``resolve`` is the one door: None (the default, ``cre_joint``), a name or a
 formulation object gives the object that corrects every stage of
 ``cre_nlp.update(model, test, formulation=...)`` and every refit of
-``cre_nlp.diagnose``.  A formulation that localizes in its own basis sets
+``cre_nlp.pipeline.diagnose``.  A formulation that localizes in its own basis sets
 ``own_localization = True`` and provides ``localize`` and ``score``
-(``cre_nlp.localizer.Localizer`` calls them with the same arguments).
+(``cre_nlp.pipeline.stage.Localizer`` calls them with the same arguments).
 """
 from __future__ import annotations
 
@@ -169,7 +169,7 @@ def stage_localization(pm, test, p, r, L=None, weighting="auto"):
     """The stage's localization at p (given, or computed full-field)."""
     if L is not None:
         return L
-    from cre_nlp.localize import localize
+    from cre_nlp.localize.error_map import localize
 
     return localize(pm, test, r=r, p=p, weighting=weighting)
 

@@ -3,7 +3,7 @@
 Ladeveze, Nedjar & Reynier (1994), "Correction Process": for given p the
 admissible pair of every mode is the minimizer of eq. 12 under eq. 13, in
 closed form (eq. 15; here the equivalent sparse KKT system of
-``cre_nlp.localize.solve_pairs``), which leaves the reduced objective
+``cre_nlp.localize.error_map.solve_pairs``), which leaves the reduced objective
 
     J(p) = sum_i E_i^2(p) = sum_i ||w_i||^2_{K(p)} + c ||Pi u_i - Pi u_meas,i||^2_{K_r},   w_i = u_i - v_i,
 
@@ -23,7 +23,7 @@ import time
 import numpy as np
 from scipy.optimize import minimize
 
-from cre_nlp.kkt import CRESystem
+from cre_nlp.localize.kkt import CRESystem
 
 from . import Base, Correction, Stats, stage_localization, with_values
 

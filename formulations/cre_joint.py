@@ -25,8 +25,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from cre_nlp.errors import SolverError
-from cre_nlp.kkt import is_diagonal
-from cre_nlp.sparse_lu import symmetric_lu
+from cre_nlp.localize.kkt import is_diagonal
+from cre_nlp.model.linalg import symmetric_lu
 
 from . import Base, Correction, Stats, stage_localization, with_values
 from .casadi_tools import (
@@ -522,7 +522,7 @@ class Formulation(Base):
 
     def correct(self, pm, test, active, p, r, bounds, *, L=None, ipopt_options=None, near_solution=False,
                 scale=None):
-        from cre_nlp.localize import localize
+        from cre_nlp.localize.error_map import localize
 
         active = list(active)
         p = np.asarray(p, float)

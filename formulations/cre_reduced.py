@@ -34,9 +34,9 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
-from cre_nlp.localize import localize
-from cre_nlp.localizer.scoring import Screener, ZoneMap, owner_slices, shortlist
-from cre_nlp.parametric import Parameter, ParametricModel, ZoneSet
+from cre_nlp.localize.error_map import localize
+from cre_nlp.select.scoring import Screener, ZoneMap, owner_slices, shortlist
+from cre_nlp.model.parametric import Parameter, ParametricModel, ZoneSet
 
 from . import Base, Correction, Stats, with_values
 from .casadi_tools import check_status, ipopt_solver, ipopt_stats
@@ -418,7 +418,7 @@ class Formulation(Base):
 
     # ------------------------------------------------------------ selection
     def score(self, pm, test, L, p, active, settings):
-        """The candidates scored like ``cre_nlp.localizer.greedy.score_candidates`` (same
+        """The candidates scored like ``cre_nlp.select.greedy.score_candidates`` (same
         shortlist), with the exact 1-D removal scores of the Woodbury screening of the
         reduced model."""
         zones = ZoneMap(pm, L)

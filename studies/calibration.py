@@ -34,7 +34,7 @@ NOISES = {"0.5%/3%": (0.005, 0.03), "1%/5%": (0.01, 0.05)}
 
 
 def structures():
-    from cre_nlp.benchmarks import STRUCTURES, building, building_sensors
+    from cre_nlp.lab.structures import STRUCTURES, building, building_sensors
 
     out = dict(STRUCTURES)
     out.pop("space frame", None)
@@ -46,8 +46,8 @@ def _one(structure, noise_name, seed, level, noise_model):
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     os.environ.setdefault("CRE_NLP_WORKERS", "1")
     warnings.simplefilter("ignore")
-    from cre_nlp.diagnose import diagnose
-    from cre_nlp.testdata import simulate_test
+    from cre_nlp.pipeline.diagnose import diagnose
+    from cre_nlp.data.testdata import simulate_test
 
     t0 = time.perf_counter()
     build, sensors, n_modes = structures()[structure]

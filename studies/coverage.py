@@ -1,6 +1,6 @@
 """Coverage of the stated uncertainties and the estimates' RMSE against the Cramer-Rao bound.
 
-For hidden effects of ``cre_nlp.benchmarks.EFFECTS`` with one parameter
+For hidden effects of ``cre_nlp.lab.structures.EFFECTS`` with one parameter
 (cantilever I_8 x 2 and a missing 0.1 kg at node 11; portal I_3 x 0.5 and a
 missing 40 kg at node 10), ``--seeds`` noisy tests at 0.5 % / 3 % are made
 (shape noise per component, "multiplicative", or one std per channel,
@@ -16,7 +16,7 @@ value compared with the truth:
 
 Two estimates per run: the CRE correction's ("CRE", std: its linearized
 std ``uncertainty.cre_std``) and diagnose's, its maximum-likelihood
-refinement under the stated noise ("CRE + ML", ``localizer.lr.refine``; std:
+refinement under the stated noise ("CRE + ML", ``decide.likelihood.refine``; std:
 its Laplace std, the bound at the estimate).
 
     python studies/coverage.py --seeds 200 --workers 2 --out coverage.csv
@@ -45,13 +45,13 @@ Z90 = 1.6449
 def _one(structure, effect_name, noise_model, seed):
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     warnings.simplefilter("ignore")
-    from cre_nlp.benchmarks import EFFECTS as ALL
-    from cre_nlp.benchmarks import simulated
-    from cre_nlp.extensions import extend
-    from cre_nlp.localizer.lr import refine, weights
-    from cre_nlp.strategy import Staged, update
-    from cre_nlp.testdata import MODERATE_NOISE
-    from cre_nlp.uncertainty import result_uncertainties, stds
+    from cre_nlp.lab.structures import EFFECTS as ALL
+    from cre_nlp.lab.structures import simulated
+    from cre_nlp.hypotheses.frame import extend
+    from cre_nlp.decide.likelihood import refine, weights
+    from cre_nlp.pipeline.update import Staged, update
+    from cre_nlp.data.testdata import MODERATE_NOISE
+    from cre_nlp.decide.uncertainty import result_uncertainties, stds
 
     t0 = time.perf_counter()
     eff = next(e for e in ALL if e.structure == structure and e.name == effect_name)

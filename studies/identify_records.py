@@ -2,7 +2,7 @@
 
 What it does, per structure, hidden effect and seed
 1. The "real" structure (our own benchmark structures, below) is simulated
-   under ambient loading (``cre_nlp.ambient.simulate_ambient``): independent
+   under ambient loading (``cre_nlp.data.simulate.simulate_ambient``): independent
    white-noise forces, held over each sample, at every translational DOF with
    mass; classical modal damping from 1 % (mode 1) to 2 % (the highest mode
    below 0.45 fs); exact zero-order-hold modal superposition, stationary from
@@ -62,12 +62,13 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from cre_nlp import Frame2D, cli
-from cre_nlp.ambient import exact_modes, simulate_ambient
-from cre_nlp.benchmarks import PORTAL, PORTAL_MODES, PORTAL_SENSORS, portal
-from cre_nlp.identify import mac
-from cre_nlp.io import save_model
-from cre_nlp.records import write_records
+from cre_nlp import Frame2D
+from cre_nlp.cli import app as cli
+from cre_nlp.data.simulate import exact_modes, simulate_ambient
+from cre_nlp.lab.structures import PORTAL, PORTAL_MODES, PORTAL_SENSORS, portal
+from cre_nlp.identify.ssi import mac
+from cre_nlp.io.models import save_model
+from cre_nlp.io.records import write_records
 
 NOISE = 0.03  # channel noise, fraction of each channel's rms
 FIXTURES = ROOT / "tests" / "data" / "identified"
@@ -151,7 +152,7 @@ def run_one(case, variant, seed, work, fixtures=False, independent=False):
     sensors = c["sensors"]
     n = c["n_modes"]
     if "frf" in c:  # an impact test's FRFs: 1 % damping, complex noise of 2 % of each channel's rms
-        from cre_nlp.frf import simulate_frf
+        from cre_nlp.identify.frf import simulate_frf
 
         fr = c["frf"]
         rec = simulate_frf(real, sensors, fr["reference"], np.arange(0.0, fr["f_max"], fr["df"]), damping=0.01,

@@ -30,7 +30,7 @@ parameters), ``freq_error_pct`` (updated vs measured, used modes),
 ``iterations`` (solver iterations, all stages), ``status``, ``n_found``,
 ``first_pick`` / ``first_pick_hit`` (the stage-1 best candidate, whether or not
 it beat the noise-alone threshold, and whether it is a modified parameter).
-Every run is ``cre_nlp.strategy.update(..., formulation=...)``: same
+Every run is ``cre_nlp.pipeline.update.update(..., formulation=...)``: same
 localization, selection and stopping; cre_joint with update's own joint NLP.
 """
 from __future__ import annotations
@@ -47,7 +47,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
-from cre_nlp.study import Study
+from cre_nlp.lab.study import Study
 
 FORMULATIONS = ["cre_joint", "cre_reduced", "cre_eliminated", "eigensensitivity"]
 NOISE = [0.0, 0.25, 0.5, 1.0]  # fractions of PAPER_NOISE
@@ -60,7 +60,7 @@ TRUSS_STAGES = 1  # one stage of up to 4 parameters (the full 3-stage run takes 
 def case(name):
     """(model, real structure, truth {key: factor}, sensors, q, Staged)."""
     from cre_nlp import Frame2D
-    from cre_nlp.strategy import Staged
+    from cre_nlp.pipeline.update import Staged
 
     if name == "cantilever":
         model = Frame2D.beam(1.80, 15, 2e11, 1e-4, 8.33e-10, 7800, clamp=0)
@@ -112,7 +112,7 @@ def metrics(res, truth, test_all, q, real_pm):
     errs += [abs(fac[pm.param_index(key)] - 1.0) for key in changed if key not in truth]
     f_meas, _, f_upd = res.frequencies()
     # held-out modes: the updated model against the true structure
-    from cre_nlp.testdata import pair_modes
+    from cre_nlp.data.testdata import pair_modes
 
     idx = pm.sensor_index(test_all.sensors)
     n_fe = min(q + HELD_OUT + 6, pm.n_dofs)
@@ -146,8 +146,8 @@ def metrics(res, truth, test_all, q, real_pm):
 
 
 def run(case_name, formulation, noise, seed):
-    from cre_nlp.strategy import update
-    from cre_nlp.testdata import PAPER_NOISE, simulate_test
+    from cre_nlp.pipeline.update import update
+    from cre_nlp.data.testdata import PAPER_NOISE, simulate_test
 
     model, real, truth, sensors, q, strategy = case(case_name)
     level = (PAPER_NOISE[0] * noise, PAPER_NOISE[1] * noise)
@@ -206,6 +206,6 @@ study = Study(
 
 
 if __name__ == "__main__":
-    from cre_nlp.study import execute
+    from cre_nlp.lab.study import execute
 
     execute(study, os.path.join("study-results", "noise"))

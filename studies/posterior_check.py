@@ -3,7 +3,7 @@
 Moderate noise as a test produces it (0.5 % frequencies, 3 % shapes with one
 std per channel, stated; seed 0): the paper's cantilever with element 3's I
 halved, with element 8's I doubled, and the portal frame with a flexible joint
-(``cre_nlp.benchmarks.EFFECTS``).  For each accepted parameter: the
+(``cre_nlp.lab.structures.EFFECTS``).  For each accepted parameter: the
 maximum-likelihood value, the posterior median and 90 % credible interval,
 the posterior std against std_fisher (= the Cramer-Rao bound at the
 estimate), the chain's autocorrelation time and effective sample size, and
@@ -18,8 +18,8 @@ import time
 import warnings
 
 from cre_nlp import diagnose
-from cre_nlp.benchmarks import EFFECTS, simulated
-from cre_nlp.testdata import MODERATE_NOISE
+from cre_nlp.lab.structures import EFFECTS, simulated
+from cre_nlp.data.testdata import MODERATE_NOISE
 
 CASES = (("cantilever", "stiffness down"), ("cantilever", "stiffness up"), ("portal", "flexible joint"))
 

@@ -5,7 +5,7 @@ element 3's bending stiffness lowered ("stiffness down"; or element 8's
 raised, "stiffness up"), a point mass missing at node 11, a flexible support
 (the clamp's rotation at node 0 on a spring) and a flexible joint (element 7
 tied to node 6 by a rotational spring), the places of
-``cre_nlp.benchmarks.EFFECTS`` -- and a range of sizes, ``--seeds`` tests are
+``cre_nlp.lab.structures.EFFECTS`` -- and a range of sizes, ``--seeds`` tests are
 simulated with noise as a test produces it (0.5 % on frequencies, 3 % shapes,
 ``simulate_test`` noise model "channel", the std stated as generated) and
 diagnosed with the defaults (level 1 %).  Every size uses the same seeds
@@ -18,7 +18,7 @@ urad/(N m) (its stiffness k in N m/rad is given next to it; rigid is 0).
 
 The optimal test for one known alternative: s(size) is the whitened residual
 of the exact (nominal) model against the noise-free modes of the structure
-with the effect (``localizer.lr.residual``, each shape's scale profiled), in
+with the effect (``decide.likelihood.residual``, each shape's scale profiled), in
 the std the noisy test states (0.5 % of each frequency, 3 % of each mode's
 largest noise-free component).  The data's residual is then s plus standard
 normal noise in the residual's space, and the most powerful level-alpha test
@@ -73,7 +73,7 @@ DEFAULT_KINDS = ("stiffness down", "missing mass", "flexible support", "flexible
 
 
 def effect(kind, size):
-    from cre_nlp.benchmarks import Effect
+    from cre_nlp.lab.structures import Effect
 
     return Effect(kind, "cantilever", **KINDS[kind][0](size))
 
@@ -81,8 +81,8 @@ def effect(kind, size):
 def stated_test(real, noise=NOISE):
     """The noise-free modes of ``real`` at the cantilever's sensors, with the std a noisy
     test of it states (``simulate_test`` noise model "channel")."""
-    from cre_nlp.benchmarks import STRUCTURES
-    from cre_nlp.testdata import TestData, simulate_test
+    from cre_nlp.lab.structures import STRUCTURES
+    from cre_nlp.data.testdata import TestData, simulate_test
 
     _, sensors, n_modes = STRUCTURES["cantilever"]
     t = simulate_test(real, list(sensors), n_modes)
@@ -93,9 +93,9 @@ def stated_test(real, noise=NOISE):
 
 def shift(kind, size, noise=NOISE):
     """s(size): the whitened residual of the nominal cantilever against the noise-free
-    modes with the effect, in the stated std (``localizer.lr.residual``)."""
-    from cre_nlp.benchmarks import cantilever
-    from cre_nlp.localizer.lr import residual, weights
+    modes with the effect, in the stated std (``decide.likelihood.residual``)."""
+    from cre_nlp.lab.structures import cantilever
+    from cre_nlp.decide.likelihood import residual, weights
 
     pm = cantilever().parametric()
     t = stated_test(effect(kind, size).real(cantilever()), noise)
@@ -138,8 +138,8 @@ def _one(kind, point, seed, size, level, noise):
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     os.environ.setdefault("CRE_NLP_WORKERS", "1")
     warnings.simplefilter("ignore")
-    from cre_nlp.benchmarks import simulated
-    from cre_nlp.diagnose import diagnose
+    from cre_nlp.lab.structures import simulated
+    from cre_nlp.pipeline.diagnose import diagnose
 
     t0 = time.perf_counter()
     eff = effect(kind, float(size))

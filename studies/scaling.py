@@ -17,8 +17,8 @@ factorization) timed in the same run:
   screening of the pre-ranked candidates, and the reduced joint NLP on the
   pick (one basis pass: ``refresh=1``).
 * ``cre_joint``, ``cre_eliminated``, ``eigensensitivity``: the full-field
-  localization of ``cre_nlp.localize`` (dense / direct / deflated PCG by
-  size), the full-field selection (``localizer.greedy.score_candidates``) up to
+  localization of ``cre_nlp.localize.error_map`` (dense / direct / deflated PCG by
+  size), the full-field selection (``select.greedy.score_candidates``) up to
   SELECT_LIMIT DOFs, and their correction of the pick (above SELECT_LIMIT:
   of the true parameter from p = 0, and the selection is not timed: the
   full-field screening factorizes one 2n x 2n KKT matrix per mode).
@@ -52,7 +52,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
-from cre_nlp.study import Study
+from cre_nlp.lab.study import Study
 
 DOFS = [100, 1000, 10000, 50000, 100000, 200000]
 FORMULATIONS = ["cre_reduced", "cre_joint", "cre_eliminated", "eigensensitivity"]
@@ -100,9 +100,9 @@ def time_eigsh(pm):
 
 
 def run(dofs, formulation, seed=0):
-    from cre_nlp.localize import localize
-    from cre_nlp.localizer.greedy import score_candidates
-    from cre_nlp.strategy import Staged
+    from cre_nlp.localize.error_map import localize
+    from cre_nlp.select.greedy import score_candidates
+    from cre_nlp.pipeline.update import Staged
     from formulations import get
 
     if dofs > CAPS[formulation]:
@@ -191,6 +191,6 @@ study = Study(name="scaling", grid={"dofs": DOFS, "formulation": FORMULATIONS, "
 
 
 if __name__ == "__main__":
-    from cre_nlp.study import execute
+    from cre_nlp.lab.study import execute
 
     execute(study, os.path.join("study-results", "scaling"), executor="process")

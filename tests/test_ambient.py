@@ -9,8 +9,8 @@ from conftest import L_BEAM, N_EL, RHO, SENSORS, A, E, I
 from scipy.signal import lfilter, welch
 
 from cre_nlp import Frame2D, InputError, ParametricModel
-from cre_nlp.ambient import default_loads, exact_modes, modal_filter, simulate_ambient
-from cre_nlp.records import Records
+from cre_nlp.data.simulate import default_loads, exact_modes, modal_filter, simulate_ambient
+from cre_nlp.io.records import Records
 
 
 def cantilever():
@@ -163,7 +163,7 @@ def test_oversampling_picks_the_fine_record():
 def test_blocks_join_seamlessly(monkeypatch):
     """The record is generated in blocks of force samples (filter states carried over): blocks of
     997 fine steps (not a multiple of oversample 3) give the same record as one block."""
-    import cre_nlp.ambient as amb
+    import cre_nlp.data.simulate as amb
 
     fr = cantilever()
     whole = simulate_ambient(fr, SENSORS, 20.0, 100.0, oversample=3, seed=8)

@@ -4,8 +4,8 @@ import pathlib
 
 import pytest
 
-from cre_nlp.cli import load_case
-from cre_nlp.strategy import update
+from cre_nlp.cli.app import load_case
+from cre_nlp.pipeline.update import update
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 CASES = sorted((ROOT / "cases").glob("*.py"))

@@ -1,6 +1,6 @@
 """diagnose(): hidden effects in the data must be found -- right kind, right place, right value.
 
-Two structures (the paper's cantilever and our portal frame, cre_nlp.benchmarks),
+Two structures (the paper's cantilever and our portal frame, cre_nlp.lab.structures),
 six hidden effects each (stiffness up, stiffness down, a missing point mass,
 a clamp replaced by a rotational spring, a flexible joint, two simultaneous
 effects), noise-free and at moderate noise (0.5 % frequencies, 3 % shapes,
@@ -21,12 +21,12 @@ import math
 import numpy as np
 import pytest
 
-from cre_nlp import io
-from cre_nlp.benchmarks import EFFECTS, STRUCTURES, simulated
-from cre_nlp.cli import main
-from cre_nlp.diagnose import diagnose
+from cre_nlp.io import models as io
+from cre_nlp.lab.structures import EFFECTS, STRUCTURES, simulated
+from cre_nlp.cli.app import main
+from cre_nlp.pipeline.diagnose import diagnose
 from cre_nlp.errors import InputError
-from cre_nlp.testdata import MODERATE_NOISE, simulate_test
+from cre_nlp.data.testdata import MODERATE_NOISE, simulate_test
 
 IDS = [f"{e.structure}-{e.name.replace(' ', '-')}" for e in EFFECTS]
 
@@ -180,7 +180,7 @@ def test_n_modes_and_held_out_arguments_are_checked():
 
 def test_report_directory_of_a_diagnosis(tmp_path):
     pytest.importorskip("matplotlib")
-    from cre_nlp.figures import write_report
+    from cre_nlp.report.figures import write_report
 
     effect = next(e for e in EFFECTS if e.structure == "cantilever" and e.name == "flexible support")
     model, test = simulated(effect)

@@ -1,4 +1,4 @@
-"""3D space frame (cre_nlp.fe3d, cre_nlp.io3d): analytic references, invariances,
+"""3D space frame (cre_nlp.model.frame3d, cre_nlp.io.frame3d): analytic references, invariances,
 the 2D frame in its plane, hinges, point masses, the parametric form, input errors
 and the JSON round trip."""
 import itertools
@@ -10,16 +10,9 @@ import pytest
 import scipy.linalg as sla
 
 from cre_nlp.errors import InputError
-from cre_nlp.fe import Element, Frame2D
-from cre_nlp.fe3d import (
-    DOF_NAMES_3D,
-    Element3D,
-    Frame3D,
-    local_parts,
-    local_terms,
-    to_global,
-)
-from cre_nlp.io3d import frame3d_from_dict, frame3d_to_dict
+from cre_nlp.model.frame2d import Element, Frame2D
+from cre_nlp.model.frame3d import DOF_NAMES_3D, Element3D, Frame3D, local_parts, local_terms, to_global
+from cre_nlp.io.frame3d import frame3d_from_dict, frame3d_to_dict
 
 # a steel tube-like section with unequal bending inertias (SI units)
 E, G, RHO = 2.1e11, 8.1e10, 7850.0
@@ -117,7 +110,7 @@ def test_vectorised_global_matrices_equal_the_element_by_element_rotation():
     n = 7
     x = rng.normal(size=(n, 3))
     x /= np.linalg.norm(x, axis=1)[:, None]
-    from cre_nlp.fe3d import local_axes
+    from cre_nlp.model.frame3d import local_axes
     R = local_axes(x, rng.normal(size=(n, 3)))
     assert np.allclose(np.einsum("eij,ekj->eik", R, R), np.eye(3))
     args = [rng.uniform(0.5, 2.0, n) for _ in range(7)]

@@ -15,8 +15,8 @@ import pathlib
 import numpy as np
 import pytest
 
-fe3d = pytest.importorskip("cre_nlp.fe3d", reason="cre_nlp.fe3d (the 3D frame element) is not importable yet")
-io3d = pytest.importorskip("cre_nlp.io3d", reason="cre_nlp.io3d (the 3D model reader) is not importable yet")
+fe3d = pytest.importorskip("cre_nlp.model.frame3d", reason="cre_nlp.model.frame3d (the 3D frame element) is not importable yet")
+io3d = pytest.importorskip("cre_nlp.io.frame3d", reason="cre_nlp.io.frame3d (the 3D model reader) is not importable yet")
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 REF = json.loads((ROOT / "studies" / "results" / "fe3d_reference.json").read_text())

@@ -1,4 +1,4 @@
-"""The Markdown/PNG report (cre_nlp.figures) and ``--report`` of the CLI."""
+"""The Markdown/PNG report (cre_nlp.report.figures) and ``--report`` of the CLI."""
 import dataclasses
 import json
 import math
@@ -8,8 +8,8 @@ import pytest
 
 pytest.importorskip("matplotlib")
 
-from cre_nlp import figures
-from cre_nlp.cli import main, run_case
+from cre_nlp.report import figures
+from cre_nlp.cli.app import main, run_case
 from cre_nlp.errors import InputError
 
 ROOT = pathlib.Path(__file__).parents[1]
@@ -160,7 +160,7 @@ def test_cli_report(tmp_path, capsys):
 def test_the_output_checks_know_every_file_the_report_writes(report):
     """``outputs.REPORT_FILES`` repeats the report's file names for the clash checks made
     before a run: every file written must be one of them (or a stage's error map)."""
-    from cre_nlp.outputs import REPORT_FILES, REPORT_STAGE_FIGURE
+    from cre_nlp.io.outputs import REPORT_FILES, REPORT_STAGE_FIGURE
 
     out, _ = report
     written = sorted(p.name for p in out.iterdir())

@@ -1,5 +1,5 @@
 """SMU steel pedestrian bridge (cases/footbridge.py): data loading (cases/footbridge.json and
-footbridge_test.json through cre_nlp.matrices, checked against a direct reading), nominal model, pairing,
+footbridge_test.json through cre_nlp.io.matrices, checked against a direct reading), nominal model, pairing,
 the library's scorer for substructures, and one held-out-mode rotation of the cross-validation.
 
 The data (GPL-3.0) are not in the repository; they are read from
@@ -20,8 +20,8 @@ DATA = pathlib.Path(os.environ.get("CRE_NLP_SMU_DATA") or ROOT.parent / "shared"
 if not all((DATA / f).is_file() for f in ("SteelPedestrianBridgeExp.mat", "ExpModeInfo_FEM.mat")):
     pytest.skip(f"SMU footbridge data not found in {DATA} (set CRE_NLP_SMU_DATA)", allow_module_level=True)
 
-from cre_nlp.localize import localize
-from cre_nlp.testdata import PairingWarning, pair_modes
+from cre_nlp.localize.error_map import localize
+from cre_nlp.data.testdata import PairingWarning, pair_modes
 
 # README of the data (../shared/data/smu-ywang-structures/README.md), "Our check"
 NOMINAL_HZ = [4.660, 4.875, 6.654, 9.901, 11.381]
@@ -91,8 +91,8 @@ def assert_is_the_direct_reading(pm, test, ref, bounds):
 
 
 def test_the_json_files_read_exactly_what_the_mat_files_hold(case):
-    """cases/footbridge.json and footbridge_test.json (cre_nlp.matrices) against scipy.io directly."""
-    from cre_nlp.matrices import load_mat_test, load_matrix_model
+    """cases/footbridge.json and footbridge_test.json (cre_nlp.io.matrices) against scipy.io directly."""
+    from cre_nlp.io.matrices import load_mat_test, load_matrix_model
 
     ref = direct_reading(DATA)
     assert case.PARTS == PARTS
@@ -145,8 +145,8 @@ def test_the_library_picks_the_symmetric_screener_for_the_substructures(case):
     """The substructure parameters are stiffness-only and PSD with a diagonal mass: the
     library scores them with its symmetric screener (tests/test_symmetric_screener.py: the
     same numbers as the Woodbury screener)."""
-    from cre_nlp.localizer.greedy import make_scorer
-    from cre_nlp.localizer.symmetric import SymmetricScreener
+    from cre_nlp.select.greedy import make_scorer
+    from cre_nlp.select.symmetric import SymmetricScreener
 
     pm, test = case.pm, case.test.subset([0, 3])
     L = localize(pm, test, r=0.1, sensor_idx=pm.sensor_index(test.sensors))

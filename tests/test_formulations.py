@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 
 from cre_nlp import InputError
-from cre_nlp.localize import localize
-from cre_nlp.strategy import Staged, update
-from cre_nlp.testdata import simulate_test
+from cre_nlp.localize.error_map import localize
+from cre_nlp.pipeline.update import Staged, update
+from cre_nlp.data.testdata import simulate_test
 from formulations import Correction, get, names
 
 ALL = ("cre_joint", "cre_reduced", "cre_eliminated", "eigensensitivity")
@@ -91,7 +91,7 @@ def test_reduced_formulation_rejects_sparse_selection_and_extensions(exact):
     beam, _, test, _ = exact
     with pytest.raises(InputError, match="greedy selection"):
         update(beam, test, strategy=Staged(selection="sparse"), formulation="cre_reduced")
-    from cre_nlp.extensions import hypothesis_model
+    from cre_nlp.hypotheses.frame import hypothesis_model
 
     with pytest.raises(InputError, match="extension hypotheses"):
         update(hypothesis_model(beam, kinds=("element", "support_spring")), test, formulation="cre_reduced")
@@ -158,7 +158,7 @@ def test_reduced_error_map_agrees_with_the_full_field_map_cantilever(exact):
 @pytest.mark.skipif(not SHARED.is_dir(), reason="../shared/data is not beside the checkout")
 def test_reduced_error_map_agrees_with_the_full_field_map_truss():
     """HYPOTHETICAL truss geometry (cases/garteur_truss.py)."""
-    from cre_nlp.cli import load_case
+    from cre_nlp.cli.app import load_case
 
     case = load_case(str(pathlib.Path(__file__).resolve().parents[1] / "cases" / "garteur_truss.py"))
     pm = case.model.parametric()

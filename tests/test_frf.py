@@ -1,4 +1,4 @@
-"""Modes identified from FRFs (cre_nlp.frf): simulated FRFs of the paper's cantilever, LSCF + LSFD."""
+"""Modes identified from FRFs (cre_nlp.identify.frf): simulated FRFs of the paper's cantilever, LSCF + LSFD."""
 import math
 import pathlib
 import subprocess
@@ -9,9 +9,9 @@ import pytest
 import scipy.linalg as sla
 
 from cre_nlp import InputError
-from cre_nlp.frf import identify_frf, real_shapes, simulate_frf
-from cre_nlp.records import Records
-from cre_nlp.testdata import mac
+from cre_nlp.identify.frf import identify_frf, real_shapes, simulate_frf
+from cre_nlp.io.records import Records
+from cre_nlp.data.testdata import mac
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -176,7 +176,7 @@ def test_error_without_sdypy(cantilever, sensors, monkeypatch):
 
 def test_module_imports_without_sdypy():
     code = ("import sys; sys.modules['sdypy'] = None; sys.modules['sdypy.EMA'] = None; "
-            "import cre_nlp.frf; print('sdypy' in dir(cre_nlp.frf))")
+            "import cre_nlp.identify.frf; print('sdypy' in dir(cre_nlp.identify.frf))")
     run = subprocess.run([sys.executable, "-c", code], check=False, cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert run.returncode == 0, run.stderr
     assert run.stdout.strip() == "False"

@@ -12,7 +12,7 @@ command-line options.  Every generated input is invalid by construction; a
 valid file whose modes do not belong to the model (say, E given in MPa) is not
 among them: the update answers it with a verdict (``testdata.mismatch``).
 
-Each case runs ``cre_nlp.cli.main`` in this process under a ``CASE_TIMEOUT``
+Each case runs ``cre_nlp.cli.app.main`` in this process under a ``CASE_TIMEOUT``
 alarm and gets one outcome:
 
 * ``clear``: exit status 2 (or 3 for a failed solve) and stderr one line
@@ -49,9 +49,9 @@ if not (hasattr(signal, "SIGALRM") and hasattr(os, "mkfifo")):
     pytest.skip("the per-case alarm and the named pipes need a POSIX system", allow_module_level=True)
 
 from cre_nlp import Frame2D
-from cre_nlp import io as cio
-from cre_nlp.cli import main
-from cre_nlp.testdata import TestData, simulate_test
+from cre_nlp.io import models as cio
+from cre_nlp.cli.app import main
+from cre_nlp.data.testdata import TestData, simulate_test
 
 SEED = 20240611
 CASE_TIMEOUT = 10  # s per case
@@ -124,7 +124,7 @@ def base_files(folder):
     cio.save_model(paths["plain"], dataclasses.replace(frame, hinges=()))
     cio.save_test(paths["test"], test)
     cio.save_test(paths["exact"], exact)
-    from cre_nlp.uff import save_test_uff
+    from cre_nlp.io.uff import save_test_uff
     save_test_uff(paths["uff"], exact, frame)
     for scale in (1e200, 1e-200):
         scaled = TestData(test.sensors, test.freq, test.shapes * scale, test.freq_std, test.shape_std * scale)

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from cre_nlp import Frame2D, simulate_test, update
-from cre_nlp.cli import main
+from cre_nlp.cli.app import main
 from cre_nlp.errors import InputError
-from cre_nlp.io import load_model, model_from_dict, model_to_dict, save_test
+from cre_nlp.io.models import load_model, model_from_dict, model_to_dict, save_test
 
 GROUPS = {"root": (1, 2, 3), "mid": (7, 8, 9), "tip": (13, 14, 15)}
 SENSORS = [(n, "uy") for n in range(1, 16, 2)]
@@ -136,7 +136,7 @@ def test_cli_update_on_a_grouped_model_file(tmp_path, capsys):
 def test_space_frame_groups_and_bounds_round_trip():
     """A space frame's group (the first storey's columns, I_y) with its bounds: K(p) is its members'
     factor, the "dim": 3 model file keeps group and bounds, and update finds the group's factor."""
-    from cre_nlp.benchmarks import SPACE_MODES, SPACE_SENSORS, space_frame
+    from cre_nlp.lab.structures import SPACE_MODES, SPACE_SENSORS, space_frame
 
     f = space_frame()
     cols = tuple(range(1, 9))  # first storey: 4 columns of 2 elements

@@ -1,23 +1,14 @@
-"""Kinds of parameter (cre_nlp.hypotheses) on the portal frame's hypothesis model."""
+"""Kinds of parameter (cre_nlp.hypotheses.kinds) on the portal frame's hypothesis model."""
 import pickle
 
 import pytest
 import scipy.sparse as sp
 
-from cre_nlp import InputError, ParametricModel, hypotheses
-from cre_nlp.benchmarks import portal
-from cre_nlp.extensions import apply, hypothesis_model
-from cre_nlp.hypotheses import (
-    ELEMENT,
-    HINGE_SPRING,
-    KINDS,
-    POINT_MASS,
-    SUBSTRUCTURE,
-    SUPPORT_SPRING,
-    FrameEdits,
-    kind,
-    kind_of,
-)
+from cre_nlp import InputError, ParametricModel
+from cre_nlp.hypotheses import kinds as hypotheses
+from cre_nlp.lab.structures import portal
+from cre_nlp.hypotheses.frame import apply, hypothesis_model
+from cre_nlp.hypotheses.kinds import (ELEMENT, HINGE_SPRING, KINDS, POINT_MASS, SUBSTRUCTURE, SUPPORT_SPRING, FrameEdits, kind, kind_of)
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""Identification from records (``cre_nlp.identify``, ``cre-nlp identify``) and the
+"""Identification from records (``cre_nlp.identify.ssi``, ``cre-nlp identify``) and the
 diagnosis of identified test files.
 
 The fixtures in tests/data/identified/ were identified by
@@ -17,13 +17,13 @@ import numpy as np
 import pytest
 
 from cre_nlp import Frame2D, diagnose, load_test
-from cre_nlp.ambient import exact_modes, simulate_ambient
-from cre_nlp.benchmarks import PORTAL, portal
-from cre_nlp.cli import main
+from cre_nlp.data.simulate import exact_modes, simulate_ambient
+from cre_nlp.lab.structures import PORTAL, portal
+from cre_nlp.cli.app import main
 from cre_nlp.errors import InputError
-from cre_nlp.identify import hankel, identify, mac, mpc, real_shape
-from cre_nlp.records import Records, write_records
-from cre_nlp.testdata import TestData
+from cre_nlp.identify.ssi import hankel, identify, mac, mpc, real_shape
+from cre_nlp.io.records import Records, write_records
+from cre_nlp.data.testdata import TestData
 
 pytest.importorskip("pyoma2")
 
@@ -146,7 +146,7 @@ def files(short_record, tmp_path):
     sens.write_text(json.dumps({"sensors": [{"channel": k + 1, "node": n, "dof": d} for k, (n, d) in
                                             enumerate(SENSORS)]}))
     model = tmp_path / "model.json"
-    from cre_nlp.io import save_model
+    from cre_nlp.io.models import save_model
 
     save_model(model, cantilever())
     return rec_path, sens, model, tmp_path
@@ -335,7 +335,7 @@ def test_frf_records_identified_by_lscf_with_bootstrap_stds(tmp_path):
     """An impact test's FRFs (UFF 58, function type 4): I of element 8 doubled, 2 % noise; the
     modes in 10-160 Hz within 0.5 % and MAC > 0.99, and the diagnosis finds element 8."""
     pytest.importorskip("sdypy.EMA")
-    from cre_nlp.frf import simulate_frf
+    from cre_nlp.identify.frf import simulate_frf
 
     real = cantilever().with_factors({(8, "I"): 2.0})
     rec = simulate_frf(real, SENSORS, (15, "uy"), np.arange(0.0, 200.0, 0.05), noise=0.02, seed=1)
@@ -356,7 +356,7 @@ def test_frf_records_identified_by_lscf_with_bootstrap_stds(tmp_path):
 
 def test_missing_frf_extra_names_its_install(tmp_path, monkeypatch, capsys):
     pytest.importorskip("sdypy.EMA")
-    from cre_nlp.frf import simulate_frf
+    from cre_nlp.identify.frf import simulate_frf
 
     rec = simulate_frf(cantilever(), SENSORS, (15, "uy"), np.arange(0.0, 200.0, 0.05), seed=1)
     path = tmp_path / "frf.uff"

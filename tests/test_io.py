@@ -1,4 +1,4 @@
-"""Reading/writing model and test files (cre_nlp.io) and one-line input errors."""
+"""Reading/writing model and test files (cre_nlp.io.models) and one-line input errors."""
 import copy
 import dataclasses
 import json
@@ -6,8 +6,9 @@ import json
 import numpy as np
 import pytest
 
-from cre_nlp import Frame2D, InputError, io
-from cre_nlp.testdata import TestData, simulate_test
+from cre_nlp import Frame2D, InputError
+from cre_nlp.io import models as io
+from cre_nlp.data.testdata import TestData, simulate_test
 
 
 # --------------------------------------------------------------------------

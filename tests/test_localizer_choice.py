@@ -1,4 +1,4 @@
-"""The pick among near twins (``localizer.greedy.choose``): the maximum-likelihood fits choose
+"""The pick among near twins (``select.greedy.choose``): the maximum-likelihood fits choose
 among the best-ranked candidates that pass the noise test, and those within the margin of the
 test's level are reported as alternatives."""
 import math
@@ -6,9 +6,9 @@ from dataclasses import replace
 
 import pytest
 
-from cre_nlp.localizer.greedy import CHOICE, choose
-from cre_nlp.localizer.lr import alternative_margin
-from cre_nlp.localizer.scoring import Selection
+from cre_nlp.select.greedy import CHOICE, choose
+from cre_nlp.decide.likelihood import alternative_margin
+from cre_nlp.select.scoring import Selection
 
 
 def _cands(n, removal=0.8):

@@ -1,4 +1,4 @@
-"""FE matrices from other codes as models (cre_nlp.matrices): reading Matrix Market, MATLAB and
+"""FE matrices from other codes as models (cre_nlp.io.matrices): reading Matrix Market, MATLAB and
 Nastran OP4 files, the one-line errors of bad input, the export of a frame and its round trip
 (the same matrices exactly, the same update), the hypotheses of a matrix model, modes kept in .mat.
 """
@@ -13,17 +13,7 @@ import scipy.io as sio
 import scipy.sparse as sp
 
 from cre_nlp import Frame2D, InputError, Staged, simulate_test, update
-from cre_nlp.matrices import (
-    GROUND_SPRING_BOUNDS,
-    POINT_MASS_BOUNDS,
-    export_matrix_model,
-    load_mat_test,
-    load_matrix_model,
-    matrix_hypotheses,
-    matrix_model_from_dict,
-    read_matrix,
-    test_from_mat,
-)
+from cre_nlp.io.matrices import (GROUND_SPRING_BOUNDS, POINT_MASS_BOUNDS, export_matrix_model, load_mat_test, load_matrix_model, matrix_hypotheses, matrix_model_from_dict, read_matrix, test_from_mat)
 
 HAVE_PYNASTRAN = importlib.util.find_spec("pyNastran") is not None
 FORMATS = ["mtx", "mat", pytest.param("op4", marks=pytest.mark.skipif(not HAVE_PYNASTRAN,

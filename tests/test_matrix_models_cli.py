@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from cre_nlp import Frame2D, simulate_test
-from cre_nlp.cli import main
-from cre_nlp.diagnose import diagnose
-from cre_nlp.io import load_model, save_model, save_test
-from cre_nlp.matrices import export_matrix_model
+from cre_nlp.cli.app import main
+from cre_nlp.pipeline.diagnose import diagnose
+from cre_nlp.io.models import load_model, save_model, save_test
+from cre_nlp.io.matrices import export_matrix_model
 
 SENSORS = [(n, "uy") for n in (2, 4, 6, 8)] + [(8, "ux")]
 
@@ -18,7 +18,7 @@ SENSORS = [(n, "uy") for n in (2, 4, 6, 8)] + [(8, "ux")]
 def frame():
     """An L-shaped plane frame (a column and a beam, 10 elements): a corner, a support."""
     nodes = {i: (0.0, 0.4 * i) for i in range(6)} | {5 + i: (0.5 * i, 2.0) for i in range(1, 6)}
-    from cre_nlp.fe import Element
+    from cre_nlp.model.frame2d import Element
     elements = tuple(Element(k, (k - 1, k), 2e11, 2e-4, 2e-8, 7800) for k in range(1, 11))
     return Frame2D(nodes=nodes, elements=elements, supports={0: ("ux", "uy", "rz")}, name="L frame")
 
@@ -157,8 +157,8 @@ def test_asymmetric_substructure_is_refused(files, capsys, tmp_path):
 
 def test_frame_and_matrix_error_maps_agree(frame, files):
     """The error map of the matrix model (its substructures) is the frame's per element."""
-    from cre_nlp.io import load_test
-    from cre_nlp.localize import localize
+    from cre_nlp.io.models import load_test
+    from cre_nlp.localize.error_map import localize
     test = load_test(files["test"])
     pm_f = frame.parametric(_cands(frame))
     pm_m, _ = load_model(files["mtx"])

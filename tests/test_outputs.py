@@ -7,10 +7,11 @@ import os
 
 import pytest
 
-from cre_nlp import cli, io, outputs
-from cre_nlp.cli import main
+from cre_nlp.cli import app as cli
+from cre_nlp.io import models as io, outputs
+from cre_nlp.cli.app import main
 from cre_nlp.errors import InputError
-from cre_nlp.testdata import simulate_test
+from cre_nlp.data.testdata import simulate_test
 
 
 @pytest.fixture
@@ -28,8 +29,8 @@ def no_solve(monkeypatch):
         raise AssertionError("a model was solved before the outputs were checked")
 
     # the package exports a function ``diagnose`` that hides its module of that name
-    monkeypatch.setattr(importlib.import_module("cre_nlp.strategy"), "update", solve)
-    monkeypatch.setattr(importlib.import_module("cre_nlp.diagnose"), "diagnose", solve)
+    monkeypatch.setattr(importlib.import_module("cre_nlp.pipeline.update"), "update", solve)
+    monkeypatch.setattr(importlib.import_module("cre_nlp.pipeline.diagnose"), "diagnose", solve)
     monkeypatch.setattr(cli, "run_case", solve)
 
 
@@ -189,7 +190,7 @@ def test_a_failing_writer_removes_the_temporary_and_keeps_the_target(tmp_path):
 
 def test_a_figure_is_written_whole_or_not_at_all(tmp_path, monkeypatch):
     pytest.importorskip("matplotlib")
-    from cre_nlp import figures
+    from cre_nlp.report import figures
 
     plt = figures._plt()
     target = tmp_path / "mac.png"
@@ -236,7 +237,7 @@ def test_a_model_that_cannot_be_written_costs_neither_the_json_report_nor_the_re
         outputs.atomic_write_json(os.path.join(folder, "report.json"), result.to_dict(), "the JSON report")
 
     monkeypatch.setattr(os, "fsync", fsync)
-    monkeypatch.setattr(importlib.import_module("cre_nlp.figures"), "write_report", write_report)
+    monkeypatch.setattr(importlib.import_module("cre_nlp.report.figures"), "write_report", write_report)
     argv = ["update", str(model), str(test), "--quiet", "--json", str(out), "--updated-model", str(upd),
             "--report", str(rep)]
     assert main(argv) == 2

@@ -11,14 +11,16 @@ import pytest
 
 import formulations
 from cre_nlp import Staged, simulate_test, update
-from cre_nlp.benchmarks import CANTILEVER_SENSORS, EFFECTS, cantilever, simulated
-from cre_nlp.diagnose import diagnose
-from cre_nlp.testdata import MODERATE_NOISE
+from cre_nlp.lab.structures import CANTILEVER_SENSORS, EFFECTS, cantilever, simulated
+from cre_nlp.pipeline.diagnose import diagnose
+from cre_nlp.data.testdata import MODERATE_NOISE
 from formulations import cre_joint
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-DRIVING = ["cre_nlp/strategy.py", "cre_nlp/diagnose.py", *sorted(
-    str(p.relative_to(ROOT)) for p in (ROOT / "cre_nlp" / "localizer").glob("*.py"))]
+DRIVING = ["cre_nlp/pipeline/update.py", "cre_nlp/pipeline/diagnose.py", "cre_nlp/pipeline/stage.py",
+           "cre_nlp/decide/likelihood.py", "cre_nlp/decide/noise.py", "cre_nlp/localize/eliminated.py",
+           "cre_nlp/localize/working.py", *sorted(
+    str(p.relative_to(ROOT)) for p in (ROOT / "cre_nlp" / "select").glob("*.py"))]
 
 
 @pytest.fixture
@@ -99,13 +101,13 @@ def test_diagnose_refits_go_through_the_formulation(calls):
 def test_options_ipopt_rejects_are_an_error_before_any_work(monkeypatch, call, options, words):
     """IPOPT options are checked on entry: the localization never runs for options the
     correction would reject only after it."""
-    import cre_nlp.strategy
+    import cre_nlp.pipeline.update
     from cre_nlp.errors import InputError
 
     def reached(*a, **kw):
         raise AssertionError("the localization ran before the options were checked")
 
-    monkeypatch.setattr(cre_nlp.strategy, "Localizer", reached)
+    monkeypatch.setattr(cre_nlp.pipeline.update, "Localizer", reached)
     effect = next(e for e in EFFECTS if e.structure == "cantilever" and e.name == "flexible joint")
     model, test = simulated(effect, seed=0)
     run = update if call == "update" else diagnose
@@ -161,9 +163,9 @@ def test_no_import_cycles():
     assert cycles == []
 
 
-@pytest.mark.parametrize("module", ["cre_nlp.strategy", "cre_nlp.diagnose", "cre_nlp.localizer", "cre_nlp.kkt",
-                                    "cre_nlp.localizer.sparse", "cre_nlp.localizer.greedy", "formulations.cre_joint",
-                                    "formulations.cre_reduced", "cre_nlp.io", "cre_nlp.uff", "cre_nlp.cli"])
+@pytest.mark.parametrize("module", ["cre_nlp.pipeline.update", "cre_nlp.pipeline.diagnose", "cre_nlp.pipeline.stage", "cre_nlp.localize.kkt",
+                                    "cre_nlp.select.sparse", "cre_nlp.select.greedy", "formulations.cre_joint",
+                                    "formulations.cre_reduced", "cre_nlp.io.models", "cre_nlp.io.uff", "cre_nlp.cli.app"])
 def test_each_module_imports_alone(module):
     subprocess.run([sys.executable, "-c", f"import {module}"], check=True, cwd=ROOT, timeout=120)
 
@@ -196,8 +198,8 @@ def test_case_scripts_patch_nothing(path):
 
 
 def test_auto_selection_is_sparse_for_exact_data_and_greedy_otherwise():
-    from cre_nlp.extensions import hypothesis_model
-    from cre_nlp.localizer import resolve_selection
+    from cre_nlp.hypotheses.frame import hypothesis_model
+    from cre_nlp.pipeline.stage import resolve_selection
 
     model, test = _two_stage_case()
     noisy = simulate_test(model, list(CANTILEVER_SENSORS), 5, noise=MODERATE_NOISE, seed=0)
@@ -211,8 +213,8 @@ def test_auto_selection_is_sparse_for_exact_data_and_greedy_otherwise():
 
 
 @pytest.mark.parametrize("module,blocked,call", [
-    ("cre_nlp.uff", "pyuff", lambda m: m._pyuff()),
-    ("cre_nlp.study", "distributed", lambda m: m.make_executor("dask")),
+    ("cre_nlp.io.uff", "pyuff", lambda m: m._pyuff()),
+    ("cre_nlp.lab.study", "distributed", lambda m: m.make_executor("dask")),
 ])
 def test_a_missing_extra_is_a_one_line_error_naming_the_install(monkeypatch, module, blocked, call):
     import builtins

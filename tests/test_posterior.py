@@ -1,4 +1,4 @@
-"""MCMC posterior of a diagnosis' accepted parameters (``cre_nlp.posterior``, ``diagnose(posterior=N)``).
+"""MCMC posterior of a diagnosis' accepted parameters (``cre_nlp.decide.posterior``, ``diagnose(posterior=N)``).
 
 The case: the paper's cantilever with element 3's I halved, moderate noise (0.5 % on
 frequencies, 3 % of each mode's largest component on shapes, stated).  The estimate's
@@ -16,12 +16,12 @@ import numpy as np
 import pytest
 
 from cre_nlp import diagnose
-from cre_nlp.benchmarks import EFFECTS, simulated
-from cre_nlp.cli import main
+from cre_nlp.lab.structures import EFFECTS, simulated
+from cre_nlp.cli.app import main
 from cre_nlp.errors import InputError
-from cre_nlp.io import save_model, save_test
-from cre_nlp.posterior import TAU_LENGTHS, sample
-from cre_nlp.testdata import MODERATE_NOISE
+from cre_nlp.io.models import save_model, save_test
+from cre_nlp.decide.posterior import TAU_LENGTHS, sample
+from cre_nlp.data.testdata import MODERATE_NOISE
 
 needs_emcee = pytest.mark.skipif(importlib.util.find_spec("emcee") is None, reason="needs emcee")
 FIELDS = {"unit", "value", "std_fisher", "mean", "std", "median", "q05", "q95", "tau"}

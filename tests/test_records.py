@@ -1,4 +1,4 @@
-"""Vibration records and sensors files (cre_nlp.records): round trips, the time axis, one-line errors,
+"""Vibration records and sensors files (cre_nlp.io.records): round trips, the time axis, one-line errors,
 the channel-to-DOF map and its check against the model."""
 import importlib.util
 import json
@@ -8,15 +8,7 @@ import numpy as np
 import pytest
 
 from cre_nlp import Frame2D, InputError
-from cre_nlp.records import (
-    MIN_SAMPLES,
-    Records,
-    check_against_model,
-    read_records,
-    read_sensors,
-    sensors_from_records,
-    write_records,
-)
+from cre_nlp.io.records import (MIN_SAMPLES, Records, check_against_model, read_records, read_sensors, sensors_from_records, write_records)
 
 FS = 256.0
 N = 300

@@ -4,14 +4,14 @@ score, and the ordered KKT factorization gives the pivoting LU's solution."""
 import numpy as np
 import pytest
 
-from cre_nlp.benchmarks import EFFECTS, building, building_sensors, simulated
-from cre_nlp.extensions import extend
-from cre_nlp.kkt import CRESystem
-from cre_nlp.localize import localize, measurement_norm
-from cre_nlp.localizer.greedy import SPRING_SCREEN_REF
-from cre_nlp.localizer.scoring import Screener, SpringScorer
-from cre_nlp.localizer.working import working
-from cre_nlp.testdata import MODERATE_NOISE, simulate_test
+from cre_nlp.lab.structures import EFFECTS, building, building_sensors, simulated
+from cre_nlp.hypotheses.frame import extend
+from cre_nlp.localize.kkt import CRESystem
+from cre_nlp.localize.error_map import localize, measurement_norm
+from cre_nlp.select.greedy import SPRING_SCREEN_REF
+from cre_nlp.select.scoring import Screener, SpringScorer
+from cre_nlp.localize.working import working
+from cre_nlp.data.testdata import MODERATE_NOISE, simulate_test
 
 R = 0.1
 SPRING_EFFECTS = [e for e in EFFECTS if e.structure == "portal" and e.name in ("flexible joint", "flexible support")]
@@ -130,7 +130,7 @@ def _assert_gives_the_pivoting_lu_solution(system, n_modes, kind):
 def _guyan_system(monkeypatch, sensors_from=10):
     """The 153-DOF frame's KKT systems with the Guyan norm, the augmented factorization on
     from ``sensors_from`` sensors (21 here)."""
-    from cre_nlp import kkt
+    from cre_nlp.localize import kkt
 
     monkeypatch.setattr(kkt, "AUGMENTED_SENSORS", sensors_from)
     model = building(5, 3)
@@ -144,7 +144,7 @@ def _guyan_system(monkeypatch, sensors_from=10):
 
 
 def test_guyan_norm_is_recognised_only_when_it_is_the_reduction_of_K():
-    from cre_nlp.kkt import is_guyan
+    from cre_nlp.localize.kkt import is_guyan
 
     model = building(5, 3)
     pm = model.parametric()
@@ -189,7 +189,7 @@ def test_inverse_block_from_the_trailing_factors_equals_the_solves(monkeypatch, 
 
 
 def test_guyan_stiffness_from_the_trailing_factors_equals_the_inverse_flexibility():
-    from cre_nlp.localize import SCHUR_SENSORS, guyan_stiffness
+    from cre_nlp.localize.error_map import SCHUR_SENSORS, guyan_stiffness
 
     model = building(7, 11)  # 759 DOFs, 99 sensors
     pm = model.parametric(parameters=[])
@@ -206,8 +206,8 @@ def test_guyan_stiffness_from_the_trailing_factors_equals_the_inverse_flexibilit
 def test_a_single_picks_score_is_the_share_its_start_removes(monkeypatch, name):
     """The stage's check takes a single greedy pick's exact score as the share removed at the
     correction's start: it equals the relocalization there with the stage's norm."""
-    from cre_nlp import strategy
-    from cre_nlp.diagnose import diagnose
+    from cre_nlp.pipeline import update as strategy
+    from cre_nlp.pipeline.diagnose import diagnose
 
     pairs, expected = [], strategy._expected_removal
 

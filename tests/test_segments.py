@@ -1,5 +1,5 @@
 """A test's record parts (``TestData.segments``): the file format and the noise draws made
-from their scatter (``cre_nlp.localizer.noise.SegmentNoise``)."""
+from their scatter (``cre_nlp.decide.noise.SegmentNoise``)."""
 import json
 import math
 
@@ -8,10 +8,10 @@ import pytest
 
 from cre_nlp import load_test
 from cre_nlp.errors import InputError
-from cre_nlp.io import save_test
-from cre_nlp.localizer.noise import SegmentNoise
-from cre_nlp.testdata import TestData
-from cre_nlp.uncertainty import with_scaled_std
+from cre_nlp.io.models import save_test
+from cre_nlp.decide.noise import SegmentNoise
+from cre_nlp.data.testdata import TestData
+from cre_nlp.decide.uncertainty import with_scaled_std
 
 S, N, M = 16, 6, 2
 

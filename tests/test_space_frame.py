@@ -1,4 +1,4 @@
-"""Hidden effects in a space frame (cre_nlp.benchmarks: 1 x 1 bays, 2 storeys, 144 DOFs, ux, uy
+"""Hidden effects in a space frame (cre_nlp.lab.structures: 1 x 1 bays, 2 storeys, 144 DOFs, ux, uy
 at the 8 floor corners and the corner columns' mid-heights, 4 modes): a column's I_y, an eccentric mass at a floor corner, a
 flexible base about one axis, a semi-rigid joint about one axis -- each found with the right
 kind, place and axis; the exact model adequate; the same from the command line."""
@@ -6,17 +6,11 @@ import json
 
 import pytest
 
-from cre_nlp.benchmarks import EFFECTS, STRUCTURES, simulated
-from cre_nlp.cli import main
-from cre_nlp.diagnose import diagnose
-from cre_nlp.io import load_model, save_model, save_test
-from cre_nlp.testdata import (
-    COVER_RATIO,
-    MODERATE_NOISE,
-    covering_modes,
-    pairing_count,
-    simulate_test,
-)
+from cre_nlp.lab.structures import EFFECTS, STRUCTURES, simulated
+from cre_nlp.cli.app import main
+from cre_nlp.pipeline.diagnose import diagnose
+from cre_nlp.io.models import load_model, save_model, save_test
+from cre_nlp.data.testdata import COVER_RATIO, MODERATE_NOISE, covering_modes, pairing_count, simulate_test
 
 SPACE = [e for e in EFFECTS if e.structure == "space frame"]
 

@@ -7,8 +7,8 @@ import threading
 
 import pytest
 
-from cre_nlp.cli import main
-from cre_nlp.study import Study, execute, load_study, read_rows, restrict, run_key
+from cre_nlp.cli.app import main
+from cre_nlp.lab.study import Study, execute, load_study, read_rows, restrict, run_key
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 CALLS = []
@@ -139,7 +139,7 @@ def test_keys_and_restrict():
 
 
 STUDY_SCRIPT = '''
-from cre_nlp.study import Study
+from cre_nlp.lab.study import Study
 
 def run(a, seed):
     return {"value": a + seed, "hit": a > 1, "noise": 0.1 * a}
@@ -176,7 +176,7 @@ def test_shipped_noise_study_smoke_on_dask(tmp_path):
 
 SLOW_SCRIPT = '''
 import time
-from cre_nlp.study import Study
+from cre_nlp.lab.study import Study
 
 def run(a):
     time.sleep(0.4)
@@ -196,7 +196,7 @@ def test_cli_study_stopped_by_sigterm_keeps_finished_runs_and_resumes(tmp_path):
     script = tmp_path / "slow.py"
     script.write_text(SLOW_SCRIPT)
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "cre_nlp.cli", "study", str(script), "--out", str(out), "--executor", "serial",
+    cmd = [sys.executable, "-m", "cre_nlp.cli.app", "study", str(script), "--out", str(out), "--executor", "serial",
            "--quiet"]
     env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
@@ -218,7 +218,7 @@ def test_cli_study_stopped_by_sigterm_keeps_finished_runs_and_resumes(tmp_path):
 
 REMOTE_SCRIPT = '''
 import os
-from cre_nlp.study import Study
+from cre_nlp.lab.study import Study
 
 def helper(a):
     return a * 10
@@ -250,7 +250,7 @@ def test_cli_study_on_an_existing_dask_cluster_via_scheduler_address(tmp_path):
 def test_a_table_without_its_run_record_is_not_overwritten(tmp_path):
     """results.csv alone (e.g. copied from elsewhere): the study refuses instead of rewriting it."""
     from cre_nlp.errors import InputError
-    from cre_nlp.study import Study, execute
+    from cre_nlp.lab.study import Study, execute
 
     (tmp_path / "results.csv").write_text("a,key\n1,x\n")
     st = Study(name="t", grid={"a": [1, 2]}, run=lambda a: {"b": a})

@@ -14,16 +14,9 @@ import time
 
 import pytest
 
-from cre_nlp.cli import main
+from cre_nlp.cli.app import main
 from cre_nlp.errors import InputError
-from cre_nlp.study import (
-    OutputLock,
-    Study,
-    execute,
-    read_rows,
-    write_csv,
-    write_summary,
-)
+from cre_nlp.lab.study import OutputLock, Study, execute, read_rows, write_csv, write_summary
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""),
@@ -33,7 +26,7 @@ CALLS = []
 # A run that marks its start (with the pid of the process running it) and waits until the test opens the gate.
 GATE_SCRIPT = '''
 import os, pathlib, time
-from cre_nlp.study import Study
+from cre_nlp.lab.study import Study
 
 GATE = pathlib.Path(__file__).parent / "gate"
 
@@ -50,7 +43,7 @@ study = Study(name="gate", grid={"a": [0, 1, 2]}, run=run)
 # A quick run that leaves a mark for every run it makes.
 MARK_SCRIPT = '''
 import pathlib
-from cre_nlp.study import Study
+from cre_nlp.lab.study import Study
 
 MARKS = pathlib.Path(__file__).parent / "marks"
 
@@ -64,7 +57,7 @@ study = Study(name="mark", grid={"a": [1, 2], "seed": [0, 1, 2]}, run=run)
 
 # A study whose own summary needs an axis ("formulation") its grid lacks.
 LACKING_SCRIPT = '''
-from cre_nlp.study import Study
+from cre_nlp.lab.study import Study
 
 def run(noise, seed):
     return {"hit": noise < 0.3, "value": seed}
@@ -124,7 +117,7 @@ def _wait_for(condition, timeout):
 
 
 def _spawn(script, out, *extra):
-    cmd = [sys.executable, "-m", "cre_nlp.cli", "study", str(script), "--out", str(out), "--quiet", *extra]
+    cmd = [sys.executable, "-m", "cre_nlp.cli.app", "study", str(script), "--out", str(out), "--quiet", *extra]
     return subprocess.Popen(cmd, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
@@ -488,7 +481,7 @@ def test_workers_0_with_the_process_executor_does_not_hang(tmp_path):
 
 
 def test_an_unreachable_scheduler_is_a_one_line_error_naming_it(tmp_path, capsys, monkeypatch):
-    from cre_nlp import study
+    from cre_nlp.lab import study
 
     assert study.CONNECT_TIMEOUT <= 10
     monkeypatch.setattr(study, "CONNECT_TIMEOUT", 1.0)

@@ -1,4 +1,4 @@
-"""cre_nlp.localizer.symmetric: the closed-form screener for PSD stiffness parameters and a
+"""cre_nlp.select.symmetric: the closed-form screener for PSD stiffness parameters and a
 diagonal mass gives the numbers of the Woodbury Screener (and of a direct KKT solve).
 
 (a) a portal frame split into substructures (ParametricModel.from_matrices), lumped mass
@@ -16,20 +16,14 @@ import pytest
 import scipy.sparse as sp
 from threadpoolctl import threadpool_limits
 
-from cre_nlp.benchmarks import PORTAL_SENSORS, portal
+from cre_nlp.lab.structures import PORTAL_SENSORS, portal
 from cre_nlp.errors import SolverError
-from cre_nlp.localize import localize, objective_at
-from cre_nlp.localizer import scoring
-from cre_nlp.localizer.scoring import Screener
-from cre_nlp.localizer.symmetric import (
-    NotApplicableError,
-    SingularShiftError,
-    SymmetricScreener,
-    SymmetricScreenerError,
-    psd_factors,
-)
-from cre_nlp.parametric import ParametricModel, coo_from_blocks
-from cre_nlp.testdata import simulate_test
+from cre_nlp.localize.error_map import localize, objective_at
+from cre_nlp.select import scoring
+from cre_nlp.select.scoring import Screener
+from cre_nlp.select.symmetric import (NotApplicableError, SingularShiftError, SymmetricScreener, SymmetricScreenerError, psd_factors)
+from cre_nlp.model.parametric import ParametricModel, coo_from_blocks
+from cre_nlp.data.testdata import simulate_test
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DATA = pathlib.Path(os.environ.get("CRE_NLP_SMU_DATA") or ROOT.parent / "shared" / "data" / "smu-ywang-structures"

@@ -9,9 +9,9 @@ import pathlib
 
 import pytest
 
-from cre_nlp.cli import load_case
-from cre_nlp.strategy import Staged, update
-from cre_nlp.testdata import simulate_test
+from cre_nlp.cli.app import load_case
+from cre_nlp.pipeline.update import Staged, update
+from cre_nlp.data.testdata import simulate_test
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared" / "data"
@@ -65,7 +65,7 @@ def test_sparse_selection_finds_the_cantilever_two_effect_case(cantilever, senso
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_sparse_selection_frees_nothing_from_noise_alone(cantilever, sensors, seed):
-    from cre_nlp.testdata import MODERATE_NOISE
+    from cre_nlp.data.testdata import MODERATE_NOISE
 
     res = update(cantilever, simulate_test(cantilever, sensors, 5, noise=MODERATE_NOISE, seed=seed),
                  Staged(selection="sparse"))
@@ -78,8 +78,8 @@ def test_table_1_is_recovered_from_the_command_line_with_defaults(case, tmp_path
     recovers Table 1 (HYPOTHETICAL geometry): every factor within 1 %, nothing else beyond 2 %."""
     import json
 
-    from cre_nlp import io
-    from cre_nlp.cli import main
+    from cre_nlp.io import models as io
+    from cre_nlp.cli.app import main
 
     model, test, out = tmp_path / "truss.json", tmp_path / "truss_test.json", tmp_path / "report.json"
     io.save_model(model, case.model)

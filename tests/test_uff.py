@@ -1,4 +1,4 @@
-"""Measured modes from UFF files (cre_nlp.uff): round trip, node mapping, one-line errors, the CLI."""
+"""Measured modes from UFF files (cre_nlp.io.uff): round trip, node mapping, one-line errors, the CLI."""
 import json
 import math
 
@@ -7,11 +7,12 @@ import pytest
 
 pyuff = pytest.importorskip("pyuff")
 
-from cre_nlp import InputError, io
-from cre_nlp.cli import main
-from cre_nlp.fe import Frame2D
-from cre_nlp.testdata import mac, simulate_test
-from cre_nlp.uff import UFFWarning, load_test_uff, save_test_uff
+from cre_nlp import InputError
+from cre_nlp.io import models as io
+from cre_nlp.cli.app import main
+from cre_nlp.model.frame2d import Frame2D
+from cre_nlp.data.testdata import mac, simulate_test
+from cre_nlp.io.uff import UFFWarning, load_test_uff, save_test_uff
 
 SENSORS = [(n, "uy") for n in (3, 5, 7, 9, 11, 13, 15)]
 # pyuff writes dataset 55 values as E13.5: 6 significant digits, so each value

@@ -1,8 +1,8 @@
-"""UFF test data on 3D models (cre_nlp.uff): all six components, local coordinate systems, round trips.
+"""UFF test data on 3D models (cre_nlp.io.uff): all six components, local coordinate systems, round trips.
 
 The coordinate-system checks run on a stand-in 3D matrix model (a ``ParametricModel``
 with six named dofs per node and 3D ``dof_coords``) and on the plane cantilever; the
-``Frame3D`` checks on a small space frame, skipped when ``cre_nlp.fe3d`` is absent.
+``Frame3D`` checks on a small space frame, skipped when ``cre_nlp.model.frame3d`` is absent.
 """
 from dataclasses import replace
 
@@ -13,9 +13,9 @@ import scipy.sparse as sp
 pyuff = pytest.importorskip("pyuff")
 
 from cre_nlp import InputError
-from cre_nlp.parametric import ParametricModel
-from cre_nlp.testdata import TestData, simulate_test
-from cre_nlp.uff import UFFWarning, load_test_uff, save_test_uff
+from cre_nlp.model.parametric import ParametricModel
+from cre_nlp.data.testdata import TestData, simulate_test
+from cre_nlp.io.uff import UFFWarning, load_test_uff, save_test_uff
 
 DOFS = ("ux", "uy", "uz", "rx", "ry", "rz")
 RTOL = 5e-6  # pyuff's E13.5: 6 significant digits
@@ -55,7 +55,7 @@ def test3d(standin):
 
 @pytest.fixture
 def frame3d():
-    fe3d = pytest.importorskip("cre_nlp.fe3d")
+    fe3d = pytest.importorskip("cre_nlp.model.frame3d")
     nodes = {0: (0.0, 0.0, 0.0), **XYZ}
     pipe = {"E": 2.1e11, "G": 8.1e10, "A": 3e-4, "Iy": 2e-8, "Iz": 3e-8, "J": 4e-8, "rho": 7850.0}
     elements = tuple(fe3d.Element3D(k, (k - 1, k), **pipe) for k in range(1, 5))

@@ -1,4 +1,4 @@
-"""Damaged UFF files (cre_nlp.uff): each is refused with one line naming the file, the dataset and the line.
+"""Damaged UFF files (cre_nlp.io.uff): each is refused with one line naming the file, the dataset and the line.
 
 A valid file is written with ``save_test_uff`` (dataset 15, then one dataset 55
 per mode), then damaged as files get damaged: cut short, its last -1 line lost,
@@ -12,10 +12,11 @@ import pytest
 
 pytest.importorskip("pyuff")
 
-from cre_nlp import InputError, io
-from cre_nlp.cli import main
-from cre_nlp.testdata import simulate_test
-from cre_nlp.uff import UFFWarning, load_test_uff, save_test_uff
+from cre_nlp import InputError
+from cre_nlp.io import models as io
+from cre_nlp.cli.app import main
+from cre_nlp.data.testdata import simulate_test
+from cre_nlp.io.uff import UFFWarning, load_test_uff, save_test_uff
 
 N_MODES = 5
 RTOL = 5e-6  # pyuff's E13.5: 6 significant digits

@@ -12,12 +12,12 @@ import numpy as np
 import pytest
 
 from cre_nlp import diagnose
-from cre_nlp.benchmarks import CANTILEVER_SENSORS, EFFECTS, cantilever, simulated
-from cre_nlp.cli import main
-from cre_nlp.io import save_model, save_test
-from cre_nlp.localizer.noise import critical, draws_for, p_value, sequential_p
-from cre_nlp.testdata import MODERATE_NOISE, TestData, simulate_test
-from cre_nlp.uncertainty import crb, mode_consistency
+from cre_nlp.lab.structures import CANTILEVER_SENSORS, EFFECTS, cantilever, simulated
+from cre_nlp.cli.app import main
+from cre_nlp.io.models import save_model, save_test
+from cre_nlp.decide.noise import critical, draws_for, p_value, sequential_p
+from cre_nlp.data.testdata import MODERATE_NOISE, TestData, simulate_test
+from cre_nlp.decide.uncertainty import crb, mode_consistency
 
 
 def test_monte_carlo_p_value_and_critical_value():
@@ -37,7 +37,7 @@ def test_monte_carlo_p_value_and_critical_value():
 
 def test_a_level_the_draws_cannot_reach_is_refused():
     from cre_nlp.errors import InputError
-    from cre_nlp.strategy import Staged
+    from cre_nlp.pipeline.update import Staged
 
     with pytest.raises(InputError, match="needs noise_floor_draws >= 199"):
         Staged(floor_rule="level", level=0.01, noise_floor_draws=12)
@@ -128,7 +128,7 @@ def test_update_names_the_modes_its_stop_leaves_beyond_the_stated_std(tmp_path, 
     model, t = simulated(effect)
     test = TestData(t.sensors, t.freq, t.shapes, freq_std=0.005 * t.freq,
                     shape_std=0.03 * np.abs(t.shapes).max(axis=0) * np.ones_like(t.shapes), source="two")
-    from cre_nlp.extensions import extend
+    from cre_nlp.hypotheses.frame import extend
 
     ext, cands = extend(model, kinds=("element", "point_mass"))
     pm = ext.parametric(cands)
@@ -158,7 +158,7 @@ def test_residual_jacobian_is_the_derivative_and_refine_reaches_the_minimum():
     the shape scale profiled) against central differences, with a stiffness and a mass
     parameter free; and the maximum-likelihood fit ends where the chi2's gradient vanishes
     (projected on the bounds) with the hidden factor close to its value."""
-    from cre_nlp.localizer import lr
+    from cre_nlp.decide import likelihood as lr
 
     beam = cantilever()
     pm = beam.parametric()

@@ -3,9 +3,9 @@ import numpy as np
 import pytest
 
 from cre_nlp import InputError
-from cre_nlp.localize import localize
-from cre_nlp.strategy import Staged, update
-from cre_nlp.testdata import MODERATE_NOISE, simulate_test
+from cre_nlp.localize.error_map import localize
+from cre_nlp.pipeline.update import Staged, update
+from cre_nlp.data.testdata import MODERATE_NOISE, simulate_test
 from formulations.cre_joint import JointNLP
 
 HIDDEN = [

@@ -12,7 +12,7 @@
   and a hint (exit status 3).
 
 The cantilever of Ladeveze et al. (1994), Fig. 1, with I_8 doubled, exact data
-(cre_nlp.benchmarks) unless stated.
+(cre_nlp.lab.structures) unless stated.
 """
 import dataclasses
 import json
@@ -21,20 +21,13 @@ import warnings
 import numpy as np
 import pytest
 
-from cre_nlp import io
-from cre_nlp.benchmarks import CANTILEVER_SENSORS, PORTAL_SENSORS, cantilever, portal
-from cre_nlp.cli import main
-from cre_nlp.diagnose import _no_gain, diagnose
+from cre_nlp.io import models as io
+from cre_nlp.lab.structures import CANTILEVER_SENSORS, PORTAL_SENSORS, cantilever, portal
+from cre_nlp.cli.app import main
+from cre_nlp.pipeline.diagnose import _no_gain, diagnose
 from cre_nlp.errors import InputError, SolverError
-from cre_nlp.strategy import Staged, update
-from cre_nlp.testdata import (
-    PAPER_NOISE,
-    PairingWarning,
-    TestData,
-    check_modes,
-    mac,
-    simulate_test,
-)
+from cre_nlp.pipeline.update import Staged, update
+from cre_nlp.data.testdata import PAPER_NOISE, PairingWarning, TestData, check_modes, mac, simulate_test
 from formulations import Stats, cre_joint, failure_hint
 
 

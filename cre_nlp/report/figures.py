@@ -1,0 +1,603 @@
+"""Markdown report with matplotlib figures: ``write_report(result, directory)``.
+
+The report is self-contained: ``report.md`` references PNGs in the same
+directory, and ``report.json`` is ``result.to_dict()`` plus the full MAC
+matrices (``"mac_matrix": {"initial": [[...]], "updated": [[...]]}``, test
+modes x FE modes).  Every number in the Markdown and in the figures comes
+from that dictionary; the structure drawing also uses the Frame2D geometry
+(``result.model.frame``) and the test's sensor list.
+
+Each figure has its own function taking the report dictionary (and the frame
+when needed) and a PNG path; it returns the data it plotted, so that tests
+check the figures against the JSON without looking at pixels:
+
+* ``plot_error_map(d, stage_index, path)``: eps^q(s) per zone of one stage
+  (the paper's Figs. 3-7), the stage's selected zones highlighted;
+* ``plot_structure(d, frame, path, sensors=())``: the frame coloured by its
+  stage-1 error share, corrected elements, supports and sensors marked;
+* ``plot_frequencies(d, path)``: measured / initial / updated frequencies and
+  the frequency error per mode;
+* ``plot_mac(d, path)``: MAC matrices before / after as annotated heat maps.
+
+matplotlib is optional (``pip install matplotlib``); without it
+``write_report`` raises ``InputError``.
+"""
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+
+from cre_nlp.errors import InputError
+from cre_nlp.hypotheses.kinds import ELEMENT, SUBSTRUCTURE, kind
+from cre_nlp.io.outputs import atomic_write, atomic_write_json, atomic_write_text
+
+DPI = 120
+TOP = 10  # rows of the ranked error table
+C_ZONE = "#4c72b0"  # ordinary zone
+C_SELECTED = "#d62728"  # zone of a parameter selected in the stage
+C_MEASURED, C_INITIAL, C_UPDATED = "#333333", "#dd8452", "#4c72b0"
+
+
+# --------------------------------------------------------------------------
+# small pieces
+# --------------------------------------------------------------------------
+def _plt():
+    try:
+        import matplotlib
+    except ImportError:
+        raise InputError("--report needs matplotlib: pip install 'cre_nlp[report]' (or pip install matplotlib)") from None
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(plt, fig, path, crop=False):
+    """Write the figure to ``path`` whole or not at all (``outputs.atomic_write``)."""
+    fig.tight_layout()
+    fmt = os.path.splitext(os.fspath(path))[1][1:] or "png"
+    kw = {"bbox_inches": "tight", "pad_inches": 0.1} if crop else {}
+    try:
+        atomic_write(path, lambda fh: fig.savefig(fh, format=fmt, dpi=DPI, **kw), "the figure")
+    finally:
+        plt.close(fig)
+
+
+def param_label(item):
+    """'element 8: I', 'substructure K3', 'point mass at node 11', ... from a describe() dict."""
+    return kind(item.get("kind", ELEMENT.name if "element" in item else SUBSTRUCTURE.name)).label(item)
+
+
+def param_zone(item, zones):
+    """The error-map zone (a key of element_errors) of a parameter dict, or None."""
+    if "element" not in item and "name" not in item:
+        return None
+    name = str(item["element"]) if "element" in item else str(item["name"])
+    if name in zones:
+        return name
+    if name.endswith(":mass") and name[:-5] in zones:
+        return name[:-5]
+    return None
+
+
+def stage_shares(stage):
+    """{zone: eps^q(s)^2 / (eps^q)^2} of one stage dict (sums to 1)."""
+    eps2 = max(float(stage["global_error"]) ** 2, 1e-300)
+    return {z: float(e) ** 2 / eps2 for z, e in stage["element_errors"].items()}
+
+
+def ranked_zones(stage):
+    """Zones sorted by decreasing eps^q(s) (stable: the map's own ranking)."""
+    items = list(stage["element_errors"].items())
+    order = sorted(range(len(items)), key=lambda k: -items[k][1])
+    return [items[k][0] for k in order]
+
+
+def _fmt_title(number, stage):
+    return (f"Stage {number}: $r$ = {stage['r']:g}, "
+            f"$\\varepsilon^q$ = {stage['global_error']:.4g}")
+
+
+def final_corrections(d):
+    """{element id: [(type, factor), ...]} of the findings (final factors > 1% off)."""
+    out = {}
+    for f in d.get("findings", []):
+        if kind(f.get("kind", ELEMENT.name)) is ELEMENT and "element" in f and "type" in f:
+            out.setdefault(f["element"], []).append((f["type"], float(f.get("factor", f.get("value")))))
+    return out
+
+
+# --------------------------------------------------------------------------
+# figure 1: error map per stage
+# --------------------------------------------------------------------------
+def plot_error_map(d, stage_index, path):
+    """Bar chart of eps^q(s) per zone for ``d["stages"][stage_index]``.
+
+    Returns the plotted data: ``zones`` (x labels, the keys of
+    element_errors in order), ``values`` (bar heights = element_errors),
+    ``shares`` (eps^q(s)^2/(eps^q)^2), ``highlight`` (zones of the stage's
+    selected parameters), ``earlier`` (zones corrected in earlier stages),
+    ``worst`` and ``title``.
+    """
+    plt = _plt()
+    st = d["stages"][stage_index]
+    number = stage_index + 1
+    zones = list(st["element_errors"])
+    values = [float(st["element_errors"][z]) for z in zones]
+    shares = stage_shares(st)
+    highlight = []
+    for s in st["selected"]:
+        z = param_zone(s, st["element_errors"])
+        if z is not None and z not in highlight:
+            highlight.append(z)
+    earlier = []
+    if stage_index > 0:
+        for c in d["stages"][stage_index - 1]["corrections"]:
+            z = param_zone(c, st["element_errors"])
+            if z is not None and z not in earlier and z not in highlight:
+                earlier.append(z)
+    worst = ranked_zones(st)[0] if zones else None
+    title = _fmt_title(number, st)
+    if not st["selected"]:
+        title += " (nothing selected)"
+
+    n = len(zones)
+    fig, ax = plt.subplots(figsize=(min(max(6.0, 0.38 * n + 2.5), 16.0), 4.2))
+    x = np.arange(n)
+    colors = [C_SELECTED if z in highlight else C_ZONE for z in zones]
+    bars = ax.bar(x, values, color=colors, edgecolor="black", linewidth=0.4)
+    for k, z in enumerate(zones):
+        if z in earlier:
+            bars[k].set_hatch("//")
+            bars[k].set_facecolor("#a6bddb")
+    step = 1 if n <= 40 else math.ceil(n / 40)
+    ticks = sorted(set(range(0, n, step)) | {zones.index(z) for z in highlight})
+    ax.set_xticks(ticks)
+    ax.set_xticklabels([zones[k] for k in ticks], rotation=0 if n <= 25 else 90, fontsize=8)
+    ax.set_xlim(-0.7, n - 0.3)
+    ax.set_xlabel("element / zone id")
+    ax.set_ylabel(r"local error $\varepsilon^q(s)$ (dimensionless)")
+    ax.set_title(title)
+    vmax = max(values) if values else 1.0
+    ax.set_ylim(0, 1.18 * vmax if vmax > 0 else 1.0)
+    # share labels over the biggest bars (all of them for small maps)
+    label_idx = range(n) if n <= 20 else [zones.index(z) for z in ranked_zones(st)[:8]]
+    for k in label_idx:
+        ax.annotate(f"{100 * shares[zones[k]]:.1f}%", (x[k], values[k]), xytext=(0, 2),
+                    textcoords="offset points", ha="center", va="bottom", fontsize=6.5, rotation=90)
+    from matplotlib.patches import Patch
+
+    handles = [Patch(facecolor=C_ZONE, edgecolor="black", label="zone")]
+    if highlight:
+        handles.append(Patch(facecolor=C_SELECTED, edgecolor="black",
+                             label="selected: " + ", ".join(param_label(s) for s in st["selected"])))
+    if earlier:
+        handles.append(Patch(facecolor="#a6bddb", hatch="//", edgecolor="black", label="corrected earlier"))
+    ax.legend(handles=handles, loc="upper right", fontsize=8, framealpha=0.9,
+              title="labels: share of $(\\varepsilon^q)^2$", title_fontsize=7)
+    ax.grid(axis="y", alpha=0.3)
+    _save(plt, fig, path)
+    return {"stage": number, "zones": zones, "values": values, "shares": [shares[z] for z in zones],
+            "highlight": highlight, "earlier": earlier, "worst": worst, "title": title}
+
+
+# --------------------------------------------------------------------------
+# figure 2: the structure
+# --------------------------------------------------------------------------
+#: the oblique view of a space frame in ``plot_structure``: (x, y, z) -> (x + a y, z + b y)
+OBLIQUE = (0.5, 0.35)
+
+
+def oblique_view(frame):
+    """A space frame drawn in an oblique view: a stand-in with 2D ``nodes`` (x + 0.5 y,
+    z + 0.35 y), its ``elements`` and ``supports``, for ``plot_structure``."""
+    from types import SimpleNamespace
+
+    a, b = OBLIQUE
+    nodes = {n: (x + a * y, z + b * y) for n, (x, y, z) in frame.nodes.items()}
+    return SimpleNamespace(nodes=nodes, elements=frame.elements, supports=frame.supports,
+                           axes=(f"x + {a:g} y (m)", f"z + {b:g} y (m)"))
+
+
+def plot_structure(d, frame, path, sensors=()):
+    """The frame drawn (a space frame in ``oblique_view``), elements coloured by their
+    stage-1 error share (%).
+
+    Corrected elements (``d["findings"]``, final factors) are drawn thicker
+    and labelled with their factors; supports and ``sensors`` ((node, dof)
+    pairs) are marked.  Returns ``shares`` {element id: share in %},
+    ``corrected`` {element id: label}, ``supports`` {node: dofs},
+    ``sensors`` [(node, dof)] and ``worst`` (element id of the largest share).
+    """
+    plt = _plt()
+    from matplotlib.collections import LineCollection
+    from matplotlib.lines import Line2D
+
+    st = d["stages"][0]
+    share = stage_shares(st)
+    els = list(frame.elements)
+    seg = np.array([[frame.nodes[e.nodes[0]], frame.nodes[e.nodes[1]]] for e in els], float)
+    pct = np.array([100 * share.get(str(e.id), 0.0) for e in els])
+    in_map = {e.id: str(e.id) in share for e in els}
+    corr = final_corrections(d)
+    labels = {eid: f"el. {eid}: " + ", ".join(f"{t} x{fac:.2f}" for t, fac in items)
+              for eid, items in corr.items()}
+
+    xy = np.array(list(frame.nodes.values()), float)
+    span = max(np.ptp(xy[:, 0]), np.ptp(xy[:, 1]), 1e-12)
+    lo, hi = xy.min(axis=0), xy.max(axis=0)
+    pad = 0.12 * span
+    height = max(hi[1] - lo[1] + 2 * pad, 0.35 * span)
+    width = hi[0] - lo[0] + 2 * pad
+    fw = 10.0
+    fh = min(max(1.9 + (fw - 2.2) * height / max(width, 1e-12), 3.2), 9.0)  # axes + title and labels
+    fig, ax = plt.subplots(figsize=(fw, fh))
+    cmap = plt.get_cmap("viridis")
+    vmax = max(float(pct.max()) if len(pct) else 1.0, 1e-12)
+    lw = np.array([9.0 if e.id in corr else 4.0 for e in els])
+    for k, e in enumerate(els):  # black outline under corrected elements
+        if e.id in corr:
+            ax.plot(seg[k, :, 0], seg[k, :, 1], color="black", lw=13, solid_capstyle="butt", zorder=1)
+    lc = LineCollection(seg, array=pct, cmap=cmap, linewidths=lw, zorder=2, capstyle="butt")
+    lc.set_clim(0.0, vmax)
+    ax.add_collection(lc)
+    from mpl_toolkits.axes_grid1 import make_axes_locatable
+
+    cax = make_axes_locatable(ax).append_axes("right", size="2.5%", pad=0.12)  # as tall as the drawing
+    cb = fig.colorbar(lc, cax=cax)
+    cb.set_label("stage-1 error share\n" r"$\varepsilon^q(s)^2/(\varepsilon^q)^2$ (%)")
+    ax.plot(xy[:, 0], xy[:, 1], "o", color="black", ms=3, zorder=3)
+    label_ids = len(els) <= 60
+    d_el = seg[:, 1] - seg[:, 0]
+    normal = np.column_stack([-d_el[:, 1], d_el[:, 0]]) / np.linalg.norm(d_el, axis=1)[:, None]  # left of the element
+    for k, e in enumerate(els):
+        mid = seg[k].mean(axis=0)
+        if label_ids or e.id in corr:
+            ax.annotate(str(e.id), mid, xytext=tuple(-12 * normal[k]), textcoords="offset points", ha="center",
+                        va="center", fontsize=7 if e.id not in corr else 8,
+                        fontweight="bold" if e.id in corr else "normal",
+                        color="black" if in_map[e.id] else "grey")
+    for j, (eid, text) in enumerate(labels.items()):
+        k = next(i for i, e in enumerate(els) if e.id == eid)
+        mid = seg[k].mean(axis=0)
+        ax.annotate(text, mid, xytext=tuple((34 + 14 * (j % 3)) * normal[k]), textcoords="offset points",
+                    ha="center", va="center",
+                    fontsize=9, fontweight="bold", color=C_SELECTED,
+                    bbox={"boxstyle": "round,pad=0.25", "fc": "white", "ec": C_SELECTED, "lw": 0.8},
+                    arrowprops={"arrowstyle": "->", "color": C_SELECTED, "lw": 1.0}, zorder=6)
+    handles = [Line2D([], [], color="grey", lw=4, label="element (id beside it)")]
+    if corr:
+        handles.append(Line2D([], [], color="black", lw=6, label="corrected (final factor)"))
+    supports = {n: tuple(dofs) for n, dofs in frame.supports.items() if dofs}
+    kinds = {}
+    for n, dofs in supports.items():
+        x0, y0 = frame.nodes[n]
+        full = set(dofs) >= {"ux", "uy", "rz"}
+        mk, name = ("s", "support: clamped") if full else (("^", "support: pinned") if {"ux", "uy"} <= set(dofs)
+                                                          else ("o", "support: " + "+".join(dofs)))
+        ax.plot(x0, y0, mk, ms=13, mfc="none" if mk == "o" else "#777777", mec="black", mew=1.5, zorder=4)
+        kinds[name] = mk
+    for name, mk in kinds.items():
+        handles.append(Line2D([], [], ls="none", marker=mk, ms=10, mfc="#777777", mec="black", label=name))
+    sensor_marks = {"uy": ("v", (0.0, 1.0)), "ux": (">", (-1.0, 0.0)), "rz": ("*", (0.0, 1.0))}
+    sens = [(n, dof) for n, dof in sensors]
+    for n, dof in sens:
+        if n not in frame.nodes:
+            continue
+        mk, (ox, oy) = sensor_marks.get(dof, ("D", (0.0, 1.0)))
+        x0, y0 = frame.nodes[n]
+        ax.plot(x0 + ox * 0.025 * span, y0 + oy * 0.025 * span, mk, ms=8, color="#e377c2", mec="black",
+                mew=0.6, zorder=5)
+    for dof in dict.fromkeys(dof for _, dof in sens):
+        mk = sensor_marks.get(dof, ("D", None))[0]
+        handles.append(Line2D([], [], ls="none", marker=mk, ms=8, color="#e377c2", mec="black",
+                              label=f"sensor ({dof})"))
+    ax.set_aspect("equal", adjustable="box")
+    cx, cy = (lo + hi) / 2
+    ax.set_xlim(cx - width / 2, cx + width / 2)
+    ax.set_ylim(cy - height / 2, cy + height / 2)
+    xlabel, ylabel = getattr(frame, "axes", ("x (m)", "y (m)"))
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    worst = els[int(np.argmax(pct))].id if len(els) else None
+    ax.set_title(f"{d['model']}\nstage-1 error share per element ($r$ = {st['r']:g}, "
+                 f"$\\varepsilon^q$ = {st['global_error']:.4g}); corrected elements labelled", fontsize=11)
+    ax_h = max(fh - 1.9, 0.8)  # axes height (in), roughly: the legend goes 0.65 in below it
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.65 / ax_h), fontsize=8,
+              ncol=min(len(handles), 4), frameon=False)  # below the drawing: never hides it
+    ax.grid(alpha=0.2)
+    _save(plt, fig, path, crop=True)  # crop: the legend is outside the axes
+    return {"shares": {e.id: float(p) for e, p in zip(els, pct)}, "corrected": labels,
+            "factors": corr, "supports": supports, "sensors": sens, "worst": worst}
+
+
+# --------------------------------------------------------------------------
+# figure 3: frequencies
+# --------------------------------------------------------------------------
+def plot_frequencies(d, path):
+    """Measured / initial / updated frequencies (Hz) and the error (%) per mode."""
+    plt = _plt()
+    fr, er = d["frequencies"], d["frequency_errors_pct"]
+    meas, init, upd = (list(map(float, fr[k])) for k in ("measured", "initial", "updated"))
+    e_i, e_u = list(map(float, er["initial"])), list(map(float, er["updated"]))
+    n = len(meas)
+    modes = list(range(1, n + 1))
+    x = np.arange(n)
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(min(max(9.0, 1.3 * n + 4), 16.0), 4.2))
+    w = 0.27
+    a1.bar(x - w, meas, w, label="measured", color=C_MEASURED)
+    a1.bar(x, init, w, label="initial model", color=C_INITIAL)
+    a1.bar(x + w, upd, w, label="updated model", color=C_UPDATED)
+    pos = [v for v in meas + init + upd if v > 0]
+    if pos and max(pos) / min(pos) > 20:
+        a1.set_yscale("log")
+    a1.set_xticks(x)
+    a1.set_xticklabels([str(m) for m in modes])
+    a1.set_xlabel("test mode")
+    a1.set_ylabel("frequency (Hz)")
+    a1.set_title("Frequencies: measured, initial, updated")
+    a1.legend(fontsize=8)
+    a1.grid(axis="y", alpha=0.3, which="both")
+    w2 = 0.38
+    b1 = a2.bar(x - w2 / 2, e_i, w2, label="initial model", color=C_INITIAL)
+    b2 = a2.bar(x + w2 / 2, e_u, w2, label="updated model", color=C_UPDATED)
+    for bars, vals in ((b1, e_i), (b2, e_u)):
+        for b, v in zip(bars, vals):
+            a2.annotate(f"{v:.2f}", (b.get_x() + b.get_width() / 2, v), xytext=(0, 2 if v >= 0 else -2),
+                        textcoords="offset points", ha="center", va="bottom" if v >= 0 else "top", fontsize=7)
+    a2.axhline(0.0, color="black", lw=0.8)
+    lim = max([abs(v) for v in e_i + e_u] + [1e-3])
+    a2.set_ylim(-1.25 * lim, 1.25 * lim)
+    a2.set_xticks(x)
+    a2.set_xticklabels([str(m) for m in modes])
+    a2.set_xlabel("test mode")
+    a2.set_ylabel("frequency error (FE - test)/test (%)")
+    a2.set_title("Frequency error before / after updating")
+    a2.legend(fontsize=8)
+    a2.grid(axis="y", alpha=0.3)
+    _save(plt, fig, path)
+    return {"modes": modes, "measured": meas, "initial": init, "updated": upd,
+            "error_initial": e_i, "error_updated": e_u}
+
+
+# --------------------------------------------------------------------------
+# figure 4: MAC matrices
+# --------------------------------------------------------------------------
+def plot_mac(d, path):
+    """MAC heat maps (test modes x FE modes) of the initial and updated models;
+    the paired cells are outlined.  Returns the matrices and pairings plotted."""
+    plt = _plt()
+    from matplotlib.patches import Rectangle
+
+    mats = {w: np.asarray(d["mac_matrix"][w], float) for w in ("initial", "updated")}
+    pairs = {"initial": d["pairing"]["initial_fe_modes"], "updated": d["pairing"]["updated_fe_modes"]}
+    nt, nf = mats["initial"].shape
+    fig, axes = plt.subplots(1, 2, figsize=(min(max(9.0, 0.9 * nf + 2.5), 18.0), min(max(3.6, 0.55 * nt + 2), 10.0)))
+    im = None
+    for ax, which in zip(axes, ("initial", "updated")):
+        m = mats[which]
+        im = ax.imshow(m, vmin=0.0, vmax=1.0, cmap="Blues", aspect="auto")
+        if m.size <= 600:
+            for i in range(m.shape[0]):
+                for j in range(m.shape[1]):
+                    ax.text(j, i, f"{m[i, j]:.2f}", ha="center", va="center", fontsize=7,
+                            color="white" if m[i, j] > 0.6 else "black")
+        for i, fe in enumerate(pairs[which]):
+            ax.add_patch(Rectangle((fe - 1 - 0.5, i - 0.5), 1, 1, fill=False, ec=C_SELECTED, lw=1.6))
+        ax.set_xticks(range(m.shape[1]))
+        ax.set_xticklabels([str(j + 1) for j in range(m.shape[1])], fontsize=8)
+        ax.set_yticks(range(m.shape[0]))
+        ax.set_yticklabels([str(i + 1) for i in range(m.shape[0])], fontsize=8)
+        ax.set_xlabel("FE mode")
+        ax.set_ylabel("test mode")
+        ax.set_title(f"MAC, {which} model (paired cells outlined)")
+    from mpl_toolkits.axes_grid1 import make_axes_locatable
+
+    cax = make_axes_locatable(axes[1]).append_axes("right", size="3%", pad=0.1)
+    fig.colorbar(im, cax=cax, label="MAC (-)")
+    _save(plt, fig, path)
+    return {"initial": mats["initial"].tolist(), "updated": mats["updated"].tolist(), "pairing": pairs}
+
+
+# --------------------------------------------------------------------------
+# the Markdown
+# --------------------------------------------------------------------------
+def _esc(s):
+    return str(s).replace("|", "\\|")
+
+
+def _g(v, fmt=".4g"):
+    return "n/a" if v is None else format(float(v), fmt)
+
+
+def frequency_table(d):
+    fr, er, mac = d["frequencies"], d["frequency_errors_pct"], d["mac"]
+    lines = [("| mode | measured (Hz) | initial (Hz) | initial error (%) | updated (Hz) | updated error (%) "
+              "| MAC initial | MAC updated |"),
+             "|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for i in range(len(fr["measured"])):
+        lines.append(f"| {i + 1} | {fr['measured'][i]:.4f} | {fr['initial'][i]:.4f} | {er['initial'][i]:.3g} "
+                     f"| {fr['updated'][i]:.4f} | {er['updated'][i]:.3g} | {mac['initial'][i]:.4f} "
+                     f"| {mac['updated'][i]:.4f} |")
+    return lines
+
+
+def error_table(stage, top=TOP):
+    shares = stage_shares(stage)
+    lines = ["| rank | zone | eps^q(s) | share of (eps^q)^2 (%) | eta^q(s) |", "|---:|---|---:|---:|---:|"]
+    for k, z in enumerate(ranked_zones(stage)[:top], 1):
+        eta = stage.get("element_eta", {}).get(z)
+        lines.append(f"| {k} | {_esc(z)} | {stage['element_errors'][z]:.4g} | {100 * shares[z]:.1f} | {_g(eta, '.3g')} |")
+    return lines
+
+
+def verdict(d):
+    out = []
+    fi = d.get("findings", [])
+    if fi:
+        out.append("Findings: " + "; ".join(f["text"] for f in fi) + ".")
+    else:
+        out.append("Findings: none (no parameter changed by more than 1%).")
+    e0, e1 = d["global_error_initial"], d["global_error_final"]
+    red = f" ({100 * (1 - e1 / e0):.2f}% lower)" if e0 else ""
+    out.append(f"Global error eps^q: {e0:.4g} -> {e1:.4g}{red}, in {len(d['stages'])} stage(s).")
+    ei, eu = d["frequency_errors_pct"]["initial"], d["frequency_errors_pct"]["updated"]
+    if ei:
+        out.append(f"Largest frequency error: {max(map(abs, ei)):.3g}% -> {max(map(abs, eu)):.3g}%.")
+    out.append(f"Stopped: {d['stop_reason']}.")
+    if d.get("noise_floor") is not None:
+        out.append(f"Noise floor of the stated measurement noise: eps^q = {d['noise_floor']:.4g}"
+                   + ("" if d.get("noise_floor_removal") is None else
+                      f"; the best single parameter removes up to {100 * d['noise_floor_removal']:.1f}% "
+                      f"from noise alone") + ".")
+    for m in d.get("pairing", {}).get("messages", []):
+        out.append(f"Pairing (initial model): {m}.")
+    return " ".join(_esc(s) for s in out)
+
+
+def markdown(d, figures, structure_note=None):
+    """The report text; ``figures`` maps figure names to PNG file names (relative)."""
+    L = [f"# CRE model updating report: {_esc(d['model'])}", "",
+         (f"Model *{_esc(d['model'])}* ({d['n_dofs']} DOFs) updated against *{_esc(d['test'])}* by the error in "
+          f"constitutive relation (Ladeveze, Nedjar & Reynier 1994); total time {d['seconds']:.2f} s."), "",
+         "## Verdict", "", verdict(d), "",
+         "## Frequencies", "", *frequency_table(d), "",
+         ("Errors are (FE - test)/test; test modes 1, 2, ... are paired with FE modes "
+          f"{d['pairing']['initial_fe_modes']} (initial) and {d['pairing']['updated_fe_modes']} (updated)."), "",
+         "## Structure", ""]
+    if "structure" in figures:
+        L += [f"![structure]({figures['structure']})", "",
+              ("Elements coloured by their share of (eps^q)^2 in stage 1; corrected elements (final factors, "
+               "findings above) thick and labelled; supports and sensors marked."), ""]
+    else:
+        L += [f"*{structure_note or 'No structure drawing.'}*", ""]
+    for k, st in enumerate(d["stages"]):
+        n = k + 1
+        L += [f"## Stage {n}: r = {st['r']:g}, eps^q = {st['global_error']:.4g}", ""]
+        name = f"error_map_stage{n}"
+        if name in figures:
+            L += [f"![error map, stage {n}]({figures[name]})", ""]
+        L += [f"Error map (top {min(TOP, len(st['element_errors']))} of {len(st['element_errors'])} zones):", "",
+              *error_table(st), ""]
+        if st.get("mode_errors"):
+            L += ["Per-mode errors eps_i: " + ", ".join(f"{e:.3g}" for e in st["mode_errors"]) + ".", ""]
+        if st["selected"]:
+            L += ["Selected parameters:", ""]
+            L += [f"- **{_esc(param_label(s))}**: {_esc(s['reason'])}" for s in st["selected"]]
+            L.append("")
+        else:
+            L += ["No parameter selected in this stage: the update stopped here.", ""]
+        sv = st.get("solver")
+        if sv is not None:
+            L += [(f"Joint NLP (IPOPT): {sv['status']}, {sv['iterations']} iterations, {sv['seconds']:.4g} s "
+                   f"(build {sv['build_seconds']:.4g} s), objective {_g(sv['objective'], '.3g')}; equilibrium "
+                   f"residual {_g(sv.get('equilibrium_residual'), '.2g')}, orthogonality residual "
+                   f"{_g(sv.get('orthogonality_residual'), '.2g')}."), ""]
+        if st["corrections"] and sv is not None:
+            L += ["Values after the stage: " + "; ".join(
+                f"{_esc(param_label(c))} " + (f"x{c['factor']:.4f}" if kind(c.get("kind", ELEMENT.name)).is_factor
+                                              else f"{c['value']:.4g}") for c in st["corrections"]) + ".", ""]
+    L += ["## MAC", ""]
+    if "mac" in figures:
+        L += [f"![MAC matrices]({figures['mac']})", "",
+              "Test modes (rows) against FE modes (columns); the paired cells are outlined.", ""]
+    L += ["## Frequency comparison", ""]
+    if "frequencies" in figures:
+        L += [f"![frequencies]({figures['frequencies']})", ""]
+    L += ["The numbers are in `report.json` (`result.to_dict()` plus `mac_matrix`).", ""]
+    return "\n".join(L)
+
+
+def diagnosis_markdown(d):
+    """The diagnosis section: verdict, hypotheses table, gain table (from the report dict)."""
+    g = d["gain"]
+    L = ["## Diagnosis", "", f"**Verdict: {_esc(d['verdict'])}.** {_esc(d['verdict_text'])}", ""]
+    nf = d.get("noise_floor")
+    noise = d.get("noise", {})
+    if nf is not None:
+        L += [(f"Noise floor: eps^q = {nf:.4g} (median; {d.get('noise_floor_max', nf):.4g} at its 99 % level) from "
+               f"{noise.get('source', 'stated')} noise of {100 * noise.get('frequency', 0):.2g}% on frequencies and "
+               f"{100 * noise.get('shape', 0):.2g}% on shapes."), ""]
+    L += ["| hypothesis | value | std | CRE removed | accepted |", "|---|---|---|---|---|"]
+    for h in d["hypotheses"]:
+        L.append(f"| {_esc(h['text'].split('; not accepted')[0])} | {_g(h['value'])} {h['unit'] if h['unit'] != 'x' else ''} "
+                 f"| {_g(h['std'], '.2g')} | {_g(100 * h['error_removed'] if h['error_removed'] is not None else None, '.3g')}% "
+                 f"| {'yes' if h['accepted'] else 'no'} |")
+    L += ["", "| gain | before | after |", "|---|---|---|",
+          f"| global error eps^q | {_g(g['global_error'][0])} | {_g(g['global_error'][1])} |",
+          f"| largest frequency error % | {_g(g['max_abs_frequency_error_pct'][0])} | {_g(g['max_abs_frequency_error_pct'][1])} |",
+          f"| lowest MAC | {_g(g['min_mac'][0])} | {_g(g['min_mac'][1])} |"]
+    for h in g["held_out"]["per_mode"]:
+        L.append(f"| held-out mode {h['mode']}: frequency error % | {_g(h['frequency_error_pct'][0])} | "
+                 f"{_g(h['frequency_error_pct'][1])} |")
+        L.append(f"| held-out mode {h['mode']}: MAC | {_g(h['mac'][0])} | {_g(h['mac'][1])} |")
+    L += ["", "Held-out modes: the accepted hypotheses are refitted without the mode, which is then predicted.", ""]
+    return "\n".join(L) + "\n"
+
+
+# --------------------------------------------------------------------------
+# everything
+# --------------------------------------------------------------------------
+def report_dict(result):
+    """``result.to_dict()`` plus the full MAC matrices (test x FE modes)."""
+    d = result.to_dict()
+    d["mac_matrix"] = {"initial": np.asarray(result.initial_pairing.mac_matrix, float).tolist(),
+                       "updated": np.asarray(result.updated_pairing.mac_matrix, float).tolist()}
+    return d
+
+
+def write_report(result, directory):
+    """Write ``report.md``, ``report.json`` and the PNG figures into ``directory``.
+
+    ``result``: an UpdateResult, or a Diagnosis (then the report opens with
+    the diagnosis and report.json is ``diagnosis.to_dict()`` plus the MAC
+    matrices).  Each file is replaced whole or not at all (``outputs.atomic_write``).
+    Returns {"markdown": path, "json": path, "figures": {name: path}, "data":
+    {name: plotted data}}.
+    """
+    diagnosis = None
+    if hasattr(result, "verdict") and hasattr(result, "result"):
+        diagnosis, result = result, result.result
+    _plt()  # fail early, before writing anything, if matplotlib is missing
+    directory = os.fspath(directory)
+    try:
+        os.makedirs(directory, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"{directory}: cannot create the report directory: {exc.strerror}") from None
+    d = report_dict(result)
+    if diagnosis is not None:
+        d.update({k: v for k, v in diagnosis.to_dict().items() if k not in d or k in (
+            "findings", "noise_floor", "seconds")})
+    json_path = os.path.join(directory, "report.json")
+    atomic_write_json(json_path, d, "the JSON report")
+
+    files, data = {}, {}
+
+    def fig(name, fn, *args, **kw):
+        fname = f"{name}.png"
+        data[name] = fn(*args, os.path.join(directory, fname), **kw)
+        files[name] = fname
+
+    for k in range(len(d["stages"])):
+        fig(f"error_map_stage{k + 1}", plot_error_map, d, k)
+    frame = getattr(result.model, "frame", None)
+    note = None
+    if frame is not None and d["stages"]:
+        view = oblique_view(frame) if getattr(frame, "dim", 2) == 3 else frame
+        fig("structure", plot_structure, d, view, sensors=list(result.test.sensors))
+    else:
+        note = ("No structure drawing: the model is not a Frame2D (matrices from another FE code), "
+                "so there is no geometry to draw." if frame is None else "No structure drawing: no stage ran.")
+    fig("frequencies", plot_frequencies, d)
+    fig("mac", plot_mac, d)
+
+    md_path = os.path.join(directory, "report.md")
+    text = markdown(d, files, note)
+    if diagnosis is not None:
+        head, rest = text.split("\n", 1)
+        text = head + "\n\n" + diagnosis_markdown(d) + rest
+    atomic_write_text(md_path, text, "the report")
+    return {"markdown": md_path, "json": json_path,
+            "figures": {k: os.path.join(directory, v) for k, v in files.items()}, "data": data}
