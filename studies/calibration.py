@@ -34,7 +34,7 @@ NOISES = {"0.5%/3%": (0.005, 0.03), "1%/5%": (0.01, 0.05)}
 
 
 def structures():
-    from cre_nlp.lab.structures import STRUCTURES, building, building_sensors
+    from cre_nlp.lab import STRUCTURES, building, building_sensors
 
     out = dict(STRUCTURES)
     out.pop("space frame", None)

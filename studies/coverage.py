@@ -45,8 +45,8 @@ Z90 = 1.6449
 def _one(structure, effect_name, noise_model, seed):
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     warnings.simplefilter("ignore")
-    from cre_nlp.lab.structures import EFFECTS as ALL
-    from cre_nlp.lab.structures import simulated
+    from cre_nlp.lab import EFFECTS as ALL
+    from cre_nlp.lab import simulated
     from cre_nlp.hypotheses.frame import extend
     from cre_nlp.decide.likelihood import refine, weights
     from cre_nlp.pipeline.update import Staged, update

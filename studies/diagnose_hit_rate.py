@@ -40,7 +40,7 @@ FIELDS = ["structure", "effect", "seed", "verdict", "hit", "within_tol", "wrong"
 def _one(structure, effect_name, seed, noise, noise_model="multiplicative"):
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     warnings.simplefilter("ignore")
-    from cre_nlp.lab.structures import EFFECTS, STRUCTURES, simulated
+    from cre_nlp.lab import EFFECTS, STRUCTURES, simulated
     from cre_nlp.pipeline.diagnose import diagnose
     from cre_nlp.data.testdata import simulate_test
 
@@ -106,7 +106,7 @@ def table(path):
 
 
 def main(argv=None):
-    from cre_nlp.lab.structures import EFFECTS
+    from cre_nlp.lab import EFFECTS
     from cre_nlp.data.testdata import MODERATE_NOISE
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])

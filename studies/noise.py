@@ -47,7 +47,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
-from cre_nlp.lab.study import Study
+from cre_nlp.lab import Study
 
 FORMULATIONS = ["cre_joint", "cre_reduced", "cre_eliminated", "eigensensitivity"]
 NOISE = [0.0, 0.25, 0.5, 1.0]  # fractions of PAPER_NOISE
@@ -206,6 +206,6 @@ study = Study(
 
 
 if __name__ == "__main__":
-    from cre_nlp.lab.study import execute
+    from cre_nlp.lab import execute
 
     execute(study, os.path.join("study-results", "noise"))

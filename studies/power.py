@@ -73,7 +73,7 @@ DEFAULT_KINDS = ("stiffness down", "missing mass", "flexible support", "flexible
 
 
 def effect(kind, size):
-    from cre_nlp.lab.structures import Effect
+    from cre_nlp.lab import Effect
 
     return Effect(kind, "cantilever", **KINDS[kind][0](size))
 
@@ -81,7 +81,7 @@ def effect(kind, size):
 def stated_test(real, noise=NOISE):
     """The noise-free modes of ``real`` at the cantilever's sensors, with the std a noisy
     test of it states (``simulate_test`` noise model "channel")."""
-    from cre_nlp.lab.structures import STRUCTURES
+    from cre_nlp.lab import STRUCTURES
     from cre_nlp.data.testdata import TestData, simulate_test
 
     _, sensors, n_modes = STRUCTURES["cantilever"]
@@ -94,7 +94,7 @@ def stated_test(real, noise=NOISE):
 def shift(kind, size, noise=NOISE):
     """s(size): the whitened residual of the nominal cantilever against the noise-free
     modes with the effect, in the stated std (``decide.likelihood.residual``)."""
-    from cre_nlp.lab.structures import cantilever
+    from cre_nlp.lab import cantilever
     from cre_nlp.decide.likelihood import residual, weights
 
     pm = cantilever().parametric()
@@ -138,7 +138,7 @@ def _one(kind, point, seed, size, level, noise):
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     os.environ.setdefault("CRE_NLP_WORKERS", "1")
     warnings.simplefilter("ignore")
-    from cre_nlp.lab.structures import simulated
+    from cre_nlp.lab import simulated
     from cre_nlp.pipeline.diagnose import diagnose
 
     t0 = time.perf_counter()

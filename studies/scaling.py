@@ -52,7 +52,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
-from cre_nlp.lab.study import Study
+from cre_nlp.lab import Study
 
 DOFS = [100, 1000, 10000, 50000, 100000, 200000]
 FORMULATIONS = ["cre_reduced", "cre_joint", "cre_eliminated", "eigensensitivity"]
@@ -191,6 +191,6 @@ study = Study(name="scaling", grid={"dofs": DOFS, "formulation": FORMULATIONS, "
 
 
 if __name__ == "__main__":
-    from cre_nlp.lab.study import execute
+    from cre_nlp.lab import execute
 
     execute(study, os.path.join("study-results", "scaling"), executor="process")

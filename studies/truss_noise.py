@@ -22,7 +22,7 @@ import numpy as np
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from cre_nlp.cli.app import load_case
+from cre_nlp.cli import load_case
 from cre_nlp.pipeline.update import Staged, update
 from cre_nlp.data.testdata import PAPER_NOISE, simulate_test
 

@@ -4,7 +4,7 @@ import pathlib
 
 import pytest
 
-from cre_nlp.cli.app import load_case
+from cre_nlp.cli.run import load_case
 from cre_nlp.pipeline.update import update
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]

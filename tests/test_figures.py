@@ -9,7 +9,8 @@ import pytest
 pytest.importorskip("matplotlib")
 
 from cre_nlp.report import figures
-from cre_nlp.cli.app import main, run_case
+from cre_nlp.cli.app import main
+from cre_nlp.cli.run import run_case
 from cre_nlp.errors import InputError
 
 ROOT = pathlib.Path(__file__).parents[1]

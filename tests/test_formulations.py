@@ -158,7 +158,7 @@ def test_reduced_error_map_agrees_with_the_full_field_map_cantilever(exact):
 @pytest.mark.skipif(not SHARED.is_dir(), reason="../shared/data is not beside the checkout")
 def test_reduced_error_map_agrees_with_the_full_field_map_truss():
     """HYPOTHETICAL truss geometry (cases/garteur_truss.py)."""
-    from cre_nlp.cli.app import load_case
+    from cre_nlp.cli.run import load_case
 
     case = load_case(str(pathlib.Path(__file__).resolve().parents[1] / "cases" / "garteur_truss.py"))
     pm = case.model.parametric()

@@ -7,7 +7,7 @@ import os
 
 import pytest
 
-from cre_nlp.cli import app as cli
+from cre_nlp.cli import run as cli_run
 from cre_nlp.io import models as io, outputs
 from cre_nlp.cli.app import main
 from cre_nlp.errors import InputError
@@ -31,7 +31,7 @@ def no_solve(monkeypatch):
     # the package exports a function ``diagnose`` that hides its module of that name
     monkeypatch.setattr(importlib.import_module("cre_nlp.pipeline.update"), "update", solve)
     monkeypatch.setattr(importlib.import_module("cre_nlp.pipeline.diagnose"), "diagnose", solve)
-    monkeypatch.setattr(cli, "run_case", solve)
+    monkeypatch.setattr(cli_run, "run_case", solve)
 
 
 def _snapshot(folder):

@@ -214,7 +214,7 @@ def test_auto_selection_is_sparse_for_exact_data_and_greedy_otherwise():
 
 @pytest.mark.parametrize("module,blocked,call", [
     ("cre_nlp.io.uff", "pyuff", lambda m: m._pyuff()),
-    ("cre_nlp.lab.study", "distributed", lambda m: m.make_executor("dask")),
+    ("cre_nlp.lab.executors", "distributed", lambda m: m.make_executor("dask")),
 ])
 def test_a_missing_extra_is_a_one_line_error_naming_the_install(monkeypatch, module, blocked, call):
     import builtins

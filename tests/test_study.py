@@ -8,7 +8,9 @@ import threading
 import pytest
 
 from cre_nlp.cli.app import main
-from cre_nlp.lab.study import Study, execute, load_study, read_rows, restrict, run_key
+from cre_nlp.cli.study import load_study
+from cre_nlp.lab.rows import read_rows, run_key
+from cre_nlp.lab.study import Study, execute, restrict
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 CALLS = []

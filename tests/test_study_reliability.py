@@ -16,7 +16,10 @@ import pytest
 
 from cre_nlp.cli.app import main
 from cre_nlp.errors import InputError
-from cre_nlp.lab.study import OutputLock, Study, execute, read_rows, write_csv, write_summary
+from cre_nlp.lab.lock import OutputLock
+from cre_nlp.lab.rows import read_rows, write_csv
+from cre_nlp.lab.study import Study, execute
+from cre_nlp.lab.summary import write_summary
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""),
@@ -481,10 +484,10 @@ def test_workers_0_with_the_process_executor_does_not_hang(tmp_path):
 
 
 def test_an_unreachable_scheduler_is_a_one_line_error_naming_it(tmp_path, capsys, monkeypatch):
-    from cre_nlp.lab import study
+    from cre_nlp.lab import executors
 
-    assert study.CONNECT_TIMEOUT <= 10
-    monkeypatch.setattr(study, "CONNECT_TIMEOUT", 1.0)
+    assert executors.CONNECT_TIMEOUT <= 10
+    monkeypatch.setattr(executors, "CONNECT_TIMEOUT", 1.0)
     with socket.socket() as s:  # a port nobody listens on
         s.bind(("127.0.0.1", 0))
         address = f"tcp://127.0.0.1:{s.getsockname()[1]}"

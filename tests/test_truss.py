@@ -9,7 +9,7 @@ import pathlib
 
 import pytest
 
-from cre_nlp.cli.app import load_case
+from cre_nlp.cli.run import load_case
 from cre_nlp.pipeline.update import Staged, update
 from cre_nlp.data.testdata import simulate_test
 

@@ -1,0 +1,91 @@
+"""The outputs of ``run``, ``update`` and ``diagnose``: every output path checked
+before the run, the JSON report, the updated model and the report folder written
+after it (each whole or not at all, each whatever became of the others), then the
+readable report printed."""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import warnings
+from typing import Callable
+
+from cre_nlp.errors import InputError
+
+
+def run_and_report(args: argparse.Namespace, compute: Callable[[], tuple]) -> int:
+    """Check the outputs, run ``compute()`` -> (result, model), write the outputs,
+    print the warnings, the result's summary and what was written; the exit status.
+
+    An output that could not be written is an InputError after the printing
+    (naming what was written); a broken stdout ends the printing quietly."""
+    check_outputs(args)  # before any work: a bad output path must not cost a run
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result, model = compute()
+    problems, written = write_outputs(args, result, model)  # results first: nothing lost if printing fails
+    failed = None  # the one-line error of outputs that could not be written
+    if problems:
+        done = "written: " + ", ".join(o for o, _ in written) if written else "no output written"
+        failed = "; ".join(problems) + f" ({done})"
+    try:
+        for w in caught:
+            print(f"warning: {w.message}", file=sys.stderr)
+        print(result.summary())
+        for _, line in written:
+            print(line)
+    except BrokenPipeError:  # output piped into head & co.
+        if failed:
+            print(f"error: {failed}", file=sys.stderr)
+        sys.stderr.close()
+        return 2 if failed else 0
+    if failed:
+        raise InputError(failed)
+    return 0
+
+
+def check_outputs(args: argparse.Namespace) -> None:
+    """Every output path against the inputs and the other outputs, and writable (``outputs.check_outputs``)."""
+    from cre_nlp.io.outputs import check_outputs as check_paths
+
+    if args.command == "run":
+        inputs = [("the case script", args.case)]
+    else:
+        inputs = [("the model file", args.model), ("the test file", args.test)]
+    files = [(option, path) for option, path in (("--json", args.json),
+                                                 ("--updated-model", getattr(args, "updated_model", None))) if path]
+    check_paths(inputs, files, ("--report", args.report) if args.report else None)
+
+
+def write_outputs(args: argparse.Namespace, result, model: Callable[[], dict] | None) -> tuple[list, list]:
+    """Write the JSON report, then the updated model, then the report folder, each whatever
+    became of the others.  Returns (problems, written): the one-line errors of the outputs
+    that failed, and ``(option, message)`` of those written."""
+    from cre_nlp.io.outputs import atomic_write_json
+
+    steps = []
+    if args.json:
+        steps.append((f"--json {args.json}", f"JSON report written to {args.json}",
+                      lambda: atomic_write_json(args.json, result.to_dict(), "the JSON report")))
+    if getattr(args, "updated_model", None) and model is not None:
+        steps.append((f"--updated-model {args.updated_model}", f"Updated model written to {args.updated_model}",
+                      lambda: atomic_write_json(args.updated_model, model(), "the updated model",
+                                                indent=1, allow_nan=False)))
+    if args.report:
+        def report():
+            from cre_nlp.report.figures import write_report
+            write_report(result, args.report)
+        steps.append((f"--report {args.report}",
+                      f"Report written to {os.path.join(args.report, 'report.md')}", report))
+    problems, written = [], []
+    for option, message, write in steps:
+        try:
+            write()
+        except InputError as exc:
+            problems.append(str(exc))
+        except OSError as exc:
+            problems.append(f"{option}: {exc.strerror or exc}")
+        else:
+            written.append((option, message))
+    return problems, written
+
