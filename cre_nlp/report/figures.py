@@ -30,11 +30,11 @@ import os
 import numpy as np
 
 from cre_nlp.errors import InputError
-from cre_nlp.hypotheses.kinds import ELEMENT, SUBSTRUCTURE, kind
+from cre_nlp.hypotheses.kinds import ELEMENT, kind
 from cre_nlp.io.outputs import atomic_write, atomic_write_json, atomic_write_text
+from cre_nlp.report.markdown import diagnosis_markdown, markdown, param_label, ranked_zones, stage_shares
 
 DPI = 120
-TOP = 10  # rows of the ranked error table
 C_ZONE = "#4c72b0"  # ordinary zone
 C_SELECTED = "#d62728"  # zone of a parameter selected in the stage
 C_MEASURED, C_INITIAL, C_UPDATED = "#333333", "#dd8452", "#4c72b0"
@@ -65,11 +65,6 @@ def _save(plt, fig, path, crop=False):
         plt.close(fig)
 
 
-def param_label(item):
-    """'element 8: I', 'substructure K3', 'point mass at node 11', ... from a describe() dict."""
-    return kind(item.get("kind", ELEMENT.name if "element" in item else SUBSTRUCTURE.name)).label(item)
-
-
 def param_zone(item, zones):
     """The error-map zone (a key of element_errors) of a parameter dict, or None."""
     if "element" not in item and "name" not in item:
@@ -80,19 +75,6 @@ def param_zone(item, zones):
     if name.endswith(":mass") and name[:-5] in zones:
         return name[:-5]
     return None
-
-
-def stage_shares(stage):
-    """{zone: eps^q(s)^2 / (eps^q)^2} of one stage dict (sums to 1)."""
-    eps2 = max(float(stage["global_error"]) ** 2, 1e-300)
-    return {z: float(e) ** 2 / eps2 for z, e in stage["element_errors"].items()}
-
-
-def ranked_zones(stage):
-    """Zones sorted by decreasing eps^q(s) (stable: the map's own ranking)."""
-    items = list(stage["element_errors"].items())
-    order = sorted(range(len(items)), key=lambda k: -items[k][1])
-    return [items[k][0] for k in order]
 
 
 def _fmt_title(number, stage):
@@ -212,9 +194,6 @@ def plot_structure(d, frame, path, sensors=()):
     ``sensors`` [(node, dof)] and ``worst`` (element id of the largest share).
     """
     plt = _plt()
-    from matplotlib.collections import LineCollection
-    from matplotlib.lines import Line2D
-
     st = d["stages"][0]
     share = stage_shares(st)
     els = list(frame.elements)
@@ -224,7 +203,24 @@ def plot_structure(d, frame, path, sensors=()):
     corr = final_corrections(d)
     labels = {eid: f"el. {eid}: " + ", ".join(f"{t} x{fac:.2f}" for t, fac in items)
               for eid, items in corr.items()}
+    fig, ax, box = _structure_figure(plt, frame)
+    _draw_elements(plt, fig, ax, frame, seg, pct, corr)
+    _label_elements(ax, els, seg, in_map, corr, labels)
+    handles = _element_legend(corr)
+    supports = _draw_supports(ax, frame, handles)
+    sens = _draw_sensors(ax, frame, sensors, box["span"], handles)
+    worst = els[int(np.argmax(pct))].id if len(els) else None
+    title = (f"{d['model']}\nstage-1 error share per element ($r$ = {st['r']:g}, "
+             f"$\\varepsilon^q$ = {st['global_error']:.4g}); corrected elements labelled")
+    _finish_structure(ax, frame, box, title, handles)
+    _save(plt, fig, path, crop=True)  # crop: the legend is outside the axes
+    return {"shares": {e.id: float(p) for e, p in zip(els, pct)}, "corrected": labels,
+            "factors": corr, "supports": supports, "sensors": sens, "worst": worst}
 
+
+def _structure_figure(plt, frame):
+    """(fig, ax, box): a figure 10 in wide, as tall as the drawing needs, and the
+    drawing's box (``span``, ``lo``, ``hi``, ``width``, ``height``, figure height ``fh``)."""
     xy = np.array(list(frame.nodes.values()), float)
     span = max(np.ptp(xy[:, 0]), np.ptp(xy[:, 1]), 1e-12)
     lo, hi = xy.min(axis=0), xy.max(axis=0)
@@ -234,6 +230,16 @@ def plot_structure(d, frame, path, sensors=()):
     fw = 10.0
     fh = min(max(1.9 + (fw - 2.2) * height / max(width, 1e-12), 3.2), 9.0)  # axes + title and labels
     fig, ax = plt.subplots(figsize=(fw, fh))
+    return fig, ax, {"span": span, "lo": lo, "hi": hi, "width": width, "height": height, "fh": fh}
+
+
+def _draw_elements(plt, fig, ax, frame, seg, pct, corr):
+    """The elements coloured by their share ``pct`` (colour bar beside), corrected ones
+    thick with a black outline, and the nodes."""
+    from matplotlib.collections import LineCollection
+    from mpl_toolkits.axes_grid1 import make_axes_locatable
+
+    els = list(frame.elements)
     cmap = plt.get_cmap("viridis")
     vmax = max(float(pct.max()) if len(pct) else 1.0, 1e-12)
     lw = np.array([9.0 if e.id in corr else 4.0 for e in els])
@@ -243,12 +249,16 @@ def plot_structure(d, frame, path, sensors=()):
     lc = LineCollection(seg, array=pct, cmap=cmap, linewidths=lw, zorder=2, capstyle="butt")
     lc.set_clim(0.0, vmax)
     ax.add_collection(lc)
-    from mpl_toolkits.axes_grid1 import make_axes_locatable
-
     cax = make_axes_locatable(ax).append_axes("right", size="2.5%", pad=0.12)  # as tall as the drawing
     cb = fig.colorbar(lc, cax=cax)
     cb.set_label("stage-1 error share\n" r"$\varepsilon^q(s)^2/(\varepsilon^q)^2$ (%)")
+    xy = np.array(list(frame.nodes.values()), float)
     ax.plot(xy[:, 0], xy[:, 1], "o", color="black", ms=3, zorder=3)
+
+
+def _label_elements(ax, els, seg, in_map, corr, labels):
+    """Element ids beside the elements (all up to 60 elements, else the corrected
+    ones), grey outside the error map; the corrected ones' factors in boxes."""
     label_ids = len(els) <= 60
     d_el = seg[:, 1] - seg[:, 0]
     normal = np.column_stack([-d_el[:, 1], d_el[:, 0]]) / np.linalg.norm(d_el, axis=1)[:, None]  # left of the element
@@ -267,9 +277,23 @@ def plot_structure(d, frame, path, sensors=()):
                     fontsize=9, fontweight="bold", color=C_SELECTED,
                     bbox={"boxstyle": "round,pad=0.25", "fc": "white", "ec": C_SELECTED, "lw": 0.8},
                     arrowprops={"arrowstyle": "->", "color": C_SELECTED, "lw": 1.0}, zorder=6)
+
+
+def _element_legend(corr):
+    """The legend's entries of the elements (and of the corrected ones)."""
+    from matplotlib.lines import Line2D
+
     handles = [Line2D([], [], color="grey", lw=4, label="element (id beside it)")]
     if corr:
         handles.append(Line2D([], [], color="black", lw=6, label="corrected (final factor)"))
+    return handles
+
+
+def _draw_supports(ax, frame, handles):
+    """The supports marked (clamped, pinned, or their DOFs), their legend entries
+    appended to ``handles``; returns {node: dofs}."""
+    from matplotlib.lines import Line2D
+
     supports = {n: tuple(dofs) for n, dofs in frame.supports.items() if dofs}
     kinds = {}
     for n, dofs in supports.items():
@@ -281,6 +305,14 @@ def plot_structure(d, frame, path, sensors=()):
         kinds[name] = mk
     for name, mk in kinds.items():
         handles.append(Line2D([], [], ls="none", marker=mk, ms=10, mfc="#777777", mec="black", label=name))
+    return supports
+
+
+def _draw_sensors(ax, frame, sensors, span, handles):
+    """The sensors marked beside their nodes, one legend entry per measured DOF
+    appended to ``handles``; returns the (node, dof) pairs."""
+    from matplotlib.lines import Line2D
+
     sensor_marks = {"uy": ("v", (0.0, 1.0)), "ux": (">", (-1.0, 0.0)), "rz": ("*", (0.0, 1.0))}
     sens = [(n, dof) for n, dof in sensors]
     for n, dof in sens:
@@ -294,23 +326,23 @@ def plot_structure(d, frame, path, sensors=()):
         mk = sensor_marks.get(dof, ("D", None))[0]
         handles.append(Line2D([], [], ls="none", marker=mk, ms=8, color="#e377c2", mec="black",
                               label=f"sensor ({dof})"))
+    return sens
+
+
+def _finish_structure(ax, frame, box, title, handles):
+    """Equal axes on the drawing's box, the axis labels, the title, and the legend below."""
     ax.set_aspect("equal", adjustable="box")
-    cx, cy = (lo + hi) / 2
-    ax.set_xlim(cx - width / 2, cx + width / 2)
-    ax.set_ylim(cy - height / 2, cy + height / 2)
+    cx, cy = (box["lo"] + box["hi"]) / 2
+    ax.set_xlim(cx - box["width"] / 2, cx + box["width"] / 2)
+    ax.set_ylim(cy - box["height"] / 2, cy + box["height"] / 2)
     xlabel, ylabel = getattr(frame, "axes", ("x (m)", "y (m)"))
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
-    worst = els[int(np.argmax(pct))].id if len(els) else None
-    ax.set_title(f"{d['model']}\nstage-1 error share per element ($r$ = {st['r']:g}, "
-                 f"$\\varepsilon^q$ = {st['global_error']:.4g}); corrected elements labelled", fontsize=11)
-    ax_h = max(fh - 1.9, 0.8)  # axes height (in), roughly: the legend goes 0.65 in below it
+    ax.set_title(title, fontsize=11)
+    ax_h = max(box["fh"] - 1.9, 0.8)  # axes height (in), roughly: the legend goes 0.65 in below it
     ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.65 / ax_h), fontsize=8,
               ncol=min(len(handles), 4), frameon=False)  # below the drawing: never hides it
     ax.grid(alpha=0.2)
-    _save(plt, fig, path, crop=True)  # crop: the legend is outside the axes
-    return {"shares": {e.id: float(p) for e, p in zip(els, pct)}, "corrected": labels,
-            "factors": corr, "supports": supports, "sensors": sens, "worst": worst}
 
 
 # --------------------------------------------------------------------------
@@ -399,142 +431,6 @@ def plot_mac(d, path):
     fig.colorbar(im, cax=cax, label="MAC (-)")
     _save(plt, fig, path)
     return {"initial": mats["initial"].tolist(), "updated": mats["updated"].tolist(), "pairing": pairs}
-
-
-# --------------------------------------------------------------------------
-# the Markdown
-# --------------------------------------------------------------------------
-def _esc(s):
-    return str(s).replace("|", "\\|")
-
-
-def _g(v, fmt=".4g"):
-    return "n/a" if v is None else format(float(v), fmt)
-
-
-def frequency_table(d):
-    fr, er, mac = d["frequencies"], d["frequency_errors_pct"], d["mac"]
-    lines = [("| mode | measured (Hz) | initial (Hz) | initial error (%) | updated (Hz) | updated error (%) "
-              "| MAC initial | MAC updated |"),
-             "|---:|---:|---:|---:|---:|---:|---:|---:|"]
-    for i in range(len(fr["measured"])):
-        lines.append(f"| {i + 1} | {fr['measured'][i]:.4f} | {fr['initial'][i]:.4f} | {er['initial'][i]:.3g} "
-                     f"| {fr['updated'][i]:.4f} | {er['updated'][i]:.3g} | {mac['initial'][i]:.4f} "
-                     f"| {mac['updated'][i]:.4f} |")
-    return lines
-
-
-def error_table(stage, top=TOP):
-    shares = stage_shares(stage)
-    lines = ["| rank | zone | eps^q(s) | share of (eps^q)^2 (%) | eta^q(s) |", "|---:|---|---:|---:|---:|"]
-    for k, z in enumerate(ranked_zones(stage)[:top], 1):
-        eta = stage.get("element_eta", {}).get(z)
-        lines.append(f"| {k} | {_esc(z)} | {stage['element_errors'][z]:.4g} | {100 * shares[z]:.1f} | {_g(eta, '.3g')} |")
-    return lines
-
-
-def verdict(d):
-    out = []
-    fi = d.get("findings", [])
-    if fi:
-        out.append("Findings: " + "; ".join(f["text"] for f in fi) + ".")
-    else:
-        out.append("Findings: none (no parameter changed by more than 1%).")
-    e0, e1 = d["global_error_initial"], d["global_error_final"]
-    red = f" ({100 * (1 - e1 / e0):.2f}% lower)" if e0 else ""
-    out.append(f"Global error eps^q: {e0:.4g} -> {e1:.4g}{red}, in {len(d['stages'])} stage(s).")
-    ei, eu = d["frequency_errors_pct"]["initial"], d["frequency_errors_pct"]["updated"]
-    if ei:
-        out.append(f"Largest frequency error: {max(map(abs, ei)):.3g}% -> {max(map(abs, eu)):.3g}%.")
-    out.append(f"Stopped: {d['stop_reason']}.")
-    if d.get("noise_floor") is not None:
-        out.append(f"Noise floor of the stated measurement noise: eps^q = {d['noise_floor']:.4g}"
-                   + ("" if d.get("noise_floor_removal") is None else
-                      f"; the best single parameter removes up to {100 * d['noise_floor_removal']:.1f}% "
-                      f"from noise alone") + ".")
-    for m in d.get("pairing", {}).get("messages", []):
-        out.append(f"Pairing (initial model): {m}.")
-    return " ".join(_esc(s) for s in out)
-
-
-def markdown(d, figures, structure_note=None):
-    """The report text; ``figures`` maps figure names to PNG file names (relative)."""
-    L = [f"# CRE model updating report: {_esc(d['model'])}", "",
-         (f"Model *{_esc(d['model'])}* ({d['n_dofs']} DOFs) updated against *{_esc(d['test'])}* by the error in "
-          f"constitutive relation (Ladeveze, Nedjar & Reynier 1994); total time {d['seconds']:.2f} s."), "",
-         "## Verdict", "", verdict(d), "",
-         "## Frequencies", "", *frequency_table(d), "",
-         ("Errors are (FE - test)/test; test modes 1, 2, ... are paired with FE modes "
-          f"{d['pairing']['initial_fe_modes']} (initial) and {d['pairing']['updated_fe_modes']} (updated)."), "",
-         "## Structure", ""]
-    if "structure" in figures:
-        L += [f"![structure]({figures['structure']})", "",
-              ("Elements coloured by their share of (eps^q)^2 in stage 1; corrected elements (final factors, "
-               "findings above) thick and labelled; supports and sensors marked."), ""]
-    else:
-        L += [f"*{structure_note or 'No structure drawing.'}*", ""]
-    for k, st in enumerate(d["stages"]):
-        n = k + 1
-        L += [f"## Stage {n}: r = {st['r']:g}, eps^q = {st['global_error']:.4g}", ""]
-        name = f"error_map_stage{n}"
-        if name in figures:
-            L += [f"![error map, stage {n}]({figures[name]})", ""]
-        L += [f"Error map (top {min(TOP, len(st['element_errors']))} of {len(st['element_errors'])} zones):", "",
-              *error_table(st), ""]
-        if st.get("mode_errors"):
-            L += ["Per-mode errors eps_i: " + ", ".join(f"{e:.3g}" for e in st["mode_errors"]) + ".", ""]
-        if st["selected"]:
-            L += ["Selected parameters:", ""]
-            L += [f"- **{_esc(param_label(s))}**: {_esc(s['reason'])}" for s in st["selected"]]
-            L.append("")
-        else:
-            L += ["No parameter selected in this stage: the update stopped here.", ""]
-        sv = st.get("solver")
-        if sv is not None:
-            L += [(f"Joint NLP (IPOPT): {sv['status']}, {sv['iterations']} iterations, {sv['seconds']:.4g} s "
-                   f"(build {sv['build_seconds']:.4g} s), objective {_g(sv['objective'], '.3g')}; equilibrium "
-                   f"residual {_g(sv.get('equilibrium_residual'), '.2g')}, orthogonality residual "
-                   f"{_g(sv.get('orthogonality_residual'), '.2g')}."), ""]
-        if st["corrections"] and sv is not None:
-            L += ["Values after the stage: " + "; ".join(
-                f"{_esc(param_label(c))} " + (f"x{c['factor']:.4f}" if kind(c.get("kind", ELEMENT.name)).is_factor
-                                              else f"{c['value']:.4g}") for c in st["corrections"]) + ".", ""]
-    L += ["## MAC", ""]
-    if "mac" in figures:
-        L += [f"![MAC matrices]({figures['mac']})", "",
-              "Test modes (rows) against FE modes (columns); the paired cells are outlined.", ""]
-    L += ["## Frequency comparison", ""]
-    if "frequencies" in figures:
-        L += [f"![frequencies]({figures['frequencies']})", ""]
-    L += ["The numbers are in `report.json` (`result.to_dict()` plus `mac_matrix`).", ""]
-    return "\n".join(L)
-
-
-def diagnosis_markdown(d):
-    """The diagnosis section: verdict, hypotheses table, gain table (from the report dict)."""
-    g = d["gain"]
-    L = ["## Diagnosis", "", f"**Verdict: {_esc(d['verdict'])}.** {_esc(d['verdict_text'])}", ""]
-    nf = d.get("noise_floor")
-    noise = d.get("noise", {})
-    if nf is not None:
-        L += [(f"Noise floor: eps^q = {nf:.4g} (median; {d.get('noise_floor_max', nf):.4g} at its 99 % level) from "
-               f"{noise.get('source', 'stated')} noise of {100 * noise.get('frequency', 0):.2g}% on frequencies and "
-               f"{100 * noise.get('shape', 0):.2g}% on shapes."), ""]
-    L += ["| hypothesis | value | std | CRE removed | accepted |", "|---|---|---|---|---|"]
-    for h in d["hypotheses"]:
-        L.append(f"| {_esc(h['text'].split('; not accepted')[0])} | {_g(h['value'])} {h['unit'] if h['unit'] != 'x' else ''} "
-                 f"| {_g(h['std'], '.2g')} | {_g(100 * h['error_removed'] if h['error_removed'] is not None else None, '.3g')}% "
-                 f"| {'yes' if h['accepted'] else 'no'} |")
-    L += ["", "| gain | before | after |", "|---|---|---|",
-          f"| global error eps^q | {_g(g['global_error'][0])} | {_g(g['global_error'][1])} |",
-          f"| largest frequency error % | {_g(g['max_abs_frequency_error_pct'][0])} | {_g(g['max_abs_frequency_error_pct'][1])} |",
-          f"| lowest MAC | {_g(g['min_mac'][0])} | {_g(g['min_mac'][1])} |"]
-    for h in g["held_out"]["per_mode"]:
-        L.append(f"| held-out mode {h['mode']}: frequency error % | {_g(h['frequency_error_pct'][0])} | "
-                 f"{_g(h['frequency_error_pct'][1])} |")
-        L.append(f"| held-out mode {h['mode']}: MAC | {_g(h['mac'][0])} | {_g(h['mac'][1])} |")
-    L += ["", "Held-out modes: the accepted hypotheses are refitted without the mode, which is then predicted.", ""]
-    return "\n".join(L) + "\n"
 
 
 # --------------------------------------------------------------------------
