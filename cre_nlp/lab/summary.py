@@ -73,13 +73,29 @@ def group_table(rows, by, metrics=METRICS):
     return "\n".join(lines)
 
 
-def plot_hit_rate(rows, path, x="noise", series="formulation", panel="case", y="hit"):
-    """Hit rate vs noise per formulation (one panel per case).  Returns the path or None."""
+def _pyplot():
+    """matplotlib's pyplot on the Agg back-end (ImportError without matplotlib: ``_plots`` says so)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    return plt
+
+
+def _save_png(plt, fig, path):
+    """Write the figure to ``path`` whole or not at all, close it; returns ``path``."""
+    fig.tight_layout()
+    try:
+        write_atomically(path, lambda fh: fig.savefig(fh, format="png", dpi=110), binary=True)
+    finally:
+        plt.close(fig)
+    return path
+
+
+def plot_hit_rate(rows, path, x="noise", series="formulation", panel="case", y="hit"):
+    """Hit rate vs noise per formulation (one panel per case).  Returns the path or None."""
+    plt = _pyplot()
     rows = [r for r in rows if y in r and x in r]
     if not rows:
         return None
@@ -104,21 +120,12 @@ def plot_hit_rate(rows, path, x="noise", series="formulation", panel="case", y="
         ax.set_ylim(-0.05, 1.05)
         ax.grid(alpha=0.3)
     axes[0][0].legend(fontsize=8)
-    fig.tight_layout()
-    try:
-        write_atomically(path, lambda fh: fig.savefig(fh, format="png", dpi=110), binary=True)
-    finally:
-        plt.close(fig)
-    return path
+    return _save_png(plt, fig, path)
 
 
 def plot_time_vs_dofs(rows, path, x="dofs", y="wall_seconds", series="formulation", ref="eigsh_seconds"):
     """Time vs DOF per formulation, log-log, with the eigsh reference line."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = _pyplot()
     rows = [r for r in rows if x in r and math.isfinite(_num(r.get(y))) and math.isfinite(_num(r.get(x)))
             and not str(r.get("status", "")).startswith(("error", "skipped"))]
     if not rows:
@@ -142,12 +149,7 @@ def plot_time_vs_dofs(rows, path, x="dofs", y="wall_seconds", series="formulatio
     ax.set_ylabel("seconds")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    try:
-        write_atomically(path, lambda fh: fig.savefig(fh, format="png", dpi=110), binary=True)
-    finally:
-        plt.close(fig)
-    return path
+    return _save_png(plt, fig, path)
 
 
 def write_summary(study, rows, out_dir):
