@@ -6,10 +6,12 @@ Time records (ambient or shaker responses) go through covariance-driven SSI
 through LSCF/LSFD (``cre_nlp.identify.ssi.identify_from_frf``, sdypy-EMA)."""
 from __future__ import annotations
 
+import argparse
 import math
 import os
 import sys
 import warnings
+from typing import Callable, Optional
 
 from cre_nlp.errors import InputError
 
@@ -45,7 +47,7 @@ def _check_outputs(args):
     check_outputs(inputs, files, ("--report", args.report) if args.report else None)
 
 
-def identify_to_test(args, progress=None):
+def identify_to_test(args: argparse.Namespace, progress: Optional[Callable[[str], None]] = None) -> tuple:
     """(identification, test-file structure) from the parsed arguments."""
     from dataclasses import replace
 
@@ -76,7 +78,7 @@ def identify_to_test(args, progress=None):
     return ident, test
 
 
-def run_identify(args, progress=None):
+def run_identify(args: argparse.Namespace, progress: Optional[Callable[[str], None]] = None) -> None:
     """Run ``cre-nlp identify``: write the outputs and print the summary.  Bad input or an
     output that cannot be written raises ``InputError`` (``cli.main``: one line, exit 2)."""
     from cre_nlp.io.outputs import atomic_write_json

@@ -8,7 +8,7 @@ import argparse
 import os
 import sys
 import warnings
-from typing import Callable
+from typing import Any, Callable
 
 from cre_nlp.errors import InputError
 
@@ -57,7 +57,7 @@ def check_outputs(args: argparse.Namespace) -> None:
     check_paths(inputs, files, ("--report", args.report) if args.report else None)
 
 
-def write_outputs(args: argparse.Namespace, result, model: Callable[[], dict] | None) -> tuple[list, list]:
+def write_outputs(args: argparse.Namespace, result: Any, model: Callable[[], dict] | None) -> tuple[list, list]:
     """Write the JSON report, then the updated model, then the report folder, each whatever
     became of the others.  Returns (problems, written): the one-line errors of the outputs
     that failed, and ``(option, message)`` of those written."""

@@ -1,8 +1,9 @@
 """``cre-nlp run CASE.py``: run a case script and report its update."""
 from __future__ import annotations
 
+import argparse
 from types import ModuleType
-from typing import Callable, Optional
+from typing import Any, Callable, Optional
 
 from cre_nlp.cli.scripts import load_script
 from cre_nlp.errors import InputError
@@ -14,7 +15,7 @@ def load_case(path: str) -> ModuleType:
     return load_script(path, "case script", "cre_case_")
 
 
-def run_case(path: str, progress: Optional[Callable[[str], None]] = None):
+def run_case(path: str, progress: Optional[Callable[[str], None]] = None) -> Any:
     """The UpdateResult of the case script ``path``: its ``run(progress)``, or
     ``update(model, test, strategy)`` of the names it defines."""
     from cre_nlp.pipeline.update import update
@@ -27,6 +28,6 @@ def run_case(path: str, progress: Optional[Callable[[str], None]] = None):
     raise InputError(f"{path}: a case script must define run(progress=None), or model and test")
 
 
-def run_from_args(args, progress=None):
+def run_from_args(args: argparse.Namespace, progress: Optional[Callable[[str], None]] = None) -> tuple:
     """(result, None): ``cre-nlp run`` writes no updated model."""
     return run_case(args.case, progress), None

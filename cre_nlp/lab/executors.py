@@ -10,6 +10,8 @@ import socket
 import sys
 import threading
 import time
+from types import ModuleType
+from typing import Callable
 
 from cre_nlp.errors import InputError
 from cre_nlp.lab.lock import HELD_LOCKS
@@ -52,7 +54,7 @@ class _PeakRSS:
         self.peak = max(self.peak, self._rss())
 
 
-def execute_point(fn, point, key):
+def execute_point(fn: Callable[..., dict | None], point: dict, key: str) -> dict:
     """Run one point (on the worker); never raises an Exception: errors become rows."""
     t0 = time.perf_counter()
     row = {}
@@ -70,14 +72,14 @@ def execute_point(fn, point, key):
     return {k: plain(v) for k, v in row.items()}
 
 
-def execute_blob(blob, point, key):
+def execute_blob(blob: bytes, point: dict, key: str) -> dict:
     """``execute_point`` for a run function shipped by value (cloudpickle) to a remote worker."""
     import cloudpickle
 
     return execute_point(cloudpickle.loads(blob), point, key)
 
 
-def by_value(fn, module=None):
+def by_value(fn: Callable, module: ModuleType | None = None) -> bytes:
     """The run function as cloudpickle bytes, its study module pickled by value
     (a study script is not importable on a remote cluster's workers)."""
     import inspect
@@ -224,7 +226,7 @@ def _check_workers(workers):
         raise InputError(f"--workers {workers!r}: the number of runs at a time must be 1 or more")
 
 
-def check_executor(executor, scheduler, workers):
+def check_executor(executor: str | cf.Executor | None, scheduler: str | None, workers: int) -> None:
     """InputError for settings no executor can run with, before anything starts."""
     _check_workers(workers)
     if executor is not None and not isinstance(executor, str):
@@ -248,7 +250,8 @@ def _connect(client_class, scheduler, timeout=None):
                          f"({' '.join(str(exc).split()) or type(exc).__name__})") from None
 
 
-def make_executor(executor=None, scheduler=None, workers=1, module=None):
+def make_executor(executor: str | cf.Executor | None = None, scheduler: str | None = None, workers: int = 1,
+                  module: ModuleType | None = None) -> tuple:
     """(executor, n_workers, owned).  ``executor``: None/"dask" (local in-process
     Dask cluster, or ``scheduler``'s), "process", "thread", "serial", or an
     Executor object (not shut down here)."""

@@ -4,6 +4,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+from typing import TextIO
 
 
 def _fmt(sec):
@@ -16,13 +17,17 @@ def _fmt(sec):
 
 
 class Progress:
-    def __init__(self, total, already, stream=None, every=0.5):
+    """The progress line of ``total`` runs, ``already`` of them finished before, on ``stream``
+    (default stderr), redrawn at most every ``every`` seconds."""
+
+    def __init__(self, total: int, already: int, stream: TextIO | None = None, every: float = 0.5):
         self.total, self.already, self.done, self.errors = total, already, 0, 0
         self.t0 = time.perf_counter()
         self.stream = sys.stderr if stream is None else stream
         self.every, self._last = every, 0.0
 
-    def line(self):
+    def line(self) -> str:
+        """The line: a bar, runs done / total, errors, elapsed time and ETA."""
         n = self.already + self.done
         el = time.perf_counter() - self.t0
         left = self.total - n
@@ -34,7 +39,8 @@ class Progress:
                 + (f", {self.errors} errors" if self.errors else "")
                 + f", elapsed {_fmt(el)}, ETA {_fmt(eta) if left else '0s'}")
 
-    def update(self, row=None, force=False):
+    def update(self, row: dict | None = None, force: bool = False) -> None:
+        """Count ``row`` (a finished run) and redraw the line when due (or ``force``)."""
         if row is not None:
             self.done += 1
             self.errors += str(row.get("status", "")).startswith("error")

@@ -9,6 +9,7 @@ import json
 import os
 import sys
 import traceback
+from typing import IO, Any, Callable, Iterable, TextIO
 
 from cre_nlp.errors import InputError
 
@@ -16,12 +17,13 @@ STANDARD = ("key", "status", "wall_seconds", "peak_rss_mb", "worker", "finished"
 REWRITTEN = ("results.csv", "summary.md", "hit_rate_vs_noise.png", "time_vs_dofs.png")  # via write_atomically
 
 
-def run_key(point):
+def run_key(point: dict) -> str:
     """The run's identity: its axis values, as a stable string."""
     return json.dumps({k: plain(v) for k, v in point.items()}, sort_keys=True)
 
 
-def plain(v):
+def plain(v: Any) -> Any:
+    """A value as JSON writes it: a numpy scalar as a Python number, a tuple as a list."""
     if hasattr(v, "item") and not isinstance(v, (list, tuple, dict, str)):
         v = v.item()
     if isinstance(v, tuple):
@@ -29,7 +31,7 @@ def plain(v):
     return v
 
 
-def error_text(exc):
+def error_text(exc: BaseException) -> str:
     """``Type: message (file.py:line)``, the line where the exception was raised, on one line."""
     tb = traceback.extract_tb(exc.__traceback__)
     where = f" ({os.path.basename(tb[-1].filename)}:{tb[-1].lineno})" if tb else ""
@@ -67,7 +69,7 @@ def _row_of(raw):
     return row
 
 
-def read_rows(out_dir, repair=False, stream=None):
+def read_rows(out_dir: str, repair: bool = False, stream: TextIO | None = None) -> list[dict]:
     """The rows of ``OUT/results.jsonl``, in file order.
 
     A last line without its newline that is not JSON is what a study killed
@@ -116,7 +118,8 @@ def _repair_end(path, good, torn, complete, stream=None):
             os.close(fd)
 
 
-def warn(stream, message):
+def warn(stream: TextIO | None, message: str) -> None:
+    """``warning: MESSAGE`` on ``stream`` (default stderr); a closed stream is no error."""
     out = sys.stderr if stream is None else stream
     try:
         out.write(f"warning: {message}\n")
@@ -125,7 +128,7 @@ def warn(stream, message):
         pass
 
 
-def last_per_key(rows):
+def last_per_key(rows: list[dict]) -> list[dict]:
     """One row per run key, the last one written (a key appended twice counts once)."""
     by_key = {}
     for r in rows:
@@ -133,7 +136,7 @@ def last_per_key(rows):
     return list(by_key.values())
 
 
-def append_row(out_dir, row):
+def append_row(out_dir: str, row: dict) -> None:
     """One row as one line, written whole by one write on a file opened O_APPEND, then fsynced:
     an interrupted append can only leave a torn last line, which ``read_rows`` repairs."""
     line = (json.dumps(row, default=str) + "\n").encode("utf-8")
@@ -147,7 +150,7 @@ def append_row(out_dir, row):
         os.close(fd)
 
 
-def write_atomically(path, write, binary=False):
+def write_atomically(path: str, write: Callable[[IO], object], binary: bool = False) -> str:
     """Write ``path`` whole or not at all (``outputs.atomic_write``: a temporary file of a
     unique name in its folder, then ``os.replace``): a reader sees the old file or the new
     one, and two writers never share a temporary file.  ``write(fh)`` writes the content,
@@ -163,7 +166,7 @@ def write_atomically(path, write, binary=False):
     return atomic_write(path, write if binary else text, os.path.basename(path))
 
 
-def write_csv(out_dir, rows, axes=()):
+def write_csv(out_dir: str, rows: list[dict], axes: Iterable[str] = ()) -> str:
     """The tidy table: one row per run, axes first, then metrics, then the runner's columns."""
     rows = last_per_key(rows)
     cols = list(axes)

@@ -47,6 +47,8 @@ import itertools
 import os
 import time
 from dataclasses import dataclass, field
+from types import ModuleType
+from typing import Iterable, TextIO
 
 from cre_nlp.errors import InputError
 from cre_nlp.lab.executors import check_executor, by_value, execute_blob, execute_point, make_executor
@@ -72,14 +74,16 @@ class Study:
     description: str = ""
     options: dict = field(default_factory=dict)
 
-    def points(self):
+    def points(self) -> list[dict]:
+        """The grid's points (axis name -> value) in order, those ``keep`` rejects left out."""
         axes = list(self.grid)
         pts = [dict(zip(axes, vals)) for vals in itertools.product(*(list(self.grid[a]) for a in axes))]
         return [p for p in pts if self.keep is None or self.keep(p)]
 
 
-def execute(study, out_dir, executor=None, scheduler=None, workers=1, max_runs=None, progress=True,
-            retry_errors=False, module=None, summarize=True, stream=None):
+def execute(study: Study, out_dir: str, executor: str | cf.Executor | None = None, scheduler: str | None = None,
+            workers: int = 1, max_runs: int | None = None, progress: bool = True, retry_errors: bool = False,
+            module: ModuleType | None = None, summarize: bool = True, stream: TextIO | None = None) -> list[dict]:
     """Run the study's missing points; returns all rows (old and new), one per run key.
 
     ``max_runs``: stop after this many new runs (the rest stay for a later
@@ -198,7 +202,7 @@ def _run(study, out_dir, todo, rows, prog, executor, scheduler, workers, module)
     return interrupted
 
 
-def restrict(study, where):
+def restrict(study: Study, where: Iterable[str] | None) -> Study:
     """A copy of the study with axes restricted: ``where`` = ["seed=0,1", "case=cantilever"]."""
     import dataclasses
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import os
+from typing import Any
 
 from cre_nlp.errors import InputError
 from cre_nlp.lab.rows import error_text, last_per_key, plain, run_key, write_atomically
@@ -46,7 +47,7 @@ METRICS = [("hit", "hit rate", "mean"), ("hit_fraction", "hit fraction (mean)", 
            ("peak_rss_mb", "peak MB (max)", "max")]
 
 
-def group_table(rows, by, metrics=METRICS):
+def group_table(rows: list[dict], by: list[str], metrics: list[tuple] = METRICS) -> str:
     """Markdown table of the metrics per group of ``by`` axes."""
     groups = {}
     for r in rows:
@@ -93,7 +94,8 @@ def _save_png(plt, fig, path):
     return path
 
 
-def plot_hit_rate(rows, path, x="noise", series="formulation", panel="case", y="hit"):
+def plot_hit_rate(rows: list[dict], path: str, x: str = "noise", series: str = "formulation", panel: str = "case",
+                  y: str = "hit") -> str | None:
     """Hit rate vs noise per formulation (one panel per case).  Returns the path or None."""
     plt = _pyplot()
     rows = [r for r in rows if y in r and x in r]
@@ -123,7 +125,8 @@ def plot_hit_rate(rows, path, x="noise", series="formulation", panel="case", y="
     return _save_png(plt, fig, path)
 
 
-def plot_time_vs_dofs(rows, path, x="dofs", y="wall_seconds", series="formulation", ref="eigsh_seconds"):
+def plot_time_vs_dofs(rows: list[dict], path: str, x: str = "dofs", y: str = "wall_seconds",
+                      series: str = "formulation", ref: str = "eigsh_seconds") -> str | None:
     """Time vs DOF per formulation, log-log, with the eigsh reference line."""
     plt = _pyplot()
     rows = [r for r in rows if x in r and math.isfinite(_num(r.get(y))) and math.isfinite(_num(r.get(x)))
@@ -152,8 +155,8 @@ def plot_time_vs_dofs(rows, path, x="dofs", y="wall_seconds", series="formulatio
     return _save_png(plt, fig, path)
 
 
-def write_summary(study, rows, out_dir):
-    """``summary.md``: what ran, a table per group, the plots, and the study's own part.
+def write_summary(study: Any, rows: list[dict], out_dir: str) -> str:
+    """``summary.md`` of ``study`` (a Study): what ran, a table per group, the plots, and the study's own part.
     Rows are counted once per run key (the last row of a key is the one shown).  If
     the study's own ``summary`` fails, the file is written without that part and an
     InputError names the failure."""

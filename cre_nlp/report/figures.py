@@ -26,6 +26,8 @@ from __future__ import annotations
 
 import math
 import os
+from types import SimpleNamespace
+from typing import Any, Iterable
 
 import numpy as np
 
@@ -65,7 +67,7 @@ def _save(plt, fig, path, crop=False):
         plt.close(fig)
 
 
-def param_zone(item, zones):
+def param_zone(item: dict, zones: dict) -> str | None:
     """The error-map zone (a key of element_errors) of a parameter dict, or None."""
     if "element" not in item and "name" not in item:
         return None
@@ -82,7 +84,7 @@ def _fmt_title(number, stage):
             f"$\\varepsilon^q$ = {stage['global_error']:.4g}")
 
 
-def final_corrections(d):
+def final_corrections(d: dict) -> dict:
     """{element id: [(type, factor), ...]} of the findings (final factors > 1% off)."""
     out = {}
     for f in d.get("findings", []):
@@ -94,7 +96,7 @@ def final_corrections(d):
 # --------------------------------------------------------------------------
 # figure 1: error map per stage
 # --------------------------------------------------------------------------
-def plot_error_map(d, stage_index, path):
+def plot_error_map(d: dict, stage_index: int, path: str) -> dict:
     """Bar chart of eps^q(s) per zone for ``d["stages"][stage_index]``.
 
     Returns the plotted data: ``zones`` (x labels, the keys of
@@ -172,18 +174,16 @@ def plot_error_map(d, stage_index, path):
 OBLIQUE = (0.5, 0.35)
 
 
-def oblique_view(frame):
+def oblique_view(frame: Any) -> SimpleNamespace:
     """A space frame drawn in an oblique view: a stand-in with 2D ``nodes`` (x + 0.5 y,
     z + 0.35 y), its ``elements`` and ``supports``, for ``plot_structure``."""
-    from types import SimpleNamespace
-
     a, b = OBLIQUE
     nodes = {n: (x + a * y, z + b * y) for n, (x, y, z) in frame.nodes.items()}
     return SimpleNamespace(nodes=nodes, elements=frame.elements, supports=frame.supports,
                            axes=(f"x + {a:g} y (m)", f"z + {b:g} y (m)"))
 
 
-def plot_structure(d, frame, path, sensors=()):
+def plot_structure(d: dict, frame: Any, path: str, sensors: Iterable[tuple] = ()) -> dict:
     """The frame drawn (a space frame in ``oblique_view``), elements coloured by their
     stage-1 error share (%).
 
@@ -348,7 +348,7 @@ def _finish_structure(ax, frame, box, title, handles):
 # --------------------------------------------------------------------------
 # figure 3: frequencies
 # --------------------------------------------------------------------------
-def plot_frequencies(d, path):
+def plot_frequencies(d: dict, path: str) -> dict:
     """Measured / initial / updated frequencies (Hz) and the error (%) per mode."""
     plt = _plt()
     fr, er = d["frequencies"], d["frequency_errors_pct"]
@@ -397,7 +397,7 @@ def plot_frequencies(d, path):
 # --------------------------------------------------------------------------
 # figure 4: MAC matrices
 # --------------------------------------------------------------------------
-def plot_mac(d, path):
+def plot_mac(d: dict, path: str) -> dict:
     """MAC heat maps (test modes x FE modes) of the initial and updated models;
     the paired cells are outlined.  Returns the matrices and pairings plotted."""
     plt = _plt()
@@ -436,7 +436,7 @@ def plot_mac(d, path):
 # --------------------------------------------------------------------------
 # everything
 # --------------------------------------------------------------------------
-def report_dict(result):
+def report_dict(result: Any) -> dict:
     """``result.to_dict()`` plus the full MAC matrices (test x FE modes)."""
     d = result.to_dict()
     d["mac_matrix"] = {"initial": np.asarray(result.initial_pairing.mac_matrix, float).tolist(),
@@ -444,7 +444,7 @@ def report_dict(result):
     return d
 
 
-def write_report(result, directory):
+def write_report(result: Any, directory: str | os.PathLike) -> dict:
     """Write ``report.md``, ``report.json`` and the PNG figures into ``directory``.
 
     ``result``: an UpdateResult, or a Diagnosis (then the report opens with
