@@ -91,7 +91,7 @@ def run_case(bays, storeys, noise):
     from cre_nlp.lab.structures import BUILDING_MODES, building, building_joint_effect, building_sensors
     from cre_nlp.pipeline.diagnose import diagnose
     from cre_nlp.hypotheses.frame import extend
-    from cre_nlp.data.testdata import MODERATE_NOISE, simulate_test
+    from cre_nlp.data import MODERATE_NOISE, simulate_test
 
     model = building(bays, storeys)
     effect = building_joint_effect(bays, storeys)

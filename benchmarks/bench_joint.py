@@ -40,7 +40,7 @@ if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
 from cre_nlp.localize.error_map import localize
-from cre_nlp.data.testdata import simulate_test
+from cre_nlp.data import simulate_test
 from formulations.cre_joint import JointNLP
 
 

@@ -38,7 +38,7 @@ from cre_nlp.localize import kkt
 from cre_nlp.model import linalg as sparse_lu
 from cre_nlp.lab.structures import building, building_sensors
 from cre_nlp.localize.error_map import measurement_norm
-from cre_nlp.data.testdata import simulate_test
+from cre_nlp.data import simulate_test
 
 
 def one(bays, storeys, repeat):

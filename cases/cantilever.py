@@ -14,7 +14,7 @@ relative standard deviations; the paper's level is PAPER_NOISE = (0.02, 0.10).
 Run:  cre-nlp run cases/cantilever.py   (or python cases/cantilever.py)
 """
 from cre_nlp import Frame2D, Staged, update
-from cre_nlp.data.testdata import PAPER_NOISE, simulate_test  # noqa: F401  (PAPER_NOISE: for users' edits)
+from cre_nlp.data import PAPER_NOISE, simulate_test  # noqa: F401  (PAPER_NOISE: for users' edits)
 
 NOISE = None
 SEED = 0

@@ -28,7 +28,7 @@ import os
 import pathlib
 
 from cre_nlp import Element, Frame2D, InputError, Staged, update
-from cre_nlp.data.testdata import PAPER_NOISE, simulate_test  # noqa: F401
+from cre_nlp.data import PAPER_NOISE, simulate_test  # noqa: F401
 
 NOISE = None
 SEED = 0

@@ -22,7 +22,7 @@ including the held-out highest mode.
 """
 from cre_nlp.lab.structures import PORTAL, PORTAL_MODES, PORTAL_SENSORS, portal
 from cre_nlp.pipeline.diagnose import diagnose
-from cre_nlp.data.testdata import MODERATE_NOISE, simulate_test
+from cre_nlp.data import MODERATE_NOISE, simulate_test
 
 SEED = 0
 NOISE = MODERATE_NOISE

@@ -10,7 +10,8 @@ from cre_nlp.model.frame2d import Element, Frame2D
 from cre_nlp.io.models import load_model, load_test
 from cre_nlp.model.parametric import ParametricModel
 from cre_nlp.pipeline.update import Staged, update
-from cre_nlp.data.testdata import TestData, simulate_test
+from cre_nlp.data.testdata import TestData
+from cre_nlp.data.simulate import simulate_test
 
 __version__ = "0.1.0"
 __all__ = ["CreError", "Element", "Frame2D", "InputError", "ParametricModel", "SolverError", "Staged", "TestData",

@@ -5,7 +5,7 @@ building of 2 bays x 3 storeys, every member in 2 elements, 12 sensors, 6
 modes) and each noise level, ``--runs`` tests of the *exact* model are
 simulated -- its modes plus noise as a test produces it: frequencies times
 1 + z f_std, shapes plus additive noise of one std per channel and mode (the
-mode's largest component times the shape std; ``testdata.simulate_test``
+mode's largest component times the shape std; ``simulate.simulate_test``
 noise model "channel"), the std stated as generated -- and diagnosed with the
 defaults (level 1 %, all hypothesis kinds).  A run is a *false alarm* when
 the verdict is anything but "adequate".  The table gives the count, the rate
@@ -47,7 +47,7 @@ def _one(structure, noise_name, seed, level, noise_model):
     os.environ.setdefault("CRE_NLP_WORKERS", "1")
     warnings.simplefilter("ignore")
     from cre_nlp.pipeline.diagnose import diagnose
-    from cre_nlp.data.testdata import simulate_test
+    from cre_nlp.data import simulate_test
 
     t0 = time.perf_counter()
     build, sensors, n_modes = structures()[structure]

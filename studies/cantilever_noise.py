@@ -14,7 +14,7 @@ import numpy as np
 
 from cre_nlp import Frame2D
 from cre_nlp.pipeline.update import update
-from cre_nlp.data.testdata import MODERATE_NOISE, PAPER_NOISE, simulate_test
+from cre_nlp.data import MODERATE_NOISE, PAPER_NOISE, simulate_test
 
 MODEL = Frame2D.beam(1.80, 15, 2e11, 1e-4, 8.33e-10, 7800, clamp=0)
 REAL = MODEL.with_factors({(8, "I"): 2.0})

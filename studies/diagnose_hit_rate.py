@@ -42,7 +42,7 @@ def _one(structure, effect_name, seed, noise, noise_model="multiplicative"):
     warnings.simplefilter("ignore")
     from cre_nlp.lab.structures import EFFECTS, STRUCTURES, simulated
     from cre_nlp.pipeline.diagnose import diagnose
-    from cre_nlp.data.testdata import simulate_test
+    from cre_nlp.data import simulate_test
 
     t0 = time.perf_counter()
     if effect_name == "null":
@@ -107,7 +107,7 @@ def table(path):
 
 def main(argv=None):
     from cre_nlp.lab.structures import EFFECTS
-    from cre_nlp.data.testdata import MODERATE_NOISE
+    from cre_nlp.data import MODERATE_NOISE
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=50)
@@ -118,7 +118,7 @@ def main(argv=None):
     ap.add_argument("--effects", nargs="+", default=None, help="effect names to run (default all, and 'null')")
     ap.add_argument("--noise-model", choices=["multiplicative", "channel"], default="multiplicative",
                     help="shape noise: per component (the paper's) or one std per channel (3 %% of the mode's "
-                         "largest component; cre_nlp.data.testdata.simulate_test)")
+                         "largest component; cre_nlp.data.simulate.simulate_test)")
     args = ap.parse_args(argv)
     jobs = []
     structures = [args.structure] if args.structure else ["cantilever", "portal"]

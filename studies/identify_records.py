@@ -152,7 +152,7 @@ def run_one(case, variant, seed, work, fixtures=False, independent=False):
     sensors = c["sensors"]
     n = c["n_modes"]
     if "frf" in c:  # an impact test's FRFs: 1 % damping, complex noise of 2 % of each channel's rms
-        from cre_nlp.identify.frf import simulate_frf
+        from cre_nlp.data import simulate_frf
 
         fr = c["frf"]
         rec = simulate_frf(real, sensors, fr["reference"], np.arange(0.0, fr["f_max"], fr["df"]), damping=0.01,

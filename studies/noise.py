@@ -147,7 +147,7 @@ def metrics(res, truth, test_all, q, real_pm):
 
 def run(case_name, formulation, noise, seed):
     from cre_nlp.pipeline.update import update
-    from cre_nlp.data.testdata import PAPER_NOISE, simulate_test
+    from cre_nlp.data import PAPER_NOISE, simulate_test
 
     model, real, truth, sensors, q, strategy = case(case_name)
     level = (PAPER_NOISE[0] * noise, PAPER_NOISE[1] * noise)

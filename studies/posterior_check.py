@@ -19,7 +19,7 @@ import warnings
 
 from cre_nlp import diagnose
 from cre_nlp.lab.structures import EFFECTS, simulated
-from cre_nlp.data.testdata import MODERATE_NOISE
+from cre_nlp.data import MODERATE_NOISE
 
 CASES = (("cantilever", "stiffness down"), ("cantilever", "stiffness up"), ("portal", "flexible joint"))
 

@@ -82,7 +82,7 @@ def stated_test(real, noise=NOISE):
     """The noise-free modes of ``real`` at the cantilever's sensors, with the std a noisy
     test of it states (``simulate_test`` noise model "channel")."""
     from cre_nlp.lab.structures import STRUCTURES
-    from cre_nlp.data.testdata import TestData, simulate_test
+    from cre_nlp.data import TestData, simulate_test
 
     _, sensors, n_modes = STRUCTURES["cantilever"]
     t = simulate_test(real, list(sensors), n_modes)

@@ -24,7 +24,7 @@ sys.path.insert(0, str(ROOT))
 
 from cre_nlp.cli.app import load_case
 from cre_nlp.pipeline.update import Staged, update
-from cre_nlp.data.testdata import PAPER_NOISE, simulate_test
+from cre_nlp.data import PAPER_NOISE, simulate_test
 
 CASE = load_case(str(ROOT / "cases" / "garteur_truss.py"))
 KEYS = [(6, "I"), (7, "I"), (17, "I"), (18, "I"), (19, "I"), (20, "I"), (21, "I"), (22, "I"),

@@ -6,7 +6,7 @@ import pytest
 
 from cre_nlp.io import models as io
 from cre_nlp.cli.app import main
-from cre_nlp.data.testdata import simulate_test
+from cre_nlp.data.simulate import simulate_test
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 

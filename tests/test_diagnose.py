@@ -26,7 +26,7 @@ from cre_nlp.lab.structures import EFFECTS, STRUCTURES, simulated
 from cre_nlp.cli.app import main
 from cre_nlp.pipeline.diagnose import diagnose
 from cre_nlp.errors import InputError
-from cre_nlp.data.testdata import MODERATE_NOISE, simulate_test
+from cre_nlp.data.simulate import MODERATE_NOISE, simulate_test
 
 IDS = [f"{e.structure}-{e.name.replace(' ', '-')}" for e in EFFECTS]
 

@@ -7,7 +7,7 @@ import pytest
 from cre_nlp import InputError
 from cre_nlp.localize.error_map import localize
 from cre_nlp.pipeline.update import Staged, update
-from cre_nlp.data.testdata import simulate_test
+from cre_nlp.data.simulate import simulate_test
 from formulations import Correction, get, names
 
 ALL = ("cre_joint", "cre_reduced", "cre_eliminated", "eigensensitivity")

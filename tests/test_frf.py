@@ -9,7 +9,8 @@ import pytest
 import scipy.linalg as sla
 
 from cre_nlp import InputError
-from cre_nlp.identify.frf import identify_frf, real_shapes, simulate_frf
+from cre_nlp.data.simulate import simulate_frf
+from cre_nlp.identify.frf import identify_frf, real_shapes
 from cre_nlp.io.records import Records
 from cre_nlp.data.testdata import mac
 

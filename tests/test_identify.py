@@ -335,7 +335,7 @@ def test_frf_records_identified_by_lscf_with_bootstrap_stds(tmp_path):
     """An impact test's FRFs (UFF 58, function type 4): I of element 8 doubled, 2 % noise; the
     modes in 10-160 Hz within 0.5 % and MAC > 0.99, and the diagnosis finds element 8."""
     pytest.importorskip("sdypy.EMA")
-    from cre_nlp.identify.frf import simulate_frf
+    from cre_nlp.data.simulate import simulate_frf
 
     real = cantilever().with_factors({(8, "I"): 2.0})
     rec = simulate_frf(real, SENSORS, (15, "uy"), np.arange(0.0, 200.0, 0.05), noise=0.02, seed=1)
@@ -356,7 +356,7 @@ def test_frf_records_identified_by_lscf_with_bootstrap_stds(tmp_path):
 
 def test_missing_frf_extra_names_its_install(tmp_path, monkeypatch, capsys):
     pytest.importorskip("sdypy.EMA")
-    from cre_nlp.identify.frf import simulate_frf
+    from cre_nlp.data.simulate import simulate_frf
 
     rec = simulate_frf(cantilever(), SENSORS, (15, "uy"), np.arange(0.0, 200.0, 0.05), seed=1)
     path = tmp_path / "frf.uff"

@@ -8,7 +8,8 @@ import pytest
 
 from cre_nlp import Frame2D, InputError
 from cre_nlp.io import models as io
-from cre_nlp.data.testdata import TestData, simulate_test
+from cre_nlp.data.testdata import TestData
+from cre_nlp.data.simulate import simulate_test
 
 
 # --------------------------------------------------------------------------

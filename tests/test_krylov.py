@@ -9,7 +9,7 @@ from cre_nlp.errors import SolverError
 from cre_nlp.model.frame2d import Element, Frame2D
 from cre_nlp.localize.krylov import deflation_space, solve_pairs_pcg
 from cre_nlp.localize.error_map import localize, solve_pairs
-from cre_nlp.data.testdata import simulate_test
+from cre_nlp.data.simulate import simulate_test
 
 R = 0.1
 C = R / (1 - R)

@@ -11,7 +11,7 @@ from cre_nlp.cli import app as cli
 from cre_nlp.io import models as io, outputs
 from cre_nlp.cli.app import main
 from cre_nlp.errors import InputError
-from cre_nlp.data.testdata import simulate_test
+from cre_nlp.data.simulate import simulate_test
 
 
 @pytest.fixture

@@ -21,7 +21,7 @@ from cre_nlp.cli.app import main
 from cre_nlp.errors import InputError
 from cre_nlp.io.models import save_model, save_test
 from cre_nlp.decide.posterior import TAU_LENGTHS, sample
-from cre_nlp.data.testdata import MODERATE_NOISE
+from cre_nlp.data.simulate import MODERATE_NOISE
 
 needs_emcee = pytest.mark.skipif(importlib.util.find_spec("emcee") is None, reason="needs emcee")
 FIELDS = {"unit", "value", "std_fisher", "mean", "std", "median", "q05", "q95", "tau"}

@@ -9,7 +9,7 @@ import pytest
 from scipy import stats
 
 from cre_nlp.lab.structures import CANTILEVER_SENSORS, cantilever
-from cre_nlp.data.testdata import simulate_test
+from cre_nlp.data.simulate import simulate_test
 from cre_nlp.decide.uncertainty import crb
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "studies"))

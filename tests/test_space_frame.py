@@ -10,7 +10,8 @@ from cre_nlp.lab.structures import EFFECTS, STRUCTURES, simulated
 from cre_nlp.cli.app import main
 from cre_nlp.pipeline.diagnose import diagnose
 from cre_nlp.io.models import load_model, save_model, save_test
-from cre_nlp.data.testdata import COVER_RATIO, MODERATE_NOISE, covering_modes, pairing_count, simulate_test
+from cre_nlp.data.testdata import COVER_RATIO, covering_modes, pairing_count
+from cre_nlp.data.simulate import MODERATE_NOISE, simulate_test
 
 SPACE = [e for e in EFFECTS if e.structure == "space frame"]
 

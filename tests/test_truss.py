@@ -11,7 +11,7 @@ import pytest
 
 from cre_nlp.cli.app import load_case
 from cre_nlp.pipeline.update import Staged, update
-from cre_nlp.data.testdata import simulate_test
+from cre_nlp.data.simulate import simulate_test
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared" / "data"
@@ -65,7 +65,7 @@ def test_sparse_selection_finds_the_cantilever_two_effect_case(cantilever, senso
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_sparse_selection_frees_nothing_from_noise_alone(cantilever, sensors, seed):
-    from cre_nlp.data.testdata import MODERATE_NOISE
+    from cre_nlp.data.simulate import MODERATE_NOISE
 
     res = update(cantilever, simulate_test(cantilever, sensors, 5, noise=MODERATE_NOISE, seed=seed),
                  Staged(selection="sparse"))

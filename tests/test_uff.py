@@ -11,7 +11,8 @@ from cre_nlp import InputError
 from cre_nlp.io import models as io
 from cre_nlp.cli.app import main
 from cre_nlp.model.frame2d import Frame2D
-from cre_nlp.data.testdata import mac, simulate_test
+from cre_nlp.data.testdata import mac
+from cre_nlp.data.simulate import simulate_test
 from cre_nlp.io.uff import UFFWarning, load_test_uff, save_test_uff
 
 SENSORS = [(n, "uy") for n in (3, 5, 7, 9, 11, 13, 15)]

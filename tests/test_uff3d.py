@@ -14,7 +14,8 @@ pyuff = pytest.importorskip("pyuff")
 
 from cre_nlp import InputError
 from cre_nlp.model.parametric import ParametricModel
-from cre_nlp.data.testdata import TestData, simulate_test
+from cre_nlp.data.testdata import TestData
+from cre_nlp.data.simulate import simulate_test
 from cre_nlp.io.uff import UFFWarning, load_test_uff, save_test_uff
 
 DOFS = ("ux", "uy", "uz", "rx", "ry", "rz")

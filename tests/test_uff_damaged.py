@@ -15,7 +15,7 @@ pytest.importorskip("pyuff")
 from cre_nlp import InputError
 from cre_nlp.io import models as io
 from cre_nlp.cli.app import main
-from cre_nlp.data.testdata import simulate_test
+from cre_nlp.data.simulate import simulate_test
 from cre_nlp.io.uff import UFFWarning, load_test_uff, save_test_uff
 
 N_MODES = 5

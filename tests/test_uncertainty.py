@@ -16,7 +16,8 @@ from cre_nlp.lab.structures import CANTILEVER_SENSORS, EFFECTS, cantilever, simu
 from cre_nlp.cli.app import main
 from cre_nlp.io.models import save_model, save_test
 from cre_nlp.decide.noise import critical, draws_for, p_value, sequential_p
-from cre_nlp.data.testdata import MODERATE_NOISE, TestData, simulate_test
+from cre_nlp.data.testdata import TestData
+from cre_nlp.data.simulate import MODERATE_NOISE, simulate_test
 from cre_nlp.decide.uncertainty import crb, mode_consistency
 
 

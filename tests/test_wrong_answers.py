@@ -27,7 +27,8 @@ from cre_nlp.cli.app import main
 from cre_nlp.pipeline.diagnose import _no_gain, diagnose
 from cre_nlp.errors import InputError, SolverError
 from cre_nlp.pipeline.update import Staged, update
-from cre_nlp.data.testdata import PAPER_NOISE, PairingWarning, TestData, check_modes, mac, simulate_test
+from cre_nlp.data.testdata import PairingWarning, TestData, check_modes, mac
+from cre_nlp.data.simulate import PAPER_NOISE, simulate_test
 from formulations import Stats, cre_joint, failure_hint
 
 

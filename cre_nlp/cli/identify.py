@@ -3,7 +3,7 @@ to identified modes, written as a test file that ``update`` and ``diagnose`` loa
 
 Time records (ambient or shaker responses) go through covariance-driven SSI
 (``cre_nlp.identify.ssi.identify``, pyOMA2); FRFs (UFF 58, function type 4)
-through LSCF/LSFD (``cre_nlp.identify.ssi.identify_from_frf``, sdypy-EMA)."""
+through LSCF/LSFD (``cre_nlp.identify.frf.identify_from_frf``, sdypy-EMA)."""
 from __future__ import annotations
 
 import math
@@ -52,7 +52,8 @@ def identify_to_test(args, progress=None):
     import numpy as np
 
     from cre_nlp.io import models as io
-    from cre_nlp.identify.ssi import identify, identify_from_frf
+    from cre_nlp.identify.frf import identify_from_frf
+    from cre_nlp.identify.ssi import identify
     from cre_nlp.io.records import check_against_model, read_records, read_sensors, sensors_from_records
 
     records = read_records(args.records, fs=args.fs)

@@ -1,17 +1,25 @@
-"""Simulated ambient vibration records: the exact sampled response of a model to random forces.
+"""Simulated measurements of a "real" structure: its modes, ambient records and FRFs.
 
-Independent white-noise forces act at chosen DOFs, each held constant over a
-time step (zero-order hold).  The response is the modal superposition of the
-lowest modes with classical modal damping: mode i, unit modal mass,
+* ``simulate_test``: the "measured" modes, the model's own with noise
+  (``PAPER_NOISE``: the paper's examples; ``MODERATE_NOISE``), as ``TestData``.
+* ``simulate_ambient``: ambient vibration records, the exact sampled response
+  to random forces, as ``Records`` for the identification
+  (``cre_nlp.identify.ssi``); ``exact_modes`` gives the frequencies and sensor
+  shapes an identification should find.
+* ``simulate_frf``: exact FRFs by modal superposition, with noise, as ``Records``
+  of kind "frf" (``cre_nlp.identify.frf``).
+
+Ambient records.  Independent white-noise forces act at chosen DOFs, each held
+constant over a time step (zero-order hold).  The response is the modal
+superposition of the lowest modes with classical modal damping: mode i, unit
+modal mass,
 
     q_i'' + 2 zeta_i w_i q_i' + w_i^2 q_i = phi_i^T F(t),
 
 is discretised exactly for a held input (matrix exponential of the augmented
 state matrix [[A, B], [0, 0]] dt) and run as a second-order IIR filter.  The
-record starts in the stationary state (the discrete Lyapunov solution), adds
-sensor noise per channel, and is returned as ``Records`` for the
-identification (``cre_nlp.identify.ssi``).  ``exact_modes`` gives the frequencies
-and sensor shapes an identification should find.
+record starts in the stationary state (the discrete Lyapunov solution) and adds
+sensor noise per channel.
 """
 from __future__ import annotations
 
@@ -24,7 +32,10 @@ import scipy.linalg as sla
 from scipy.signal import lfilter, lfiltic
 
 from cre_nlp.errors import InputError
+from cre_nlp.data.testdata import TestData
+from cre_nlp.identify.frf import QUANTITIES as FRF_QUANTITIES
 from cre_nlp.io.records import Records
+from cre_nlp.model.parametric import DENSE_LIMIT, Modes
 
 #: with ``n_modes=None`` the modes kept are those below this fraction of fs (0.9 x Nyquist)
 MODE_BAND = 0.45
@@ -315,3 +326,144 @@ def simulate_ambient(model, sensors, duration, fs, *, damping=0.01, loads=None, 
     locations = tuple((node, dof, 1.0) for node, dof in sensors)
     return Records(data=data, fs=fs, channels=channels, locations=locations, kind="time",
                    source="simulated ambient records")
+
+
+# --------------------------------------------------------------------------
+# Measured modes
+# --------------------------------------------------------------------------
+#: The paper's noise (Ladeveze et al. 1994, "Examples"): 2% on frequencies,
+#: 10% on mode-shape components.  We read it as Gaussian, multiplicative,
+#: standard deviations 0.02 and 0.10, independent per frequency / component.
+PAPER_NOISE = (0.02, 0.10)
+MODERATE_NOISE = (0.005, 0.03)
+
+#: shape noise models of ``simulate_test``
+NOISE_MODELS = ("multiplicative", "channel")
+
+
+def simulate_test(model, sensors, n_modes, noise=(0.0, 0.0), seed=0, p=None, mode_list=None,
+                  noise_model="multiplicative"):
+    """"Measured" modes of a simulated real structure.
+
+    ``model``: a frame (the real structure) or a ``ParametricModel`` (then
+    ``p`` selects the real parameter values).  ``noise`` = (frequency, shape)
+    relative standard deviations, Gaussian; frequencies multiplicative.
+    ``noise_model`` for the shapes: ``"multiplicative"`` (each component
+    times 1 + shape z, as in the paper's examples) or ``"channel"`` (additive,
+    one std per channel and mode: shape x the mode's largest component, as a
+    sensor's noise floor gives; a component near zero is then as noisy as
+    any other).  ``seed`` makes it reproducible.  The stated noise is
+    recorded as ``freq_std`` / ``shape_std``.
+    """
+    pm = model.parametric()
+    idx = pm.sensor_index(sensors, source="simulate_test")
+    n_need = n_modes if mode_list is None else max(mode_list) + 1
+    modes = pm.modes(n_need, p=p)
+    sel = list(range(n_modes)) if mode_list is None else list(mode_list)
+    freq = modes.freq[sel].copy()
+    shapes = modes.phi[np.ix_(idx, sel)].copy()
+    rng = np.random.default_rng(seed)
+    sf, ss = noise
+    freq_std = shape_std = None
+    if sf > 0:
+        freq = freq * (1 + sf * rng.standard_normal(freq.shape))
+        freq_std = sf * np.abs(freq)
+    if noise_model not in NOISE_MODELS:
+        raise InputError(f"simulate_test: noise_model must be one of {', '.join(NOISE_MODELS)}, got {noise_model!r}")
+    if ss > 0 and noise_model == "channel":
+        shape_std = ss * np.abs(shapes).max(axis=0)[None, :] * np.ones_like(shapes)
+        shapes = shapes + shape_std * rng.standard_normal(shapes.shape)
+    elif ss > 0:
+        shapes = shapes * (1 + ss * rng.standard_normal(shapes.shape))
+        shape_std = ss * np.abs(shapes)
+    return TestData(tuple(tuple(s) for s in sensors), freq, shapes, freq_std, shape_std, source="simulated test")
+
+
+# --------------------------------------------------------------------------
+# FRFs
+# --------------------------------------------------------------------------
+#: modes above this multiple of the highest frequency are left out of simulated FRFs
+MODES_ABOVE = 1.5
+
+
+def simulate_frf(model, sensors, reference, freq, *, damping=0.01, quantity="accelerance", noise=0.0, seed=0,
+                 p=None):
+    """Exact FRFs of ``model`` by modal superposition, with optional noise.
+
+    ``model``: a frame or a ``ParametricModel`` (``p`` selects the parameter
+    values).  ``sensors``: the response DOFs, (node, dof) or (node, dof,
+    sign); ``reference``: the excitation DOF, likewise.  ``freq``: (n_freq,)
+    Hz.  Classical modal damping ``damping`` (ratio, every mode) on the
+    unit-modal-mass modes below 1.5 x ``freq.max()``.  ``quantity``:
+    ``"receptance"`` (m/N), ``"mobility"`` (m/s/N) or ``"accelerance"``
+    (m/s^2/N).  ``noise``: additive complex Gaussian noise, std ``noise`` x
+    the channel's rms |FRF| (real and imaginary parts each std/sqrt(2));
+    ``seed`` makes it reproducible.  Returns ``Records`` of kind ``"frf"``.
+    """
+    src = "simulate_frf"
+    pm = model.parametric()
+    locs = [_location(s, f"{src}: sensor {k + 1}") for k, s in enumerate(sensors)]
+    if not locs:
+        raise InputError(f"{src}: no sensors given")
+    ref = _location(reference, f"{src}: reference")
+    idx = pm.sensor_index([(n, d) for n, d, _ in locs], source=src)
+    ref_idx = int(pm.sensor_index([ref[:2]], source=f"{src}: reference")[0])
+    freq = np.asarray(freq, float)
+    if freq.ndim != 1 or freq.size < 2 or not np.all(np.isfinite(freq)) or freq.min() < 0 \
+            or np.any(np.diff(freq) <= 0):
+        raise InputError(f"{src}: freq must be increasing finite frequencies >= 0 Hz (at least 2)")
+    if quantity not in FRF_QUANTITIES:
+        raise InputError(f"{src}: quantity must be one of {', '.join(FRF_QUANTITIES)}, got {quantity!r}")
+    if not (_real(damping) and 0 <= damping < 1):
+        raise InputError(f"{src}: damping must be a ratio in [0, 1), got {damping!r}")
+    if not (_real(noise) and noise >= 0):
+        raise InputError(f"{src}: noise must be a number >= 0, got {noise!r}")
+
+    modes = _modes_below(pm, MODES_ABOVE * freq.max(), p, src)
+    wr = 2 * math.pi * modes.freq
+    w = 2 * math.pi * freq[:, None]
+    phi = modes.phi
+    part = phi[idx, :] * phi[ref_idx, :][None, :]  # (n_channels, n_modes)
+    receptance = (1.0 / (wr**2 - w**2 + 2j * damping * wr * w)) @ part.T  # (n_freq, n_channels)
+    factor = {"receptance": 1.0, "mobility": 1j * w, "accelerance": -(w**2)}[quantity]
+    sign = np.array([s for _, _, s in locs], float) * ref[2]
+    data = receptance * factor * sign[None, :]
+    if noise > 0:
+        rng = np.random.default_rng(seed)
+        rms = np.sqrt(np.mean(np.abs(data) ** 2, axis=0))
+        z = (rng.standard_normal(data.shape) + 1j * rng.standard_normal(data.shape)) / math.sqrt(2)
+        data = data + noise * rms[None, :] * z
+    channels = tuple(f"{n}{d}" if s > 0 else f"{n}-{d}" for n, d, s in locs)
+    return Records(data=data, fs=None, channels=channels, locations=tuple(locs), kind="frf", freq=freq,
+                   references=tuple(ref for _ in locs), source="simulated FRFs")
+
+
+def _location(s, where):
+    """(node, dof, sign) from (node, dof) or (node, dof, sign)."""
+    s = tuple(s) if isinstance(s, (tuple, list)) else (s,)
+    if len(s) == 2:
+        s = (*s, 1)
+    if len(s) != 3 or s[2] not in (1, -1):
+        raise InputError(f"{where}: must be (node, dof) or (node, dof, sign) with sign +1 or -1, got {s!r}")
+    return (s[0], s[1], int(s[2]))
+
+
+def _real(v):
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_)) \
+        and math.isfinite(float(v))
+
+
+def _modes_below(pm, f_top, p, src):
+    """The model's modes below ``f_top`` Hz (all of them, computed in growing batches)."""
+    n_mass = int(np.count_nonzero(abs(pm.M(p)).sum(axis=0)))
+    cap = n_mass if pm.n_dofs <= DENSE_LIMIT else min(n_mass, pm.n_dofs - 2)
+    n = min(cap, 12)
+    while True:
+        modes = pm.modes(n, p=p)
+        if modes.freq[-1] >= f_top or n >= cap:
+            break
+        n = min(cap, 2 * n)
+    keep = modes.freq < f_top
+    if not keep.any():
+        raise InputError(f"{src}: the model has no mode below {f_top:.6g} Hz (1.5 x the highest frequency)")
+    return Modes(lam=modes.lam[keep], phi=modes.phi[:, keep])

@@ -1,9 +1,9 @@
 """Measured modal data: frequencies (Hz) and mode shapes at sensor DOFs.
 
 Shapes are arrays ``(n_sensors, n_modes)`` in any scale and sign.  MAC,
-frequency errors and the pairing of test modes to FE modes live here too, as
-does ``simulate_test`` (the "measured" modes of a simulated real structure,
-with the paper's multiplicative noise).
+frequency errors and the pairing of test modes to FE modes live here too.
+The "measured" modes of a simulated real structure are
+``cre_nlp.data.simulate.simulate_test``.
 
 Before anything is fitted the test is checked against itself (``check_modes``:
 distinct modes, enough sensors to tell them apart) and against the model
@@ -21,12 +21,6 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from cre_nlp.errors import InputError
-
-#: The paper's noise (Ladeveze et al. 1994, "Examples"): 2% on frequencies,
-#: 10% on mode-shape components.  We read it as Gaussian, multiplicative,
-#: standard deviations 0.02 and 0.10, independent per frequency / component.
-PAPER_NOISE = (0.02, 0.10)
-MODERATE_NOISE = (0.005, 0.03)
 
 #: Two test modes apart in frequency (by more than ``ORDER_RATIO``) whose shapes have a MAC
 #: above this at the sensors cannot be told apart: it is 1 - ``pair_modes``' ambiguity gap
@@ -376,44 +370,3 @@ def mismatch(test, f_model, pairing):
                 f"check the sensors' nodes and directions, and that the test is of this structure; {checks}")
     return None
 
-
-#: shape noise models of ``simulate_test``
-NOISE_MODELS = ("multiplicative", "channel")
-
-
-def simulate_test(model, sensors, n_modes, noise=(0.0, 0.0), seed=0, p=None, mode_list=None,
-                  noise_model="multiplicative"):
-    """"Measured" modes of a simulated real structure.
-
-    ``model``: a frame (the real structure) or a ``ParametricModel`` (then
-    ``p`` selects the real parameter values).  ``noise`` = (frequency, shape)
-    relative standard deviations, Gaussian; frequencies multiplicative.
-    ``noise_model`` for the shapes: ``"multiplicative"`` (each component
-    times 1 + shape z, as in the paper's examples) or ``"channel"`` (additive,
-    one std per channel and mode: shape x the mode's largest component, as a
-    sensor's noise floor gives; a component near zero is then as noisy as
-    any other).  ``seed`` makes it reproducible.  The stated noise is
-    recorded as ``freq_std`` / ``shape_std``.
-    """
-    pm = model.parametric()
-    idx = pm.sensor_index(sensors, source="simulate_test")
-    n_need = n_modes if mode_list is None else max(mode_list) + 1
-    modes = pm.modes(n_need, p=p)
-    sel = list(range(n_modes)) if mode_list is None else list(mode_list)
-    freq = modes.freq[sel].copy()
-    shapes = modes.phi[np.ix_(idx, sel)].copy()
-    rng = np.random.default_rng(seed)
-    sf, ss = noise
-    freq_std = shape_std = None
-    if sf > 0:
-        freq = freq * (1 + sf * rng.standard_normal(freq.shape))
-        freq_std = sf * np.abs(freq)
-    if noise_model not in NOISE_MODELS:
-        raise InputError(f"simulate_test: noise_model must be one of {', '.join(NOISE_MODELS)}, got {noise_model!r}")
-    if ss > 0 and noise_model == "channel":
-        shape_std = ss * np.abs(shapes).max(axis=0)[None, :] * np.ones_like(shapes)
-        shapes = shapes + shape_std * rng.standard_normal(shapes.shape)
-    elif ss > 0:
-        shapes = shapes * (1 + ss * rng.standard_normal(shapes.shape))
-        shape_std = ss * np.abs(shapes)
-    return TestData(tuple(tuple(s) for s in sensors), freq, shapes, freq_std, shape_std, source="simulated test")

@@ -5,8 +5,8 @@ frequency domain) at every model order 1 ... ``max_order``, picks the physical
 ones from the stabilization diagram automatically, and fits the residues by
 LSFD (least-squares frequency domain, with lower and upper residual terms),
 both from sdypy-EMA (``pip install sdypy-ema``, an optional dependency: this
-module imports without it).  ``simulate_frf`` gives exact FRFs of a model, with
-noise, for tests and studies.
+module imports without it).  Exact FRFs of a model, with noise, for tests and
+studies are ``cre_nlp.data.simulate.simulate_frf``.
 
 FRFs are ``Records`` of kind ``"frf"``: ``data`` complex (n_freq, n_channels),
 response over force, as receptance (m/N), mobility (m/s/N) or accelerance
@@ -28,13 +28,14 @@ from __future__ import annotations
 import contextlib
 import io
 import math
+import time
 import warnings
+from dataclasses import replace
 
 import numpy as np
 
 from cre_nlp.errors import InputError
-from cre_nlp.model.parametric import DENSE_LIMIT, Modes
-from cre_nlp.io.records import Records
+from cre_nlp.identify.ssi import Identification, scaled_onto
 
 QUANTITIES = ("receptance", "mobility", "accelerance")
 METHOD = "LSCF + LSFD (sdypy-EMA)"
@@ -51,97 +52,11 @@ CLUSTER_GAP = 0.005
 MIN_SHARE = 0.5
 #: damping ratios outside (0, MAX_DAMPING) are not structural modes
 MAX_DAMPING = 0.2
-#: modes above this multiple of the highest frequency are left out of simulated FRFs
-MODES_ABOVE = 1.5
 #: every line of the frequency axis within this share of the spacing of a uniform grid from
 #: 0 Hz (the fit uses the grid: an FRF written with 6 significant digits is off by < 1e-4 Hz)
 GRID_TOL = 0.01
 #: relative tolerance on band ends at the axis' ends
 EDGE_TOL = 1e-6
-
-
-# --------------------------------------------------------------------- simulation
-def simulate_frf(model, sensors, reference, freq, *, damping=0.01, quantity="accelerance", noise=0.0, seed=0,
-                 p=None):
-    """Exact FRFs of ``model`` by modal superposition, with optional noise.
-
-    ``model``: a frame or a ``ParametricModel`` (``p`` selects the parameter
-    values).  ``sensors``: the response DOFs, (node, dof) or (node, dof,
-    sign); ``reference``: the excitation DOF, likewise.  ``freq``: (n_freq,)
-    Hz.  Classical modal damping ``damping`` (ratio, every mode) on the
-    unit-modal-mass modes below 1.5 x ``freq.max()``.  ``quantity``:
-    ``"receptance"`` (m/N), ``"mobility"`` (m/s/N) or ``"accelerance"``
-    (m/s^2/N).  ``noise``: additive complex Gaussian noise, std ``noise`` x
-    the channel's rms |FRF| (real and imaginary parts each std/sqrt(2));
-    ``seed`` makes it reproducible.  Returns ``Records`` of kind ``"frf"``.
-    """
-    src = "simulate_frf"
-    pm = model.parametric()
-    locs = [_location(s, f"{src}: sensor {k + 1}") for k, s in enumerate(sensors)]
-    if not locs:
-        raise InputError(f"{src}: no sensors given")
-    ref = _location(reference, f"{src}: reference")
-    idx = pm.sensor_index([(n, d) for n, d, _ in locs], source=src)
-    ref_idx = int(pm.sensor_index([ref[:2]], source=f"{src}: reference")[0])
-    freq = np.asarray(freq, float)
-    if freq.ndim != 1 or freq.size < 2 or not np.all(np.isfinite(freq)) or freq.min() < 0 \
-            or np.any(np.diff(freq) <= 0):
-        raise InputError(f"{src}: freq must be increasing finite frequencies >= 0 Hz (at least 2)")
-    if quantity not in QUANTITIES:
-        raise InputError(f"{src}: quantity must be one of {', '.join(QUANTITIES)}, got {quantity!r}")
-    if not (_real(damping) and 0 <= damping < 1):
-        raise InputError(f"{src}: damping must be a ratio in [0, 1), got {damping!r}")
-    if not (_real(noise) and noise >= 0):
-        raise InputError(f"{src}: noise must be a number >= 0, got {noise!r}")
-
-    modes = _modes_below(pm, MODES_ABOVE * freq.max(), p, src)
-    wr = 2 * math.pi * modes.freq
-    w = 2 * math.pi * freq[:, None]
-    phi = modes.phi
-    part = phi[idx, :] * phi[ref_idx, :][None, :]  # (n_channels, n_modes)
-    receptance = (1.0 / (wr**2 - w**2 + 2j * damping * wr * w)) @ part.T  # (n_freq, n_channels)
-    factor = {"receptance": 1.0, "mobility": 1j * w, "accelerance": -(w**2)}[quantity]
-    sign = np.array([s for _, _, s in locs], float) * ref[2]
-    data = receptance * factor * sign[None, :]
-    if noise > 0:
-        rng = np.random.default_rng(seed)
-        rms = np.sqrt(np.mean(np.abs(data) ** 2, axis=0))
-        z = (rng.standard_normal(data.shape) + 1j * rng.standard_normal(data.shape)) / math.sqrt(2)
-        data = data + noise * rms[None, :] * z
-    channels = tuple(f"{n}{d}" if s > 0 else f"{n}-{d}" for n, d, s in locs)
-    return Records(data=data, fs=None, channels=channels, locations=tuple(locs), kind="frf", freq=freq,
-                   references=tuple(ref for _ in locs), source="simulated FRFs")
-
-
-def _location(s, where):
-    """(node, dof, sign) from (node, dof) or (node, dof, sign)."""
-    s = tuple(s) if isinstance(s, (tuple, list)) else (s,)
-    if len(s) == 2:
-        s = (*s, 1)
-    if len(s) != 3 or s[2] not in (1, -1):
-        raise InputError(f"{where}: must be (node, dof) or (node, dof, sign) with sign +1 or -1, got {s!r}")
-    return (s[0], s[1], int(s[2]))
-
-
-def _real(v):
-    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_)) \
-        and math.isfinite(float(v))
-
-
-def _modes_below(pm, f_top, p, src):
-    """The model's modes below ``f_top`` Hz (all of them, computed in growing batches)."""
-    n_mass = int(np.count_nonzero(abs(pm.M(p)).sum(axis=0)))
-    cap = n_mass if pm.n_dofs <= DENSE_LIMIT else min(n_mass, pm.n_dofs - 2)
-    n = min(cap, 12)
-    while True:
-        modes = pm.modes(n, p=p)
-        if modes.freq[-1] >= f_top or n >= cap:
-            break
-        n = min(cap, 2 * n)
-    keep = modes.freq < f_top
-    if not keep.any():
-        raise InputError(f"{src}: the model has no mode below {f_top:.6g} Hz (1.5 x the highest frequency)")
-    return Modes(lam=modes.lam[keep], phi=modes.phi[:, keep])
 
 
 # --------------------------------------------------------------------- identification
@@ -390,3 +305,137 @@ def _pick(stab, n_modes, n_orders, f1, f2, src):
         picked.append((cl[best][2], cl[best][3]))
         members.append(len(cl))
     return picked, members
+
+
+# --------------------------------------------------------------------- modes with their stds
+#: parametric-bootstrap draws for the stds of modes identified from FRFs
+FRF_DRAWS = 20
+
+
+def identify_from_frf(records, *, n_modes=None, band=None, max_order=None, draws=FRF_DRAWS, seed=0,
+                      progress=None):
+    """Identify the modes of FRF ``records`` (kind "frf"; signs already
+    applied) with sdypy-EMA (``identify_frf``: LSCF poles, LSFD residues)
+    and state their stds by a parametric bootstrap: the FRFs the fitted modal model gives, plus complex Gaussian noise of each channel's
+    residual rms, identified again ``draws`` times (their scatter and their mean's shift
+    from the estimate, in quadrature), plus in quadrature the largest change of the
+    estimate fitted on other bands (``_band_variants``: the fit's form error).  Returns
+    an ``Identification``."""
+    t0 = time.perf_counter()
+    say = progress or (lambda s: None)
+    src = records.source
+    kw = {"band": band, "max_order": MAX_ORDER if max_order is None else int(max_order)}
+    d = identify_frf(records, n_modes=n_modes, progress=say, **kw)
+    freq, damp, shapes = np.asarray(d["frequency"]), np.asarray(d["damping"]), np.asarray(d["shapes"])
+    m, lines, fitted = len(freq), d["fit_lines"], d["fitted"]
+    resid = records.data[lines] - fitted[lines]
+    s = np.sqrt(np.mean(np.abs(resid) ** 2, axis=0) / 2)  # per channel, real and imaginary parts
+    rng = np.random.default_rng(seed)
+    fs_, xs_, ss_ = [], [], []
+    say(f"{src}: {draws} bootstrap draws for the stds")
+    for _ in range(draws):
+        data = np.array(records.data, complex)
+        noise = s * (rng.standard_normal(fitted.shape) + 1j * rng.standard_normal(fitted.shape))
+        data[:len(fitted)] = fitted + noise
+        got = _matched(lambda data=data: identify_frf(_replace_data(records, data), n_modes=m, **kw), freq, shapes)
+        if got is not None:
+            fs_.append(got[0])
+            xs_.append(got[1])
+            ss_.append(got[2])
+    if len(fs_) < 5:
+        raise InputError(f"{src}: only {len(fs_)} of {draws} bootstrap identifications found the {m} modes; "
+                         f"the stds cannot be stated (narrow the band or lower --n-modes)")
+    # the bootstrap's scatter and its mean shift: LSCF's least squares are biased by the noise
+    # in their regression matrix, and the shift of the draws about the estimate measures that bias
+    def spread(draws, centre):
+        d = np.asarray(draws, float)
+        return np.hypot(d.std(axis=0, ddof=1), d.mean(axis=0) - centre)
+
+    fstd, xstd, sstd = spread(fs_, freq), spread(xs_, damp), spread(ss_, shapes)
+    # the fit's form: the same modes fitted on narrower and wider bands (their largest change)
+    bands = _band_variants(d["settings"]["band"], records.freq)
+    refits = [_matched(lambda b=b: identify_frf(records, n_modes=m, band=b, max_order=kw["max_order"]), freq, shapes)
+              for b in bands]
+    refits = [g for g in refits if g is not None]
+    vf, vx, vs = ([g[i] for g in refits] for i in range(3))
+    if vf:
+        most = (lambda a, c: np.max(np.abs(np.asarray(a, float) - c), axis=0))
+        fstd, xstd, sstd = (np.hypot(fstd, most(vf, freq)), np.hypot(xstd, most(vx, damp)),
+                            np.hypot(sstd, most(vs, shapes)))
+    st = d["stabilization"]
+    n_ord = len(st["orders"])
+    width = max([len(v) for v in st["frequency"]] + [1])
+    F, X, L = (np.full((width, n_ord), np.nan), np.full((width, n_ord), np.nan), np.zeros((width, n_ord), int))
+    for o in range(n_ord):
+        k = len(st["frequency"][o])
+        F[:k, o], X[:k, o] = st["frequency"][o], st["damping"][o]
+        L[:k, o] = np.asarray(st["stable"][o], bool)
+    f1, f2 = d["settings"]["band"]
+    stab = {"orders": list(st["orders"]), "freq": F, "damping": X, "stable": L,
+            "picked": [(int(o), float(f)) for o, f in st["picked"]], "band": (float(f1), float(f2))}
+    settings = {"max_order": d["settings"]["max_order"], "band_hz": [float(f1), float(f2)],
+                "quantity": d["settings"]["quantity"], "frequency_lines": int(d["settings"]["lines"]),
+                "n_modes": n_modes, "bootstrap_draws": int(draws), "seed": int(seed),
+                "orders": [1, int(d["settings"]["max_order"])], "order_step": 1}
+    std_method = {
+        "frequency": f"parametric bootstrap: the fitted modal model's FRFs plus complex noise of each channel's "
+                     f"residual rms, identified again ({len(fs_)} of {draws} draws); the draws' std and their "
+                     f"mean's shift from the estimate (the estimator's bias) added in quadrature",
+        "shape": "the same, per component, each draw's real shape least-squares scaled onto the identified one",
+        "damping": "the same as the frequency",
+        "band": f"added in quadrature to each: the largest change of the estimate fitted on {len(vf)} other bands "
+                f"({', '.join(f'{a:g}-{b:g} Hz' for a, b in bands)}), the fit's form error, which the "
+                f"bootstrap of the noise cannot see",
+        "residual_rms": s.tolist(),
+        "summary": f"parametric bootstrap over {len(fs_)} draws of the FRF residual, and the largest change "
+                   f"over {len(vf)} other analysis bands",
+    }
+    return Identification(freq=freq, damping=damp, shapes=shapes, mpc=np.asarray(d["mpc"]), freq_std=fstd,
+                          damping_std=xstd, shape_std=sstd, channels=tuple(records.channels), stabilization=stab,
+                          settings=settings, std_method=std_method, method=d["method"],
+                          seconds=time.perf_counter() - t0, source=src)
+
+
+def _matched(fit, freq, shapes):
+    """(frequencies, damping, shapes scaled onto ``shapes``) of the modes of another FRF
+    identification ``fit()`` nearest each of ``freq``; None when it fails or two of ``freq``
+    take the same mode."""
+    try:
+        d = fit()
+    except InputError:
+        return None
+    f = np.asarray(d["frequency"])
+    k = [int(np.argmin(abs(f - v))) for v in freq]
+    if len(set(k)) < len(freq):
+        return None
+    phi = np.asarray(d["shapes"])
+    return (f[k], np.asarray(d["damping"])[k],
+            np.array([scaled_onto(phi[:, j], shapes[:, i]) for i, j in enumerate(k)]).T)
+
+
+#: the other analysis bands of an FRF identification's form error: the upper end x 0.9, x 0.95
+#: and x 1.05 (within the records), the lower end x 1.1 (when above 0 Hz)
+FRF_BAND_FACTORS = ((1.0, 0.9), (1.0, 0.95), (1.0, 1.05), (1.1, 1.0))
+
+
+def _band_variants(band, axis):
+    """The bands of ``FRF_BAND_FACTORS`` around ``band`` (Hz) within the frequency ``axis``.
+
+    Measured on the cantilever's FRFs (4 modes in 10-160 Hz, 2 % noise, 4 seeds each exact
+    and with I_8 x 2, 224 shape components): the bootstrap's shape std alone gave errors of
+    3.1-3.7 std rms (35 % beyond 2.58); with the rms change over these bands added, 1.55
+    (4 %); with their largest change, 1.10 (1 of 224).  The largest change does not shrink
+    when bands that change little are added (two more gave the same 1.10; their rms fell)."""
+    lo, hi = float(axis[0]), float(axis[-1])
+    out = []
+    for a, b in FRF_BAND_FACTORS:
+        f1, f2 = band[0] * a, band[1] * b
+        if f1 == band[0] and f2 == band[1]:
+            continue
+        if lo <= f1 < f2 <= hi and (a == 1.0 or band[0] > 0):
+            out.append((f1, f2))
+    return out
+
+
+def _replace_data(records, data):
+    return replace(records, data=data)

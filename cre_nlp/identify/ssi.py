@@ -282,12 +282,12 @@ def _estimate(Fn, Xi, Phi, members):
     phi = Phi[k, o]
     ref = real_shape(phi)
     # the model-order scatter: over the poles it was chosen among
-    shapes = np.array([_scaled(real_shape(Phi[members[jj][1], members[jj][0]]), ref) for jj in middle])
+    shapes = np.array([scaled_onto(real_shape(Phi[members[jj][1], members[jj][0]]), ref) for jj in middle])
     spread = (lambda a: a.std(axis=0, ddof=1) if len(a) > 1 else np.zeros(a.shape[1:]))
     return f[j], xi[j], phi, o, float(spread(f[middle])), float(spread(xi[middle])), spread(shapes)
 
 
-def _scaled(shape, ref):
+def scaled_onto(shape, ref):
     """``shape`` scaled (least squares, sign included) onto ``ref``."""
     return shape * (shape @ ref) / (shape @ shape)
 
@@ -383,7 +383,7 @@ def identify(records, *, n_modes=None, band=None, br=None, ordmax=None, segments
                 continue
             fs_[i].append(Fs[k, o])
             xs_[i].append(Xs[k, o])
-            ss_[i].append(_scaled(real_shape(Ps[k, o]), shapes[:, i]))
+            ss_[i].append(scaled_onto(real_shape(Ps[k, o]), shapes[:, i]))
             seg_f[s, i], seg_s[s, :, i] = fs_[i][-1], ss_[i][-1]
         say(f"identify: segment {s + 1}/{segments}")
     fstd, xstd, sstd, used = np.zeros(m), np.zeros(m), np.zeros((l, m)), []
@@ -424,141 +424,3 @@ def identify(records, *, n_modes=None, band=None, br=None, ordmax=None, segments
                           freq_std=fstd, damping_std=xstd, shape_std=sstd, channels=tuple(records.channels),
                           stabilization=stab, settings=settings, std_method=std_method, seconds=seconds,
                           source=src, segments=(seg_f, seg_s) if segments else None)
-
-
-#: parametric-bootstrap draws for the stds of modes identified from FRFs
-FRF_DRAWS = 20
-
-
-def identify_from_frf(records, *, n_modes=None, band=None, max_order=None, draws=FRF_DRAWS, seed=0,
-                      progress=None):
-    """Identify the modes of FRF ``records`` (kind "frf"; signs already
-    applied) with sdypy-EMA (``cre_nlp.identify.frf.identify_frf``: LSCF poles, LSFD
-    residues) and state their stds by a parametric bootstrap: the FRFs the
-    fitted modal model gives, plus complex Gaussian noise of each channel's
-    residual rms, identified again ``draws`` times (their scatter and their mean's shift
-    from the estimate, in quadrature), plus in quadrature the largest change of the
-    estimate fitted on other bands (``_band_variants``: the fit's form error).  Returns
-    an ``Identification``."""
-    from cre_nlp.identify.frf import MAX_ORDER, identify_frf
-
-    t0 = time.perf_counter()
-    say = progress or (lambda s: None)
-    src = records.source
-    kw = {"band": band, "max_order": MAX_ORDER if max_order is None else int(max_order)}
-    d = identify_frf(records, n_modes=n_modes, progress=say, **kw)
-    freq, damp, shapes = np.asarray(d["frequency"]), np.asarray(d["damping"]), np.asarray(d["shapes"])
-    m, lines, fitted = len(freq), d["fit_lines"], d["fitted"]
-    resid = records.data[lines] - fitted[lines]
-    s = np.sqrt(np.mean(np.abs(resid) ** 2, axis=0) / 2)  # per channel, real and imaginary parts
-    rng = np.random.default_rng(seed)
-    fs_, xs_, ss_ = [], [], []
-    say(f"{src}: {draws} bootstrap draws for the stds")
-    for _ in range(draws):
-        data = np.array(records.data, complex)
-        noise = s * (rng.standard_normal(fitted.shape) + 1j * rng.standard_normal(fitted.shape))
-        data[:len(fitted)] = fitted + noise
-        got = _matched(lambda data=data: identify_frf(_replace_data(records, data), n_modes=m, **kw), freq, shapes)
-        if got is not None:
-            fs_.append(got[0])
-            xs_.append(got[1])
-            ss_.append(got[2])
-    if len(fs_) < 5:
-        raise InputError(f"{src}: only {len(fs_)} of {draws} bootstrap identifications found the {m} modes; "
-                         f"the stds cannot be stated (narrow the band or lower --n-modes)")
-    # the bootstrap's scatter and its mean shift: LSCF's least squares are biased by the noise
-    # in their regression matrix, and the shift of the draws about the estimate measures that bias
-    def spread(draws, centre):
-        d = np.asarray(draws, float)
-        return np.hypot(d.std(axis=0, ddof=1), d.mean(axis=0) - centre)
-
-    fstd, xstd, sstd = spread(fs_, freq), spread(xs_, damp), spread(ss_, shapes)
-    # the fit's form: the same modes fitted on narrower and wider bands (their largest change)
-    bands = _band_variants(d["settings"]["band"], records.freq)
-    refits = [_matched(lambda b=b: identify_frf(records, n_modes=m, band=b, max_order=kw["max_order"]), freq, shapes)
-              for b in bands]
-    refits = [g for g in refits if g is not None]
-    vf, vx, vs = ([g[i] for g in refits] for i in range(3))
-    if vf:
-        most = (lambda a, c: np.max(np.abs(np.asarray(a, float) - c), axis=0))
-        fstd, xstd, sstd = (np.hypot(fstd, most(vf, freq)), np.hypot(xstd, most(vx, damp)),
-                            np.hypot(sstd, most(vs, shapes)))
-    st = d["stabilization"]
-    n_ord = len(st["orders"])
-    width = max([len(v) for v in st["frequency"]] + [1])
-    F, X, L = (np.full((width, n_ord), np.nan), np.full((width, n_ord), np.nan), np.zeros((width, n_ord), int))
-    for o in range(n_ord):
-        k = len(st["frequency"][o])
-        F[:k, o], X[:k, o] = st["frequency"][o], st["damping"][o]
-        L[:k, o] = np.asarray(st["stable"][o], bool)
-    f1, f2 = d["settings"]["band"]
-    stab = {"orders": list(st["orders"]), "freq": F, "damping": X, "stable": L,
-            "picked": [(int(o), float(f)) for o, f in st["picked"]], "band": (float(f1), float(f2))}
-    settings = {"max_order": d["settings"]["max_order"], "band_hz": [float(f1), float(f2)],
-                "quantity": d["settings"]["quantity"], "frequency_lines": int(d["settings"]["lines"]),
-                "n_modes": n_modes, "bootstrap_draws": int(draws), "seed": int(seed),
-                "orders": [1, int(d["settings"]["max_order"])], "order_step": 1}
-    std_method = {
-        "frequency": f"parametric bootstrap: the fitted modal model's FRFs plus complex noise of each channel's "
-                     f"residual rms, identified again ({len(fs_)} of {draws} draws); the draws' std and their "
-                     f"mean's shift from the estimate (the estimator's bias) added in quadrature",
-        "shape": "the same, per component, each draw's real shape least-squares scaled onto the identified one",
-        "damping": "the same as the frequency",
-        "band": f"added in quadrature to each: the largest change of the estimate fitted on {len(vf)} other bands "
-                f"({', '.join(f'{a:g}-{b:g} Hz' for a, b in bands)}), the fit's form error, which the "
-                f"bootstrap of the noise cannot see",
-        "residual_rms": s.tolist(),
-        "summary": f"parametric bootstrap over {len(fs_)} draws of the FRF residual, and the largest change "
-                   f"over {len(vf)} other analysis bands",
-    }
-    return Identification(freq=freq, damping=damp, shapes=shapes, mpc=np.asarray(d["mpc"]), freq_std=fstd,
-                          damping_std=xstd, shape_std=sstd, channels=tuple(records.channels), stabilization=stab,
-                          settings=settings, std_method=std_method, method=d["method"],
-                          seconds=time.perf_counter() - t0, source=src)
-
-
-def _matched(fit, freq, shapes):
-    """(frequencies, damping, shapes scaled onto ``shapes``) of the modes of another FRF
-    identification ``fit()`` nearest each of ``freq``; None when it fails or two of ``freq``
-    take the same mode."""
-    try:
-        d = fit()
-    except InputError:
-        return None
-    f = np.asarray(d["frequency"])
-    k = [int(np.argmin(abs(f - v))) for v in freq]
-    if len(set(k)) < len(freq):
-        return None
-    phi = np.asarray(d["shapes"])
-    return (f[k], np.asarray(d["damping"])[k],
-            np.array([_scaled(phi[:, j], shapes[:, i]) for i, j in enumerate(k)]).T)
-
-
-#: the other analysis bands of an FRF identification's form error: the upper end x 0.9, x 0.95
-#: and x 1.05 (within the records), the lower end x 1.1 (when above 0 Hz)
-FRF_BAND_FACTORS = ((1.0, 0.9), (1.0, 0.95), (1.0, 1.05), (1.1, 1.0))
-
-
-def _band_variants(band, axis):
-    """The bands of ``FRF_BAND_FACTORS`` around ``band`` (Hz) within the frequency ``axis``.
-
-    Measured on the cantilever's FRFs (4 modes in 10-160 Hz, 2 % noise, 4 seeds each exact
-    and with I_8 x 2, 224 shape components): the bootstrap's shape std alone gave errors of
-    3.1-3.7 std rms (35 % beyond 2.58); with the rms change over these bands added, 1.55
-    (4 %); with their largest change, 1.10 (1 of 224).  The largest change does not shrink
-    when bands that change little are added (two more gave the same 1.10; their rms fell)."""
-    lo, hi = float(axis[0]), float(axis[-1])
-    out = []
-    for a, b in FRF_BAND_FACTORS:
-        f1, f2 = band[0] * a, band[1] * b
-        if f1 == band[0] and f2 == band[1]:
-            continue
-        if lo <= f1 < f2 <= hi and (a == 1.0 or band[0] > 0):
-            out.append((f1, f2))
-    return out
-
-
-def _replace_data(records, data):
-    from dataclasses import replace
-
-    return replace(records, data=data)

@@ -253,8 +253,8 @@ EFFECTS = (
 
 
 def simulated(effect, noise=(0.0, 0.0), seed=0, noise_model="multiplicative"):
-    """(nominal model, simulated test) of an effect (``testdata.simulate_test``'s noise models)."""
-    from cre_nlp.data.testdata import simulate_test
+    """(nominal model, simulated test) of an effect (``simulate.simulate_test``'s noise models)."""
+    from cre_nlp.data.simulate import simulate_test
 
     build, sensors, n_modes = STRUCTURES[effect.structure]
     model = build()
