@@ -26,7 +26,8 @@ if TYPE_CHECKING:
 
 _TESTDATA = ("PairingWarning", "TestData", "check_modes", "mac", "pair_modes")
 _SIMULATE = ("MODERATE_NOISE", "PAPER_NOISE", "exact_modes", "simulate_ambient", "simulate_frf", "simulate_test")
-__all__ = sorted(_TESTDATA + _SIMULATE)
+__all__ = ["MODERATE_NOISE", "PAPER_NOISE", "PairingWarning", "TestData", "check_modes", "exact_modes", "mac",
+           "pair_modes", "simulate_ambient", "simulate_frf", "simulate_test"]
 
 
 def __getattr__(name: str):

@@ -26,6 +26,8 @@ from __future__ import annotations
 import math
 import time
 import warnings
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.linalg as sla
@@ -36,6 +38,9 @@ from cre_nlp.data.testdata import TestData
 from cre_nlp.identify.frf import QUANTITIES as FRF_QUANTITIES
 from cre_nlp.io.records import Records
 from cre_nlp.model.parametric import DENSE_LIMIT, Modes
+
+if TYPE_CHECKING:
+    from cre_nlp.model.protocol import Model
 
 #: with ``n_modes=None`` the modes kept are those below this fraction of fs (0.9 x Nyquist)
 MODE_BAND = 0.45
@@ -51,7 +56,7 @@ _SRC = "simulate_ambient"
 # --------------------------------------------------------------------------
 # One mode
 # --------------------------------------------------------------------------
-def modal_discretization(omega, zeta, dt):
+def modal_discretization(omega: float, zeta: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact zero-order-hold discretisation of one mode of unit modal mass.
 
     State x = (q, q'), x' = A x + B f with A = [[0, 1], [-w^2, -2 zeta w]],
@@ -77,7 +82,8 @@ def _output_row(omega, zeta, quantity):
     return np.array([-omega**2, -2.0 * zeta * omega]), 1.0
 
 
-def modal_filter(omega, zeta, dt, quantity="acceleration"):
+def modal_filter(omega: float, zeta: float, dt: float,
+                 quantity: str = "acceleration") -> tuple[np.ndarray, np.ndarray]:
     """(b, a): the IIR filter from a held modal force f[k] (N) to the sampled modal response.
 
     H(z) = C (zI - Ad)^-1 Bd + D = (C adj(zI - Ad) Bd + D det(zI - Ad)) / det(zI - Ad),
@@ -127,7 +133,7 @@ def _per_item(v, n, what, low=0.0, strict=False):
     return a
 
 
-def default_loads(model):
+def default_loads(model: Model) -> list[tuple]:
     """The load DOFs when none are given: every DOF with mass that is not a rotation
     (its name does not start with ``r``: rz, rx, ry, hinge rotations); every DOF
     with mass if that leaves none.  A list of (node, dof)."""
@@ -155,7 +161,7 @@ def _select_modes(pm, n_modes, fs, p):
                          f"{MODE_BAND * fs:.6g} Hz: raise fs")
     if keep == MAX_MODES and modes.freq[-1] < MODE_BAND * fs:
         warnings.warn(f"{_SRC}: kept the lowest {MAX_MODES} modes (up to {modes.freq[-1]:.6g} Hz); more lie below "
-                      f"{MODE_BAND:g} fs = {MODE_BAND * fs:.6g} Hz (give n_modes to keep them)", stacklevel=3)
+                      f"{MODE_BAND:g} fs = {MODE_BAND * fs:.6g} Hz (give n_modes to keep them)", stacklevel=4)
     return type(modes)(lam=modes.lam[:keep], phi=modes.phi[:, :keep])
 
 
@@ -165,7 +171,8 @@ def _unit_modal_mass(pm, phi, p):
     return phi / np.sqrt(m)
 
 
-def exact_modes(model, sensors, n_modes, p=None):
+def exact_modes(model: Model, sensors: Sequence[tuple], n_modes: int,
+                p: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The model's lowest ``n_modes`` modes at the sensors, as simulated.
 
     ``model``: a ``ParametricModel`` or a frame; ``sensors``: (node, dof) list;
@@ -189,8 +196,12 @@ def _factor(cov):
     return v * np.sqrt(np.clip(e, 0.0, None))
 
 
-def simulate_ambient(model, sensors, duration, fs, *, damping=0.01, loads=None, load_std=1.0, n_modes=None,
-                     quantity="acceleration", noise=0.03, seed=0, p=None, oversample=1, progress=None):
+def simulate_ambient(model: Model, sensors: Sequence[tuple], duration: float, fs: float, *,
+                     damping: float | Sequence[float] = 0.01, loads: Sequence[tuple] | None = None,
+                     load_std: float | Sequence[float] = 1.0, n_modes: int | None = None,
+                     quantity: str = "acceleration", noise: float | Sequence[float] = 0.03, seed: int = 0,
+                     p: np.ndarray | None = None, oversample: int = 1,
+                     progress: Callable[[str], None] | None = None) -> Records:
     """Ambient vibration records of a model, exact for held white-noise forces.
 
     ``model``: a ``ParametricModel`` or a frame (``p``: parameter vector, None
@@ -235,6 +246,38 @@ def simulate_ambient(model, sensors, duration, fs, *, damping=0.01, loads=None, 
     (channels ``"3uy"``, locations (node, dof, 1.0)).
     """
     pm = _parametric(model)
+    fs, n_samples = _checked_sampling(duration, fs, oversample, quantity)
+    sensors, idx, loads, lidx, sigma, noise = _checked_channels(pm, sensors, loads, load_std, noise)
+    n_modes = _checked_mode_count(n_modes, damping)
+
+    t0 = time.perf_counter()
+    freq, zeta, phi = _ambient_modes(pm, n_modes, damping, fs, p)
+    nm = freq.size
+    phi_s, phi_l = phi[idx], phi[lidx]
+    dt = 1.0 / (fs * oversample)
+    if progress is not None:
+        progress(f"{_SRC}: {nm} modes ({freq[0]:.4g} to {freq[-1]:.4g} Hz), {len(loads)} loads, {n_samples} samples "
+                 f"x {len(sensors)} channels at {fs:g} Hz" + (f" (x{oversample} fine steps)" if oversample > 1 else ""))
+
+    # modal force covariance per held step (N^2): G = Phi_L^T diag(std^2 oversample) Phi_L
+    G = phi_l.T @ (phi_l * (sigma**2 * oversample)[:, None])
+    Ad, Bd, filters, outputs = _modal_system(2 * math.pi * freq, zeta, dt, quantity)
+    rng = np.random.default_rng(seed)
+    zi = _stationary_start(Ad, Bd, G, filters, outputs, rng)
+    data = _sampled_response(rng, _factor(G), filters, zi, phi_s, n_samples, oversample)
+    if np.any(noise > 0):
+        rms = np.sqrt(np.mean(data**2, axis=0))
+        data = data + rng.standard_normal(data.shape) * (noise * rms)
+    if progress is not None:
+        progress(f"{_SRC}: done in {time.perf_counter() - t0:.2f} s")
+    channels = tuple(f"{node}{dof}" for node, dof in sensors)
+    locations = tuple((node, dof, 1.0) for node, dof in sensors)
+    return Records(data=data, fs=fs, channels=channels, locations=locations, kind="time",
+                   source="simulated ambient records")
+
+
+def _checked_sampling(duration, fs, oversample, quantity):
+    """(fs Hz, number of samples), the record's sampling and quantity checked."""
     duration = _positive_number(duration, "duration (s)")
     fs = _positive_number(fs, "fs (Hz)")
     if isinstance(oversample, bool) or not isinstance(oversample, (int, np.integer)) or oversample < 1:
@@ -244,6 +287,12 @@ def simulate_ambient(model, sensors, duration, fs, *, damping=0.01, loads=None, 
     n_samples = round(duration * fs)
     if n_samples < 2:
         raise InputError(f"{_SRC}: duration x fs gives {n_samples} sample(s); at least 2 are needed")
+    return fs, n_samples
+
+
+def _checked_channels(pm, sensors, loads, load_std, noise):
+    """(sensors, their DOF indices, loads, their DOF indices, load stds (n_loads,), noise
+    fractions (n_sensors,)), checked; ``loads`` None: ``default_loads``."""
     sensors = [tuple(s) for s in sensors]
     idx = pm.sensor_index(sensors, source=_SRC)
     loads = default_loads(pm) if loads is None else [tuple(ld) for ld in loads]
@@ -254,13 +303,22 @@ def simulate_ambient(model, sensors, duration, fs, *, damping=0.01, loads=None, 
     if not np.any(sigma > 0):
         raise InputError(f"{_SRC}: every load_std is zero: nothing excites the structure")
     noise = _per_item(noise, len(sensors), "noise (fraction of the channel rms)")
+    return sensors, idx, loads, lidx, sigma, noise
+
+
+def _checked_mode_count(n_modes, damping):
+    """``n_modes`` checked; None with one damping ratio per mode: as many modes."""
     if n_modes is None and np.ndim(damping):
         n_modes = len(np.ravel(damping))
     if n_modes is not None and (isinstance(n_modes, bool) or not isinstance(n_modes, (int, np.integer))
                                 or n_modes < 1):
         raise InputError(f"{_SRC}: n_modes must be a positive integer or None, got {n_modes!r}")
+    return n_modes
 
-    t0 = time.perf_counter()
+
+def _ambient_modes(pm, n_modes, damping, fs, p):
+    """(freq (m,) Hz, damping ratios (m,), shapes (n_dofs, m) at unit modal mass) of the
+    simulated modes (``_select_modes``); a warning when modes given by ``n_modes`` alias."""
     modes = _select_modes(pm, n_modes, fs, p)
     nm = modes.lam.size
     zeta = _per_item(damping, nm, "damping ratio", strict=True)
@@ -269,21 +327,14 @@ def simulate_ambient(model, sensors, duration, fs, *, damping=0.01, loads=None, 
     freq = modes.freq
     if n_modes is not None and freq[-1] >= fs / 2:
         warnings.warn(f"{_SRC}: {int(np.sum(freq >= fs / 2))} of the {nm} modes lie above fs/2 = {fs / 2:.6g} Hz "
-                      f"(up to {freq[-1]:.6g} Hz) and alias in the record", stacklevel=2)
-    omega = 2 * math.pi * freq
-    phi = _unit_modal_mass(pm, modes.phi, p)
-    phi_s, phi_l = phi[idx], phi[lidx]
+                      f"(up to {freq[-1]:.6g} Hz) and alias in the record", stacklevel=3)
+    return freq, zeta, _unit_modal_mass(pm, modes.phi, p)
 
-    dt = 1.0 / (fs * oversample)
-    n_fine = (n_samples - 1) * oversample + 1
-    if progress is not None:
-        progress(f"{_SRC}: {nm} modes ({freq[0]:.4g} to {freq[-1]:.4g} Hz), {len(loads)} loads, {n_samples} samples "
-                 f"x {len(sensors)} channels at {fs:g} Hz" + (f" (x{oversample} fine steps)" if oversample > 1 else ""))
 
-    # modal force covariance per held step (N^2): G = Phi_L^T diag(std^2 oversample) Phi_L
-    G = phi_l.T @ (phi_l * (sigma**2 * oversample)[:, None])
-    Lf = _factor(G)
-    # modes: discrete state matrices, filters, outputs
+def _modal_system(omega, zeta, dt, quantity):
+    """The modes' discrete state matrices, block diagonal (Ad (2m, 2m), Bd (2m, m)), and
+    per mode its filter (b, a) and output row C (``modal_filter``)."""
+    nm = omega.size
     Ad = np.zeros((2 * nm, 2 * nm))
     Bd = np.zeros((2 * nm, nm))
     filters, outputs = [], []
@@ -294,18 +345,30 @@ def simulate_ambient(model, sensors, duration, fs, *, damping=0.01, loads=None, 
         C_i, D_i = _output_row(omega[i], zeta[i], quantity)
         filters.append(_filter(A_i, B_i, C_i, D_i))
         outputs.append(C_i)
-    # stationary joint state covariance, and the initial state drawn from it
+    return Ad, Bd, filters, outputs
+
+
+def _stationary_start(Ad, Bd, G, filters, outputs, rng):
+    """The filters' initial conditions for a state x0 drawn (from ``rng``) from the stationary
+    covariance P = Ad P Ad^T + Bd G Bd^T of the held modal forces' covariance ``G``."""
     P = sla.solve_discrete_lyapunov(Ad, Bd @ G @ Bd.T)
-    rng = np.random.default_rng(seed)
-    x0 = _factor(P) @ rng.standard_normal(2 * nm)
+    x0 = _factor(P) @ rng.standard_normal(Ad.shape[0])
     zi = []
     for i, (b, a) in enumerate(filters):
         # free response C Ad^k x0 continued backwards (it obeys the filter's recursion for every k)
         A_inv = np.linalg.inv(Ad[2 * i:2 * i + 2, 2 * i:2 * i + 2])
         x_m1 = A_inv @ x0[2 * i:2 * i + 2]
         zi.append(lfiltic(b, a, [outputs[i] @ x_m1, outputs[i] @ (A_inv @ x_m1)]))
+    return zi
 
-    data = np.empty((n_samples, len(sensors)))
+
+def _sampled_response(rng, Lf, filters, zi, phi_s, n_samples, oversample):
+    """(n_samples, n_sensors): the modes' response at the sensors to held modal forces
+    ``Lf`` z (z standard normal, from ``rng``), every ``oversample``-th fine step; the forces
+    are drawn and filtered ``BLOCK`` fine steps at a time, the filter states ``zi`` carried over."""
+    nm = len(filters)
+    n_fine = (n_samples - 1) * oversample + 1
+    data = np.empty((n_samples, phi_s.shape[0]))
     for start in range(0, n_fine, BLOCK):
         nb = min(BLOCK, n_fine - start)
         f = rng.standard_normal((nb, nm)) @ Lf.T
@@ -316,16 +379,7 @@ def simulate_ambient(model, sensors, duration, fs, *, damping=0.01, loads=None, 
             r[:, i] = y[first::oversample]
         k0 = (start + first) // oversample
         data[k0:k0 + r.shape[0]] = r @ phi_s.T
-
-    if np.any(noise > 0):
-        rms = np.sqrt(np.mean(data**2, axis=0))
-        data = data + rng.standard_normal(data.shape) * (noise * rms)
-    if progress is not None:
-        progress(f"{_SRC}: done in {time.perf_counter() - t0:.2f} s")
-    channels = tuple(f"{node}{dof}" for node, dof in sensors)
-    locations = tuple((node, dof, 1.0) for node, dof in sensors)
-    return Records(data=data, fs=fs, channels=channels, locations=locations, kind="time",
-                   source="simulated ambient records")
+    return data
 
 
 # --------------------------------------------------------------------------
@@ -341,8 +395,9 @@ MODERATE_NOISE = (0.005, 0.03)
 NOISE_MODELS = ("multiplicative", "channel")
 
 
-def simulate_test(model, sensors, n_modes, noise=(0.0, 0.0), seed=0, p=None, mode_list=None,
-                  noise_model="multiplicative"):
+def simulate_test(model: Model, sensors: Sequence[tuple], n_modes: int, noise: tuple[float, float] = (0.0, 0.0),
+                  seed: int = 0, p: np.ndarray | None = None, mode_list: Sequence[int] | None = None,
+                  noise_model: str = "multiplicative") -> TestData:
     """"Measured" modes of a simulated real structure.
 
     ``model``: a frame (the real structure) or a ``ParametricModel`` (then
@@ -353,7 +408,8 @@ def simulate_test(model, sensors, n_modes, noise=(0.0, 0.0), seed=0, p=None, mod
     one std per channel and mode: shape x the mode's largest component, as a
     sensor's noise floor gives; a component near zero is then as noisy as
     any other).  ``seed`` makes it reproducible.  The stated noise is
-    recorded as ``freq_std`` / ``shape_std``.
+    recorded as ``freq_std`` / ``shape_std``.  ``mode_list``: the model's
+    modes to give (0-based, in that order) instead of the lowest ``n_modes``.
     """
     pm = model.parametric()
     idx = pm.sensor_index(sensors, source="simulate_test")
@@ -386,8 +442,9 @@ def simulate_test(model, sensors, n_modes, noise=(0.0, 0.0), seed=0, p=None, mod
 MODES_ABOVE = 1.5
 
 
-def simulate_frf(model, sensors, reference, freq, *, damping=0.01, quantity="accelerance", noise=0.0, seed=0,
-                 p=None):
+def simulate_frf(model: Model, sensors: Sequence[tuple], reference: tuple, freq: np.ndarray, *,
+                 damping: float = 0.01, quantity: str = "accelerance", noise: float = 0.0, seed: int = 0,
+                 p: np.ndarray | None = None) -> Records:
     """Exact FRFs of ``model`` by modal superposition, with optional noise.
 
     ``model``: a frame or a ``ParametricModel`` (``p`` selects the parameter

@@ -25,7 +25,7 @@ if TYPE_CHECKING:
 
 _SSI = ("Identification", "identify")
 _FRF = ("identify_frf", "identify_from_frf")
-__all__ = sorted(_SSI + _FRF)
+__all__ = ["Identification", "identify", "identify_frf", "identify_from_frf"]
 
 
 def __getattr__(name: str):
