@@ -36,7 +36,9 @@ import io as _io
 import logging
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.fft as sfft
@@ -45,6 +47,9 @@ import scipy.signal as ssig
 from cre_nlp.errors import InputError
 from cre_nlp.io.models import segments_to_list
 from cre_nlp.data.testdata import MIN_SEGMENTS
+
+if TYPE_CHECKING:
+    from cre_nlp.io.records import Records
 
 #: defaults of the pole picking; see ``identify``
 PICKING = {"err_fn": 0.01, "err_xi": 0.05, "err_phi": 0.02,  # stability between orders (pyOMA2 SC_apply)
@@ -292,8 +297,9 @@ def scaled_onto(shape, ref):
     return shape * (shape @ ref) / (shape @ shape)
 
 
-def identify(records, *, n_modes=None, band=None, br=None, ordmax=None, segments=SEGMENTS, picking=None,
-             progress=None):
+def identify(records: Records, *, n_modes: int | None = None, band: tuple[float, float] | None = None,
+             br: int | None = None, ordmax: int | None = None, segments: int = SEGMENTS, picking: dict | None = None,
+             progress: Callable[[str], None] | None = None) -> Identification:
     """Identify the modes of time ``records`` (``cre_nlp.io.records.Records``;
     every channel used, signs already applied) by covariance-driven SSI.
 
@@ -301,7 +307,8 @@ def identify(records, *, n_modes=None, band=None, br=None, ordmax=None, segments
     how many (the best-defined clusters; default all found); ``br``: block rows
     (default ``default_block_rows``); ``ordmax``: the highest model order
     (default max(40, 4 n_modes + 20), at most br l); ``segments``: record parts
-    for the uncertainties; ``picking``: overrides of ``PICKING``.
+    for the uncertainties; ``picking``: overrides of ``PICKING``.  Returns an
+    ``Identification``; ``progress``: optional callable taking a line of text.
     """
     t0 = time.perf_counter()
     say = progress or (lambda s: None)
@@ -313,23 +320,10 @@ def identify(records, *, n_modes=None, band=None, br=None, ordmax=None, segments
     fs = float(records.fs)
     y = np.asarray(records.data, float)
     n, l = y.shape
-    nyq = 0.5 * fs
-    if band is None:
-        band = (0.0, 0.9 * nyq)
-    band = (float(band[0]), float(band[1]))
-    if not (0 <= band[0] < band[1]):
-        raise InputError(f"{src}: the band must be two frequencies F1 < F2 in Hz, got {band[0]:g} {band[1]:g}")
-    if band[1] > nyq:
-        raise InputError(f"{src}: the band's upper end {band[1]:g} Hz is above the Nyquist frequency "
-                         f"{nyq:g} Hz of the records (sampled at {fs:g} Hz)")
+    band = _checked_band(band, fs, src)
     if n_modes is not None and (not isinstance(n_modes, (int, np.integer)) or n_modes < 1):
         raise InputError(f"{src}: the number of modes must be a positive integer, got {n_modes!r}")
-    if br is None:
-        br = default_block_rows(y, fs, band)
-    if ordmax is None:
-        ordmax = max(40, 4 * (n_modes or 5) + 20)
-    ordmax = int(min(ordmax, br * l))
-    ordmax -= ordmax % 2
+    br, ordmax = _hankel_size(y, fs, band, br, ordmax, n_modes)
     step = 2
     seg_len = n // segments if segments else 0
     if segments and seg_len < 20 * br:
@@ -341,24 +335,9 @@ def identify(records, *, n_modes=None, band=None, br=None, ordmax=None, segments
     orders = np.arange(0, ordmax + 1, step)
     with _quiet():
         Lab = gen.SC_apply(Fn, Xi, Phi, 0, ordmax, step, pick["err_fn"], pick["err_xi"], pick["err_phi"])
-    clusters = _clusters(Fn, Xi, Phi, Lab, band, pick)
-    n_orders = len(orders) - 1
-    good = []
-    for members in clusters:
-        share = len(members) / n_orders
-        mp = np.median([mpc(Phi[k, o]) for o, k in members])
-        if share >= pick["min_share"] and mp >= pick["mpc_min"]:
-            good.append((share, mp, members))
-    if not good:
-        raise InputError(f"{src}: no stable mode between {band[0]:g} and {band[1]:g} Hz "
-                         f"(orders 2..{ordmax}, {br} block rows)")
-    if n_modes is not None:
-        if len(good) < n_modes:
-            raise InputError(f"{src}: asked for {n_modes} modes, found {len(good)} stable ones between "
-                             f"{band[0]:g} and {band[1]:g} Hz")
-        good = sorted(good, key=lambda g: (-g[0], -g[1]))[:n_modes]
-    good.sort(key=lambda g: np.median([Fn[k, o] for o, k in g[2]]))
-    est = [_estimate(Fn, Xi, Phi, g[2]) for g in good]
+    good = _physical_clusters(Fn, Xi, Phi, Lab, band, pick, len(orders) - 1, n_modes, src,
+                              f"orders 2..{ordmax}, {br} block rows")
+    est = [_estimate(Fn, Xi, Phi, members) for members in good]
     m = len(est)
     freq = np.array([e[0] for e in est])
     damp = np.array([e[1] for e in est])
@@ -366,47 +345,124 @@ def identify(records, *, n_modes=None, band=None, br=None, ordmax=None, segments
     shapes = np.array([real_shape(cplx[:, i]) for i in range(m)]).T
     say(f"identify: {m} modes at " + ", ".join(f"{f:.4g}" for f in freq) + " Hz; "
         f"{segments} segments for the uncertainties")
-    # ---- scatter over record segments, each at its mode's order
-    fs_, xs_, ss_ = [[] for _ in range(m)], [[] for _ in range(m)], [[] for _ in range(m)]
-    top = max(e[3] for e in est) * step
-    seg_f, seg_s = np.full((segments or 0, m), np.nan), np.full((segments or 0, l, m), np.nan)
-    for s in range(segments or 0):
-        Fs, Xs, Ps = _poles(y[s * seg_len:(s + 1) * seg_len], fs, br, top, step, pick["xi_max"])
-        for i, e in enumerate(est):
-            o = e[3]
-            ok = np.isfinite(Fs[:, o])
-            if not ok.any():
-                continue
-            cand = np.nonzero(ok)[0]
-            k = cand[np.argmin(abs(Fs[cand, o] - freq[i]))]
-            if abs(Fs[k, o] - freq[i]) > 0.05 * freq[i] or mac(Ps[k, o], cplx[:, i]) < 0.9:
-                continue
-            fs_[i].append(Fs[k, o])
-            xs_[i].append(Xs[k, o])
-            ss_[i].append(scaled_onto(real_shape(Ps[k, o]), shapes[:, i]))
-            seg_f[s, i], seg_s[s, :, i] = fs_[i][-1], ss_[i][-1]
-        say(f"identify: segment {s + 1}/{segments}")
-    fstd, xstd, sstd, used = np.zeros(m), np.zeros(m), np.zeros((l, m)), []
-    for i, e in enumerate(est):
-        k = len(fs_[i])
-        used.append(k)
-        if k >= 3:
-            fseg = np.std(fs_[i], ddof=1) / math.sqrt(segments)
-            xseg = np.std(xs_[i], ddof=1) / math.sqrt(segments)
-            sseg = np.std(np.array(ss_[i]), axis=0, ddof=1) / math.sqrt(segments)
-        else:  # too few segments found the mode: their spread is unknown; say so
-            fseg, xseg, sseg = 0.01 * freq[i], 0.5 * damp[i], np.full(l, 0.05)
-        fstd[i] = math.hypot(fseg, e[4])
-        xstd[i] = math.hypot(xseg, e[5])
-        sstd[:, i] = np.hypot(sseg, e[6])
+    found, seg_f, seg_s = _segment_modes(y, fs, br, step, pick["xi_max"], est, cplx, shapes, segments, say)
+    fstd, xstd, sstd, used = _segment_stds(est, found, freq, damp, segments, l)
     seconds = time.perf_counter() - t0
     stab = {"orders": orders.tolist(), "freq": Fn, "damping": Xi, "stable": Lab,
             "picked": [(int(orders[e[3]]), float(e[0])) for e in est], "band": band}
     settings = {"block_rows": int(br), "orders": [2, int(ordmax)], "order_step": step, "band_hz": list(band),
                 "fs_hz": fs, "n_samples": int(n), "segments": int(segments), "n_modes": n_modes,
                 "picking": pick}
+    return Identification(freq=freq, damping=damp, shapes=shapes, mpc=np.array([mpc(cplx[:, i]) for i in range(m)]),
+                          freq_std=fstd, damping_std=xstd, shape_std=sstd, channels=tuple(records.channels),
+                          stabilization=stab, settings=settings, std_method=_segment_std_method(segments, used),
+                          seconds=seconds, source=src, segments=(seg_f, seg_s) if segments else None)
+
+
+def _checked_band(band, fs, src):
+    """(f1, f2) Hz: the band sought, checked against the Nyquist frequency; None: 0 .. 0.9 x Nyquist."""
+    nyq = 0.5 * fs
+    if band is None:
+        band = (0.0, 0.9 * nyq)
+    band = (float(band[0]), float(band[1]))
+    if not (0 <= band[0] < band[1]):
+        raise InputError(f"{src}: the band must be two frequencies F1 < F2 in Hz, got {band[0]:g} {band[1]:g}")
+    if band[1] > nyq:
+        raise InputError(f"{src}: the band's upper end {band[1]:g} Hz is above the Nyquist frequency "
+                         f"{nyq:g} Hz of the records (sampled at {fs:g} Hz)")
+    return band
+
+
+def _hankel_size(y, fs, band, br, ordmax, n_modes):
+    """(block rows, highest model order): as given, or their defaults; the order even, at most br l."""
+    if br is None:
+        br = default_block_rows(y, fs, band)
+    if ordmax is None:
+        ordmax = max(40, 4 * (n_modes or 5) + 20)
+    ordmax = int(min(ordmax, br * y.shape[1]))
+    ordmax -= ordmax % 2
+    return br, ordmax
+
+
+def _physical_clusters(Fn, Xi, Phi, Lab, band, pick, n_orders, n_modes, src, how):
+    """The members of the clusters taken for modes, in frequency order: present over at least
+    ``min_share`` of the ``n_orders`` orders with a median MPC of at least ``mpc_min``; with ``n_modes``,
+    that many of them, the most often present (then the most nearly real).  ``how``: the
+    orders and block rows, for the error when none is."""
+    good = []
+    for members in _clusters(Fn, Xi, Phi, Lab, band, pick):
+        share = len(members) / n_orders
+        mp = np.median([mpc(Phi[k, o]) for o, k in members])
+        if share >= pick["min_share"] and mp >= pick["mpc_min"]:
+            good.append((share, mp, members))
+    if not good:
+        raise InputError(f"{src}: no stable mode between {band[0]:g} and {band[1]:g} Hz ({how})")
+    if n_modes is not None:
+        if len(good) < n_modes:
+            raise InputError(f"{src}: asked for {n_modes} modes, found {len(good)} stable ones between "
+                             f"{band[0]:g} and {band[1]:g} Hz")
+        good = sorted(good, key=lambda g: (-g[0], -g[1]))[:n_modes]
+    good.sort(key=lambda g: np.median([Fn[k, o] for o, k in g[2]]))
+    return [g[2] for g in good]
+
+
+def _segment_modes(y, fs, br, step, xi_max, est, cplx, shapes, segments, say):
+    """The modes ``est`` identified again on each of ``segments`` consecutive parts of ``y``, each
+    at the order it was found at: ([(frequencies, damping ratios, shapes scaled onto ``shapes``)
+    per mode, over the parts that found it], and per part (freq (S, m), shapes (S, l, m)), NaN
+    where a part missed a mode).  A part finds a mode at its pole nearest in frequency, within
+    5 % and at a MAC of at least 0.9 to the complex shape ``cplx``."""
+    m, l = len(est), y.shape[1]
+    seg_len = y.shape[0] // segments if segments else 0
+    found = [([], [], []) for _ in range(m)]
+    top = max(e[3] for e in est) * step
+    seg_f, seg_s = np.full((segments or 0, m), np.nan), np.full((segments or 0, l, m), np.nan)
+    for s in range(segments or 0):
+        Fs, Xs, Ps = _poles(y[s * seg_len:(s + 1) * seg_len], fs, br, top, step, xi_max)
+        for i, e in enumerate(est):
+            o = e[3]
+            ok = np.isfinite(Fs[:, o])
+            if not ok.any():
+                continue
+            cand = np.nonzero(ok)[0]
+            k = cand[np.argmin(abs(Fs[cand, o] - e[0]))]
+            if abs(Fs[k, o] - e[0]) > 0.05 * e[0] or mac(Ps[k, o], cplx[:, i]) < 0.9:
+                continue
+            f_i, x_i, s_i = found[i]
+            f_i.append(Fs[k, o])
+            x_i.append(Xs[k, o])
+            s_i.append(scaled_onto(real_shape(Ps[k, o]), shapes[:, i]))
+            seg_f[s, i], seg_s[s, :, i] = f_i[-1], s_i[-1]
+        say(f"identify: segment {s + 1}/{segments}")
+    return found, seg_f, seg_s
+
+
+def _segment_stds(est, found, freq, damp, segments, l):
+    """(freq std, damping std, shape std (l, m), parts that found each mode): each mode's
+    scatter over the parts (``_segment_modes``) / sqrt(segments), in quadrature with its
+    scatter over the model orders; default stds when fewer than 3 parts found it."""
+    m = len(est)
+    fstd, xstd, sstd, used = np.zeros(m), np.zeros(m), np.zeros((l, m)), []
+    for i, e in enumerate(est):
+        f_i, x_i, s_i = found[i]
+        k = len(f_i)
+        used.append(k)
+        if k >= 3:
+            fseg = np.std(f_i, ddof=1) / math.sqrt(segments)
+            xseg = np.std(x_i, ddof=1) / math.sqrt(segments)
+            sseg = np.std(np.array(s_i), axis=0, ddof=1) / math.sqrt(segments)
+        else:  # too few segments found the mode: their spread is unknown; say so
+            fseg, xseg, sseg = 0.01 * freq[i], 0.5 * damp[i], np.full(l, 0.05)
+        fstd[i] = math.hypot(fseg, e[4])
+        xstd[i] = math.hypot(xseg, e[5])
+        sstd[:, i] = np.hypot(sseg, e[6])
+    return fstd, xstd, sstd, used
+
+
+def _segment_std_method(segments, used):
+    """How the stds of ``identify`` were obtained (``Identification.std_method``)."""
     fewer = [i + 1 for i, k in enumerate(used) if k < 3]
-    std_method = {
+    return {
         "frequency": "scatter of the mode identified on each of the record's segments / sqrt(segments), "
                      "added in quadrature to its scatter over the model orders of the poles it was chosen "
                      "among (the middle half of its cluster's frequencies)",
@@ -420,7 +476,3 @@ def identify(records, *, n_modes=None, band=None, br=None, ordmax=None, segments
                    + (f"; modes {fewer} found in < 3 segments: default stds (1 % freq, 0.05 shape)"
                       if fewer else ""),
     }
-    return Identification(freq=freq, damping=damp, shapes=shapes, mpc=np.array([mpc(cplx[:, i]) for i in range(m)]),
-                          freq_std=fstd, damping_std=xstd, shape_std=sstd, channels=tuple(records.channels),
-                          stabilization=stab, settings=settings, std_method=std_method, seconds=seconds,
-                          source=src, segments=(seg_f, seg_s) if segments else None)
