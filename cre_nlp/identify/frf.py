@@ -30,12 +30,17 @@ import io
 import math
 import time
 import warnings
+from collections.abc import Callable
 from dataclasses import replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from cre_nlp.errors import InputError
 from cre_nlp.identify.ssi import Identification, scaled_onto
+
+if TYPE_CHECKING:
+    from cre_nlp.io.records import Records
 
 QUANTITIES = ("receptance", "mobility", "accelerance")
 METHOD = "LSCF + LSFD (sdypy-EMA)"
@@ -60,7 +65,9 @@ EDGE_TOL = 1e-6
 
 
 # --------------------------------------------------------------------- identification
-def identify_frf(records, *, n_modes=None, band=None, max_order=MAX_ORDER, quantity=None, progress=None):
+def identify_frf(records: Records, *, n_modes: int | None = None, band: tuple[float, float] | None = None,
+                 max_order: int = MAX_ORDER, quantity: str | None = None,
+                 progress: Callable[[str], None] | None = None) -> dict:
     """Modes identified from FRFs: LSCF poles, automatic picking, LSFD residues.
 
     ``records``: ``Records`` of kind ``"frf"``.  ``n_modes``: how many modes
@@ -93,33 +100,11 @@ def identify_frf(records, *, n_modes=None, band=None, max_order=MAX_ORDER, quant
     except ImportError:
         raise InputError(f"{src}: identification from FRFs needs sdypy-EMA: pip install sdypy-ema") from None
 
-    quantity = quantity if quantity is not None else (getattr(records, "quantity", None) or "accelerance")
-    if quantity not in QUANTITIES:
-        raise InputError(f"{src}: quantity must be one of {', '.join(QUANTITIES)}, got {quantity!r}")
-    if n_modes is not None and (isinstance(n_modes, (bool, np.bool_)) or not isinstance(n_modes, (int, np.integer))
-                                or n_modes < 1):
-        raise InputError(f"{src}: the number of modes must be a positive integer, got {n_modes!r}")
-    if isinstance(max_order, (bool, np.bool_)) or not isinstance(max_order, (int, np.integer)) or max_order < 2:
-        raise InputError(f"{src}: max_order must be an integer >= 2, got {max_order!r}")
-    max_order = int(max_order)
+    quantity, max_order = _checked_options(records, quantity, n_modes, max_order, src)
     freq, data = _checked_frf(records, src)
     _check_common_dof(records, src)
     f1, f2 = _band(band, freq, src)
-
-    # the axis from 0 Hz (LSCF's z-domain model), cut at f2
-    df = (freq[-1] - freq[0]) / (len(freq) - 1)
-    n0 = round(float(freq[0]) / df)
-    n_top = int(np.searchsorted(freq, f2 * (1 + EDGE_TOL), side="right"))
-    full_f = df * np.arange(n0 + n_top)
-    full = np.zeros((n0 + n_top, data.shape[1]), complex)
-    full[n0:] = data[:n_top]
-    lower = max(f1, df)  # the lower residual term is infinite at 0 Hz
-    n_lines = int(np.count_nonzero((full_f >= lower) & (full_f <= f2)))
-    if n0 + n_top - 1 < 4 * max_order + 2:
-        raise InputError(f"{src}: {n0 + n_top} frequency lines up to {f2:.6g} Hz are too few for max_order "
-                         f"{max_order} (at least {4 * max_order + 3}): lower max_order or widen the band")
-    if n_lines < 8:
-        raise InputError(f"{src}: only {n_lines} frequency lines between {f1:.6g} and {f2:.6g} Hz")
+    full_f, full, n0, n_top, lower, n_lines = _axis_from_zero(freq, data, f1, f2, max_order, src)
 
     say(f"{src}: LSCF poles of {data.shape[1]} FRFs, orders 1-{max_order}, {f1:.6g}-{f2:.6g} Hz")
     with _quiet():
@@ -139,14 +124,6 @@ def identify_frf(records, *, n_modes=None, band=None, max_order=MAX_ORDER, quant
     shapes, mpc = real_shapes(A)
     frequency = np.array([stab["frequency"][k][i] for k, i in picked])
     damping = np.array([stab["damping"][k][i] for k, i in picked])
-    stabilization = {
-        "orders": np.arange(1, max_order + 1),
-        "frequency": stab["frequency"],
-        "damping": stab["damping"],
-        "stable": stab["stable"],
-        "picked": [(k + 1, float(stab["frequency"][k][i])) for k, i in picked],
-        "members": np.array(members, dtype=int),
-    }
     settings = {"band": (f1, f2), "n_modes": n_modes, "max_order": max_order, "quantity": quantity,
                 "freq_tol": FREQ_TOL, "damp_tol": DAMP_TOL, "cluster_gap": CLUSTER_GAP, "min_share": MIN_SHARE,
                 "max_damping": MAX_DAMPING, "lines": n_lines, "channels": int(data.shape[1])}
@@ -154,11 +131,57 @@ def identify_frf(records, *, n_modes=None, band=None, max_order=MAX_ORDER, quant
     m = len(fitted)  # sdypy's reconstruction may stop one line short of the axis it was given
     fit_lines = np.nonzero((freq[:m] >= lower) & (freq[:m] <= f2))[0]
     return {"frequency": frequency, "damping": damping, "shapes": shapes, "mpc": mpc,
-            "stabilization": stabilization, "settings": settings, "method": METHOD,
-            "fitted": fitted, "fit_lines": fit_lines}
+            "stabilization": _picked_diagram(stab, picked, members, max_order), "settings": settings,
+            "method": METHOD, "fitted": fitted, "fit_lines": fit_lines}
 
 
-def real_shapes(psi):
+def _checked_options(records, quantity, n_modes, max_order, src):
+    """(quantity, max_order) of ``identify_frf``, checked; ``quantity`` None: the records'
+    own, else accelerance."""
+    quantity = quantity if quantity is not None else (getattr(records, "quantity", None) or "accelerance")
+    if quantity not in QUANTITIES:
+        raise InputError(f"{src}: quantity must be one of {', '.join(QUANTITIES)}, got {quantity!r}")
+    if n_modes is not None and (isinstance(n_modes, (bool, np.bool_)) or not isinstance(n_modes, (int, np.integer))
+                                or n_modes < 1):
+        raise InputError(f"{src}: the number of modes must be a positive integer, got {n_modes!r}")
+    if isinstance(max_order, (bool, np.bool_)) or not isinstance(max_order, (int, np.integer)) or max_order < 2:
+        raise InputError(f"{src}: max_order must be an integer >= 2, got {max_order!r}")
+    return quantity, int(max_order)
+
+
+def _axis_from_zero(freq, data, f1, f2, max_order, src):
+    """The FRFs on the axis from 0 Hz (LSCF's z-domain model), cut at f2: (that axis, the FRFs
+    on it (zero below the records' first line), the records' first line on it, the records'
+    lines up to f2, the fit's lower end (Hz, above 0), the lines in the fitted range)."""
+    df = (freq[-1] - freq[0]) / (len(freq) - 1)
+    n0 = round(float(freq[0]) / df)
+    n_top = int(np.searchsorted(freq, f2 * (1 + EDGE_TOL), side="right"))
+    full_f = df * np.arange(n0 + n_top)
+    full = np.zeros((n0 + n_top, data.shape[1]), complex)
+    full[n0:] = data[:n_top]
+    lower = max(f1, df)  # the lower residual term is infinite at 0 Hz
+    n_lines = int(np.count_nonzero((full_f >= lower) & (full_f <= f2)))
+    if n0 + n_top - 1 < 4 * max_order + 2:
+        raise InputError(f"{src}: {n0 + n_top} frequency lines up to {f2:.6g} Hz are too few for max_order "
+                         f"{max_order} (at least {4 * max_order + 3}): lower max_order or widen the band")
+    if n_lines < 8:
+        raise InputError(f"{src}: only {n_lines} frequency lines between {f1:.6g} and {f2:.6g} Hz")
+    return full_f, full, n0, n_top, lower, n_lines
+
+
+def _picked_diagram(stab, picked, members, max_order):
+    """The stabilization diagram of ``identify_frf``'s result, with the poles picked."""
+    return {
+        "orders": np.arange(1, max_order + 1),
+        "frequency": stab["frequency"],
+        "damping": stab["damping"],
+        "stable": stab["stable"],
+        "picked": [(k + 1, float(stab["frequency"][k][i])) for k, i in picked],
+        "members": np.array(members, dtype=int),
+    }
+
+
+def real_shapes(psi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Real mode shapes and MPC of complex shapes ``psi`` (n_channels, n).
 
     Each column is rotated by the phase that maximises the norm of its real
@@ -312,27 +335,67 @@ def _pick(stab, n_modes, n_orders, f1, f2, src):
 FRF_DRAWS = 20
 
 
-def identify_from_frf(records, *, n_modes=None, band=None, max_order=None, draws=FRF_DRAWS, seed=0,
-                      progress=None):
-    """Identify the modes of FRF ``records`` (kind "frf"; signs already
-    applied) with sdypy-EMA (``identify_frf``: LSCF poles, LSFD residues)
-    and state their stds by a parametric bootstrap: the FRFs the fitted modal model gives, plus complex Gaussian noise of each channel's
-    residual rms, identified again ``draws`` times (their scatter and their mean's shift
-    from the estimate, in quadrature), plus in quadrature the largest change of the
-    estimate fitted on other bands (``_band_variants``: the fit's form error).  Returns
-    an ``Identification``."""
+def identify_from_frf(records: Records, *, n_modes: int | None = None, band: tuple[float, float] | None = None,
+                      max_order: int | None = None, draws: int = FRF_DRAWS, seed: int = 0,
+                      progress: Callable[[str], None] | None = None) -> Identification:
+    """Identify the modes of FRF ``records`` (kind "frf"; signs already applied)
+    with sdypy-EMA (``identify_frf``: LSCF poles, LSFD residues) and state their stds.
+
+    The stds come from a parametric bootstrap: the FRFs the fitted modal model
+    gives, plus complex Gaussian noise of each channel's residual rms, identified
+    again ``draws`` times (their scatter and their mean's shift from the estimate,
+    in quadrature, ``_bootstrap``), plus in quadrature the largest change of the
+    estimate fitted on other bands (``_band_variants``: the fit's form error).
+    ``seed`` seeds the draws; ``progress``: optional callable taking a line of
+    text.  Returns an ``Identification``."""
     t0 = time.perf_counter()
     say = progress or (lambda s: None)
     src = records.source
     kw = {"band": band, "max_order": MAX_ORDER if max_order is None else int(max_order)}
     d = identify_frf(records, n_modes=n_modes, progress=say, **kw)
     freq, damp, shapes = np.asarray(d["frequency"]), np.asarray(d["damping"]), np.asarray(d["shapes"])
+    found, s = _bootstrap(records, d, kw, draws, seed, say)
+    # the bootstrap's scatter and its mean shift: LSCF's least squares are biased by the noise
+    # in their regression matrix, and the shift of the draws about the estimate measures that bias
+    def spread(draws, centre):
+        d = np.asarray(draws, float)
+        return np.hypot(d.std(axis=0, ddof=1), d.mean(axis=0) - centre)
+
+    fstd, xstd, sstd = spread(found[0], freq), spread(found[1], damp), spread(found[2], shapes)
+    # the fit's form: the same modes fitted on narrower and wider bands (their largest change)
+    bands = _band_variants(d["settings"]["band"], records.freq)
+    refits = [_matched(lambda b=b: identify_frf(records, n_modes=len(freq), band=b, max_order=kw["max_order"]),
+                       freq, shapes) for b in bands]
+    refits = [g for g in refits if g is not None]
+    vf, vx, vs = ([g[i] for g in refits] for i in range(3))
+    if vf:
+        most = (lambda a, c: np.max(np.abs(np.asarray(a, float) - c), axis=0))
+        fstd, xstd, sstd = (np.hypot(fstd, most(vf, freq)), np.hypot(xstd, most(vx, damp)),
+                            np.hypot(sstd, most(vs, shapes)))
+    f1, f2 = d["settings"]["band"]
+    settings = {"max_order": d["settings"]["max_order"], "band_hz": [float(f1), float(f2)],
+                "quantity": d["settings"]["quantity"], "frequency_lines": int(d["settings"]["lines"]),
+                "n_modes": n_modes, "bootstrap_draws": int(draws), "seed": int(seed),
+                "orders": [1, int(d["settings"]["max_order"])], "order_step": 1}
+    return Identification(freq=freq, damping=damp, shapes=shapes, mpc=np.asarray(d["mpc"]), freq_std=fstd,
+                          damping_std=xstd, shape_std=sstd, channels=tuple(records.channels),
+                          stabilization=_diagram_arrays(d["stabilization"], (f1, f2)), settings=settings,
+                          std_method=_bootstrap_std_method(len(found[0]), draws, len(vf), bands, s),
+                          method=d["method"], seconds=time.perf_counter() - t0, source=src)
+
+
+def _bootstrap(records, d, kw, draws, seed, say):
+    """The modes of the FRF identification ``d`` identified again on ``draws`` copies of its
+    fitted FRFs plus complex Gaussian noise of each channel's residual rms: ((frequencies,
+    damping ratios, shapes) of the draws that found every mode (``_matched``), the residual
+    rms per channel).  ``InputError`` when fewer than 5 draws found them."""
+    freq, shapes = np.asarray(d["frequency"]), np.asarray(d["shapes"])
     m, lines, fitted = len(freq), d["fit_lines"], d["fitted"]
     resid = records.data[lines] - fitted[lines]
     s = np.sqrt(np.mean(np.abs(resid) ** 2, axis=0) / 2)  # per channel, real and imaginary parts
     rng = np.random.default_rng(seed)
     fs_, xs_, ss_ = [], [], []
-    say(f"{src}: {draws} bootstrap draws for the stds")
+    say(f"{records.source}: {draws} bootstrap draws for the stds")
     for _ in range(draws):
         data = np.array(records.data, complex)
         noise = s * (rng.standard_normal(fitted.shape) + 1j * rng.standard_normal(fitted.shape))
@@ -343,26 +406,14 @@ def identify_from_frf(records, *, n_modes=None, band=None, max_order=None, draws
             xs_.append(got[1])
             ss_.append(got[2])
     if len(fs_) < 5:
-        raise InputError(f"{src}: only {len(fs_)} of {draws} bootstrap identifications found the {m} modes; "
-                         f"the stds cannot be stated (narrow the band or lower --n-modes)")
-    # the bootstrap's scatter and its mean shift: LSCF's least squares are biased by the noise
-    # in their regression matrix, and the shift of the draws about the estimate measures that bias
-    def spread(draws, centre):
-        d = np.asarray(draws, float)
-        return np.hypot(d.std(axis=0, ddof=1), d.mean(axis=0) - centre)
+        raise InputError(f"{records.source}: only {len(fs_)} of {draws} bootstrap identifications found the {m} "
+                         f"modes; the stds cannot be stated (narrow the band or lower --n-modes)")
+    return (fs_, xs_, ss_), s
 
-    fstd, xstd, sstd = spread(fs_, freq), spread(xs_, damp), spread(ss_, shapes)
-    # the fit's form: the same modes fitted on narrower and wider bands (their largest change)
-    bands = _band_variants(d["settings"]["band"], records.freq)
-    refits = [_matched(lambda b=b: identify_frf(records, n_modes=m, band=b, max_order=kw["max_order"]), freq, shapes)
-              for b in bands]
-    refits = [g for g in refits if g is not None]
-    vf, vx, vs = ([g[i] for g in refits] for i in range(3))
-    if vf:
-        most = (lambda a, c: np.max(np.abs(np.asarray(a, float) - c), axis=0))
-        fstd, xstd, sstd = (np.hypot(fstd, most(vf, freq)), np.hypot(xstd, most(vx, damp)),
-                            np.hypot(sstd, most(vs, shapes)))
-    st = d["stabilization"]
+
+def _diagram_arrays(st, band):
+    """``identify_frf``'s stabilization diagram (lists per order) as the arrays of
+    ``Identification.stabilization`` (pole, order), NaN (or not stable) where no pole."""
     n_ord = len(st["orders"])
     width = max([len(v) for v in st["frequency"]] + [1])
     F, X, L = (np.full((width, n_ord), np.nan), np.full((width, n_ord), np.nan), np.zeros((width, n_ord), int))
@@ -370,30 +421,25 @@ def identify_from_frf(records, *, n_modes=None, band=None, max_order=None, draws
         k = len(st["frequency"][o])
         F[:k, o], X[:k, o] = st["frequency"][o], st["damping"][o]
         L[:k, o] = np.asarray(st["stable"][o], bool)
-    f1, f2 = d["settings"]["band"]
-    stab = {"orders": list(st["orders"]), "freq": F, "damping": X, "stable": L,
-            "picked": [(int(o), float(f)) for o, f in st["picked"]], "band": (float(f1), float(f2))}
-    settings = {"max_order": d["settings"]["max_order"], "band_hz": [float(f1), float(f2)],
-                "quantity": d["settings"]["quantity"], "frequency_lines": int(d["settings"]["lines"]),
-                "n_modes": n_modes, "bootstrap_draws": int(draws), "seed": int(seed),
-                "orders": [1, int(d["settings"]["max_order"])], "order_step": 1}
-    std_method = {
+    return {"orders": list(st["orders"]), "freq": F, "damping": X, "stable": L,
+            "picked": [(int(o), float(f)) for o, f in st["picked"]], "band": (float(band[0]), float(band[1]))}
+
+
+def _bootstrap_std_method(n_found, draws, n_bands, bands, s):
+    """How the stds of ``identify_from_frf`` were obtained (``Identification.std_method``)."""
+    return {
         "frequency": f"parametric bootstrap: the fitted modal model's FRFs plus complex noise of each channel's "
-                     f"residual rms, identified again ({len(fs_)} of {draws} draws); the draws' std and their "
+                     f"residual rms, identified again ({n_found} of {draws} draws); the draws' std and their "
                      f"mean's shift from the estimate (the estimator's bias) added in quadrature",
         "shape": "the same, per component, each draw's real shape least-squares scaled onto the identified one",
         "damping": "the same as the frequency",
-        "band": f"added in quadrature to each: the largest change of the estimate fitted on {len(vf)} other bands "
+        "band": f"added in quadrature to each: the largest change of the estimate fitted on {n_bands} other bands "
                 f"({', '.join(f'{a:g}-{b:g} Hz' for a, b in bands)}), the fit's form error, which the "
                 f"bootstrap of the noise cannot see",
         "residual_rms": s.tolist(),
-        "summary": f"parametric bootstrap over {len(fs_)} draws of the FRF residual, and the largest change "
-                   f"over {len(vf)} other analysis bands",
+        "summary": f"parametric bootstrap over {n_found} draws of the FRF residual, and the largest change "
+                   f"over {n_bands} other analysis bands",
     }
-    return Identification(freq=freq, damping=damp, shapes=shapes, mpc=np.asarray(d["mpc"]), freq_std=fstd,
-                          damping_std=xstd, shape_std=sstd, channels=tuple(records.channels), stabilization=stab,
-                          settings=settings, std_method=std_method, method=d["method"],
-                          seconds=time.perf_counter() - t0, source=src)
 
 
 def _matched(fit, freq, shapes):

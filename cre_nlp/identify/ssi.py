@@ -36,7 +36,7 @@ import io as _io
 import logging
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -85,7 +85,7 @@ def _quiet():
         log.setLevel(level)
 
 
-def hankel(y, br):
+def hankel(y: np.ndarray, br: int) -> np.ndarray:
     """The (br l) x (br l) block Hankel matrix of output correlations of ``y``
     (n_samples, l): block (i, j) = R(i + j + 1), R(k) = E[y(t + k) y(t)^T],
     estimated with the n - k products available at lag k (FFT)."""
@@ -105,7 +105,7 @@ def hankel(y, br):
     return H
 
 
-def real_shape(phi):
+def real_shape(phi: np.ndarray) -> np.ndarray:
     """The closest real vector to a complex shape (rotated by the phase that
     maximises the norm of its real part), scaled to a largest component of +1."""
     phi = np.asarray(phi, complex)
@@ -115,7 +115,7 @@ def real_shape(phi):
     return r / r[k]
 
 
-def mpc(phi):
+def mpc(phi: np.ndarray) -> float:
     """Modal phase collinearity of a complex shape (1 = a real mode)."""
     re, im = np.real(phi), np.imag(phi)
     sxx, syy, sxy = re @ re, im @ im, re @ im
@@ -124,7 +124,7 @@ def mpc(phi):
     return float(((sxx - syy) ** 2 + 4 * sxy ** 2) / (sxx + syy) ** 2)
 
 
-def mac(a, b):
+def mac(a: np.ndarray, b: np.ndarray) -> float:
     """Modal assurance criterion of two (real or complex) shapes."""
     a, b = np.asarray(a), np.asarray(b)
     return float(abs(np.vdot(a, b)) ** 2 / (np.vdot(a, a).real * np.vdot(b, b).real))
@@ -166,10 +166,12 @@ class Identification:
     segments: tuple | None = None  # (freq (S, m), shapes (S, l, m)) on each record part, NaN: missed
 
     @property
-    def n_modes(self):
+    def n_modes(self) -> int:
+        """How many modes were identified."""
         return len(self.freq)
 
-    def summary(self):
+    def summary(self) -> str:
+        """A table of the modes with their stds, and how the stds were obtained."""
         lines = [(f"{self.method}: {self.n_modes} modes from {self.source} "
                   f"({len(self.channels)} channels, {self.seconds:.1f} s)"),
                  "  mode   freq [Hz]    std [Hz]  damping [%]   MPC   shape std (median, max)"]
@@ -180,7 +182,7 @@ class Identification:
         lines.append(f"  std: {self.std_method['summary']}")
         return "\n".join(lines)
 
-    def test_dict(self, sensors, rows=None):
+    def test_dict(self, sensors: Sequence[tuple], rows: Sequence[int] | None = None) -> dict:
         """The JSON structure of a test file (``cre_nlp.io.models.load_test``) for the
         ``sensors`` [(node, dof), ...] the channels ``rows`` (default all) measure."""
         rows = range(len(self.channels)) if rows is None else list(rows)
@@ -199,7 +201,8 @@ class Identification:
             out["segments"] = segments_to_list(self.segments[0], self.segments[1][:, rows, :])
         return out
 
-    def to_dict(self):
+    def to_dict(self) -> dict:
+        """The identification as plain JSON values (shapes one list per mode)."""
         return {"method": self.method, "source": self.source, "channels": list(self.channels),
                 "frequency": self.freq.tolist(), "frequency_std": self.freq_std.tolist(),
                 "damping": self.damping.tolist(), "damping_std": self.damping_std.tolist(),
@@ -221,7 +224,7 @@ def _first_peak(y, fs, band):
     return float(f[peaks[0]]) if len(peaks) else None
 
 
-def default_block_rows(y, fs, band):
+def default_block_rows(y: np.ndarray, fs: float, band: tuple[float, float]) -> int:
     """Block rows: the Hankel's lags span about half a period of the lowest mode
     (the lowest clear spectral peak in the band), at least 10 and at most 100."""
     f_lo = _first_peak(y, fs, band)
@@ -292,7 +295,7 @@ def _estimate(Fn, Xi, Phi, members):
     return f[j], xi[j], phi, o, float(spread(f[middle])), float(spread(xi[middle])), spread(shapes)
 
 
-def scaled_onto(shape, ref):
+def scaled_onto(shape: np.ndarray, ref: np.ndarray) -> np.ndarray:
     """``shape`` scaled (least squares, sign included) onto ``ref``."""
     return shape * (shape @ ref) / (shape @ shape)
 
