@@ -64,7 +64,7 @@ sys.path.insert(0, str(ROOT))
 
 from cre_nlp import Frame2D
 from cre_nlp.cli import app as cli
-from cre_nlp.data.simulate import exact_modes, simulate_ambient
+from cre_nlp.data import exact_modes, simulate_ambient
 from cre_nlp.lab.structures import PORTAL, PORTAL_MODES, PORTAL_SENSORS, portal
 from cre_nlp.identify.ssi import mac
 from cre_nlp.io.models import save_model

@@ -12,8 +12,10 @@
     (ambient records, and ``exact_modes``, what their identification should
     find) and ``simulate_frf`` (FRFs).
 
-The names are loaded when first asked for: the test data are read by most of
-the package, and need not bring the simulations with them.
+The names are loaded when first asked for, from the module that defines them:
+the test data are read by most of the package, and a face importing its modules
+would make each of those importers import the simulations (and, through them,
+the identification) as well, imports that the modules themselves do not make.
 """
 from __future__ import annotations
 

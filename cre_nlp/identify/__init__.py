@@ -12,8 +12,8 @@
     sdypy-EMA), the stds by a parametric bootstrap and refits on other bands;
     ``identify_frf``, the fit alone.
 
-The names are loaded when first asked for, so that importing one module of
-this folder does not import the others.
+The names are loaded when first asked for, from the module that defines them,
+so that importing one module of this folder imports only what that module needs.
 """
 from __future__ import annotations
 

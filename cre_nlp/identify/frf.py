@@ -5,8 +5,11 @@ frequency domain) at every model order 1 ... ``max_order``, picks the physical
 ones from the stabilization diagram automatically, and fits the residues by
 LSFD (least-squares frequency domain, with lower and upper residual terms),
 both from sdypy-EMA (``pip install sdypy-ema``, an optional dependency: this
-module imports without it).  Exact FRFs of a model, with noise, for tests and
-studies are ``cre_nlp.data.simulate.simulate_frf``.
+module imports without it).  ``identify_from_frf`` adds the modes' stds (a
+parametric bootstrap of the fit's residual and refits on other bands) and
+returns an ``Identification``, as ``cre_nlp.identify.ssi.identify`` does for
+time records.  Exact FRFs of a model, with noise, for tests and studies are
+``cre_nlp.data.simulate.simulate_frf``.
 
 FRFs are ``Records`` of kind ``"frf"``: ``data`` complex (n_freq, n_channels),
 response over force, as receptance (m/N), mobility (m/s/N) or accelerance
