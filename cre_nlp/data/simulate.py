@@ -1,30 +1,46 @@
-"""Simulated ambient vibration records: the exact sampled response of a model to random forces.
+"""Simulated measurements of a "real" structure: its modes, ambient records and FRFs.
 
-Independent white-noise forces act at chosen DOFs, each held constant over a
-time step (zero-order hold).  The response is the modal superposition of the
-lowest modes with classical modal damping: mode i, unit modal mass,
+* ``simulate_test``: the "measured" modes, the model's own with noise
+  (``PAPER_NOISE``: the paper's examples; ``MODERATE_NOISE``), as ``TestData``.
+* ``simulate_ambient``: ambient vibration records, the exact sampled response
+  to random forces, as ``Records`` for the identification
+  (``cre_nlp.identify.ssi``); ``exact_modes`` gives the frequencies and sensor
+  shapes an identification should find.
+* ``simulate_frf``: exact FRFs by modal superposition, with noise, as ``Records``
+  of kind "frf" (``cre_nlp.identify.frf``).
+
+Ambient records.  Independent white-noise forces act at chosen DOFs, each held
+constant over a time step (zero-order hold).  The response is the modal
+superposition of the lowest modes with classical modal damping: mode i, unit
+modal mass,
 
     q_i'' + 2 zeta_i w_i q_i' + w_i^2 q_i = phi_i^T F(t),
 
 is discretised exactly for a held input (matrix exponential of the augmented
 state matrix [[A, B], [0, 0]] dt) and run as a second-order IIR filter.  The
-record starts in the stationary state (the discrete Lyapunov solution), adds
-sensor noise per channel, and is returned as ``Records`` for the
-identification (``cre_nlp.identify.ssi``).  ``exact_modes`` gives the frequencies
-and sensor shapes an identification should find.
+record starts in the stationary state (the discrete Lyapunov solution) and adds
+sensor noise per channel.
 """
 from __future__ import annotations
 
 import math
 import time
 import warnings
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.linalg as sla
 from scipy.signal import lfilter, lfiltic
 
 from cre_nlp.errors import InputError
+from cre_nlp.data.testdata import TestData
+from cre_nlp.identify.frf import QUANTITIES as FRF_QUANTITIES
 from cre_nlp.io.records import Records
+from cre_nlp.model.parametric import DENSE_LIMIT, Modes
+
+if TYPE_CHECKING:
+    from cre_nlp.model.protocol import Model
 
 #: with ``n_modes=None`` the modes kept are those below this fraction of fs (0.9 x Nyquist)
 MODE_BAND = 0.45
@@ -40,7 +56,7 @@ _SRC = "simulate_ambient"
 # --------------------------------------------------------------------------
 # One mode
 # --------------------------------------------------------------------------
-def modal_discretization(omega, zeta, dt):
+def modal_discretization(omega: float, zeta: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact zero-order-hold discretisation of one mode of unit modal mass.
 
     State x = (q, q'), x' = A x + B f with A = [[0, 1], [-w^2, -2 zeta w]],
@@ -66,7 +82,8 @@ def _output_row(omega, zeta, quantity):
     return np.array([-omega**2, -2.0 * zeta * omega]), 1.0
 
 
-def modal_filter(omega, zeta, dt, quantity="acceleration"):
+def modal_filter(omega: float, zeta: float, dt: float,
+                 quantity: str = "acceleration") -> tuple[np.ndarray, np.ndarray]:
     """(b, a): the IIR filter from a held modal force f[k] (N) to the sampled modal response.
 
     H(z) = C (zI - Ad)^-1 Bd + D = (C adj(zI - Ad) Bd + D det(zI - Ad)) / det(zI - Ad),
@@ -116,7 +133,7 @@ def _per_item(v, n, what, low=0.0, strict=False):
     return a
 
 
-def default_loads(model):
+def default_loads(model: Model) -> list[tuple]:
     """The load DOFs when none are given: every DOF with mass that is not a rotation
     (its name does not start with ``r``: rz, rx, ry, hinge rotations); every DOF
     with mass if that leaves none.  A list of (node, dof)."""
@@ -144,7 +161,7 @@ def _select_modes(pm, n_modes, fs, p):
                          f"{MODE_BAND * fs:.6g} Hz: raise fs")
     if keep == MAX_MODES and modes.freq[-1] < MODE_BAND * fs:
         warnings.warn(f"{_SRC}: kept the lowest {MAX_MODES} modes (up to {modes.freq[-1]:.6g} Hz); more lie below "
-                      f"{MODE_BAND:g} fs = {MODE_BAND * fs:.6g} Hz (give n_modes to keep them)", stacklevel=3)
+                      f"{MODE_BAND:g} fs = {MODE_BAND * fs:.6g} Hz (give n_modes to keep them)", stacklevel=4)
     return type(modes)(lam=modes.lam[:keep], phi=modes.phi[:, :keep])
 
 
@@ -154,7 +171,8 @@ def _unit_modal_mass(pm, phi, p):
     return phi / np.sqrt(m)
 
 
-def exact_modes(model, sensors, n_modes, p=None):
+def exact_modes(model: Model, sensors: Sequence[tuple], n_modes: int,
+                p: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The model's lowest ``n_modes`` modes at the sensors, as simulated.
 
     ``model``: a ``ParametricModel`` or a frame; ``sensors``: (node, dof) list;
@@ -178,8 +196,12 @@ def _factor(cov):
     return v * np.sqrt(np.clip(e, 0.0, None))
 
 
-def simulate_ambient(model, sensors, duration, fs, *, damping=0.01, loads=None, load_std=1.0, n_modes=None,
-                     quantity="acceleration", noise=0.03, seed=0, p=None, oversample=1, progress=None):
+def simulate_ambient(model: Model, sensors: Sequence[tuple], duration: float, fs: float, *,
+                     damping: float | Sequence[float] = 0.01, loads: Sequence[tuple] | None = None,
+                     load_std: float | Sequence[float] = 1.0, n_modes: int | None = None,
+                     quantity: str = "acceleration", noise: float | Sequence[float] = 0.03, seed: int = 0,
+                     p: np.ndarray | None = None, oversample: int = 1,
+                     progress: Callable[[str], None] | None = None) -> Records:
     """Ambient vibration records of a model, exact for held white-noise forces.
 
     ``model``: a ``ParametricModel`` or a frame (``p``: parameter vector, None
@@ -224,6 +246,38 @@ def simulate_ambient(model, sensors, duration, fs, *, damping=0.01, loads=None, 
     (channels ``"3uy"``, locations (node, dof, 1.0)).
     """
     pm = _parametric(model)
+    fs, n_samples = _checked_sampling(duration, fs, oversample, quantity)
+    sensors, idx, loads, lidx, sigma, noise = _checked_channels(pm, sensors, loads, load_std, noise)
+    n_modes = _checked_mode_count(n_modes, damping)
+
+    t0 = time.perf_counter()
+    freq, zeta, phi = _ambient_modes(pm, n_modes, damping, fs, p)
+    nm = freq.size
+    phi_s, phi_l = phi[idx], phi[lidx]
+    dt = 1.0 / (fs * oversample)
+    if progress is not None:
+        progress(f"{_SRC}: {nm} modes ({freq[0]:.4g} to {freq[-1]:.4g} Hz), {len(loads)} loads, {n_samples} samples "
+                 f"x {len(sensors)} channels at {fs:g} Hz" + (f" (x{oversample} fine steps)" if oversample > 1 else ""))
+
+    # modal force covariance per held step (N^2): G = Phi_L^T diag(std^2 oversample) Phi_L
+    G = phi_l.T @ (phi_l * (sigma**2 * oversample)[:, None])
+    Ad, Bd, filters, outputs = _modal_system(2 * math.pi * freq, zeta, dt, quantity)
+    rng = np.random.default_rng(seed)
+    zi = _stationary_start(Ad, Bd, G, filters, outputs, rng)
+    data = _sampled_response(rng, _factor(G), filters, zi, phi_s, n_samples, oversample)
+    if np.any(noise > 0):
+        rms = np.sqrt(np.mean(data**2, axis=0))
+        data = data + rng.standard_normal(data.shape) * (noise * rms)
+    if progress is not None:
+        progress(f"{_SRC}: done in {time.perf_counter() - t0:.2f} s")
+    channels = tuple(f"{node}{dof}" for node, dof in sensors)
+    locations = tuple((node, dof, 1.0) for node, dof in sensors)
+    return Records(data=data, fs=fs, channels=channels, locations=locations, kind="time",
+                   source="simulated ambient records")
+
+
+def _checked_sampling(duration, fs, oversample, quantity):
+    """(fs Hz, number of samples), the record's sampling and quantity checked."""
     duration = _positive_number(duration, "duration (s)")
     fs = _positive_number(fs, "fs (Hz)")
     if isinstance(oversample, bool) or not isinstance(oversample, (int, np.integer)) or oversample < 1:
@@ -233,6 +287,12 @@ def simulate_ambient(model, sensors, duration, fs, *, damping=0.01, loads=None, 
     n_samples = round(duration * fs)
     if n_samples < 2:
         raise InputError(f"{_SRC}: duration x fs gives {n_samples} sample(s); at least 2 are needed")
+    return fs, n_samples
+
+
+def _checked_channels(pm, sensors, loads, load_std, noise):
+    """(sensors, their DOF indices, loads, their DOF indices, load stds (n_loads,), noise
+    fractions (n_sensors,)), checked; ``loads`` None: ``default_loads``."""
     sensors = [tuple(s) for s in sensors]
     idx = pm.sensor_index(sensors, source=_SRC)
     loads = default_loads(pm) if loads is None else [tuple(ld) for ld in loads]
@@ -243,13 +303,22 @@ def simulate_ambient(model, sensors, duration, fs, *, damping=0.01, loads=None, 
     if not np.any(sigma > 0):
         raise InputError(f"{_SRC}: every load_std is zero: nothing excites the structure")
     noise = _per_item(noise, len(sensors), "noise (fraction of the channel rms)")
+    return sensors, idx, loads, lidx, sigma, noise
+
+
+def _checked_mode_count(n_modes, damping):
+    """``n_modes`` checked; None with one damping ratio per mode: as many modes."""
     if n_modes is None and np.ndim(damping):
         n_modes = len(np.ravel(damping))
     if n_modes is not None and (isinstance(n_modes, bool) or not isinstance(n_modes, (int, np.integer))
                                 or n_modes < 1):
         raise InputError(f"{_SRC}: n_modes must be a positive integer or None, got {n_modes!r}")
+    return n_modes
 
-    t0 = time.perf_counter()
+
+def _ambient_modes(pm, n_modes, damping, fs, p):
+    """(freq (m,) Hz, damping ratios (m,), shapes (n_dofs, m) at unit modal mass) of the
+    simulated modes (``_select_modes``); a warning when modes given by ``n_modes`` alias."""
     modes = _select_modes(pm, n_modes, fs, p)
     nm = modes.lam.size
     zeta = _per_item(damping, nm, "damping ratio", strict=True)
@@ -258,21 +327,14 @@ def simulate_ambient(model, sensors, duration, fs, *, damping=0.01, loads=None, 
     freq = modes.freq
     if n_modes is not None and freq[-1] >= fs / 2:
         warnings.warn(f"{_SRC}: {int(np.sum(freq >= fs / 2))} of the {nm} modes lie above fs/2 = {fs / 2:.6g} Hz "
-                      f"(up to {freq[-1]:.6g} Hz) and alias in the record", stacklevel=2)
-    omega = 2 * math.pi * freq
-    phi = _unit_modal_mass(pm, modes.phi, p)
-    phi_s, phi_l = phi[idx], phi[lidx]
+                      f"(up to {freq[-1]:.6g} Hz) and alias in the record", stacklevel=3)
+    return freq, zeta, _unit_modal_mass(pm, modes.phi, p)
 
-    dt = 1.0 / (fs * oversample)
-    n_fine = (n_samples - 1) * oversample + 1
-    if progress is not None:
-        progress(f"{_SRC}: {nm} modes ({freq[0]:.4g} to {freq[-1]:.4g} Hz), {len(loads)} loads, {n_samples} samples "
-                 f"x {len(sensors)} channels at {fs:g} Hz" + (f" (x{oversample} fine steps)" if oversample > 1 else ""))
 
-    # modal force covariance per held step (N^2): G = Phi_L^T diag(std^2 oversample) Phi_L
-    G = phi_l.T @ (phi_l * (sigma**2 * oversample)[:, None])
-    Lf = _factor(G)
-    # modes: discrete state matrices, filters, outputs
+def _modal_system(omega, zeta, dt, quantity):
+    """The modes' discrete state matrices, block diagonal (Ad (2m, 2m), Bd (2m, m)), and
+    per mode its filter (b, a) and output row C (``modal_filter``)."""
+    nm = omega.size
     Ad = np.zeros((2 * nm, 2 * nm))
     Bd = np.zeros((2 * nm, nm))
     filters, outputs = [], []
@@ -283,18 +345,30 @@ def simulate_ambient(model, sensors, duration, fs, *, damping=0.01, loads=None, 
         C_i, D_i = _output_row(omega[i], zeta[i], quantity)
         filters.append(_filter(A_i, B_i, C_i, D_i))
         outputs.append(C_i)
-    # stationary joint state covariance, and the initial state drawn from it
+    return Ad, Bd, filters, outputs
+
+
+def _stationary_start(Ad, Bd, G, filters, outputs, rng):
+    """The filters' initial conditions for a state x0 drawn (from ``rng``) from the stationary
+    covariance P = Ad P Ad^T + Bd G Bd^T of the held modal forces' covariance ``G``."""
     P = sla.solve_discrete_lyapunov(Ad, Bd @ G @ Bd.T)
-    rng = np.random.default_rng(seed)
-    x0 = _factor(P) @ rng.standard_normal(2 * nm)
+    x0 = _factor(P) @ rng.standard_normal(Ad.shape[0])
     zi = []
     for i, (b, a) in enumerate(filters):
         # free response C Ad^k x0 continued backwards (it obeys the filter's recursion for every k)
         A_inv = np.linalg.inv(Ad[2 * i:2 * i + 2, 2 * i:2 * i + 2])
         x_m1 = A_inv @ x0[2 * i:2 * i + 2]
         zi.append(lfiltic(b, a, [outputs[i] @ x_m1, outputs[i] @ (A_inv @ x_m1)]))
+    return zi
 
-    data = np.empty((n_samples, len(sensors)))
+
+def _sampled_response(rng, Lf, filters, zi, phi_s, n_samples, oversample):
+    """(n_samples, n_sensors): the modes' response at the sensors to held modal forces
+    ``Lf`` z (z standard normal, from ``rng``), every ``oversample``-th fine step; the forces
+    are drawn and filtered ``BLOCK`` fine steps at a time, the filter states ``zi`` carried over."""
+    nm = len(filters)
+    n_fine = (n_samples - 1) * oversample + 1
+    data = np.empty((n_samples, phi_s.shape[0]))
     for start in range(0, n_fine, BLOCK):
         nb = min(BLOCK, n_fine - start)
         f = rng.standard_normal((nb, nm)) @ Lf.T
@@ -305,13 +379,148 @@ def simulate_ambient(model, sensors, duration, fs, *, damping=0.01, loads=None, 
             r[:, i] = y[first::oversample]
         k0 = (start + first) // oversample
         data[k0:k0 + r.shape[0]] = r @ phi_s.T
+    return data
 
-    if np.any(noise > 0):
-        rms = np.sqrt(np.mean(data**2, axis=0))
-        data = data + rng.standard_normal(data.shape) * (noise * rms)
-    if progress is not None:
-        progress(f"{_SRC}: done in {time.perf_counter() - t0:.2f} s")
-    channels = tuple(f"{node}{dof}" for node, dof in sensors)
-    locations = tuple((node, dof, 1.0) for node, dof in sensors)
-    return Records(data=data, fs=fs, channels=channels, locations=locations, kind="time",
-                   source="simulated ambient records")
+
+# --------------------------------------------------------------------------
+# Measured modes
+# --------------------------------------------------------------------------
+#: The paper's noise (Ladeveze et al. 1994, "Examples"): 2% on frequencies,
+#: 10% on mode-shape components.  We read it as Gaussian, multiplicative,
+#: standard deviations 0.02 and 0.10, independent per frequency / component.
+PAPER_NOISE = (0.02, 0.10)
+MODERATE_NOISE = (0.005, 0.03)
+
+#: shape noise models of ``simulate_test``
+NOISE_MODELS = ("multiplicative", "channel")
+
+
+def simulate_test(model: Model, sensors: Sequence[tuple], n_modes: int, noise: tuple[float, float] = (0.0, 0.0),
+                  seed: int = 0, p: np.ndarray | None = None, mode_list: Sequence[int] | None = None,
+                  noise_model: str = "multiplicative") -> TestData:
+    """"Measured" modes of a simulated real structure.
+
+    ``model``: a frame (the real structure) or a ``ParametricModel`` (then
+    ``p`` selects the real parameter values).  ``noise`` = (frequency, shape)
+    relative standard deviations, Gaussian; frequencies multiplicative.
+    ``noise_model`` for the shapes: ``"multiplicative"`` (each component
+    times 1 + shape z, as in the paper's examples) or ``"channel"`` (additive,
+    one std per channel and mode: shape x the mode's largest component, as a
+    sensor's noise floor gives; a component near zero is then as noisy as
+    any other).  ``seed`` makes it reproducible.  The stated noise is
+    recorded as ``freq_std`` / ``shape_std``.  ``mode_list``: the model's
+    modes to give (0-based, in that order) instead of the lowest ``n_modes``.
+    """
+    pm = model.parametric()
+    idx = pm.sensor_index(sensors, source="simulate_test")
+    n_need = n_modes if mode_list is None else max(mode_list) + 1
+    modes = pm.modes(n_need, p=p)
+    sel = list(range(n_modes)) if mode_list is None else list(mode_list)
+    freq = modes.freq[sel].copy()
+    shapes = modes.phi[np.ix_(idx, sel)].copy()
+    rng = np.random.default_rng(seed)
+    sf, ss = noise
+    freq_std = shape_std = None
+    if sf > 0:
+        freq = freq * (1 + sf * rng.standard_normal(freq.shape))
+        freq_std = sf * np.abs(freq)
+    if noise_model not in NOISE_MODELS:
+        raise InputError(f"simulate_test: noise_model must be one of {', '.join(NOISE_MODELS)}, got {noise_model!r}")
+    if ss > 0 and noise_model == "channel":
+        shape_std = ss * np.abs(shapes).max(axis=0)[None, :] * np.ones_like(shapes)
+        shapes = shapes + shape_std * rng.standard_normal(shapes.shape)
+    elif ss > 0:
+        shapes = shapes * (1 + ss * rng.standard_normal(shapes.shape))
+        shape_std = ss * np.abs(shapes)
+    return TestData(tuple(tuple(s) for s in sensors), freq, shapes, freq_std, shape_std, source="simulated test")
+
+
+# --------------------------------------------------------------------------
+# FRFs
+# --------------------------------------------------------------------------
+#: modes above this multiple of the highest frequency are left out of simulated FRFs
+MODES_ABOVE = 1.5
+
+
+def simulate_frf(model: Model, sensors: Sequence[tuple], reference: tuple, freq: np.ndarray, *,
+                 damping: float = 0.01, quantity: str = "accelerance", noise: float = 0.0, seed: int = 0,
+                 p: np.ndarray | None = None) -> Records:
+    """Exact FRFs of ``model`` by modal superposition, with optional noise.
+
+    ``model``: a frame or a ``ParametricModel`` (``p`` selects the parameter
+    values).  ``sensors``: the response DOFs, (node, dof) or (node, dof,
+    sign); ``reference``: the excitation DOF, likewise.  ``freq``: (n_freq,)
+    Hz.  Classical modal damping ``damping`` (ratio, every mode) on the
+    unit-modal-mass modes below 1.5 x ``freq.max()``.  ``quantity``:
+    ``"receptance"`` (m/N), ``"mobility"`` (m/s/N) or ``"accelerance"``
+    (m/s^2/N).  ``noise``: additive complex Gaussian noise, std ``noise`` x
+    the channel's rms |FRF| (real and imaginary parts each std/sqrt(2));
+    ``seed`` makes it reproducible.  Returns ``Records`` of kind ``"frf"``.
+    """
+    src = "simulate_frf"
+    pm = model.parametric()
+    locs = [_location(s, f"{src}: sensor {k + 1}") for k, s in enumerate(sensors)]
+    if not locs:
+        raise InputError(f"{src}: no sensors given")
+    ref = _location(reference, f"{src}: reference")
+    idx = pm.sensor_index([(n, d) for n, d, _ in locs], source=src)
+    ref_idx = int(pm.sensor_index([ref[:2]], source=f"{src}: reference")[0])
+    freq = np.asarray(freq, float)
+    if freq.ndim != 1 or freq.size < 2 or not np.all(np.isfinite(freq)) or freq.min() < 0 \
+            or np.any(np.diff(freq) <= 0):
+        raise InputError(f"{src}: freq must be increasing finite frequencies >= 0 Hz (at least 2)")
+    if quantity not in FRF_QUANTITIES:
+        raise InputError(f"{src}: quantity must be one of {', '.join(FRF_QUANTITIES)}, got {quantity!r}")
+    if not (_real(damping) and 0 <= damping < 1):
+        raise InputError(f"{src}: damping must be a ratio in [0, 1), got {damping!r}")
+    if not (_real(noise) and noise >= 0):
+        raise InputError(f"{src}: noise must be a number >= 0, got {noise!r}")
+
+    modes = _modes_below(pm, MODES_ABOVE * freq.max(), p, src)
+    wr = 2 * math.pi * modes.freq
+    w = 2 * math.pi * freq[:, None]
+    phi = modes.phi
+    part = phi[idx, :] * phi[ref_idx, :][None, :]  # (n_channels, n_modes)
+    receptance = (1.0 / (wr**2 - w**2 + 2j * damping * wr * w)) @ part.T  # (n_freq, n_channels)
+    factor = {"receptance": 1.0, "mobility": 1j * w, "accelerance": -(w**2)}[quantity]
+    sign = np.array([s for _, _, s in locs], float) * ref[2]
+    data = receptance * factor * sign[None, :]
+    if noise > 0:
+        rng = np.random.default_rng(seed)
+        rms = np.sqrt(np.mean(np.abs(data) ** 2, axis=0))
+        z = (rng.standard_normal(data.shape) + 1j * rng.standard_normal(data.shape)) / math.sqrt(2)
+        data = data + noise * rms[None, :] * z
+    channels = tuple(f"{n}{d}" if s > 0 else f"{n}-{d}" for n, d, s in locs)
+    return Records(data=data, fs=None, channels=channels, locations=tuple(locs), kind="frf", freq=freq,
+                   references=tuple(ref for _ in locs), source="simulated FRFs")
+
+
+def _location(s, where):
+    """(node, dof, sign) from (node, dof) or (node, dof, sign)."""
+    s = tuple(s) if isinstance(s, (tuple, list)) else (s,)
+    if len(s) == 2:
+        s = (*s, 1)
+    if len(s) != 3 or s[2] not in (1, -1):
+        raise InputError(f"{where}: must be (node, dof) or (node, dof, sign) with sign +1 or -1, got {s!r}")
+    return (s[0], s[1], int(s[2]))
+
+
+def _real(v):
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_)) \
+        and math.isfinite(float(v))
+
+
+def _modes_below(pm, f_top, p, src):
+    """The model's modes below ``f_top`` Hz (all of them, computed in growing batches)."""
+    n_mass = int(np.count_nonzero(abs(pm.M(p)).sum(axis=0)))
+    cap = n_mass if pm.n_dofs <= DENSE_LIMIT else min(n_mass, pm.n_dofs - 2)
+    n = min(cap, 12)
+    while True:
+        modes = pm.modes(n, p=p)
+        if modes.freq[-1] >= f_top or n >= cap:
+            break
+        n = min(cap, 2 * n)
+    keep = modes.freq < f_top
+    if not keep.any():
+        raise InputError(f"{src}: the model has no mode below {f_top:.6g} Hz (1.5 x the highest frequency)")
+    return Modes(lam=modes.lam[keep], phi=modes.phi[:, keep])

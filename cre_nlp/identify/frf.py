@@ -5,8 +5,11 @@ frequency domain) at every model order 1 ... ``max_order``, picks the physical
 ones from the stabilization diagram automatically, and fits the residues by
 LSFD (least-squares frequency domain, with lower and upper residual terms),
 both from sdypy-EMA (``pip install sdypy-ema``, an optional dependency: this
-module imports without it).  ``simulate_frf`` gives exact FRFs of a model, with
-noise, for tests and studies.
+module imports without it).  ``identify_from_frf`` adds the modes' stds (a
+parametric bootstrap of the fit's residual and refits on other bands) and
+returns an ``Identification``, as ``cre_nlp.identify.ssi.identify`` does for
+time records.  Exact FRFs of a model, with noise, for tests and studies are
+``cre_nlp.data.simulate.simulate_frf``.
 
 FRFs are ``Records`` of kind ``"frf"``: ``data`` complex (n_freq, n_channels),
 response over force, as receptance (m/N), mobility (m/s/N) or accelerance
@@ -28,13 +31,19 @@ from __future__ import annotations
 import contextlib
 import io
 import math
+import time
 import warnings
+from collections.abc import Callable
+from dataclasses import replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from cre_nlp.errors import InputError
-from cre_nlp.model.parametric import DENSE_LIMIT, Modes
-from cre_nlp.io.records import Records
+from cre_nlp.identify.ssi import Identification, scaled_onto
+
+if TYPE_CHECKING:
+    from cre_nlp.io.records import Records
 
 QUANTITIES = ("receptance", "mobility", "accelerance")
 METHOD = "LSCF + LSFD (sdypy-EMA)"
@@ -51,8 +60,6 @@ CLUSTER_GAP = 0.005
 MIN_SHARE = 0.5
 #: damping ratios outside (0, MAX_DAMPING) are not structural modes
 MAX_DAMPING = 0.2
-#: modes above this multiple of the highest frequency are left out of simulated FRFs
-MODES_ABOVE = 1.5
 #: every line of the frequency axis within this share of the spacing of a uniform grid from
 #: 0 Hz (the fit uses the grid: an FRF written with 6 significant digits is off by < 1e-4 Hz)
 GRID_TOL = 0.01
@@ -60,92 +67,10 @@ GRID_TOL = 0.01
 EDGE_TOL = 1e-6
 
 
-# --------------------------------------------------------------------- simulation
-def simulate_frf(model, sensors, reference, freq, *, damping=0.01, quantity="accelerance", noise=0.0, seed=0,
-                 p=None):
-    """Exact FRFs of ``model`` by modal superposition, with optional noise.
-
-    ``model``: a frame or a ``ParametricModel`` (``p`` selects the parameter
-    values).  ``sensors``: the response DOFs, (node, dof) or (node, dof,
-    sign); ``reference``: the excitation DOF, likewise.  ``freq``: (n_freq,)
-    Hz.  Classical modal damping ``damping`` (ratio, every mode) on the
-    unit-modal-mass modes below 1.5 x ``freq.max()``.  ``quantity``:
-    ``"receptance"`` (m/N), ``"mobility"`` (m/s/N) or ``"accelerance"``
-    (m/s^2/N).  ``noise``: additive complex Gaussian noise, std ``noise`` x
-    the channel's rms |FRF| (real and imaginary parts each std/sqrt(2));
-    ``seed`` makes it reproducible.  Returns ``Records`` of kind ``"frf"``.
-    """
-    src = "simulate_frf"
-    pm = model.parametric()
-    locs = [_location(s, f"{src}: sensor {k + 1}") for k, s in enumerate(sensors)]
-    if not locs:
-        raise InputError(f"{src}: no sensors given")
-    ref = _location(reference, f"{src}: reference")
-    idx = pm.sensor_index([(n, d) for n, d, _ in locs], source=src)
-    ref_idx = int(pm.sensor_index([ref[:2]], source=f"{src}: reference")[0])
-    freq = np.asarray(freq, float)
-    if freq.ndim != 1 or freq.size < 2 or not np.all(np.isfinite(freq)) or freq.min() < 0 \
-            or np.any(np.diff(freq) <= 0):
-        raise InputError(f"{src}: freq must be increasing finite frequencies >= 0 Hz (at least 2)")
-    if quantity not in QUANTITIES:
-        raise InputError(f"{src}: quantity must be one of {', '.join(QUANTITIES)}, got {quantity!r}")
-    if not (_real(damping) and 0 <= damping < 1):
-        raise InputError(f"{src}: damping must be a ratio in [0, 1), got {damping!r}")
-    if not (_real(noise) and noise >= 0):
-        raise InputError(f"{src}: noise must be a number >= 0, got {noise!r}")
-
-    modes = _modes_below(pm, MODES_ABOVE * freq.max(), p, src)
-    wr = 2 * math.pi * modes.freq
-    w = 2 * math.pi * freq[:, None]
-    phi = modes.phi
-    part = phi[idx, :] * phi[ref_idx, :][None, :]  # (n_channels, n_modes)
-    receptance = (1.0 / (wr**2 - w**2 + 2j * damping * wr * w)) @ part.T  # (n_freq, n_channels)
-    factor = {"receptance": 1.0, "mobility": 1j * w, "accelerance": -(w**2)}[quantity]
-    sign = np.array([s for _, _, s in locs], float) * ref[2]
-    data = receptance * factor * sign[None, :]
-    if noise > 0:
-        rng = np.random.default_rng(seed)
-        rms = np.sqrt(np.mean(np.abs(data) ** 2, axis=0))
-        z = (rng.standard_normal(data.shape) + 1j * rng.standard_normal(data.shape)) / math.sqrt(2)
-        data = data + noise * rms[None, :] * z
-    channels = tuple(f"{n}{d}" if s > 0 else f"{n}-{d}" for n, d, s in locs)
-    return Records(data=data, fs=None, channels=channels, locations=tuple(locs), kind="frf", freq=freq,
-                   references=tuple(ref for _ in locs), source="simulated FRFs")
-
-
-def _location(s, where):
-    """(node, dof, sign) from (node, dof) or (node, dof, sign)."""
-    s = tuple(s) if isinstance(s, (tuple, list)) else (s,)
-    if len(s) == 2:
-        s = (*s, 1)
-    if len(s) != 3 or s[2] not in (1, -1):
-        raise InputError(f"{where}: must be (node, dof) or (node, dof, sign) with sign +1 or -1, got {s!r}")
-    return (s[0], s[1], int(s[2]))
-
-
-def _real(v):
-    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_)) \
-        and math.isfinite(float(v))
-
-
-def _modes_below(pm, f_top, p, src):
-    """The model's modes below ``f_top`` Hz (all of them, computed in growing batches)."""
-    n_mass = int(np.count_nonzero(abs(pm.M(p)).sum(axis=0)))
-    cap = n_mass if pm.n_dofs <= DENSE_LIMIT else min(n_mass, pm.n_dofs - 2)
-    n = min(cap, 12)
-    while True:
-        modes = pm.modes(n, p=p)
-        if modes.freq[-1] >= f_top or n >= cap:
-            break
-        n = min(cap, 2 * n)
-    keep = modes.freq < f_top
-    if not keep.any():
-        raise InputError(f"{src}: the model has no mode below {f_top:.6g} Hz (1.5 x the highest frequency)")
-    return Modes(lam=modes.lam[keep], phi=modes.phi[:, keep])
-
-
 # --------------------------------------------------------------------- identification
-def identify_frf(records, *, n_modes=None, band=None, max_order=MAX_ORDER, quantity=None, progress=None):
+def identify_frf(records: Records, *, n_modes: int | None = None, band: tuple[float, float] | None = None,
+                 max_order: int = MAX_ORDER, quantity: str | None = None,
+                 progress: Callable[[str], None] | None = None) -> dict:
     """Modes identified from FRFs: LSCF poles, automatic picking, LSFD residues.
 
     ``records``: ``Records`` of kind ``"frf"``.  ``n_modes``: how many modes
@@ -178,33 +103,11 @@ def identify_frf(records, *, n_modes=None, band=None, max_order=MAX_ORDER, quant
     except ImportError:
         raise InputError(f"{src}: identification from FRFs needs sdypy-EMA: pip install sdypy-ema") from None
 
-    quantity = quantity if quantity is not None else (getattr(records, "quantity", None) or "accelerance")
-    if quantity not in QUANTITIES:
-        raise InputError(f"{src}: quantity must be one of {', '.join(QUANTITIES)}, got {quantity!r}")
-    if n_modes is not None and (isinstance(n_modes, (bool, np.bool_)) or not isinstance(n_modes, (int, np.integer))
-                                or n_modes < 1):
-        raise InputError(f"{src}: the number of modes must be a positive integer, got {n_modes!r}")
-    if isinstance(max_order, (bool, np.bool_)) or not isinstance(max_order, (int, np.integer)) or max_order < 2:
-        raise InputError(f"{src}: max_order must be an integer >= 2, got {max_order!r}")
-    max_order = int(max_order)
+    quantity, max_order = _checked_options(records, quantity, n_modes, max_order, src)
     freq, data = _checked_frf(records, src)
     _check_common_dof(records, src)
     f1, f2 = _band(band, freq, src)
-
-    # the axis from 0 Hz (LSCF's z-domain model), cut at f2
-    df = (freq[-1] - freq[0]) / (len(freq) - 1)
-    n0 = round(float(freq[0]) / df)
-    n_top = int(np.searchsorted(freq, f2 * (1 + EDGE_TOL), side="right"))
-    full_f = df * np.arange(n0 + n_top)
-    full = np.zeros((n0 + n_top, data.shape[1]), complex)
-    full[n0:] = data[:n_top]
-    lower = max(f1, df)  # the lower residual term is infinite at 0 Hz
-    n_lines = int(np.count_nonzero((full_f >= lower) & (full_f <= f2)))
-    if n0 + n_top - 1 < 4 * max_order + 2:
-        raise InputError(f"{src}: {n0 + n_top} frequency lines up to {f2:.6g} Hz are too few for max_order "
-                         f"{max_order} (at least {4 * max_order + 3}): lower max_order or widen the band")
-    if n_lines < 8:
-        raise InputError(f"{src}: only {n_lines} frequency lines between {f1:.6g} and {f2:.6g} Hz")
+    full_f, full, n0, n_top, lower, n_lines = _axis_from_zero(freq, data, f1, f2, max_order, src)
 
     say(f"{src}: LSCF poles of {data.shape[1]} FRFs, orders 1-{max_order}, {f1:.6g}-{f2:.6g} Hz")
     with _quiet():
@@ -224,14 +127,6 @@ def identify_frf(records, *, n_modes=None, band=None, max_order=MAX_ORDER, quant
     shapes, mpc = real_shapes(A)
     frequency = np.array([stab["frequency"][k][i] for k, i in picked])
     damping = np.array([stab["damping"][k][i] for k, i in picked])
-    stabilization = {
-        "orders": np.arange(1, max_order + 1),
-        "frequency": stab["frequency"],
-        "damping": stab["damping"],
-        "stable": stab["stable"],
-        "picked": [(k + 1, float(stab["frequency"][k][i])) for k, i in picked],
-        "members": np.array(members, dtype=int),
-    }
     settings = {"band": (f1, f2), "n_modes": n_modes, "max_order": max_order, "quantity": quantity,
                 "freq_tol": FREQ_TOL, "damp_tol": DAMP_TOL, "cluster_gap": CLUSTER_GAP, "min_share": MIN_SHARE,
                 "max_damping": MAX_DAMPING, "lines": n_lines, "channels": int(data.shape[1])}
@@ -239,11 +134,57 @@ def identify_frf(records, *, n_modes=None, band=None, max_order=MAX_ORDER, quant
     m = len(fitted)  # sdypy's reconstruction may stop one line short of the axis it was given
     fit_lines = np.nonzero((freq[:m] >= lower) & (freq[:m] <= f2))[0]
     return {"frequency": frequency, "damping": damping, "shapes": shapes, "mpc": mpc,
-            "stabilization": stabilization, "settings": settings, "method": METHOD,
-            "fitted": fitted, "fit_lines": fit_lines}
+            "stabilization": _picked_diagram(stab, picked, members, max_order), "settings": settings,
+            "method": METHOD, "fitted": fitted, "fit_lines": fit_lines}
 
 
-def real_shapes(psi):
+def _checked_options(records, quantity, n_modes, max_order, src):
+    """(quantity, max_order) of ``identify_frf``, checked; ``quantity`` None: the records'
+    own, else accelerance."""
+    quantity = quantity if quantity is not None else (getattr(records, "quantity", None) or "accelerance")
+    if quantity not in QUANTITIES:
+        raise InputError(f"{src}: quantity must be one of {', '.join(QUANTITIES)}, got {quantity!r}")
+    if n_modes is not None and (isinstance(n_modes, (bool, np.bool_)) or not isinstance(n_modes, (int, np.integer))
+                                or n_modes < 1):
+        raise InputError(f"{src}: the number of modes must be a positive integer, got {n_modes!r}")
+    if isinstance(max_order, (bool, np.bool_)) or not isinstance(max_order, (int, np.integer)) or max_order < 2:
+        raise InputError(f"{src}: max_order must be an integer >= 2, got {max_order!r}")
+    return quantity, int(max_order)
+
+
+def _axis_from_zero(freq, data, f1, f2, max_order, src):
+    """The FRFs on the axis from 0 Hz (LSCF's z-domain model), cut at f2: (that axis, the FRFs
+    on it (zero below the records' first line), the records' first line on it, the records'
+    lines up to f2, the fit's lower end (Hz, above 0), the lines in the fitted range)."""
+    df = (freq[-1] - freq[0]) / (len(freq) - 1)
+    n0 = round(float(freq[0]) / df)
+    n_top = int(np.searchsorted(freq, f2 * (1 + EDGE_TOL), side="right"))
+    full_f = df * np.arange(n0 + n_top)
+    full = np.zeros((n0 + n_top, data.shape[1]), complex)
+    full[n0:] = data[:n_top]
+    lower = max(f1, df)  # the lower residual term is infinite at 0 Hz
+    n_lines = int(np.count_nonzero((full_f >= lower) & (full_f <= f2)))
+    if n0 + n_top - 1 < 4 * max_order + 2:
+        raise InputError(f"{src}: {n0 + n_top} frequency lines up to {f2:.6g} Hz are too few for max_order "
+                         f"{max_order} (at least {4 * max_order + 3}): lower max_order or widen the band")
+    if n_lines < 8:
+        raise InputError(f"{src}: only {n_lines} frequency lines between {f1:.6g} and {f2:.6g} Hz")
+    return full_f, full, n0, n_top, lower, n_lines
+
+
+def _picked_diagram(stab, picked, members, max_order):
+    """The stabilization diagram of ``identify_frf``'s result, with the poles picked."""
+    return {
+        "orders": np.arange(1, max_order + 1),
+        "frequency": stab["frequency"],
+        "damping": stab["damping"],
+        "stable": stab["stable"],
+        "picked": [(k + 1, float(stab["frequency"][k][i])) for k, i in picked],
+        "members": np.array(members, dtype=int),
+    }
+
+
+def real_shapes(psi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Real mode shapes and MPC of complex shapes ``psi`` (n_channels, n).
 
     Each column is rotated by the phase that maximises the norm of its real
@@ -390,3 +331,160 @@ def _pick(stab, n_modes, n_orders, f1, f2, src):
         picked.append((cl[best][2], cl[best][3]))
         members.append(len(cl))
     return picked, members
+
+
+# --------------------------------------------------------------------- modes with their stds
+#: parametric-bootstrap draws for the stds of modes identified from FRFs
+FRF_DRAWS = 20
+
+
+def identify_from_frf(records: Records, *, n_modes: int | None = None, band: tuple[float, float] | None = None,
+                      max_order: int | None = None, draws: int = FRF_DRAWS, seed: int = 0,
+                      progress: Callable[[str], None] | None = None) -> Identification:
+    """Identify the modes of FRF ``records`` (kind "frf"; signs already applied)
+    with sdypy-EMA (``identify_frf``: LSCF poles, LSFD residues) and state their stds.
+
+    The stds come from a parametric bootstrap: the FRFs the fitted modal model
+    gives, plus complex Gaussian noise of each channel's residual rms, identified
+    again ``draws`` times (their scatter and their mean's shift from the estimate,
+    in quadrature, ``_bootstrap``), plus in quadrature the largest change of the
+    estimate fitted on other bands (``_band_variants``: the fit's form error).
+    ``seed`` seeds the draws; ``progress``: optional callable taking a line of
+    text.  Returns an ``Identification``."""
+    t0 = time.perf_counter()
+    say = progress or (lambda s: None)
+    src = records.source
+    kw = {"band": band, "max_order": MAX_ORDER if max_order is None else int(max_order)}
+    d = identify_frf(records, n_modes=n_modes, progress=say, **kw)
+    freq, damp, shapes = np.asarray(d["frequency"]), np.asarray(d["damping"]), np.asarray(d["shapes"])
+    found, s = _bootstrap(records, d, kw, draws, seed, say)
+    # the bootstrap's scatter and its mean shift: LSCF's least squares are biased by the noise
+    # in their regression matrix, and the shift of the draws about the estimate measures that bias
+    def spread(draws, centre):
+        d = np.asarray(draws, float)
+        return np.hypot(d.std(axis=0, ddof=1), d.mean(axis=0) - centre)
+
+    fstd, xstd, sstd = spread(found[0], freq), spread(found[1], damp), spread(found[2], shapes)
+    # the fit's form: the same modes fitted on narrower and wider bands (their largest change)
+    bands = _band_variants(d["settings"]["band"], records.freq)
+    refits = [_matched(lambda b=b: identify_frf(records, n_modes=len(freq), band=b, max_order=kw["max_order"]),
+                       freq, shapes) for b in bands]
+    refits = [g for g in refits if g is not None]
+    vf, vx, vs = ([g[i] for g in refits] for i in range(3))
+    if vf:
+        most = (lambda a, c: np.max(np.abs(np.asarray(a, float) - c), axis=0))
+        fstd, xstd, sstd = (np.hypot(fstd, most(vf, freq)), np.hypot(xstd, most(vx, damp)),
+                            np.hypot(sstd, most(vs, shapes)))
+    f1, f2 = d["settings"]["band"]
+    settings = {"max_order": d["settings"]["max_order"], "band_hz": [float(f1), float(f2)],
+                "quantity": d["settings"]["quantity"], "frequency_lines": int(d["settings"]["lines"]),
+                "n_modes": n_modes, "bootstrap_draws": int(draws), "seed": int(seed),
+                "orders": [1, int(d["settings"]["max_order"])], "order_step": 1}
+    return Identification(freq=freq, damping=damp, shapes=shapes, mpc=np.asarray(d["mpc"]), freq_std=fstd,
+                          damping_std=xstd, shape_std=sstd, channels=tuple(records.channels),
+                          stabilization=_diagram_arrays(d["stabilization"], (f1, f2)), settings=settings,
+                          std_method=_bootstrap_std_method(len(found[0]), draws, len(vf), bands, s),
+                          method=d["method"], seconds=time.perf_counter() - t0, source=src)
+
+
+def _bootstrap(records, d, kw, draws, seed, say):
+    """The modes of the FRF identification ``d`` identified again on ``draws`` copies of its
+    fitted FRFs plus complex Gaussian noise of each channel's residual rms: ((frequencies,
+    damping ratios, shapes) of the draws that found every mode (``_matched``), the residual
+    rms per channel).  ``InputError`` when fewer than 5 draws found them."""
+    freq, shapes = np.asarray(d["frequency"]), np.asarray(d["shapes"])
+    m, lines, fitted = len(freq), d["fit_lines"], d["fitted"]
+    resid = records.data[lines] - fitted[lines]
+    s = np.sqrt(np.mean(np.abs(resid) ** 2, axis=0) / 2)  # per channel, real and imaginary parts
+    rng = np.random.default_rng(seed)
+    fs_, xs_, ss_ = [], [], []
+    say(f"{records.source}: {draws} bootstrap draws for the stds")
+    for _ in range(draws):
+        data = np.array(records.data, complex)
+        noise = s * (rng.standard_normal(fitted.shape) + 1j * rng.standard_normal(fitted.shape))
+        data[:len(fitted)] = fitted + noise
+        got = _matched(lambda data=data: identify_frf(_replace_data(records, data), n_modes=m, **kw), freq, shapes)
+        if got is not None:
+            fs_.append(got[0])
+            xs_.append(got[1])
+            ss_.append(got[2])
+    if len(fs_) < 5:
+        raise InputError(f"{records.source}: only {len(fs_)} of {draws} bootstrap identifications found the {m} "
+                         f"modes; the stds cannot be stated (narrow the band or lower --n-modes)")
+    return (fs_, xs_, ss_), s
+
+
+def _diagram_arrays(st, band):
+    """``identify_frf``'s stabilization diagram (lists per order) as the arrays of
+    ``Identification.stabilization`` (pole, order), NaN (or not stable) where no pole."""
+    n_ord = len(st["orders"])
+    width = max([len(v) for v in st["frequency"]] + [1])
+    F, X, L = (np.full((width, n_ord), np.nan), np.full((width, n_ord), np.nan), np.zeros((width, n_ord), int))
+    for o in range(n_ord):
+        k = len(st["frequency"][o])
+        F[:k, o], X[:k, o] = st["frequency"][o], st["damping"][o]
+        L[:k, o] = np.asarray(st["stable"][o], bool)
+    return {"orders": list(st["orders"]), "freq": F, "damping": X, "stable": L,
+            "picked": [(int(o), float(f)) for o, f in st["picked"]], "band": (float(band[0]), float(band[1]))}
+
+
+def _bootstrap_std_method(n_found, draws, n_bands, bands, s):
+    """How the stds of ``identify_from_frf`` were obtained (``Identification.std_method``)."""
+    return {
+        "frequency": f"parametric bootstrap: the fitted modal model's FRFs plus complex noise of each channel's "
+                     f"residual rms, identified again ({n_found} of {draws} draws); the draws' std and their "
+                     f"mean's shift from the estimate (the estimator's bias) added in quadrature",
+        "shape": "the same, per component, each draw's real shape least-squares scaled onto the identified one",
+        "damping": "the same as the frequency",
+        "band": f"added in quadrature to each: the largest change of the estimate fitted on {n_bands} other bands "
+                f"({', '.join(f'{a:g}-{b:g} Hz' for a, b in bands)}), the fit's form error, which the "
+                f"bootstrap of the noise cannot see",
+        "residual_rms": s.tolist(),
+        "summary": f"parametric bootstrap over {n_found} draws of the FRF residual, and the largest change "
+                   f"over {n_bands} other analysis bands",
+    }
+
+
+def _matched(fit, freq, shapes):
+    """(frequencies, damping, shapes scaled onto ``shapes``) of the modes of another FRF
+    identification ``fit()`` nearest each of ``freq``; None when it fails or two of ``freq``
+    take the same mode."""
+    try:
+        d = fit()
+    except InputError:
+        return None
+    f = np.asarray(d["frequency"])
+    k = [int(np.argmin(abs(f - v))) for v in freq]
+    if len(set(k)) < len(freq):
+        return None
+    phi = np.asarray(d["shapes"])
+    return (f[k], np.asarray(d["damping"])[k],
+            np.array([scaled_onto(phi[:, j], shapes[:, i]) for i, j in enumerate(k)]).T)
+
+
+#: the other analysis bands of an FRF identification's form error: the upper end x 0.9, x 0.95
+#: and x 1.05 (within the records), the lower end x 1.1 (when above 0 Hz)
+FRF_BAND_FACTORS = ((1.0, 0.9), (1.0, 0.95), (1.0, 1.05), (1.1, 1.0))
+
+
+def _band_variants(band, axis):
+    """The bands of ``FRF_BAND_FACTORS`` around ``band`` (Hz) within the frequency ``axis``.
+
+    Measured on the cantilever's FRFs (4 modes in 10-160 Hz, 2 % noise, 4 seeds each exact
+    and with I_8 x 2, 224 shape components): the bootstrap's shape std alone gave errors of
+    3.1-3.7 std rms (35 % beyond 2.58); with the rms change over these bands added, 1.55
+    (4 %); with their largest change, 1.10 (1 of 224).  The largest change does not shrink
+    when bands that change little are added (two more gave the same 1.10; their rms fell)."""
+    lo, hi = float(axis[0]), float(axis[-1])
+    out = []
+    for a, b in FRF_BAND_FACTORS:
+        f1, f2 = band[0] * a, band[1] * b
+        if f1 == band[0] and f2 == band[1]:
+            continue
+        if lo <= f1 < f2 <= hi and (a == 1.0 or band[0] > 0):
+            out.append((f1, f2))
+    return out
+
+
+def _replace_data(records, data):
+    return replace(records, data=data)

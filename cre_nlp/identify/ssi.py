@@ -36,7 +36,9 @@ import io as _io
 import logging
 import math
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.fft as sfft
@@ -45,6 +47,9 @@ import scipy.signal as ssig
 from cre_nlp.errors import InputError
 from cre_nlp.io.models import segments_to_list
 from cre_nlp.data.testdata import MIN_SEGMENTS
+
+if TYPE_CHECKING:
+    from cre_nlp.io.records import Records
 
 #: defaults of the pole picking; see ``identify``
 PICKING = {"err_fn": 0.01, "err_xi": 0.05, "err_phi": 0.02,  # stability between orders (pyOMA2 SC_apply)
@@ -80,7 +85,7 @@ def _quiet():
         log.setLevel(level)
 
 
-def hankel(y, br):
+def hankel(y: np.ndarray, br: int) -> np.ndarray:
     """The (br l) x (br l) block Hankel matrix of output correlations of ``y``
     (n_samples, l): block (i, j) = R(i + j + 1), R(k) = E[y(t + k) y(t)^T],
     estimated with the n - k products available at lag k (FFT)."""
@@ -100,7 +105,7 @@ def hankel(y, br):
     return H
 
 
-def real_shape(phi):
+def real_shape(phi: np.ndarray) -> np.ndarray:
     """The closest real vector to a complex shape (rotated by the phase that
     maximises the norm of its real part), scaled to a largest component of +1."""
     phi = np.asarray(phi, complex)
@@ -110,7 +115,7 @@ def real_shape(phi):
     return r / r[k]
 
 
-def mpc(phi):
+def mpc(phi: np.ndarray) -> float:
     """Modal phase collinearity of a complex shape (1 = a real mode)."""
     re, im = np.real(phi), np.imag(phi)
     sxx, syy, sxy = re @ re, im @ im, re @ im
@@ -119,7 +124,7 @@ def mpc(phi):
     return float(((sxx - syy) ** 2 + 4 * sxy ** 2) / (sxx + syy) ** 2)
 
 
-def mac(a, b):
+def mac(a: np.ndarray, b: np.ndarray) -> float:
     """Modal assurance criterion of two (real or complex) shapes."""
     a, b = np.asarray(a), np.asarray(b)
     return float(abs(np.vdot(a, b)) ** 2 / (np.vdot(a, a).real * np.vdot(b, b).real))
@@ -161,10 +166,12 @@ class Identification:
     segments: tuple | None = None  # (freq (S, m), shapes (S, l, m)) on each record part, NaN: missed
 
     @property
-    def n_modes(self):
+    def n_modes(self) -> int:
+        """How many modes were identified."""
         return len(self.freq)
 
-    def summary(self):
+    def summary(self) -> str:
+        """A table of the modes with their stds, and how the stds were obtained."""
         lines = [(f"{self.method}: {self.n_modes} modes from {self.source} "
                   f"({len(self.channels)} channels, {self.seconds:.1f} s)"),
                  "  mode   freq [Hz]    std [Hz]  damping [%]   MPC   shape std (median, max)"]
@@ -175,7 +182,7 @@ class Identification:
         lines.append(f"  std: {self.std_method['summary']}")
         return "\n".join(lines)
 
-    def test_dict(self, sensors, rows=None):
+    def test_dict(self, sensors: Sequence[tuple], rows: Sequence[int] | None = None) -> dict:
         """The JSON structure of a test file (``cre_nlp.io.models.load_test``) for the
         ``sensors`` [(node, dof), ...] the channels ``rows`` (default all) measure."""
         rows = range(len(self.channels)) if rows is None else list(rows)
@@ -194,7 +201,8 @@ class Identification:
             out["segments"] = segments_to_list(self.segments[0], self.segments[1][:, rows, :])
         return out
 
-    def to_dict(self):
+    def to_dict(self) -> dict:
+        """The identification as plain JSON values (shapes one list per mode)."""
         return {"method": self.method, "source": self.source, "channels": list(self.channels),
                 "frequency": self.freq.tolist(), "frequency_std": self.freq_std.tolist(),
                 "damping": self.damping.tolist(), "damping_std": self.damping_std.tolist(),
@@ -216,7 +224,7 @@ def _first_peak(y, fs, band):
     return float(f[peaks[0]]) if len(peaks) else None
 
 
-def default_block_rows(y, fs, band):
+def default_block_rows(y: np.ndarray, fs: float, band: tuple[float, float]) -> int:
     """Block rows: the Hankel's lags span about half a period of the lowest mode
     (the lowest clear spectral peak in the band), at least 10 and at most 100."""
     f_lo = _first_peak(y, fs, band)
@@ -282,18 +290,19 @@ def _estimate(Fn, Xi, Phi, members):
     phi = Phi[k, o]
     ref = real_shape(phi)
     # the model-order scatter: over the poles it was chosen among
-    shapes = np.array([_scaled(real_shape(Phi[members[jj][1], members[jj][0]]), ref) for jj in middle])
+    shapes = np.array([scaled_onto(real_shape(Phi[members[jj][1], members[jj][0]]), ref) for jj in middle])
     spread = (lambda a: a.std(axis=0, ddof=1) if len(a) > 1 else np.zeros(a.shape[1:]))
     return f[j], xi[j], phi, o, float(spread(f[middle])), float(spread(xi[middle])), spread(shapes)
 
 
-def _scaled(shape, ref):
+def scaled_onto(shape: np.ndarray, ref: np.ndarray) -> np.ndarray:
     """``shape`` scaled (least squares, sign included) onto ``ref``."""
     return shape * (shape @ ref) / (shape @ shape)
 
 
-def identify(records, *, n_modes=None, band=None, br=None, ordmax=None, segments=SEGMENTS, picking=None,
-             progress=None):
+def identify(records: Records, *, n_modes: int | None = None, band: tuple[float, float] | None = None,
+             br: int | None = None, ordmax: int | None = None, segments: int = SEGMENTS, picking: dict | None = None,
+             progress: Callable[[str], None] | None = None) -> Identification:
     """Identify the modes of time ``records`` (``cre_nlp.io.records.Records``;
     every channel used, signs already applied) by covariance-driven SSI.
 
@@ -301,7 +310,8 @@ def identify(records, *, n_modes=None, band=None, br=None, ordmax=None, segments
     how many (the best-defined clusters; default all found); ``br``: block rows
     (default ``default_block_rows``); ``ordmax``: the highest model order
     (default max(40, 4 n_modes + 20), at most br l); ``segments``: record parts
-    for the uncertainties; ``picking``: overrides of ``PICKING``.
+    for the uncertainties; ``picking``: overrides of ``PICKING``.  Returns an
+    ``Identification``; ``progress``: optional callable taking a line of text.
     """
     t0 = time.perf_counter()
     say = progress or (lambda s: None)
@@ -313,23 +323,10 @@ def identify(records, *, n_modes=None, band=None, br=None, ordmax=None, segments
     fs = float(records.fs)
     y = np.asarray(records.data, float)
     n, l = y.shape
-    nyq = 0.5 * fs
-    if band is None:
-        band = (0.0, 0.9 * nyq)
-    band = (float(band[0]), float(band[1]))
-    if not (0 <= band[0] < band[1]):
-        raise InputError(f"{src}: the band must be two frequencies F1 < F2 in Hz, got {band[0]:g} {band[1]:g}")
-    if band[1] > nyq:
-        raise InputError(f"{src}: the band's upper end {band[1]:g} Hz is above the Nyquist frequency "
-                         f"{nyq:g} Hz of the records (sampled at {fs:g} Hz)")
+    band = _checked_band(band, fs, src)
     if n_modes is not None and (not isinstance(n_modes, (int, np.integer)) or n_modes < 1):
         raise InputError(f"{src}: the number of modes must be a positive integer, got {n_modes!r}")
-    if br is None:
-        br = default_block_rows(y, fs, band)
-    if ordmax is None:
-        ordmax = max(40, 4 * (n_modes or 5) + 20)
-    ordmax = int(min(ordmax, br * l))
-    ordmax -= ordmax % 2
+    br, ordmax = _hankel_size(y, fs, band, br, ordmax, n_modes)
     step = 2
     seg_len = n // segments if segments else 0
     if segments and seg_len < 20 * br:
@@ -341,24 +338,9 @@ def identify(records, *, n_modes=None, band=None, br=None, ordmax=None, segments
     orders = np.arange(0, ordmax + 1, step)
     with _quiet():
         Lab = gen.SC_apply(Fn, Xi, Phi, 0, ordmax, step, pick["err_fn"], pick["err_xi"], pick["err_phi"])
-    clusters = _clusters(Fn, Xi, Phi, Lab, band, pick)
-    n_orders = len(orders) - 1
-    good = []
-    for members in clusters:
-        share = len(members) / n_orders
-        mp = np.median([mpc(Phi[k, o]) for o, k in members])
-        if share >= pick["min_share"] and mp >= pick["mpc_min"]:
-            good.append((share, mp, members))
-    if not good:
-        raise InputError(f"{src}: no stable mode between {band[0]:g} and {band[1]:g} Hz "
-                         f"(orders 2..{ordmax}, {br} block rows)")
-    if n_modes is not None:
-        if len(good) < n_modes:
-            raise InputError(f"{src}: asked for {n_modes} modes, found {len(good)} stable ones between "
-                             f"{band[0]:g} and {band[1]:g} Hz")
-        good = sorted(good, key=lambda g: (-g[0], -g[1]))[:n_modes]
-    good.sort(key=lambda g: np.median([Fn[k, o] for o, k in g[2]]))
-    est = [_estimate(Fn, Xi, Phi, g[2]) for g in good]
+    good = _physical_clusters(Fn, Xi, Phi, Lab, band, pick, len(orders) - 1, n_modes, src,
+                              f"orders 2..{ordmax}, {br} block rows")
+    est = [_estimate(Fn, Xi, Phi, members) for members in good]
     m = len(est)
     freq = np.array([e[0] for e in est])
     damp = np.array([e[1] for e in est])
@@ -366,47 +348,124 @@ def identify(records, *, n_modes=None, band=None, br=None, ordmax=None, segments
     shapes = np.array([real_shape(cplx[:, i]) for i in range(m)]).T
     say(f"identify: {m} modes at " + ", ".join(f"{f:.4g}" for f in freq) + " Hz; "
         f"{segments} segments for the uncertainties")
-    # ---- scatter over record segments, each at its mode's order
-    fs_, xs_, ss_ = [[] for _ in range(m)], [[] for _ in range(m)], [[] for _ in range(m)]
-    top = max(e[3] for e in est) * step
-    seg_f, seg_s = np.full((segments or 0, m), np.nan), np.full((segments or 0, l, m), np.nan)
-    for s in range(segments or 0):
-        Fs, Xs, Ps = _poles(y[s * seg_len:(s + 1) * seg_len], fs, br, top, step, pick["xi_max"])
-        for i, e in enumerate(est):
-            o = e[3]
-            ok = np.isfinite(Fs[:, o])
-            if not ok.any():
-                continue
-            cand = np.nonzero(ok)[0]
-            k = cand[np.argmin(abs(Fs[cand, o] - freq[i]))]
-            if abs(Fs[k, o] - freq[i]) > 0.05 * freq[i] or mac(Ps[k, o], cplx[:, i]) < 0.9:
-                continue
-            fs_[i].append(Fs[k, o])
-            xs_[i].append(Xs[k, o])
-            ss_[i].append(_scaled(real_shape(Ps[k, o]), shapes[:, i]))
-            seg_f[s, i], seg_s[s, :, i] = fs_[i][-1], ss_[i][-1]
-        say(f"identify: segment {s + 1}/{segments}")
-    fstd, xstd, sstd, used = np.zeros(m), np.zeros(m), np.zeros((l, m)), []
-    for i, e in enumerate(est):
-        k = len(fs_[i])
-        used.append(k)
-        if k >= 3:
-            fseg = np.std(fs_[i], ddof=1) / math.sqrt(segments)
-            xseg = np.std(xs_[i], ddof=1) / math.sqrt(segments)
-            sseg = np.std(np.array(ss_[i]), axis=0, ddof=1) / math.sqrt(segments)
-        else:  # too few segments found the mode: their spread is unknown; say so
-            fseg, xseg, sseg = 0.01 * freq[i], 0.5 * damp[i], np.full(l, 0.05)
-        fstd[i] = math.hypot(fseg, e[4])
-        xstd[i] = math.hypot(xseg, e[5])
-        sstd[:, i] = np.hypot(sseg, e[6])
+    found, seg_f, seg_s = _segment_modes(y, fs, br, step, pick["xi_max"], est, cplx, shapes, segments, say)
+    fstd, xstd, sstd, used = _segment_stds(est, found, freq, damp, segments, l)
     seconds = time.perf_counter() - t0
     stab = {"orders": orders.tolist(), "freq": Fn, "damping": Xi, "stable": Lab,
             "picked": [(int(orders[e[3]]), float(e[0])) for e in est], "band": band}
     settings = {"block_rows": int(br), "orders": [2, int(ordmax)], "order_step": step, "band_hz": list(band),
                 "fs_hz": fs, "n_samples": int(n), "segments": int(segments), "n_modes": n_modes,
                 "picking": pick}
+    return Identification(freq=freq, damping=damp, shapes=shapes, mpc=np.array([mpc(cplx[:, i]) for i in range(m)]),
+                          freq_std=fstd, damping_std=xstd, shape_std=sstd, channels=tuple(records.channels),
+                          stabilization=stab, settings=settings, std_method=_segment_std_method(segments, used),
+                          seconds=seconds, source=src, segments=(seg_f, seg_s) if segments else None)
+
+
+def _checked_band(band, fs, src):
+    """(f1, f2) Hz: the band sought, checked against the Nyquist frequency; None: 0 .. 0.9 x Nyquist."""
+    nyq = 0.5 * fs
+    if band is None:
+        band = (0.0, 0.9 * nyq)
+    band = (float(band[0]), float(band[1]))
+    if not (0 <= band[0] < band[1]):
+        raise InputError(f"{src}: the band must be two frequencies F1 < F2 in Hz, got {band[0]:g} {band[1]:g}")
+    if band[1] > nyq:
+        raise InputError(f"{src}: the band's upper end {band[1]:g} Hz is above the Nyquist frequency "
+                         f"{nyq:g} Hz of the records (sampled at {fs:g} Hz)")
+    return band
+
+
+def _hankel_size(y, fs, band, br, ordmax, n_modes):
+    """(block rows, highest model order): as given, or their defaults; the order even, at most br l."""
+    if br is None:
+        br = default_block_rows(y, fs, band)
+    if ordmax is None:
+        ordmax = max(40, 4 * (n_modes or 5) + 20)
+    ordmax = int(min(ordmax, br * y.shape[1]))
+    ordmax -= ordmax % 2
+    return br, ordmax
+
+
+def _physical_clusters(Fn, Xi, Phi, Lab, band, pick, n_orders, n_modes, src, how):
+    """The members of the clusters taken for modes, in frequency order: present over at least
+    ``min_share`` of the ``n_orders`` orders with a median MPC of at least ``mpc_min``; with ``n_modes``,
+    that many of them, the most often present (then the most nearly real).  ``how``: the
+    orders and block rows, for the error when none is."""
+    good = []
+    for members in _clusters(Fn, Xi, Phi, Lab, band, pick):
+        share = len(members) / n_orders
+        mp = np.median([mpc(Phi[k, o]) for o, k in members])
+        if share >= pick["min_share"] and mp >= pick["mpc_min"]:
+            good.append((share, mp, members))
+    if not good:
+        raise InputError(f"{src}: no stable mode between {band[0]:g} and {band[1]:g} Hz ({how})")
+    if n_modes is not None:
+        if len(good) < n_modes:
+            raise InputError(f"{src}: asked for {n_modes} modes, found {len(good)} stable ones between "
+                             f"{band[0]:g} and {band[1]:g} Hz")
+        good = sorted(good, key=lambda g: (-g[0], -g[1]))[:n_modes]
+    good.sort(key=lambda g: np.median([Fn[k, o] for o, k in g[2]]))
+    return [g[2] for g in good]
+
+
+def _segment_modes(y, fs, br, step, xi_max, est, cplx, shapes, segments, say):
+    """The modes ``est`` identified again on each of ``segments`` consecutive parts of ``y``, each
+    at the order it was found at: ([(frequencies, damping ratios, shapes scaled onto ``shapes``)
+    per mode, over the parts that found it], and per part (freq (S, m), shapes (S, l, m)), NaN
+    where a part missed a mode).  A part finds a mode at its pole nearest in frequency, within
+    5 % and at a MAC of at least 0.9 to the complex shape ``cplx``."""
+    m, l = len(est), y.shape[1]
+    seg_len = y.shape[0] // segments if segments else 0
+    found = [([], [], []) for _ in range(m)]
+    top = max(e[3] for e in est) * step
+    seg_f, seg_s = np.full((segments or 0, m), np.nan), np.full((segments or 0, l, m), np.nan)
+    for s in range(segments or 0):
+        Fs, Xs, Ps = _poles(y[s * seg_len:(s + 1) * seg_len], fs, br, top, step, xi_max)
+        for i, e in enumerate(est):
+            o = e[3]
+            ok = np.isfinite(Fs[:, o])
+            if not ok.any():
+                continue
+            cand = np.nonzero(ok)[0]
+            k = cand[np.argmin(abs(Fs[cand, o] - e[0]))]
+            if abs(Fs[k, o] - e[0]) > 0.05 * e[0] or mac(Ps[k, o], cplx[:, i]) < 0.9:
+                continue
+            f_i, x_i, s_i = found[i]
+            f_i.append(Fs[k, o])
+            x_i.append(Xs[k, o])
+            s_i.append(scaled_onto(real_shape(Ps[k, o]), shapes[:, i]))
+            seg_f[s, i], seg_s[s, :, i] = f_i[-1], s_i[-1]
+        say(f"identify: segment {s + 1}/{segments}")
+    return found, seg_f, seg_s
+
+
+def _segment_stds(est, found, freq, damp, segments, l):
+    """(freq std, damping std, shape std (l, m), parts that found each mode): each mode's
+    scatter over the parts (``_segment_modes``) / sqrt(segments), in quadrature with its
+    scatter over the model orders; default stds when fewer than 3 parts found it."""
+    m = len(est)
+    fstd, xstd, sstd, used = np.zeros(m), np.zeros(m), np.zeros((l, m)), []
+    for i, e in enumerate(est):
+        f_i, x_i, s_i = found[i]
+        k = len(f_i)
+        used.append(k)
+        if k >= 3:
+            fseg = np.std(f_i, ddof=1) / math.sqrt(segments)
+            xseg = np.std(x_i, ddof=1) / math.sqrt(segments)
+            sseg = np.std(np.array(s_i), axis=0, ddof=1) / math.sqrt(segments)
+        else:  # too few segments found the mode: their spread is unknown; say so
+            fseg, xseg, sseg = 0.01 * freq[i], 0.5 * damp[i], np.full(l, 0.05)
+        fstd[i] = math.hypot(fseg, e[4])
+        xstd[i] = math.hypot(xseg, e[5])
+        sstd[:, i] = np.hypot(sseg, e[6])
+    return fstd, xstd, sstd, used
+
+
+def _segment_std_method(segments, used):
+    """How the stds of ``identify`` were obtained (``Identification.std_method``)."""
     fewer = [i + 1 for i, k in enumerate(used) if k < 3]
-    std_method = {
+    return {
         "frequency": "scatter of the mode identified on each of the record's segments / sqrt(segments), "
                      "added in quadrature to its scatter over the model orders of the poles it was chosen "
                      "among (the middle half of its cluster's frequencies)",
@@ -420,145 +479,3 @@ def identify(records, *, n_modes=None, band=None, br=None, ordmax=None, segments
                    + (f"; modes {fewer} found in < 3 segments: default stds (1 % freq, 0.05 shape)"
                       if fewer else ""),
     }
-    return Identification(freq=freq, damping=damp, shapes=shapes, mpc=np.array([mpc(cplx[:, i]) for i in range(m)]),
-                          freq_std=fstd, damping_std=xstd, shape_std=sstd, channels=tuple(records.channels),
-                          stabilization=stab, settings=settings, std_method=std_method, seconds=seconds,
-                          source=src, segments=(seg_f, seg_s) if segments else None)
-
-
-#: parametric-bootstrap draws for the stds of modes identified from FRFs
-FRF_DRAWS = 20
-
-
-def identify_from_frf(records, *, n_modes=None, band=None, max_order=None, draws=FRF_DRAWS, seed=0,
-                      progress=None):
-    """Identify the modes of FRF ``records`` (kind "frf"; signs already
-    applied) with sdypy-EMA (``cre_nlp.identify.frf.identify_frf``: LSCF poles, LSFD
-    residues) and state their stds by a parametric bootstrap: the FRFs the
-    fitted modal model gives, plus complex Gaussian noise of each channel's
-    residual rms, identified again ``draws`` times (their scatter and their mean's shift
-    from the estimate, in quadrature), plus in quadrature the largest change of the
-    estimate fitted on other bands (``_band_variants``: the fit's form error).  Returns
-    an ``Identification``."""
-    from cre_nlp.identify.frf import MAX_ORDER, identify_frf
-
-    t0 = time.perf_counter()
-    say = progress or (lambda s: None)
-    src = records.source
-    kw = {"band": band, "max_order": MAX_ORDER if max_order is None else int(max_order)}
-    d = identify_frf(records, n_modes=n_modes, progress=say, **kw)
-    freq, damp, shapes = np.asarray(d["frequency"]), np.asarray(d["damping"]), np.asarray(d["shapes"])
-    m, lines, fitted = len(freq), d["fit_lines"], d["fitted"]
-    resid = records.data[lines] - fitted[lines]
-    s = np.sqrt(np.mean(np.abs(resid) ** 2, axis=0) / 2)  # per channel, real and imaginary parts
-    rng = np.random.default_rng(seed)
-    fs_, xs_, ss_ = [], [], []
-    say(f"{src}: {draws} bootstrap draws for the stds")
-    for _ in range(draws):
-        data = np.array(records.data, complex)
-        noise = s * (rng.standard_normal(fitted.shape) + 1j * rng.standard_normal(fitted.shape))
-        data[:len(fitted)] = fitted + noise
-        got = _matched(lambda data=data: identify_frf(_replace_data(records, data), n_modes=m, **kw), freq, shapes)
-        if got is not None:
-            fs_.append(got[0])
-            xs_.append(got[1])
-            ss_.append(got[2])
-    if len(fs_) < 5:
-        raise InputError(f"{src}: only {len(fs_)} of {draws} bootstrap identifications found the {m} modes; "
-                         f"the stds cannot be stated (narrow the band or lower --n-modes)")
-    # the bootstrap's scatter and its mean shift: LSCF's least squares are biased by the noise
-    # in their regression matrix, and the shift of the draws about the estimate measures that bias
-    def spread(draws, centre):
-        d = np.asarray(draws, float)
-        return np.hypot(d.std(axis=0, ddof=1), d.mean(axis=0) - centre)
-
-    fstd, xstd, sstd = spread(fs_, freq), spread(xs_, damp), spread(ss_, shapes)
-    # the fit's form: the same modes fitted on narrower and wider bands (their largest change)
-    bands = _band_variants(d["settings"]["band"], records.freq)
-    refits = [_matched(lambda b=b: identify_frf(records, n_modes=m, band=b, max_order=kw["max_order"]), freq, shapes)
-              for b in bands]
-    refits = [g for g in refits if g is not None]
-    vf, vx, vs = ([g[i] for g in refits] for i in range(3))
-    if vf:
-        most = (lambda a, c: np.max(np.abs(np.asarray(a, float) - c), axis=0))
-        fstd, xstd, sstd = (np.hypot(fstd, most(vf, freq)), np.hypot(xstd, most(vx, damp)),
-                            np.hypot(sstd, most(vs, shapes)))
-    st = d["stabilization"]
-    n_ord = len(st["orders"])
-    width = max([len(v) for v in st["frequency"]] + [1])
-    F, X, L = (np.full((width, n_ord), np.nan), np.full((width, n_ord), np.nan), np.zeros((width, n_ord), int))
-    for o in range(n_ord):
-        k = len(st["frequency"][o])
-        F[:k, o], X[:k, o] = st["frequency"][o], st["damping"][o]
-        L[:k, o] = np.asarray(st["stable"][o], bool)
-    f1, f2 = d["settings"]["band"]
-    stab = {"orders": list(st["orders"]), "freq": F, "damping": X, "stable": L,
-            "picked": [(int(o), float(f)) for o, f in st["picked"]], "band": (float(f1), float(f2))}
-    settings = {"max_order": d["settings"]["max_order"], "band_hz": [float(f1), float(f2)],
-                "quantity": d["settings"]["quantity"], "frequency_lines": int(d["settings"]["lines"]),
-                "n_modes": n_modes, "bootstrap_draws": int(draws), "seed": int(seed),
-                "orders": [1, int(d["settings"]["max_order"])], "order_step": 1}
-    std_method = {
-        "frequency": f"parametric bootstrap: the fitted modal model's FRFs plus complex noise of each channel's "
-                     f"residual rms, identified again ({len(fs_)} of {draws} draws); the draws' std and their "
-                     f"mean's shift from the estimate (the estimator's bias) added in quadrature",
-        "shape": "the same, per component, each draw's real shape least-squares scaled onto the identified one",
-        "damping": "the same as the frequency",
-        "band": f"added in quadrature to each: the largest change of the estimate fitted on {len(vf)} other bands "
-                f"({', '.join(f'{a:g}-{b:g} Hz' for a, b in bands)}), the fit's form error, which the "
-                f"bootstrap of the noise cannot see",
-        "residual_rms": s.tolist(),
-        "summary": f"parametric bootstrap over {len(fs_)} draws of the FRF residual, and the largest change "
-                   f"over {len(vf)} other analysis bands",
-    }
-    return Identification(freq=freq, damping=damp, shapes=shapes, mpc=np.asarray(d["mpc"]), freq_std=fstd,
-                          damping_std=xstd, shape_std=sstd, channels=tuple(records.channels), stabilization=stab,
-                          settings=settings, std_method=std_method, method=d["method"],
-                          seconds=time.perf_counter() - t0, source=src)
-
-
-def _matched(fit, freq, shapes):
-    """(frequencies, damping, shapes scaled onto ``shapes``) of the modes of another FRF
-    identification ``fit()`` nearest each of ``freq``; None when it fails or two of ``freq``
-    take the same mode."""
-    try:
-        d = fit()
-    except InputError:
-        return None
-    f = np.asarray(d["frequency"])
-    k = [int(np.argmin(abs(f - v))) for v in freq]
-    if len(set(k)) < len(freq):
-        return None
-    phi = np.asarray(d["shapes"])
-    return (f[k], np.asarray(d["damping"])[k],
-            np.array([_scaled(phi[:, j], shapes[:, i]) for i, j in enumerate(k)]).T)
-
-
-#: the other analysis bands of an FRF identification's form error: the upper end x 0.9, x 0.95
-#: and x 1.05 (within the records), the lower end x 1.1 (when above 0 Hz)
-FRF_BAND_FACTORS = ((1.0, 0.9), (1.0, 0.95), (1.0, 1.05), (1.1, 1.0))
-
-
-def _band_variants(band, axis):
-    """The bands of ``FRF_BAND_FACTORS`` around ``band`` (Hz) within the frequency ``axis``.
-
-    Measured on the cantilever's FRFs (4 modes in 10-160 Hz, 2 % noise, 4 seeds each exact
-    and with I_8 x 2, 224 shape components): the bootstrap's shape std alone gave errors of
-    3.1-3.7 std rms (35 % beyond 2.58); with the rms change over these bands added, 1.55
-    (4 %); with their largest change, 1.10 (1 of 224).  The largest change does not shrink
-    when bands that change little are added (two more gave the same 1.10; their rms fell)."""
-    lo, hi = float(axis[0]), float(axis[-1])
-    out = []
-    for a, b in FRF_BAND_FACTORS:
-        f1, f2 = band[0] * a, band[1] * b
-        if f1 == band[0] and f2 == band[1]:
-            continue
-        if lo <= f1 < f2 <= hi and (a == 1.0 or band[0] > 0):
-            out.append((f1, f2))
-    return out
-
-
-def _replace_data(records, data):
-    from dataclasses import replace
-
-    return replace(records, data=data)
