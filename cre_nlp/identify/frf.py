@@ -33,7 +33,8 @@ import warnings
 import numpy as np
 
 from cre_nlp.errors import InputError
-from cre_nlp.model.parametric import DENSE_LIMIT, Modes
+from cre_nlp.model.linalg import EIGEN_DENSE_LIMIT
+from cre_nlp.model.parametric import Modes
 from cre_nlp.io.records import Records
 
 QUANTITIES = ("receptance", "mobility", "accelerance")
@@ -131,7 +132,7 @@ def _real(v):
 def _modes_below(pm, f_top, p, src):
     """The model's modes below ``f_top`` Hz (all of them, computed in growing batches)."""
     n_mass = int(np.count_nonzero(abs(pm.M(p)).sum(axis=0)))
-    cap = n_mass if pm.n_dofs <= DENSE_LIMIT else min(n_mass, pm.n_dofs - 2)
+    cap = n_mass if pm.n_dofs <= EIGEN_DENSE_LIMIT else min(n_mass, pm.n_dofs - 2)
     n = min(cap, 12)
     while True:
         modes = pm.modes(n, p=p)

@@ -20,9 +20,8 @@ from scipy.linalg import lapack
 
 from cre_nlp.localize.kkt import CRESystem
 from cre_nlp.localize.error_map import normalise_shapes
+from cre_nlp.model.linalg import MODAL_LIMIT
 
-#: DOFs up to which the KKT systems are solved in the model's modal basis (sparse LU above)
-MODAL_LIMIT = 400
 
 
 class EliminatedCRE:

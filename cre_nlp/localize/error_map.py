@@ -25,8 +25,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from cre_nlp.errors import InputError
-from cre_nlp.localize.kkt import DIRECT_LIMIT, CRESystem, trailing_schur
-from cre_nlp.model.linalg import symmetric_lu
+from cre_nlp.localize.kkt import CRESystem, trailing_schur
+from cre_nlp.model.linalg import KKT_DIRECT_LIMIT, symmetric_lu
 
 
 def check_r(r):
@@ -194,6 +194,6 @@ def localize(pm, test, r=0.1, p=None, sensor_idx=None, method="auto", G=None, we
 
 def objective_at(pm, test, p, r, idx, G, method="auto"):
     """Sum of E_i^2 (eq. 12) at parameters p, with the stage's fixed K_r = G."""
-    big = pm.n_dofs > DIRECT_LIMIT
+    big = pm.n_dofs > KKT_DIRECT_LIMIT
     return objective_from(pm.K(p), pm.M(p), test.lam, idx, G, normalise_shapes(test.shapes, G), r / (1 - r),
                           method=method, lu=pm.factor_K(p) if big else None)

@@ -12,9 +12,9 @@ weighting).  Eliminating w gives eq. 15.  This module is the only place that
 assembles A_i.  ``CRESystem`` holds A_i of every mode at one parameter point
 and solves with it, by the method chosen by size in ``choose_method``:
 
-* ``"dense"``  (n <= DENSE_LIMIT): the explicit inverse of A_i (candidate
+* ``"dense"``  (n <= KKT_DENSE_LIMIT): the explicit inverse of A_i (candidate
   scoring then costs matrix products);
-* ``"direct"`` (n <= DIRECT_LIMIT, and a sparse enough norm G): a sparse
+* ``"direct"`` (n <= KKT_DIRECT_LIMIT, and a sparse enough norm G): a sparse
   symmetric factorization of A_i without pivoting, in K's fill-reducing
   order with each DOF's (w_k, u_k) pair adjacent, w first, and the sensors
   last.  A_i is then close to quasi-definite (the w block -K is negative
@@ -54,14 +54,8 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from cre_nlp.errors import SolverError
-from cre_nlp.model.linalg import symmetric_lu
+from cre_nlp.model.linalg import DENSE_NORM_SENSORS, KKT_DENSE_LIMIT, KKT_DIRECT_LIMIT, symmetric_lu
 
-#: DOFs up to which the KKT systems are solved densely
-DENSE_LIMIT = 120
-#: DOFs up to which the admissible pairs are solved by the sparse factorization (deflated PCG above)
-DIRECT_LIMIT = 50000
-#: a dense norm G on more sensors than this makes the factorization's last block too big: PCG pairs
-DENSE_NORM_SENSORS = 300
 #: relative residual of a KKT solve that is accepted (else refined once, then a pivoting LU)
 SOLVE_TOL = 1e-9
 #: sensors from which a Guyan norm is factorized through K (the sparse augmented system): the
@@ -84,11 +78,11 @@ def choose_method(n, method="auto", G=None):
         if method not in ("dense", "direct", "pcg"):
             raise ValueError(f"KKT method must be 'auto', 'dense', 'direct' or 'pcg', got {method!r}")
         return method
-    if n <= DENSE_LIMIT:
+    if n <= KKT_DENSE_LIMIT:
         return "dense"
     G = None if G is None else np.asarray(G)
     dense_norm = G is not None and not is_diagonal(G) and len(G) > DENSE_NORM_SENSORS
-    return "direct" if n <= DIRECT_LIMIT and not dense_norm else "pcg"
+    return "direct" if n <= KKT_DIRECT_LIMIT and not dense_norm else "pcg"
 
 
 def kkt_ordering(lu_K, idx, n, sensors_last=True):

@@ -24,11 +24,7 @@ import scipy.sparse.linalg as spla
 
 from cre_nlp.errors import InputError, SolverError
 from cre_nlp.hypotheses.kinds import kind_of
-from cre_nlp.model.linalg import symmetric_lu
-
-#: up to this many DOFs eigenproblems are solved densely; above, by shift-invert Lanczos on the
-#: sparse LU of K (a 946-DOF model's 9 lowest modes: 0.16 s against 0.95 s dense, one thread)
-DENSE_LIMIT = 400
+from cre_nlp.model.linalg import EIGEN_DENSE_LIMIT, symmetric_lu
 
 
 def coo_from_blocks(dofs, blocks, n):
@@ -543,7 +539,7 @@ class ParametricModel:
         if n_modes > n_mass:
             raise InputError(f"{self.source}: asked for {n_modes} modes but the model has only "
                              f"{n_mass} DOFs with mass")
-        if n <= DENSE_LIMIT:
+        if n <= EIGEN_DENSE_LIMIT:
             Kd, Md = K.toarray(), M.toarray()
             try:
                 # M x = mu K x with K positive definite; lam = 1/mu.  Works for singular M.

@@ -22,10 +22,8 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
-from cre_nlp.model.linalg import symmetric_lu
+from cre_nlp.model.linalg import SENSITIVITY_DENSE_LIMIT, symmetric_lu
 
-#: DOFs up to which K - lam M is solved densely
-DENSE_LIMIT = 300
 
 
 def nelson(K, M, lam, phi, dK, dM, dlam):
@@ -37,7 +35,7 @@ def nelson(K, M, lam, phi, dK, dM, dlam):
     F = np.column_stack([-(dk @ phi) + lam * (dm @ phi) + dl * Mphi for dk, dm, dl in zip(dK, dM, dlam)])
     F[k, :] = 0.0
     Z = (K - lam * M).tocsr() if sp.issparse(K) else K - lam * M
-    if n <= DENSE_LIMIT or not sp.issparse(Z):
+    if n <= SENSITIVITY_DENSE_LIMIT or not sp.issparse(Z):
         Zd = Z.toarray() if sp.issparse(Z) else np.array(Z)
         Zd[k, :] = 0.0
         Zd[:, k] = 0.0

@@ -39,6 +39,7 @@ from cre_nlp.decide.noise import map_draws, workers
 from cre_nlp.select.scoring import Screener, SpringScorer, ZoneMap, shortlist
 from cre_nlp.select.symmetric import SymmetricScreener
 from cre_nlp.localize.working import working
+from cre_nlp.model.linalg import SYMMETRIC_LIMIT
 
 #: the best-ranked candidates among which the maximum-likelihood fits choose (rule "level")
 CHOICE = 6
@@ -46,8 +47,6 @@ CHOICE = 6
 SPRING_SCREEN_REF = 1e-6
 
 
-#: DOFs up to which the symmetric screener (dense inverses of K - lam_i M) is used
-SYMMETRIC_LIMIT = 3000
 
 
 def make_scorer(pm, test, L, p):

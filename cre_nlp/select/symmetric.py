@@ -54,9 +54,9 @@ import scipy.sparse.linalg as spla
 from scipy.linalg import lapack
 
 from cre_nlp.errors import CreError, SolverError
+from cre_nlp.model.linalg import INVERSE_LIMIT
 from cre_nlp.select.scoring import search_1d
 
-INVERSE_LIMIT = 1500  # DOFs up to which Z_i^-1 is formed densely (sparse LU of Z_i above)
 PSD_TOL = 1e-9  # an eigenvalue of dK_j below -PSD_TOL * max eigenvalue: dK_j is not PSD
 RANK_TOL = 1e-12  # eigenvalues of dK_j below RANK_TOL * max eigenvalue are dropped from B_j
 SYMMETRY_TOL = 1e-12  # relative asymmetry above which dK_j is not symmetric
