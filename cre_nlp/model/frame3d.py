@@ -1,5 +1,7 @@
 """3D space frame finite elements (Euler-Bernoulli beam-column with St-Venant
-torsion) and their assembly: the 3D counterpart of ``cre_nlp.model.frame2d.Frame2D``.
+torsion) and what only a space frame has: the 3D counterpart of ``cre_nlp.model.frame2d.Frame2D``.
+The fields, edits, checks, DOF map and assembly that plane and space frames share
+are ``cre_nlp.model.frame.FrameBase``'s.
 
 DOFs per node, global axes: ``ux``, ``uy``, ``uz``, ``rx``, ``ry``, ``rz``.
 Units are SI throughout: m, m^2, m^4, Pa, kg/m^3, kg, kg m^2, N/m, N m/rad.
@@ -48,16 +50,14 @@ The model never stores results: ``Frame3D.parametric()`` returns a new object.
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
-from typing import ClassVar
+from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-import scipy.sparse as sp
 
 from cre_nlp.errors import InputError
-from cre_nlp.model.frame2d import (MAX_COORDINATE, MAX_SPRING_RATIO, MIN_MODEL_SIZE, PROPERTY_LIMITS, Frame2D, _finite, _is_number, _weak_pivot, check_lengths_and_spread, check_point_masses, frame_parameters, validate_groups)
-from cre_nlp.hypotheses.kinds import EXTENSIONS, HINGE_SPRING, SUPPORT_SPRING
+from cre_nlp.hypotheses.kinds import HINGE_SPRING, SUPPORT_SPRING
+from cre_nlp.model.frame import MAX_COORDINATE, PROPERTY_LIMITS, FrameBase, _finite, _is_number, property_problem
 
 DOF_NAMES_3D = ("ux", "uy", "uz", "rx", "ry", "rz")
 TRANSLATIONS_3D = DOF_NAMES_3D[:3]
@@ -72,11 +72,9 @@ PARAMETER_WORDS_3D = {
     "E": "Young's modulus E (axial, bending and torsional stiffness)",
     "rho": "density rho (mass)",
 }
-#: keys of the extension parameters: ("mass", node), ("spring", node, dof), ("hinge", node, element, dof)
-EXTENSION_KINDS_3D = tuple(EXTENSIONS)
 
-#: Admissible element properties (SI units): ``fe.PROPERTY_LIMITS`` with G as E
-#: and Iy, Iz, J, Ip as I.
+#: Admissible element properties (SI units): ``cre_nlp.model.frame.PROPERTY_LIMITS`` with G
+#: as E and Iy, Iz, J, Ip as I.
 PROPERTY_LIMITS_3D = {
     "E": PROPERTY_LIMITS["E"], "G": PROPERTY_LIMITS["E"], "rho": PROPERTY_LIMITS["rho"],
     "A": PROPERTY_LIMITS["A"], "Iy": PROPERTY_LIMITS["I"], "Iz": PROPERTY_LIMITS["I"],
@@ -89,16 +87,12 @@ PARALLEL_TOLERANCE = 1e-9
 _PROPERTIES = ("E", "G", "A", "Iy", "Iz", "J", "rho")
 
 
-def property_problem_3d(name, value):
+
+def property_problem_3d(name: str, value: float) -> str | None:
     """Why ``value`` is not admissible for property ``name`` (E, G, rho, A, Iy, Iz, J, Ip), or None.
 
     The text continues a sentence that names the item: ``J = 1e-300 m^4 is below ...``."""
-    lo, hi, unit = PROPERTY_LIMITS_3D[name]
-    if value < lo:
-        return f"{name} = {value:.6g} {unit} is below the admissible {lo:g} {unit} (SI units)"
-    if value > hi:
-        return f"{name} = {value:.6g} {unit} is above the admissible {hi:g} {unit} (SI units)"
-    return None
+    return property_problem(name, value, PROPERTY_LIMITS_3D)
 
 
 # --------------------------------------------------------------------------
@@ -118,6 +112,7 @@ _ROD_MASS = np.array([[2.0, 1.0], [1.0, 2.0]]) / 6
 
 
 PART_NAMES = ("k_axial", "k_bend_y", "k_bend_z", "k_torsion", "m_A", "m_t")
+_STIFFNESS_PARTS = PART_NAMES[:4]
 
 
 def _block_terms(dofs, coef, scale, L=None):
@@ -250,7 +245,7 @@ def _all_numbers(values):
 
 
 @dataclass(frozen=True)
-class Frame3D:
+class Frame3D(FrameBase):
     """A space frame: nodes, elements, supports, point masses, springs and hinges.
 
     ``nodes`` maps node id -> (x, y, z); ``elements`` is a tuple of
@@ -264,95 +259,56 @@ class Frame3D:
     rotational spring k (N m/rad) -- a semi-rigid joint.  ``mass`` is
     ``"lumped"`` or ``"consistent"``; ``rotary_inertia`` (lumped mass only)
     adds the rotary and torsional terms of the module docstring.  ``groups``
-    and ``bounds``: named groups of elements and per-parameter factor bounds,
-    as ``Frame2D``'s.
+    and ``bounds``: named groups of elements and per-parameter factor bounds
+    (``FrameBase``).
     """
 
-    #: the Model protocol (``cre_nlp.model.protocol``): nodes, supports and joints are known
-    is_frame: ClassVar[bool] = True
-
-    nodes: dict
-    elements: tuple
-    supports: dict = field(default_factory=dict)
-    point_masses: dict = field(default_factory=dict)
-    springs: tuple = ()
-    hinges: tuple = ()
-    mass: str = "lumped"
-    rotary_inertia: bool = True
-    name: str = "frame"
-    source: str = "model"  # used in error messages (a file name or "model")
-    groups: dict = field(default_factory=dict)
-    bounds: dict = field(default_factory=dict)
-
+    #: the space frame's DOFs, translations, rotations and element parameter types
     dim = 3
     dof_names = DOF_NAMES_3D
     translations = TRANSLATIONS_3D
     rotations = ROTATIONS_3D
     element_types = ELEMENT_TYPES_3D
-    extension_kinds = EXTENSION_KINDS_3D
-
-    def __post_init__(self):
-        self.validate()
+    parameter_words = PARAMETER_WORDS_3D
+    default_types = ("A", "Iy", "Iz", "J")
+    hinge_form = "(node, element, dof, k)"
+    rotational_stiffness_words = "element rotational stiffness"
 
     # ---------------------------------------------------------------- build
     @classmethod
-    def beam(cls, length, n_elements, E, G, A, Iy, Iz, J, rho, clamp=0, mass="lumped",
-             rotary_inertia=True, Ip=None, name="beam"):
+    def beam(cls, length: float, n_elements: int, E: float, G: float, A: float, Iy: float, Iz: float, J: float,
+             rho: float, clamp=0, mass: str = "lumped", rotary_inertia: bool = True, Ip: float | None = None,
+             name: str = "beam") -> Frame3D:
         """Straight beam along x, nodes 0..n, element k joins nodes k-1 and k; node
         ``clamp`` (None: none) fixed in all six DOFs; default orientation (local y = Y)."""
-        if isinstance(n_elements, (bool, np.bool_)) or not isinstance(n_elements, (int, np.integer)) or n_elements < 1:
-            raise InputError(f"beam: n_elements must be an integer >= 1, got {n_elements!r}")
-        if not (_is_number(length) and _finite(length) and length > 0):
-            raise InputError(f"beam: length must be a finite positive number of metres, got {length!r}")
-        nodes = {i: (length * i / n_elements, 0.0, 0.0) for i in range(n_elements + 1)}
+        nodes = cls._beam_nodes(length, n_elements, 3)
         elements = tuple(Element3D(k, (k - 1, k), E, G, A, Iy, Iz, J, rho, Ip=Ip) for k in range(1, n_elements + 1))
         supports = {} if clamp is None else {clamp: DOF_NAMES_3D}
         return cls(nodes=nodes, elements=elements, supports=supports, mass=mass,
                    rotary_inertia=rotary_inertia, name=name)
 
-    def with_factors(self, factors):
-        """A copy with element properties multiplied: ``{(8, "Iz"): 2.0}``.
+    @staticmethod
+    def _factored(e, typ, f):
+        """``E`` multiplies E and G; ``Iy``, ``Iz`` leave the torsional mass as it was (an
+        ``Ip`` of None is fixed at Iy + Iz first)."""
+        if typ == "E":
+            return dataclasses.replace(e, E=e.E * f, G=e.G * f)
+        if typ in ("Iy", "Iz"):
+            return dataclasses.replace(e, Ip=e.polar_moment, **{typ: getattr(e, typ) * f})
+        return dataclasses.replace(e, **{typ: getattr(e, typ) * f})
 
-        ``E`` multiplies E and G; ``Iy``, ``Iz`` leave the torsional mass as it
-        was (an ``Ip`` of None is fixed at Iy + Iz first)."""
-        by_id = {e.id: e for e in self.elements}
-        new = dict(by_id)
-        for key, f in factors.items():
-            if not (_is_number(f) and _finite(f)):
-                raise InputError(f"{self.source}: with_factors: the factor of {key!r} must be a finite number, got {f!r}")
-            for eid, typ in self._element_keys(key, by_id, "with_factors"):
-                e, f = new[eid], float(f)
-                if typ == "E":
-                    e = dataclasses.replace(e, E=e.E * f, G=e.G * f)
-                elif typ in ("Iy", "Iz"):
-                    e = dataclasses.replace(e, Ip=e.polar_moment, **{typ: getattr(e, typ) * f})
-                else:
-                    e = dataclasses.replace(e, **{typ: getattr(e, typ) * f})
-                new[eid] = e
-        return dataclasses.replace(self, elements=tuple(new[e.id] for e in self.elements))
+    @staticmethod
+    def _hinge_tuple(n, e, d, k):
+        return (int(n), int(e), str(d), float(k))
 
-    _element_keys = Frame2D._element_keys
-    parameter_words = PARAMETER_WORDS_3D
-
-    def _check_parameter(self, key, known, where):
-        if not isinstance(key, tuple) or len(key) != 2:
-            raise InputError(f"{self.source}: {where}: a parameter is an (element id, type) pair, got {key!r}")
-        eid, typ = key
-        if eid not in known:
-            raise InputError(f"{self.source}: {where}: unknown element {eid}")
-        if typ not in ELEMENT_TYPES_3D:
-            raise InputError(f"{self.source}: unknown parameter type {typ!r} for element {eid}; "
-                             f"choose from {', '.join(ELEMENT_TYPES_3D)}")
-        return eid, typ
-
-    def point_mass(self, nid):
+    def point_mass(self, nid) -> tuple:
         """(m, Ix, Iy, Iz) of the point mass at node ``nid`` (zeros if none)."""
         v = self.point_masses.get(nid, 0.0)
         if isinstance(v, (tuple, list, np.ndarray)):
             return tuple(float(x) for x in v)
         return (float(v), 0.0, 0.0, 0.0)
 
-    def with_point_masses(self, masses):
+    def with_point_masses(self, masses: dict) -> Frame3D:
         """A copy with point masses added: ``{node: m}`` or ``{node: (m, Ix, Iy, Iz)}``."""
         pm = dict(self.point_masses)
         for n, m in masses.items():
@@ -363,39 +319,7 @@ class Frame3D:
             pm[n] = total[0] if not any(total[1:]) else total
         return dataclasses.replace(self, point_masses=pm)
 
-    def with_springs(self, springs):
-        return dataclasses.replace(self, springs=tuple(self.springs) + tuple(springs))
-
-    def with_supports(self, supports):
-        return dataclasses.replace(self, supports=dict(supports))
-
-    def with_hinges(self, hinges):
-        """A copy with flexible joints added: ``[(node, element, dof, k_rot), ...]``."""
-        return dataclasses.replace(self, hinges=tuple(self.hinges) + tuple((int(n), int(e), str(d), float(k))
-                                                                           for n, e, d, k in hinges))
-
-    def mass_scale(self):
-        """Reference mass (kg) of a point-mass parameter: 5 % of the structure's mass."""
-        L, _ = self.element_geometry()
-        return 0.05 * float(np.sum(_stack(self.elements, "rho") * _stack(self.elements, "A") * L))
-
     # ------------------------------------------------------------- validate
-    def validate(self):
-        self._validate_all()
-        validate_groups(self)
-
-    def _validate_all(self):
-        """Check the model: a problem is an InputError naming the item and the value.
-
-        Beyond types and references, the values must lie in the admissible
-        ranges of ``PROPERTY_LIMITS_3D`` and the ``fe.MAX_*`` ratios: they keep
-        K and M finite and solvable in double precision."""
-        self._validate_kinds()
-        self._validate_elements()
-        self._validate_attachments()
-        self._validate_hinges()
-        self._validate_scales()
-
     def _validate_kinds(self):
         src = self.source
         if not self.elements:
@@ -441,7 +365,13 @@ class Frame3D:
                         or not all(_is_number(c) and _finite(c) for c in v)):
                     raise InputError(f"{src}: element {e.id}: orientation vector vecxz must be three finite "
                                      f"numbers or None, got {v!r}")
-        # types and admissible values, checked on arrays (fast for large models)
+        self._validate_properties()
+        self._validate_orientations()
+
+    def _validate_properties(self):
+        """Types and admissible values of the element properties, checked on arrays (fast for
+        large models)."""
+        src = self.source
         for name in _PROPERTIES + ("Ip",):
             col = [getattr(e, name) for e in self.elements]
             given = [v for v in col if v is not None] if name == "Ip" else col
@@ -460,6 +390,10 @@ class Frame3D:
             if len(bad):
                 k = int(bad[0])
                 raise InputError(f"{src}: element {self.elements[k].id}: {property_problem_3d(name, float(vals[k]))}")
+
+    def _validate_orientations(self):
+        """No element of zero length, and every given ``vecxz`` off its element's axis."""
+        src = self.source
         ends = self._end_coordinates()
         d = ends[:, 1] - ends[:, 0]
         L = np.linalg.norm(d, axis=1)
@@ -480,75 +414,17 @@ class Frame3D:
                 raise InputError(f"{src}: element {e.id}: orientation vector vecxz = {tuple(e.vecxz)} is parallel "
                                  f"to the element axis {x}; it must give the local x-z plane")
 
-    def _validate_attachments(self):
-        src = self.source
-        choose = ", ".join(DOF_NAMES_3D)
-        for nid, dofs in self.supports.items():
-            if nid not in self.nodes:
-                raise InputError(f"{src}: support: unknown node {nid}")
-            for d in dofs:
-                if d not in DOF_NAMES_3D:
-                    raise InputError(f"{src}: support at node {nid}: unknown dof {d!r}; choose from {choose}")
-        for nid, m in self.point_masses.items():
-            if nid not in self.nodes:
-                raise InputError(f"{src}: point mass: unknown node {nid}")
-            seq = isinstance(m, (tuple, list, np.ndarray))
-            vals = m if seq else (m,)
-            if (seq and len(vals) != 4) or not all(_is_number(v) and _finite(v) and v >= 0 for v in vals):
-                raise InputError(f"{src}: point mass at node {nid}: must be m or (m, Ix, Iy, Iz), finite "
-                                 f"and >= 0, got {m!r}")
-        for item in self.springs:
-            if not isinstance(item, (tuple, list)) or len(item) != 3:
-                raise InputError(f"{src}: spring: must be (node, dof, k), got {item!r}")
-            nid, d, k = item
-            if nid not in self.nodes:
-                raise InputError(f"{src}: spring: unknown node {nid}")
-            if d not in DOF_NAMES_3D:
-                raise InputError(f"{src}: spring at node {nid}: unknown dof {d!r}; choose from {choose}")
-            if not (_is_number(k) and _finite(k) and k > 0):
-                raise InputError(f"{src}: spring at node {nid} {d}: k must be finite and > 0, got {k!r}")
+    @staticmethod
+    def _point_mass_problem(m):
+        seq = isinstance(m, (tuple, list, np.ndarray))
+        vals = m if seq else (m,)
+        if (seq and len(vals) != 4) or not all(_is_number(v) and _finite(v) and v >= 0 for v in vals):
+            return "must be m or (m, Ix, Iy, Iz), finite and >= 0"
+        return None
 
-    def _validate_hinges(self):
-        src = self.source
-        by_id = {e.id: e for e in self.elements}
-        seen = set()
-        for item in self.hinges:
-            if not isinstance(item, (tuple, list)) or len(item) != 4:
-                raise InputError(f"{src}: hinge: must be (node, element, dof, k), got {item!r}")
-            nid, eid, d, k = item
-            where = f"{src}: hinge at node {nid}, element {eid}"
-            if nid not in self.nodes:
-                raise InputError(f"{where}: unknown node {nid}")
-            if eid not in by_id:
-                raise InputError(f"{where}: unknown element {eid}")
-            if nid not in by_id[eid].nodes:
-                raise InputError(f"{where}: element {eid} does not end at node {nid} (its nodes are {by_id[eid].nodes})")
-            if d not in ROTATIONS_3D:
-                raise InputError(f"{where}: dof {d!r} is not a rotation; choose from {', '.join(ROTATIONS_3D)}")
-            if not (_is_number(k) and _finite(k) and k > 0):
-                raise InputError(f"{where} {d}: k_rot must be finite and > 0, got {k!r}")
-            if d in self.supports.get(nid, ()):
-                raise InputError(f"{where} {d}: the node's rotation {d} is fixed by a support; use a support "
-                                 f"spring instead")
-            if (nid, eid, d) in seen:
-                raise InputError(f"{where} {d}: listed twice")
-            seen.add((nid, eid, d))
-        by_node = {}
-        for e in self.elements:
-            for nd in e.nodes:
-                by_node.setdefault(nd, []).append(e.id)
-        sprung = {(n, d) for n, d, _ in self.springs}
-        for nid, d in sorted({(n, d) for n, _, d in seen}, key=repr):
-            if all((nid, e, d) in seen for e in by_node.get(nid, [])) and (nid, d) not in sprung:
-                raise InputError(f"{src}: hinges at node {nid} {d}: every element there is hinged about {d}, so "
-                                 f"the node's rotation {d} has no stiffness; leave one element rigidly connected")
-
-    def _end_coordinates(self):
-        """(n_el, 2, 3) coordinates of the element ends."""
-        pos = {nid: k for k, nid in enumerate(self.nodes)}
-        X = np.array([self.nodes[nid] for nid in self.nodes], float).reshape(-1, 3)
-        conn = np.array([[pos[n] for n in e.nodes] for e in self.elements], dtype=np.int64)
-        return X[conn]
+    def _model_size(self):
+        xyz = self._end_coordinates().reshape(-1, 3)
+        return float(np.linalg.norm(xyz.max(axis=0) - xyz.min(axis=0)))
 
     def _stiffness_scales(self, L):
         """Per element (k_t, k_r): the largest translational stiffness max(EA/L, 12 E Iy/L^3,
@@ -557,53 +433,21 @@ class Frame3D:
         Imax = np.maximum(Iy, Iz)
         return np.maximum(E * A / L, 12 * E * Imax / L**3), np.maximum(4 * E * Imax / L, G * J / L)
 
-    def _validate_scales(self):
-        """The model's size, element lengths and the ratios of stiffnesses and masses."""
-        src = self.source
-        xyz = self._end_coordinates().reshape(-1, 3)
-        size = float(np.linalg.norm(xyz.max(axis=0) - xyz.min(axis=0)))
-        if size < MIN_MODEL_SIZE:
-            raise InputError(f"{src}: the model's size (the diagonal of the box around its nodes) is {size:.3g} m, "
-                             f"below the admissible {MIN_MODEL_SIZE:g} m (SI units: metres)")
-        L, _ = self.element_geometry()
-        kt, kr = self._stiffness_scales(L)
-        check_lengths_and_spread(self, L, size, kt)
-        self._validate_springs(float(kt.max()), float(kr.max()))
-        total = float(np.sum(_stack(self.elements, "rho") * _stack(self.elements, "A") * L))
-        check_point_masses(self, {nid: self.point_mass(nid)[0] for nid in self.point_masses}, total)
+    def _element_mass(self, L):
+        return float(np.sum(_stack(self.elements, "rho") * _stack(self.elements, "A") * L))
 
-    def _validate_springs(self, kt_max, kr_max):
-        src = self.source
-        items = [(f"spring at node {n} {d}", k, kr_max if d in ROTATIONS_3D else kt_max,
-                  "N m/rad" if d in ROTATIONS_3D else "N/m") for n, d, k in self.springs]
-        items += [(f"hinge at node {n}, element {e} {d}", k, kr_max, "N m/rad") for n, e, d, k in self.hinges]
-        for what, k, ref, unit in items:
-            if k > MAX_SPRING_RATIO * ref:
-                kind = "element rotational stiffness" if unit == "N m/rad" else "element stiffness"
-                raise InputError(f"{src}: {what}: stiffness {k:.3g} {unit} is {k / ref:.3g} x the model's largest "
-                                 f"{kind} ({ref:.3g} {unit}); the model cannot be solved in double precision "
-                                 f"(at most {MAX_SPRING_RATIO:g} x)")
+    def _translational_masses(self):
+        return {nid: self.point_mass(nid)[0] for nid in self.point_masses}
 
     # ----------------------------------------------------------------- dofs
-    def _dof_map(self, supports):
-        labels = []
-        hinged = {}
-        for nid, eid, d, _ in self.hinges:
-            hinged.setdefault(nid, []).append(f"{d}@{eid}")
-        for nid in self.nodes:
-            fixed = set(supports.get(nid, ()))
-            labels.extend((nid, d) for d in DOF_NAMES_3D if d not in fixed)
-            labels.extend((nid, h) for h in hinged.get(nid, ()))
-        return {lab: i for i, lab in enumerate(labels)}, labels
+    def _end_coordinates(self):
+        """(n_el, 2, 3) coordinates of the element ends."""
+        pos = {nid: k for k, nid in enumerate(self.nodes)}
+        X = np.array([self.nodes[nid] for nid in self.nodes], float).reshape(-1, 3)
+        conn = np.array([[pos[n] for n in e.nodes] for e in self.elements], dtype=np.int64)
+        return X[conn]
 
-    def dof_map(self):
-        """(free_index, labels): free_index[(node, dof)] -> row in K; labels list.
-
-        A hinge (node, element, dof, k) adds the DOF ``(node, f"{dof}@{element}")``
-        right after the node's own DOFs."""
-        return self._dof_map(self.supports)
-
-    def element_geometry(self):
+    def element_geometry(self) -> tuple:
         """(L, R): lengths (n_el,) and local axes R (n_el, 3, 3), rows local x, y, z."""
         ends = self._end_coordinates()
         d = ends[:, 1] - ends[:, 0]
@@ -611,7 +455,7 @@ class Frame3D:
         v = np.array([(np.nan,) * 3 if e.vecxz is None else e.vecxz for e in self.elements], float).reshape(-1, 3)
         return L, local_axes(d / L[:, None], v)
 
-    def element_dofs(self, index):
+    def element_dofs(self, index: dict) -> np.ndarray:
         """(n_elements, 12) free-DOF indices, -1 where the DOF is fixed."""
         pos = {nid: k for k, nid in enumerate(self.nodes)}
         base = np.array([[index.get((nid, d), -1) for d in DOF_NAMES_3D] for nid in self.nodes],
@@ -626,7 +470,7 @@ class Frame3D:
         return out
 
     # ------------------------------------------------------------ matrices
-    def element_parts(self, unit=False):
+    def element_parts(self, unit: bool = False) -> dict:
         """Stacked global element matrices, each (n_el, 12, 12), as a dict: ``k_axial``,
         ``k_bend_y``, ``k_bend_z``, ``k_torsion``, ``m_A``, ``m_t`` (``local_terms``).
 
@@ -645,24 +489,18 @@ class Frame3D:
         terms = local_terms(L, EA, EIy, EIz, GJ, rho * _stack(els, "A"), rho * Ip, self.mass, self.rotary_inertia)
         return {k: to_global(R, v) for k, v in terms.items()}
 
-    def diagonal_stiffness(self):
-        """{(node, dof): diagonal stiffness} from the elements alone, supports released
-        (hinge DOFs ``f"{dof}@{element}"`` included; springs and hinge springs left out)."""
-        index, labels = self._dof_map({})
-        _, diag = self._element_diagonals
-        d = np.zeros(len(labels))
-        np.add.at(d, self.element_dofs(index).reshape(-1), diag.reshape(-1))
-        return {lab: float(d[i]) for lab, i in index.items()}
-
     @cached_property
     def _element_diagonals(self):
         """({element id: row}, (n_el, 12) diagonals of the global element stiffness), computed
         once per model (derived data, like the factorizations cached on a ParametricModel)."""
         parts = self.element_parts()
-        diag = sum(np.einsum("eii->ei", parts[k]) for k in ("k_axial", "k_bend_y", "k_bend_z", "k_torsion"))
+        diag = sum(np.einsum("eii->ei", parts[k]) for k in _STIFFNESS_PARTS)
         return {e.id: k for k, e in enumerate(self.elements)}, diag
 
-    def hinge_stiffness(self, node, element, dof):
+    def _stiffness_diagonals(self):
+        return self._element_diagonals[1]
+
+    def hinge_stiffness(self, node, element, dof: str) -> float:
         """The element's own diagonal rotational stiffness (N m/rad) about global ``dof``
         (rx, ry, rz) at its end ``node``: the scale of a rigid hinge spring."""
         rows, diag = self._element_diagonals
@@ -676,59 +514,20 @@ class Frame3D:
                              f"choose from {', '.join(ROTATIONS_3D)}")
         return float(diag[rows[element], 6 * e.nodes.index(node) + DOF_NAMES_3D.index(dof)])
 
-    def singular_stiffness_message(self):
-        """Why this model's K failed its pivot check, in one line.
-
-        A mechanism moves without strain whatever the stiffness values: the
-        same connectivity, supports, springs and hinges with every element's
-        EA/L = 12 EI/L^3 = 1, G J/L = 4 EI/L and every spring at its DOF's
-        diagonal entry is singular too.  Otherwise the values are out of range
-        for double precision, and the message names the extreme ones."""
-        from cre_nlp.model.parametric import coo_from_blocks
-
-        src = self.source
-        index, labels = self.dof_map()
+    def _unit_stiffness(self):
+        """Element stiffnesses with EA/L = 12 EI/L^3 = 1, G J/L = 4 EI/L (``singular_stiffness_message``)."""
         parts = self.element_parts(unit=True)
-        blocks = parts["k_axial"] + parts["k_bend_y"] + parts["k_bend_z"] + parts["k_torsion"]
-        n = len(labels)
-        K = coo_from_blocks(self.element_dofs(index), blocks, n).tolil()
-        diag = K.diagonal()
-        for nid, d, _ in self.springs:
-            i = index.get((nid, d))
-            if i is not None:
-                K[i, i] += diag[i] if diag[i] > 0 else 1.0
-        for nid, eid, d, _ in self.hinges:
-            a, b = index.get((nid, d)), index[(nid, f"{d}@{eid}")]
-            k = max(diag[b], 1e-300)
-            K[b, b] += k
-            if a is not None:
-                K[a, a] += k
-                K[a, b] -= k
-                K[b, a] -= k
-        if _weak_pivot(K.tocsc()) is not None:
-            return (f"{src}: the stiffness matrix is singular: the structure is a mechanism "
-                    f"(add supports or check connectivity)")
-        L, _ = self.element_geometry()
-        kt, kr = self._stiffness_scales(L)
-        lo, hi = int(np.argmin(kt)), int(np.argmax(kt))
-        what = []
-        if kt[hi] > 1e3 * kt[lo]:
-            what.append(f"element stiffnesses max(EA/L, 12EI/L^3) span {kt[lo]:.3g} N/m (element "
-                        f"{self.elements[lo].id}) to {kt[hi]:.3g} N/m (element {self.elements[hi].id})")
-        soft = [(k / (kr.max() if d in ROTATIONS_3D else kt[hi]),
-                 f"spring at node {nd} {d} ({k:.3g} {'N m/rad' if d in ROTATIONS_3D else 'N/m'})")
-                for nd, d, k in self.springs]
-        soft += [(k / kr.max(), f"hinge at node {nd}, element {e} {d} ({k:.3g} N m/rad)")
-                 for nd, e, d, k in self.hinges]
-        if soft and min(soft)[0] < 1e-6:
-            ratio, name = min(soft)
-            what.append(f"the {name} is {ratio:.3g} x the largest element stiffness of its kind")
-        if not what:
-            what.append("a part of the structure is held by stiffnesses far below those of the rest")
-        return (f"{src}: the stiffness matrix is singular in double precision, although the structure is not a "
-                f"mechanism: the stiffness values are out of range ({'; '.join(what)}); bring them closer together")
+        return parts["k_axial"] + parts["k_bend_y"] + parts["k_bend_z"] + parts["k_torsion"]
 
-    # ----------------------------------------------------------- parametric
+    def _assembly(self):
+        """(K blocks, M blocks, dK per type, dM per type) of the elements (module docstring)."""
+        parts = self.element_parts()
+        ka, kby, kbz, kt, mA, mt = (parts[k] for k in PART_NAMES)
+        k_el = ka + kby + kbz + kt
+        m_el = mA + mt
+        return (k_el, m_el, {"A": ka, "Iy": kby, "Iz": kbz, "J": kt, "E": k_el, "rho": None},
+                {"A": mA, "rho": m_el, "Iy": None, "Iz": None, "J": None, "E": None})
+
     def _spring_blocks(self, index):
         """[(key, dofs, block)] of the springs to ground (those on one DOF summed) and hinges."""
         blocks = {}
@@ -744,35 +543,7 @@ class Frame3D:
             blocks[(HINGE_SPRING.tag, nid, eid, d)] = (np.array([a, b]), float(kval) * _ROD)
         return [(key, dofs, blk) for key, (dofs, blk) in blocks.items()]
 
-    def parametric(self, parameters=None):
-        """The affine parametric model K(p) = K0 + sum p_j dK_j, M(p) likewise.
-
-        ``parameters``: iterable of (element_id, type) with type in A, Iy, Iz,
-        J, E, rho (module docstring), or extension keys ``("mass", node)``,
-        ``("spring", node, dof)``, ``("hinge", node, element, dof)`` of springs
-        and hinges the model has; default every element's A, Iy, Iz and J.
-        """
-        from cre_nlp.model.parametric import ParametricModel, ZoneSet, coo_from_blocks
-
-        index, labels = self.dof_map()
-        if not labels:
-            raise InputError(f"{self.source}: every DOF is fixed: nothing can vibrate")
-        n = len(labels)
-        edofs = self.element_dofs(index)
-        parts = self.element_parts()
-        ka, kby, kbz, kt, mA, mt = (parts[k] for k in ("k_axial", "k_bend_y", "k_bend_z", "k_torsion", "m_A", "m_t"))
-        k_el = ka + kby + kbz + kt
-        m_el = mA + mt
-        K = coo_from_blocks(edofs, k_el, n)
-        M = coo_from_blocks(edofs, m_el, n)
-        spring_blocks = self._spring_blocks(index)
-        springs = None
-        if spring_blocks:  # all spring blocks in one sparse sum
-            r = np.concatenate([np.repeat(dofs, len(dofs)) for _, dofs, _ in spring_blocks])
-            c = np.concatenate([np.tile(dofs, len(dofs)) for _, dofs, _ in spring_blocks])
-            v = np.concatenate([blk.reshape(-1) for _, _, blk in spring_blocks])
-            springs = sp.csc_matrix((v, (r, c)), shape=(n, n))
-            K = (K + springs).tocsc()
+    def _point_mass_rows(self, index):
         rows, vals = [], []
         for nid in self.point_masses:
             for d, mval in zip(DOF_NAMES_3D, np.repeat(self.point_mass(nid), [3, 1, 1, 1])):
@@ -780,23 +551,4 @@ class Frame3D:
                 if i is not None and mval != 0:
                     rows.append(i)
                     vals.append(mval)
-        if rows:
-            M = M + sp.csc_matrix((vals, (rows, rows)), shape=(n, n))
-        if not (np.all(np.isfinite(K.data)) and np.all(np.isfinite(M.data))):
-            raise InputError(f"{self.source}: the assembled K or M is not finite (overflow: check units and coordinates)")
-
-        if parameters is None:
-            parameters = [(e.id, t) for e in self.elements for t in ("A", "Iy", "Iz", "J")]
-        springs_by_key = {key: (dofs, blk) for key, dofs, blk in spring_blocks}
-        params = frame_parameters(self, parameters, index, edofs, springs_by_key, n,
-                                  dk={"A": ka, "Iy": kby, "Iz": kbz, "J": kt, "E": k_el, "rho": None},
-                                  dm={"A": mA, "rho": m_el, "Iy": None, "Iz": None, "J": None, "E": None})
-        zones = ZoneSet.from_blocks([e.id for e in self.elements], edofs, k_el, n)
-        if springs is not None:
-            zones = zones.with_extra("springs", springs)
-        pos = {nid: k for k, nid in enumerate(self.nodes)}
-        X = np.array(list(self.nodes.values()), float).reshape(-1, 3)
-        coords = X[np.array([pos[nid] for nid, _ in labels], dtype=np.int64)]
-        return ParametricModel(K0=K.tocsc(), M0=M.tocsc(), parameters=tuple(params), zones=zones,
-                               dof_labels=tuple(labels), name=self.name, source=self.source,
-                               dof_coords=coords, frame=self, groups=dict(self.groups))
+        return rows, vals
