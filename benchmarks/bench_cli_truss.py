@@ -31,13 +31,14 @@ def main(argv=None):
     case = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(case)
     from cre_nlp.io import models as io
+    from cre_nlp.io import testfiles
     from cre_nlp import simulate_test
 
     with tempfile.TemporaryDirectory() as tmp:
         tmp = pathlib.Path(tmp)
         model, test, out = tmp / "truss.json", tmp / "truss_test.json", tmp / "report.json"
         io.save_model(model, case.model)
-        io.save_test(test, simulate_test(case.model.with_factors(case.TABLE_1), sensors=case.SENSORS, n_modes=10))
+        testfiles.save_test(test, simulate_test(case.model.with_factors(case.TABLE_1), sensors=case.SENSORS, n_modes=10))
         times = []
         for _ in range(args.repeat):
             t0 = time.perf_counter()

@@ -7,7 +7,8 @@ with the correction written as one joint CasADi/IPOPT NLP.
 from cre_nlp.pipeline.diagnose import diagnose
 from cre_nlp.errors import CreError, InputError, SolverError
 from cre_nlp.model.frame2d import Element, Frame2D
-from cre_nlp.io.models import load_model, load_test
+from cre_nlp.io.models import load_model
+from cre_nlp.io.testfiles import load_test
 from cre_nlp.model.parametric import ParametricModel
 from cre_nlp.pipeline.update import Staged, update
 from cre_nlp.data.testdata import TestData, simulate_test

@@ -5,6 +5,7 @@ import pathlib
 import pytest
 
 from cre_nlp.io import models as io
+from cre_nlp.io import testfiles
 from cre_nlp.cli.app import main
 from cre_nlp.data.testdata import simulate_test
 
@@ -16,7 +17,7 @@ def files(tmp_path, cantilever, sensors):
     model = tmp_path / "model.json"
     test = tmp_path / "test.json"
     io.save_model(model, cantilever)
-    io.save_test(test, simulate_test(cantilever.with_factors({(11, "I"): 0.6}), sensors, 5))
+    testfiles.save_test(test, simulate_test(cantilever.with_factors({(11, "I"): 0.6}), sensors, 5))
     return model, test
 
 

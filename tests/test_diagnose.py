@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 
 from cre_nlp.io import models as io
+from cre_nlp.io import testfiles
 from cre_nlp.lab.structures import EFFECTS, STRUCTURES, simulated
 from cre_nlp.cli.app import main
 from cre_nlp.pipeline.diagnose import diagnose
@@ -140,7 +141,7 @@ def test_diagnose_cli_end_to_end_and_bad_input(tmp_path, capsys):
     model, test = simulated(effect, noise=MODERATE_NOISE, seed=0)
     mpath, tpath = tmp_path / "model.json", tmp_path / "test.json"
     io.save_model(mpath, model)
-    io.save_test(tpath, test)
+    testfiles.save_test(tpath, test)
     out, upd = tmp_path / "out.json", tmp_path / "upd.json"
     rc = main(["diagnose", str(mpath), str(tpath), "--json", str(out), "--updated-model", str(upd), "--quiet",
                "--draws", "2"])

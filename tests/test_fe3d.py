@@ -1,4 +1,4 @@
-"""3D space frame (cre_nlp.model.frame3d, cre_nlp.io.frame3d): analytic references, invariances,
+"""3D space frame (cre_nlp.model.frame3d, cre_nlp.io.models): analytic references, invariances,
 the 2D frame in its plane, hinges, point masses, the parametric form, input errors
 and the JSON round trip."""
 import itertools
@@ -12,7 +12,7 @@ import scipy.linalg as sla
 from cre_nlp.errors import InputError
 from cre_nlp.model.frame2d import Element, Frame2D
 from cre_nlp.model.frame3d import DOF_NAMES_3D, Element3D, Frame3D, local_parts, local_terms, to_global
-from cre_nlp.io.frame3d import frame3d_from_dict, frame3d_to_dict
+from cre_nlp.io.models import model_from_dict, model_to_dict
 
 # a steel tube-like section with unequal bending inertias (SI units)
 E, G, RHO = 2.1e11, 8.1e10, 7850.0
@@ -389,10 +389,10 @@ def test_bad_parameters_and_mechanism():
 def test_json_round_trip_gives_the_same_matrices():
     fr = space_frame("lumped", rotary_inertia=False, point_masses={3: (2.0, 0.1, 0.2, 0.3), 5: 4.0},
                      springs=((4, "rx", 1e4),), hinges=((2, 3, "ry", 3e5), (2, 3, "rz", 4e5)), name="space")
-    data = json.loads(json.dumps(frame3d_to_dict(fr)))
+    data = json.loads(json.dumps(model_to_dict(fr)))
     data["parameters"] = [{"element": 3, "type": "Iy"}]
-    back, params = frame3d_from_dict(data, source="space.json")
-    assert params == [{"element": 3, "type": "Iy"}] and back.name == "space" and back.source == "space.json"
+    back, params = model_from_dict(data, source="space.json")
+    assert params == [(3, "Iy")] and back.name == "space" and back.source == "space.json"
     a, b = fr.parametric(), back.parametric()
     assert a.dof_labels == b.dof_labels
     assert (a.K0 != b.K0).nnz == 0 and (a.M0 != b.M0).nnz == 0
@@ -408,13 +408,14 @@ def _model_dict():
 
 
 def test_json_reads_poisson_ratio_and_orientation():
-    fr, params = frame3d_from_dict(_model_dict())
+    fr, params = model_from_dict(_model_dict())
     e = fr.elements[0]
     assert params is None and e.G == pytest.approx(E / 2.6) and e.vecxz == (0.0, 1.0, 1.0)
 
 
 @pytest.mark.parametrize("edit, match", [
-    (lambda d: d.update(dim=2), "dim must be 3 for a space frame, got 2"),
+    (lambda d: d.update(dim=4), r"dim must be 2 \(a plane frame\) or 3 \(a space frame\), got 4"),
+    (lambda d: d.update(dim=2), r"nodes\[0\]: unknown key 'z'"),
     (lambda d: d["materials"]["steel"].update(G=G), "material 'steel': give the shear modulus G or"),
     (lambda d: d["materials"]["steel"].update(nu=0.7), "material 'steel': nu = 0.7 is outside"),
     (lambda d: d["sections"]["tube"].update(J=0), "section 'tube': J must be a positive number"),
@@ -429,5 +430,5 @@ def test_json_errors_name_the_file_and_the_item(edit, match):
     data = _model_dict()
     edit(data)
     with pytest.raises(InputError, match=match) as info:
-        frame3d_from_dict(data, source="space.json")
+        model_from_dict(data, source="space.json")
     assert str(info.value).startswith("space.json: ") and "\n" not in str(info.value)

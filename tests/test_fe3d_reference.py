@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 fe3d = pytest.importorskip("cre_nlp.model.frame3d", reason="cre_nlp.model.frame3d (the 3D frame element) is not importable yet")
-io3d = pytest.importorskip("cre_nlp.io.frame3d", reason="cre_nlp.io.frame3d (the 3D model reader) is not importable yet")
+io3d = pytest.importorskip("cre_nlp.io.models", reason="cre_nlp.io.models (the model file reader) is not importable yet")
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 REF = json.loads((ROOT / "studies" / "results" / "fe3d_reference.json").read_text())
@@ -36,7 +36,7 @@ MASS_CHOICES = {"lumped": {"mass": "lumped", "rotary_inertia": False},
 @pytest.fixture(scope="module")
 def frame_modes():
     """{mass choice: (frame, modes, dof labels)} of cases/frame3d.json, solved once."""
-    frame, _ = io3d.frame3d_from_dict(CASE)
+    frame, _ = io3d.model_from_dict(CASE)
     out = {}
     for name, choice in MASS_CHOICES.items():
         f = dataclasses.replace(frame, **choice)

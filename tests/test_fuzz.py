@@ -50,6 +50,7 @@ if not (hasattr(signal, "SIGALRM") and hasattr(os, "mkfifo")):
 
 from cre_nlp import Frame2D
 from cre_nlp.io import models as cio
+from cre_nlp.io import testfiles
 from cre_nlp.cli.app import main
 from cre_nlp.data.testdata import TestData, simulate_test
 
@@ -122,13 +123,13 @@ def base_files(folder):
              "test": folder / "test.json", "exact": folder / "exact_test.json", "uff": folder / "test.uff"}
     cio.save_model(paths["model"], frame, [(3, "I"), (5, "A"), (2, "E")])
     cio.save_model(paths["plain"], dataclasses.replace(frame, hinges=()))
-    cio.save_test(paths["test"], test)
-    cio.save_test(paths["exact"], exact)
+    testfiles.save_test(paths["test"], test)
+    testfiles.save_test(paths["exact"], exact)
     from cre_nlp.io.uff import save_test_uff
     save_test_uff(paths["uff"], exact, frame)
     for scale in (1e200, 1e-200):
         scaled = TestData(test.sensors, test.freq, test.shapes * scale, test.freq_std, test.shape_std * scale)
-        paths[f"x{scale:g}"] = cio.save_test(folder / f"test_x{scale:g}.json", scaled)
+        paths[f"x{scale:g}"] = testfiles.save_test(folder / f"test_x{scale:g}.json", scaled)
     high = TestData(exact.sensors, exact.freq * 1e28, exact.shapes)  # 2.4e28 ... 3.9e29 Hz
     paths["high uff"] = save_test_uff(folder / "high.uff", high, frame)
     return paths, json.loads(paths["model"].read_text()), json.loads(paths["test"].read_text())

@@ -9,7 +9,8 @@ import pytest
 from cre_nlp import Frame2D, simulate_test, update
 from cre_nlp.cli.app import main
 from cre_nlp.errors import InputError
-from cre_nlp.io.models import load_model, model_from_dict, model_to_dict, save_test
+from cre_nlp.io.models import load_model, model_from_dict, model_to_dict
+from cre_nlp.io.testfiles import save_test
 
 GROUPS = {"root": (1, 2, 3), "mid": (7, 8, 9), "tip": (13, 14, 15)}
 SENSORS = [(n, "uy") for n in range(1, 16, 2)]

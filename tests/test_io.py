@@ -1,4 +1,4 @@
-"""Reading/writing model and test files (cre_nlp.io.models) and one-line input errors."""
+"""Reading/writing model and test files (cre_nlp.io.models, cre_nlp.io.testfiles) and one-line input errors."""
 import copy
 import dataclasses
 import json
@@ -8,6 +8,7 @@ import pytest
 
 from cre_nlp import Frame2D, InputError
 from cre_nlp.io import models as io
+from cre_nlp.io import testfiles
 from cre_nlp.data.testdata import TestData, simulate_test
 
 
@@ -141,7 +142,7 @@ def test_model_to_dict_rejects_bad_candidates():
 
 
 def test_load_test(tmp_path):
-    t = io.load_test(write(tmp_path, "test.json", good_test()))
+    t = testfiles.load_test(write(tmp_path, "test.json", good_test()))
     assert isinstance(t, TestData) and t.source == "test.json"
     assert t.sensors == ((1, "ux"), (3, "uy"), (5, "ux"))
     assert t.shapes.shape == (3, 2) and t.shapes[1, 1] == 1.0
@@ -150,7 +151,7 @@ def test_load_test(tmp_path):
     d = good_test()
     for m in d["modes"]:
         del m["frequency_std"], m["shape_std"]
-    t = io.load_test(write(tmp_path, "nostd.json", d))
+    t = testfiles.load_test(write(tmp_path, "nostd.json", d))
     assert t.freq_std is None and t.shape_std is None
 
 
@@ -159,7 +160,7 @@ def test_test_round_trip(tmp_path, noise):
     beam = Frame2D.beam(1.0, 6, 2e11, 1e-4, 8.33e-10, 7800)
     sensors = [(k, "uy") for k in range(1, 7)] + [(6, "rz")]
     t = simulate_test(beam, sensors, 3, noise=noise, seed=3)
-    back = io.load_test(io.save_test(tmp_path / "t.json", t))
+    back = testfiles.load_test(testfiles.save_test(tmp_path / "t.json", t))
     assert back.sensors == t.sensors
     assert np.array_equal(back.freq, t.freq) and np.array_equal(back.shapes, t.shapes)
     for a, b in ((back.freq_std, t.freq_std), (back.shape_std, t.shape_std)):
@@ -323,18 +324,18 @@ def test_bad_test(tmp_path, bad, words):
         bad = json.dumps(d, indent=1)
     path = write(tmp_path, "test.json", bad)
     with pytest.raises(InputError) as exc:
-        io.load_test(path)
+        testfiles.load_test(path)
     _check_message(exc, "test.json", words)
 
 
-@pytest.mark.parametrize("loader", [io.load_model, io.load_test])
+@pytest.mark.parametrize("loader", [io.load_model, testfiles.load_test])
 def test_missing_file(tmp_path, loader):
     with pytest.raises(InputError) as exc:
         loader(tmp_path / "nothere.json")
     _check_message(exc, "nothere.json", ["not found"])
 
 
-@pytest.mark.parametrize("loader", [io.load_model, io.load_test])
+@pytest.mark.parametrize("loader", [io.load_model, testfiles.load_test])
 def test_directory_and_binary(tmp_path, loader):
     (tmp_path / "adir.json").mkdir()
     with pytest.raises(InputError) as exc:
@@ -388,13 +389,13 @@ def test_sensor_on_clamped_dof(tmp_path):
     frame, _ = io.load_model(write(tmp_path, "model.json", good_model()))
     d = good_test()
     d["sensors"][0] = {"node": 0, "dof": "uy"}
-    t = io.load_test(write(tmp_path, "test.json", d))
+    t = testfiles.load_test(write(tmp_path, "test.json", d))
     pm = frame.parametric()
     with pytest.raises(InputError) as exc:
         pm.sensor_index(t.sensors, t.source)
     _check_message(exc, "test.json", ["sensor 1", "fixed by a support"])
     d["sensors"][0] = {"node": 42, "dof": "uy"}
-    t = io.load_test(write(tmp_path, "test.json", d))
+    t = testfiles.load_test(write(tmp_path, "test.json", d))
     with pytest.raises(InputError) as exc:
         pm.sensor_index(t.sensors, t.source)
     _check_message(exc, "test.json", ["sensor 1", "node 42", "not in the model"])

@@ -8,7 +8,8 @@ import pytest
 from cre_nlp import Frame2D, simulate_test
 from cre_nlp.cli.app import main
 from cre_nlp.pipeline.diagnose import diagnose
-from cre_nlp.io.models import load_model, save_model, save_test
+from cre_nlp.io.models import load_model, save_model
+from cre_nlp.io.testfiles import save_test
 from cre_nlp.io.matrices import export_matrix_model
 
 SENSORS = [(n, "uy") for n in (2, 4, 6, 8)] + [(8, "ux")]
@@ -157,7 +158,7 @@ def test_asymmetric_substructure_is_refused(files, capsys, tmp_path):
 
 def test_frame_and_matrix_error_maps_agree(frame, files):
     """The error map of the matrix model (its substructures) is the frame's per element."""
-    from cre_nlp.io.models import load_test
+    from cre_nlp.io.testfiles import load_test
     from cre_nlp.localize.error_map import localize
     test = load_test(files["test"])
     pm_f = frame.parametric(_cands(frame))

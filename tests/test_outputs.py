@@ -9,6 +9,7 @@ import pytest
 
 from cre_nlp.cli import app as cli
 from cre_nlp.io import models as io, outputs
+from cre_nlp.io import testfiles
 from cre_nlp.cli.app import main
 from cre_nlp.errors import InputError
 from cre_nlp.data.testdata import simulate_test
@@ -18,7 +19,7 @@ from cre_nlp.data.testdata import simulate_test
 def files(tmp_path, cantilever, sensors):
     model, test = tmp_path / "model.json", tmp_path / "test.json"
     io.save_model(model, cantilever)
-    io.save_test(test, simulate_test(cantilever.with_factors({(11, "I"): 0.6}), sensors, 5))
+    testfiles.save_test(test, simulate_test(cantilever.with_factors({(11, "I"): 0.6}), sensors, 5))
     return model, test
 
 

@@ -165,7 +165,7 @@ def test_no_import_cycles():
 
 @pytest.mark.parametrize("module", ["cre_nlp.pipeline.update", "cre_nlp.pipeline.diagnose", "cre_nlp.pipeline.stage", "cre_nlp.localize.kkt",
                                     "cre_nlp.select.sparse", "cre_nlp.select.greedy", "formulations.cre_joint",
-                                    "formulations.cre_reduced", "cre_nlp.io.models", "cre_nlp.io.uff", "cre_nlp.cli.app"])
+                                    "formulations.cre_reduced", "cre_nlp.io.models", "cre_nlp.io.testfiles", "cre_nlp.io.uff", "cre_nlp.cli.app"])
 def test_each_module_imports_alone(module):
     subprocess.run([sys.executable, "-c", f"import {module}"], check=True, cwd=ROOT, timeout=120)
 

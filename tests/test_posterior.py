@@ -19,7 +19,8 @@ from cre_nlp import diagnose
 from cre_nlp.lab.structures import EFFECTS, simulated
 from cre_nlp.cli.app import main
 from cre_nlp.errors import InputError
-from cre_nlp.io.models import save_model, save_test
+from cre_nlp.io.models import save_model
+from cre_nlp.io.testfiles import save_test
 from cre_nlp.decide.posterior import TAU_LENGTHS, sample
 from cre_nlp.data.testdata import MODERATE_NOISE
 

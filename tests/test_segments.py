@@ -8,7 +8,7 @@ import pytest
 
 from cre_nlp import load_test
 from cre_nlp.errors import InputError
-from cre_nlp.io.models import save_test
+from cre_nlp.io.testfiles import save_test
 from cre_nlp.decide.noise import SegmentNoise
 from cre_nlp.data.testdata import TestData
 from cre_nlp.decide.uncertainty import with_scaled_std

@@ -9,7 +9,8 @@ import pytest
 from cre_nlp.lab.structures import EFFECTS, STRUCTURES, simulated
 from cre_nlp.cli.app import main
 from cre_nlp.pipeline.diagnose import diagnose
-from cre_nlp.io.models import load_model, save_model, save_test
+from cre_nlp.io.models import load_model, save_model
+from cre_nlp.io.testfiles import save_test
 from cre_nlp.data.testdata import COVER_RATIO, MODERATE_NOISE, covering_modes, pairing_count, simulate_test
 
 SPACE = [e for e in EFFECTS if e.structure == "space frame"]

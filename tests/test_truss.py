@@ -79,11 +79,12 @@ def test_table_1_is_recovered_from_the_command_line_with_defaults(case, tmp_path
     import json
 
     from cre_nlp.io import models as io
+    from cre_nlp.io import testfiles
     from cre_nlp.cli.app import main
 
     model, test, out = tmp_path / "truss.json", tmp_path / "truss_test.json", tmp_path / "report.json"
     io.save_model(model, case.model)
-    io.save_test(test, simulate_test(case.model.with_factors(case.TABLE_1), sensors=case.SENSORS, n_modes=10))
+    testfiles.save_test(test, simulate_test(case.model.with_factors(case.TABLE_1), sensors=case.SENSORS, n_modes=10))
     assert main(["update", str(model), str(test), "--json", str(out), "--quiet"]) == 0
     capsys.readouterr()
     found = {(f["element"], f["type"]): f["factor"] for f in json.loads(out.read_text())["findings"]}

@@ -9,6 +9,7 @@ pyuff = pytest.importorskip("pyuff")
 
 from cre_nlp import InputError
 from cre_nlp.io import models as io
+from cre_nlp.io import testfiles
 from cre_nlp.cli.app import main
 from cre_nlp.model.frame2d import Frame2D
 from cre_nlp.data.testdata import mac, simulate_test
@@ -307,7 +308,7 @@ def test_unreadable_and_not_uff_files(test, tmp_path):
     one_line_error(lambda: load_test_uff(tmp_path), "is a directory")
     (tmp_path / "empty.uff").write_text("")
     one_line_error(lambda: load_test_uff(tmp_path / "empty.uff"), "empty.uff: the file is empty")
-    io.save_test(tmp_path / "json.uff", test)  # a JSON test named .uff
+    testfiles.save_test(tmp_path / "json.uff", test)  # a JSON test named .uff
     one_line_error(lambda: load_test_uff(tmp_path / "json.uff"), "json.uff: not a universal file (UFF)")
     (tmp_path / "bin.uff").write_bytes(bytes(range(256)) * 8)
     one_line_error(lambda: load_test_uff(tmp_path / "bin.uff"), "bin.uff: not a universal file (UFF)")
@@ -328,17 +329,17 @@ def test_bad_arguments(model, test, tmp_path):
 
 
 # --------------------------------------------------------------------------
-# io.load_test and the command line
+# testfiles.load_test and the command line
 # --------------------------------------------------------------------------
 def test_io_load_test_dispatches_on_the_extension(model, test, tmp_path):
     for ext in (".uff", ".UNV"):
         path = save_test_uff(tmp_path / f"t{ext}", test, model=model)
-        back = io.load_test(path)
+        back = testfiles.load_test(path)
         np.testing.assert_allclose(back.shapes, test.shapes, rtol=RTOL)
-        assert io.load_test(path, model=model).sensors == test.sensors
-    io.save_test(tmp_path / "t.json", test)
-    assert io.load_test(tmp_path / "t.json", model=model).sensors == test.sensors
-    one_line_error(lambda: io.load_test(tmp_path / "t.json", tol=0.01), "t.json: a node tolerance applies to UFF")
+        assert testfiles.load_test(path, model=model).sensors == test.sensors
+    testfiles.save_test(tmp_path / "t.json", test)
+    assert testfiles.load_test(tmp_path / "t.json", model=model).sensors == test.sensors
+    one_line_error(lambda: testfiles.load_test(tmp_path / "t.json", tol=0.01), "t.json: a node tolerance applies to UFF")
 
 
 def test_cli_update_from_a_uff_test_with_renumbered_nodes(model, tmp_path, capsys):

@@ -22,6 +22,7 @@ import numpy as np
 import pytest
 
 from cre_nlp.io import models as io
+from cre_nlp.io import testfiles
 from cre_nlp.lab.structures import CANTILEVER_SENSORS, PORTAL_SENSORS, cantilever, portal
 from cre_nlp.cli.app import main
 from cre_nlp.pipeline.diagnose import _no_gain, diagnose
@@ -52,7 +53,7 @@ def _random_shapes(test, seed=0):
 def _files(tmp_path, model, test):
     mpath, tpath = tmp_path / "model.json", tmp_path / "test.json"
     io.save_model(mpath, model)
-    io.save_test(tpath, test)
+    testfiles.save_test(tpath, test)
     return str(mpath), str(tpath)
 
 

@@ -278,10 +278,11 @@ def main(argv=None):
 def _update_from_args(args, progress):
     """(result, model): ``model()`` gives the updated model's JSON structure (``io.model_to_dict``)."""
     from cre_nlp.io import models as io
+    from cre_nlp.io import testfiles
     from cre_nlp.pipeline.update import update
 
     frame, candidates = io.load_model(args.model)
-    test = io.load_test(args.test, model=frame, tol=args.node_tol)
+    test = testfiles.load_test(args.test, model=frame, tol=args.node_tol)
     result = update(frame, test, _staged_from_args(args, **_update_rule(args)), candidates=candidates, progress=progress,
                     formulation=_formulation_from_args(args), ipopt_options=ipopt_options(args.ipopt))
     if not frame.is_frame:  # FE matrices: the model file with the substructures' factors
@@ -341,6 +342,7 @@ def _write_outputs(args, result, model):
 def _diagnose_from_args(args, progress):
     """(diagnosis, model): ``model()`` gives the corrected and extended model's JSON structure."""
     from cre_nlp.io import models as io
+    from cre_nlp.io import testfiles
     from cre_nlp.pipeline.diagnose import diagnose
     from cre_nlp.hypotheses.kinds import KINDS
     from cre_nlp.io.matrices import MATRIX_KINDS
@@ -362,7 +364,7 @@ def _diagnose_from_args(args, progress):
     if not is_frame and getattr(args, "updated_model", None):
         raise InputError(f"--updated-model: {args.model} is a matrix model; its diagnosis is in the report "
                          f"(--json); cre-nlp update --updated-model writes updated substructure factors")
-    test = io.load_test(args.test, model=frame, tol=args.node_tol)
+    test = testfiles.load_test(args.test, model=frame, tol=args.node_tol)
     held = "auto" if args.held_out is None else (args.held_out or None)
     _check_diagnose_options(args)
     from cre_nlp.decide.noise import draws_for

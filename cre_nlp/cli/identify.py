@@ -52,6 +52,7 @@ def identify_to_test(args, progress=None):
     import numpy as np
 
     from cre_nlp.io import models as io
+    from cre_nlp.io import testfiles
     from cre_nlp.identify.ssi import identify, identify_from_frf
     from cre_nlp.io.records import check_against_model, read_records, read_sensors, sensors_from_records
 
@@ -72,7 +73,7 @@ def identify_to_test(args, progress=None):
         ident = identify(picked, n_modes=args.n_modes, band=args.band, br=args.block_rows,
                          ordmax=args.max_order, segments=args.segments, progress=progress)
     test = ident.test_dict(smap.sensors)
-    io.test_from_dict(test, source=args.out)  # what we write must load back
+    testfiles.test_from_dict(test, source=args.out)  # what we write must load back
     return ident, test
 
 

@@ -43,7 +43,7 @@ import scipy.fft as sfft
 import scipy.signal as ssig
 
 from cre_nlp.errors import InputError
-from cre_nlp.io.models import segments_to_list
+from cre_nlp.io.testfiles import segments_to_list
 from cre_nlp.data.testdata import MIN_SEGMENTS
 
 #: defaults of the pole picking; see ``identify``
@@ -176,7 +176,7 @@ class Identification:
         return "\n".join(lines)
 
     def test_dict(self, sensors, rows=None):
-        """The JSON structure of a test file (``cre_nlp.io.models.load_test``) for the
+        """The JSON structure of a test file (``cre_nlp.io.testfiles.load_test``) for the
         ``sensors`` [(node, dof), ...] the channels ``rows`` (default all) measure."""
         rows = range(len(self.channels)) if rows is None else list(rows)
         modes = []

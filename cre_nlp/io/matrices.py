@@ -765,7 +765,7 @@ def test_from_mat(spec, base_dir, source, data_dir=None):
     sensors: a variable of 1-based matrix rows (``(k, "dof")``, for "numbered"
     models) or a list of [node, dof] pairs.  ``data_dir``: read the files by
     their names from this folder instead.  The checks every test file gets
-    (frequency range, shape scale: ``cre_nlp.io.models``) are ``io.load_test``'s."""
+    (frequency range, shape scale: ``cre_nlp.io.testfiles``) are ``io.load_test``'s."""
     ck = _Check(source)
     ck.obj(spec, "mat", _MAT_TEST_REQUIRED, _MAT_TEST_OPTIONAL)
     files = _Files(base_dir, source, data_dir)

@@ -810,7 +810,7 @@ def _write_uff(path, name, records, data, channels, frf, t):
 def read_sensors(path, records) -> SensorMap:
     """Read a sensors file (JSON, see the module's description): which channel of ``records``
     measures which model node and DOF, with which sign."""
-    from cre_nlp.io.models import SENSOR_DOFS
+    from cre_nlp.io.testfiles import SENSOR_DOFS
 
     data, name = read_json(path)
     ck = Checker(name)
