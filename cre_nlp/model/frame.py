@@ -146,8 +146,9 @@ class FrameBase:
     A subclass sets the class tables (``dim``, ``dof_names``, ``translations``,
     ``rotations``, ``element_types``, ``parameter_words``, ``default_types``,
     ``hinge_form``, ``rotational_stiffness_words``) and the hooks:
-    ``element_geometry`` (lengths first), ``element_dofs``, ``_validate_kinds``,
-    ``_validate_elements``, ``_factored``, ``_hinge_tuple``, ``_model_size``,
+    ``element_geometry`` (lengths first), ``element_dofs``, ``_check_values``,
+    ``_is_dof_list``, ``_check_coordinates``, ``_check_element_kind``, ``_is_node_pair``,
+    ``_check_element``, ``_check_all_elements``, ``_factored``, ``_hinge_tuple``, ``_model_size``,
     ``_stiffness_scales``, ``_element_mass``, ``_translational_masses``,
     ``_point_mass_problem``, ``_stiffness_diagonals``, ``_unit_stiffness``,
     ``_assembly``, ``_spring_blocks``, ``_point_mass_rows``.
@@ -255,77 +256,21 @@ class FrameBase:
         ranges of ``PROPERTY_LIMITS`` and the ``MAX_*`` ratios (module
         docstring of the constants): they keep K and M finite and solvable in
         double precision."""
-        self._validate_kinds()
-        self._validate_elements()
-        self._validate_attachments()
-        self._validate_hinges()
+        _check_kinds(self)
+        _check_elements(self)
+        _check_attachments(self)
+        _check_hinges(self)
         self._validate_scales()
         validate_groups(self)
 
-    def _validate_attachments(self):
-        src = self.source
-        choose = ", ".join(self.dof_names)
-        for nid, dofs in self.supports.items():
-            if nid not in self.nodes:
-                raise InputError(f"{src}: support: unknown node {nid}")
-            for d in dofs:
-                if d not in self.dof_names:
-                    raise InputError(f"{src}: support at node {nid}: unknown dof {d!r}; choose from {choose}")
-        for nid, m in self.point_masses.items():
-            if nid not in self.nodes:
-                raise InputError(f"{src}: point mass: unknown node {nid}")
-            problem = self._point_mass_problem(m)
-            if problem:
-                raise InputError(f"{src}: point mass at node {nid}: {problem}, got {m!r}")
-        for item in self.springs:
-            if not isinstance(item, (tuple, list)) or len(item) != 3:
-                raise InputError(f"{src}: spring: must be (node, dof, k), got {item!r}")
-            nid, d, k = item
-            if nid not in self.nodes:
-                raise InputError(f"{src}: spring: unknown node {nid}")
-            if d not in self.dof_names:
-                raise InputError(f"{src}: spring at node {nid}: unknown dof {d!r}; choose from {choose}")
-            if not (_is_number(k) and _finite(k) and k > 0):
-                raise InputError(f"{src}: spring at node {nid} {d}: k must be finite and > 0, got {k!r}")
+    def _check_values(self):
+        """Kinds of values the frame checks before its supports (none here)."""
 
-    def _validate_hinges(self):
-        src = self.source
-        by_id = {e.id: e for e in self.elements}
-        seen = set()
-        size = len(self.hinge_form.split(","))
-        for item in self.hinges:
-            if not isinstance(item, (tuple, list)) or len(item) != size:
-                raise InputError(f"{src}: hinge: must be {self.hinge_form}, got {item!r}")
-        for nid, eid, d, k in self._hinge_items():
-            where = f"{src}: hinge at node {nid}, element {eid}"
-            about = self._about(d)
-            if nid not in self.nodes:
-                raise InputError(f"{where}: unknown node {nid}")
-            if eid not in by_id:
-                raise InputError(f"{where}: unknown element {eid}")
-            if nid not in by_id[eid].nodes:
-                raise InputError(f"{where}: element {eid} does not end at node {nid} (its nodes are {by_id[eid].nodes})")
-            if d not in self.rotations:
-                raise InputError(f"{where}: dof {d!r} is not a rotation; choose from {', '.join(self.rotations)}")
-            if not (_is_number(k) and _finite(k) and k > 0):
-                raise InputError(f"{where}{about}: k_rot must be finite and > 0, got {k!r}")
-            if d in self.supports.get(nid, ()):
-                raise InputError(f"{where}{about}: the node's rotation{about} is fixed by a support; use a support "
-                                 f"spring instead")
-            if (nid, eid, d) in seen:
-                raise InputError(f"{where}{about}: listed twice")
-            seen.add((nid, eid, d))
-        by_node = {}
-        for e in self.elements:
-            for nd in e.nodes:
-                by_node.setdefault(nd, []).append(e.id)
-        sprung = {(n, d) for n, d, _ in self.springs}
-        for nid, d in sorted({(n, d) for n, _, d in seen}, key=repr):
-            if all((nid, e, d) in seen for e in by_node.get(nid, [])) and (nid, d) not in sprung:
-                about = self._about(d)
-                raise InputError(f"{src}: hinges at node {nid}{about}: every element there is hinged"
-                                 f"{' about' + about if about else ''}, so the node's rotation{about} has no "
-                                 f"stiffness; leave one element rigidly connected")
+    def _check_element_kind(self, e):
+        """The element's class, where the frame requires one (none here)."""
+
+    def _check_all_elements(self):
+        """Checks over all elements at once (none here)."""
 
     def _validate_scales(self):
         """The model's size, element lengths and the ratios of stiffnesses and masses."""
@@ -336,21 +281,8 @@ class FrameBase:
         L = self.element_geometry()[0]
         kt, kr = self._stiffness_scales(L)
         check_lengths_and_spread(self, L, size, kt)
-        self._validate_springs(float(kt.max()), float(kr.max()))
+        _check_springs(self, float(kt.max()), float(kr.max()))
         check_point_masses(self, self._translational_masses(), self._element_mass(L))
-
-    def _validate_springs(self, kt_max, kr_max):
-        rot = self.rotations
-        items = [(f"spring at node {n} {d}", k, kr_max if d in rot else kt_max, "N m/rad" if d in rot else "N/m")
-                 for n, d, k in self.springs]
-        items += [(f"hinge at node {n}, element {e}{self._about(d)}", k, kr_max, "N m/rad")
-                  for n, e, d, k in self._hinge_items()]
-        for what, k, ref, unit in items:
-            if k > MAX_SPRING_RATIO * ref:
-                kind = self.rotational_stiffness_words if unit == "N m/rad" else "element stiffness"
-                raise InputError(f"{self.source}: {what}: stiffness {k:.3g} {unit} is {k / ref:.3g} x the model's "
-                                 f"largest {kind} ({ref:.3g} {unit}); the model cannot be solved in double "
-                                 f"precision (at most {MAX_SPRING_RATIO:g} x)")
 
     # ----------------------------------------------------------------- dofs
     def _dof_map(self, supports):
@@ -484,6 +416,128 @@ class FrameBase:
 # --------------------------------------------------------------------------
 # Checks shared by the dimensions
 # --------------------------------------------------------------------------
+def _check_kinds(frame):
+    """Elements present, values of the right kinds, supports as lists, a known mass choice, then
+    the frame's own coordinate checks."""
+    src = frame.source
+    if not frame.elements:
+        raise InputError(f"{src}: the model has no elements")
+    frame._check_values()
+    for nid, dofs in frame.supports.items():
+        if not frame._is_dof_list(dofs):
+            raise InputError(f"{src}: support at node {nid}: dofs must be a list such as ['ux', 'uy'], got {dofs!r}")
+    if frame.mass not in ("lumped", "consistent"):
+        raise InputError(f"{src}: mass must be 'lumped' or 'consistent', got {frame.mass!r}")
+    frame._check_coordinates()
+
+
+def _check_elements(frame):
+    """Unique element ids, two known and distinct nodes per element, then the frame's own checks
+    of an element (``_check_element``) and of all of them (``_check_all_elements``)."""
+    src = frame.source
+    seen = set()
+    for e in frame.elements:
+        frame._check_element_kind(e)
+        if e.id in seen:
+            raise InputError(f"{src}: duplicate element id {e.id}")
+        seen.add(e.id)
+        if not frame._is_node_pair(e.nodes):
+            raise InputError(f"{src}: element {e.id}: needs exactly 2 nodes, got {e.nodes!r}")
+        for n in e.nodes:
+            if n not in frame.nodes:
+                raise InputError(f"{src}: element {e.id}: unknown node {n}")
+        if e.nodes[0] == e.nodes[1]:
+            raise InputError(f"{src}: element {e.id}: both ends are node {e.nodes[0]}")
+        frame._check_element(e)
+    frame._check_all_elements()
+
+
+def _check_attachments(frame):
+    """Supports, point masses and springs on known nodes and DOFs, with admissible values."""
+    src = frame.source
+    choose = ", ".join(frame.dof_names)
+    for nid, dofs in frame.supports.items():
+        if nid not in frame.nodes:
+            raise InputError(f"{src}: support: unknown node {nid}")
+        for d in dofs:
+            if d not in frame.dof_names:
+                raise InputError(f"{src}: support at node {nid}: unknown dof {d!r}; choose from {choose}")
+    for nid, m in frame.point_masses.items():
+        if nid not in frame.nodes:
+            raise InputError(f"{src}: point mass: unknown node {nid}")
+        problem = frame._point_mass_problem(m)
+        if problem:
+            raise InputError(f"{src}: point mass at node {nid}: {problem}, got {m!r}")
+    for item in frame.springs:
+        if not isinstance(item, (tuple, list)) or len(item) != 3:
+            raise InputError(f"{src}: spring: must be (node, dof, k), got {item!r}")
+        nid, d, k = item
+        if nid not in frame.nodes:
+            raise InputError(f"{src}: spring: unknown node {nid}")
+        if d not in frame.dof_names:
+            raise InputError(f"{src}: spring at node {nid}: unknown dof {d!r}; choose from {choose}")
+        if not (_is_number(k) and _finite(k) and k > 0):
+            raise InputError(f"{src}: spring at node {nid} {d}: k must be finite and > 0, got {k!r}")
+
+
+def _check_hinges(frame):
+    """Each hinge on a known element end, about a rotation, stiff, not on a supported rotation
+    and listed once; and no node whose elements are all hinged about one axis without a spring."""
+    src = frame.source
+    by_id = {e.id: e for e in frame.elements}
+    seen = set()
+    size = len(frame.hinge_form.split(","))
+    for item in frame.hinges:
+        if not isinstance(item, (tuple, list)) or len(item) != size:
+            raise InputError(f"{src}: hinge: must be {frame.hinge_form}, got {item!r}")
+    for nid, eid, d, k in frame._hinge_items():
+        where = f"{src}: hinge at node {nid}, element {eid}"
+        about = frame._about(d)
+        if nid not in frame.nodes:
+            raise InputError(f"{where}: unknown node {nid}")
+        if eid not in by_id:
+            raise InputError(f"{where}: unknown element {eid}")
+        if nid not in by_id[eid].nodes:
+            raise InputError(f"{where}: element {eid} does not end at node {nid} (its nodes are {by_id[eid].nodes})")
+        if d not in frame.rotations:
+            raise InputError(f"{where}: dof {d!r} is not a rotation; choose from {', '.join(frame.rotations)}")
+        if not (_is_number(k) and _finite(k) and k > 0):
+            raise InputError(f"{where}{about}: k_rot must be finite and > 0, got {k!r}")
+        if d in frame.supports.get(nid, ()):
+            raise InputError(f"{where}{about}: the node's rotation{about} is fixed by a support; use a support "
+                             f"spring instead")
+        if (nid, eid, d) in seen:
+            raise InputError(f"{where}{about}: listed twice")
+        seen.add((nid, eid, d))
+    by_node = {}
+    for e in frame.elements:
+        for nd in e.nodes:
+            by_node.setdefault(nd, []).append(e.id)
+    sprung = {(n, d) for n, d, _ in frame.springs}
+    for nid, d in sorted({(n, d) for n, _, d in seen}, key=repr):
+        if all((nid, e, d) in seen for e in by_node.get(nid, [])) and (nid, d) not in sprung:
+            about = frame._about(d)
+            raise InputError(f"{src}: hinges at node {nid}{about}: every element there is hinged"
+                             f"{' about' + about if about else ''}, so the node's rotation{about} has no "
+                             f"stiffness; leave one element rigidly connected")
+
+
+def _check_springs(frame, kt_max, kr_max):
+    """Springs and hinges at most ``MAX_SPRING_RATIO`` x the largest element stiffness of their
+    kind (``kt_max`` N/m, ``kr_max`` N m/rad)."""
+    rot = frame.rotations
+    items = [(f"spring at node {n} {d}", k, kr_max if d in rot else kt_max, "N m/rad" if d in rot else "N/m")
+             for n, d, k in frame.springs]
+    items += [(f"hinge at node {n}, element {e}{frame._about(d)}", k, kr_max, "N m/rad")
+              for n, e, d, k in frame._hinge_items()]
+    for what, k, ref, unit in items:
+        if k > MAX_SPRING_RATIO * ref:
+            kind = frame.rotational_stiffness_words if unit == "N m/rad" else "element stiffness"
+            raise InputError(f"{frame.source}: {what}: stiffness {k:.3g} {unit} is {k / ref:.3g} x the model's "
+                             f"largest {kind} ({ref:.3g} {unit}); the model cannot be solved in double "
+                             f"precision (at most {MAX_SPRING_RATIO:g} x)")
+
+
 def check_lengths_and_spread(frame, L, size, kt):
     """Every element of ``frame`` (plane or space) at least ``MIN_LENGTH_FRACTION`` of the
     model's ``size`` long, and their stiffnesses ``kt`` (N/m) within ``MAX_STIFFNESS_SPREAD``:

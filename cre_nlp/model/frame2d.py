@@ -233,19 +233,22 @@ class Frame2D(FrameBase):
         return 4.0 * e.E * e.I / lengths[k]
 
     # ------------------------------------------------------------- validate
-    def _validate_kinds(self):
-        src = self.source
-        if not self.elements:
-            raise InputError(f"{src}: the model has no elements")
+    def _check_values(self):
         for what, items in (("point mass", self.point_masses.values()), ("spring", [k for *_, k in self.springs])):
             for v in items:
                 if not _is_number(v):
-                    raise InputError(f"{src}: {what}: value must be a number, got {v!r}")
-        for nid, dofs in self.supports.items():
-            if isinstance(dofs, str):
-                raise InputError(f"{src}: support at node {nid}: dofs must be a list such as ['ux', 'uy'], got {dofs!r}")
-        if self.mass not in ("lumped", "consistent"):
-            raise InputError(f"{src}: mass must be 'lumped' or 'consistent', got {self.mass!r}")
+                    raise InputError(f"{self.source}: {what}: value must be a number, got {v!r}")
+
+    @staticmethod
+    def _is_dof_list(dofs):
+        return not isinstance(dofs, str)
+
+    @staticmethod
+    def _is_node_pair(nodes):
+        return len(nodes) == 2
+
+    def _check_coordinates(self):
+        src = self.source
         for nid, xy in self.nodes.items():
             if len(xy) != 2 or not all(_is_number(v) for v in xy) or not all(_finite(v) for v in xy):
                 raise InputError(f"{src}: node {nid}: coordinates must be two finite numbers, got {xy!r}")
@@ -254,30 +257,19 @@ class Frame2D(FrameBase):
                     raise InputError(f"{src}: node {nid}: {axis} = {float(v):.6g} m is beyond the admissible "
                                      f"+-{MAX_COORDINATE:g} m (SI units: metres)")
 
-    def _validate_elements(self):
+    def _check_element(self, e):
+        """The element's properties admissible and its length not zero."""
         src = self.source
-        seen = set()
-        for e in self.elements:
-            if e.id in seen:
-                raise InputError(f"{src}: duplicate element id {e.id}")
-            seen.add(e.id)
-            if len(e.nodes) != 2:
-                raise InputError(f"{src}: element {e.id}: needs exactly 2 nodes, got {e.nodes!r}")
-            for n in e.nodes:
-                if n not in self.nodes:
-                    raise InputError(f"{src}: element {e.id}: unknown node {n}")
-            if e.nodes[0] == e.nodes[1]:
-                raise InputError(f"{src}: element {e.id}: both ends are node {e.nodes[0]}")
-            for name in ("E", "A", "I", "rho"):
-                v = getattr(e, name)
-                if not (_is_number(v) and _finite(v) and v > 0):
-                    raise InputError(f"{src}: element {e.id}: {name} must be a finite positive number, got {v!r}")
-                problem = property_problem(name, float(v))
-                if problem:
-                    raise InputError(f"{src}: element {e.id}: {problem}")
-            (x1, y1), (x2, y2) = self.nodes[e.nodes[0]], self.nodes[e.nodes[1]]
-            if math.hypot(x2 - x1, y2 - y1) <= 0:
-                raise InputError(f"{src}: element {e.id}: zero length (nodes {e.nodes[0]} and {e.nodes[1]} coincide)")
+        for name in ("E", "A", "I", "rho"):
+            v = getattr(e, name)
+            if not (_is_number(v) and _finite(v) and v > 0):
+                raise InputError(f"{src}: element {e.id}: {name} must be a finite positive number, got {v!r}")
+            problem = property_problem(name, float(v))
+            if problem:
+                raise InputError(f"{src}: element {e.id}: {problem}")
+        (x1, y1), (x2, y2) = self.nodes[e.nodes[0]], self.nodes[e.nodes[1]]
+        if math.hypot(x2 - x1, y2 - y1) <= 0:
+            raise InputError(f"{src}: element {e.id}: zero length (nodes {e.nodes[0]} and {e.nodes[1]} coincide)")
 
     @staticmethod
     def _point_mass_problem(m):

@@ -320,15 +320,16 @@ class Frame3D(FrameBase):
         return dataclasses.replace(self, point_masses=pm)
 
     # ------------------------------------------------------------- validate
-    def _validate_kinds(self):
+    @staticmethod
+    def _is_dof_list(dofs):
+        return isinstance(dofs, (tuple, list, set, frozenset))
+
+    @staticmethod
+    def _is_node_pair(nodes):
+        return isinstance(nodes, (tuple, list)) and len(nodes) == 2
+
+    def _check_coordinates(self):
         src = self.source
-        if not self.elements:
-            raise InputError(f"{src}: the model has no elements")
-        for nid, dofs in self.supports.items():
-            if not isinstance(dofs, (tuple, list, set, frozenset)):
-                raise InputError(f"{src}: support at node {nid}: dofs must be a list such as ['ux', 'uy'], got {dofs!r}")
-        if self.mass not in ("lumped", "consistent"):
-            raise InputError(f"{src}: mass must be 'lumped' or 'consistent', got {self.mass!r}")
         triples = all(isinstance(xyz, (tuple, list, np.ndarray)) and len(xyz) == 3 for xyz in self.nodes.values())
         if not (triples and _all_numbers([v for xyz in self.nodes.values() for v in xyz])):
             for nid, xyz in self.nodes.items():
@@ -343,76 +344,21 @@ class Frame3D(FrameBase):
             raise InputError(f"{src}: node {nid}: {'xyz'[axis]} = {X[k, axis]:.6g} m is beyond the admissible "
                              f"+-{MAX_COORDINATE:g} m (SI units: metres)")
 
-    def _validate_elements(self):
-        src = self.source
-        seen = set()
-        for e in self.elements:
-            if not isinstance(e, Element3D):
-                raise InputError(f"{src}: an element must be an Element3D, got {e!r}")
-            if e.id in seen:
-                raise InputError(f"{src}: duplicate element id {e.id}")
-            seen.add(e.id)
-            if not isinstance(e.nodes, (tuple, list)) or len(e.nodes) != 2:
-                raise InputError(f"{src}: element {e.id}: needs exactly 2 nodes, got {e.nodes!r}")
-            for n in e.nodes:
-                if n not in self.nodes:
-                    raise InputError(f"{src}: element {e.id}: unknown node {n}")
-            if e.nodes[0] == e.nodes[1]:
-                raise InputError(f"{src}: element {e.id}: both ends are node {e.nodes[0]}")
-            if e.vecxz is not None:
-                v = e.vecxz
-                if (not isinstance(v, (tuple, list, np.ndarray)) or len(v) != 3
-                        or not all(_is_number(c) and _finite(c) for c in v)):
-                    raise InputError(f"{src}: element {e.id}: orientation vector vecxz must be three finite "
-                                     f"numbers or None, got {v!r}")
-        self._validate_properties()
-        self._validate_orientations()
+    def _check_element_kind(self, e):
+        if not isinstance(e, Element3D):
+            raise InputError(f"{self.source}: an element must be an Element3D, got {e!r}")
 
-    def _validate_properties(self):
-        """Types and admissible values of the element properties, checked on arrays (fast for
-        large models)."""
-        src = self.source
-        for name in _PROPERTIES + ("Ip",):
-            col = [getattr(e, name) for e in self.elements]
-            given = [v for v in col if v is not None] if name == "Ip" else col
-            if not _all_numbers(given):
-                for e, v in zip(self.elements, col):
-                    if not (v is None and name == "Ip") and not (_is_number(v) and _finite(v)):
-                        raise InputError(f"{src}: element {e.id}: {name} must be a finite positive number, "
-                                         f"got {v!r}")
-            vals = np.array([np.nan if v is None else v for v in col], float)
-            bad = np.flatnonzero(vals <= 0)
-            if len(bad):
-                e = self.elements[int(bad[0])]
-                raise InputError(f"{src}: element {e.id}: {name} must be a finite positive number, got {col[bad[0]]!r}")
-            lo, hi, _ = PROPERTY_LIMITS_3D[name]
-            bad = np.flatnonzero((vals < lo) | (vals > hi))
-            if len(bad):
-                k = int(bad[0])
-                raise InputError(f"{src}: element {self.elements[k].id}: {property_problem_3d(name, float(vals[k]))}")
+    def _check_element(self, e):
+        """The element's orientation vector, if given, three finite numbers."""
+        v = e.vecxz
+        if v is not None and (not isinstance(v, (tuple, list, np.ndarray)) or len(v) != 3
+                              or not all(_is_number(c) and _finite(c) for c in v)):
+            raise InputError(f"{self.source}: element {e.id}: orientation vector vecxz must be three finite "
+                             f"numbers or None, got {v!r}")
 
-    def _validate_orientations(self):
-        """No element of zero length, and every given ``vecxz`` off its element's axis."""
-        src = self.source
-        ends = self._end_coordinates()
-        d = ends[:, 1] - ends[:, 0]
-        L = np.linalg.norm(d, axis=1)
-        zero = np.flatnonzero(L <= 0)
-        if len(zero):
-            e = self.elements[int(zero[0])]
-            raise InputError(f"{src}: element {e.id}: zero length (nodes {e.nodes[0]} and {e.nodes[1]} coincide)")
-        given = [k for k, e in enumerate(self.elements) if e.vecxz is not None]
-        if given:
-            v = np.array([self.elements[k].vecxz for k in given], float).reshape(-1, 3)
-            nv = np.linalg.norm(v, axis=1)
-            para = np.linalg.norm(np.cross(v, d[given] / L[given, None]), axis=1) <= PARALLEL_TOLERANCE * nv
-            for j in np.flatnonzero((nv <= 0) | para):
-                e = self.elements[given[j]]
-                if nv[j] <= 0:
-                    raise InputError(f"{src}: element {e.id}: orientation vector vecxz = {tuple(e.vecxz)} is zero")
-                x = tuple(float(c) for c in np.round(d[given[j]] / L[given[j]], 6))
-                raise InputError(f"{src}: element {e.id}: orientation vector vecxz = {tuple(e.vecxz)} is parallel "
-                                 f"to the element axis {x}; it must give the local x-z plane")
+    def _check_all_elements(self):
+        _check_properties(self)
+        _check_orientations(self)
 
     @staticmethod
     def _point_mass_problem(m):
@@ -552,3 +498,51 @@ class Frame3D(FrameBase):
                     rows.append(i)
                     vals.append(mval)
         return rows, vals
+
+
+def _check_properties(frame):
+    """Types and admissible values of the element properties, checked on arrays (fast for
+    large models)."""
+    src = frame.source
+    for name in _PROPERTIES + ("Ip",):
+        col = [getattr(e, name) for e in frame.elements]
+        given = [v for v in col if v is not None] if name == "Ip" else col
+        if not _all_numbers(given):
+            for e, v in zip(frame.elements, col):
+                if not (v is None and name == "Ip") and not (_is_number(v) and _finite(v)):
+                    raise InputError(f"{src}: element {e.id}: {name} must be a finite positive number, "
+                                     f"got {v!r}")
+        vals = np.array([np.nan if v is None else v for v in col], float)
+        bad = np.flatnonzero(vals <= 0)
+        if len(bad):
+            e = frame.elements[int(bad[0])]
+            raise InputError(f"{src}: element {e.id}: {name} must be a finite positive number, got {col[bad[0]]!r}")
+        lo, hi, _ = PROPERTY_LIMITS_3D[name]
+        bad = np.flatnonzero((vals < lo) | (vals > hi))
+        if len(bad):
+            k = int(bad[0])
+            raise InputError(f"{src}: element {frame.elements[k].id}: {property_problem_3d(name, float(vals[k]))}")
+
+
+def _check_orientations(frame):
+    """No element of zero length, and every given ``vecxz`` off its element's axis."""
+    src = frame.source
+    ends = frame._end_coordinates()
+    d = ends[:, 1] - ends[:, 0]
+    L = np.linalg.norm(d, axis=1)
+    zero = np.flatnonzero(L <= 0)
+    if len(zero):
+        e = frame.elements[int(zero[0])]
+        raise InputError(f"{src}: element {e.id}: zero length (nodes {e.nodes[0]} and {e.nodes[1]} coincide)")
+    given = [k for k, e in enumerate(frame.elements) if e.vecxz is not None]
+    if given:
+        v = np.array([frame.elements[k].vecxz for k in given], float).reshape(-1, 3)
+        nv = np.linalg.norm(v, axis=1)
+        para = np.linalg.norm(np.cross(v, d[given] / L[given, None]), axis=1) <= PARALLEL_TOLERANCE * nv
+        for j in np.flatnonzero((nv <= 0) | para):
+            e = frame.elements[given[j]]
+            if nv[j] <= 0:
+                raise InputError(f"{src}: element {e.id}: orientation vector vecxz = {tuple(e.vecxz)} is zero")
+            x = tuple(float(c) for c in np.round(d[given[j]] / L[given[j]], 6))
+            raise InputError(f"{src}: element {e.id}: orientation vector vecxz = {tuple(e.vecxz)} is parallel "
+                             f"to the element axis {x}; it must give the local x-z plane")
