@@ -34,7 +34,7 @@ import numpy as np
 
 from cre_nlp.errors import InputError
 from cre_nlp.model.linalg import EIGEN_DENSE_LIMIT
-from cre_nlp.model.parametric import Modes
+from cre_nlp.model.modes import Modes
 from cre_nlp.io.records import Records
 
 QUANTITIES = ("receptance", "mobility", "accelerance")

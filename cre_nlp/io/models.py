@@ -37,8 +37,8 @@ Every object may also hold a ``"comment"`` key, which is ignored.  Anything
 wrong in a file raises ``InputError`` with a one-line message naming the file,
 the item and the problem.  Values must also be admissible, as
 ``cre_nlp.model.frame.PROPERTY_LIMITS`` and the ratios after it state; integer
-literals longer than ``MAX_INTEGER_DIGITS`` and ids longer than
-``MAX_ID_DIGITS`` are refused unconverted.  Floats are written with ``repr``
+literals longer than ``cre_nlp.io.jsonfile.MAX_INTEGER_DIGITS`` and ids longer
+than ``MAX_ID_DIGITS`` are refused unconverted.  Floats are written with ``repr``
 precision, so a saved model loads back exactly.  Test files are
 ``cre_nlp.io.testfiles``'.
 """
@@ -49,7 +49,6 @@ from pathlib import Path
 from typing import Callable
 
 from cre_nlp.errors import InputError
-from cre_nlp.io.jsonfile import MAX_ID_DIGITS, MAX_INTEGER_DIGITS  # noqa: F401  (named in the docstring)
 from cre_nlp.io.jsonfile import Checker as _Checker
 from cre_nlp.io.jsonfile import describe as _describe
 from cre_nlp.io.jsonfile import element_item, frame_header, node_item, property_table, support_items
@@ -138,7 +137,7 @@ SPACE = Dimension(3, Frame3D, ("dim",) + _REQUIRED, _OPTIONAL, "xyz", DOF_NAMES_
 # --------------------------------------------------------------------------
 # Reading
 # --------------------------------------------------------------------------
-def load_model(path):
+def load_model(path) -> tuple:
     """Read a model file: ``(model, candidates)``.
 
     A plane frame (``Frame2D``) or a space frame (``"dim": 3``, ``Frame3D``),
@@ -158,7 +157,7 @@ def load_model(path):
     return model_from_dict(data, source=name, default_name=Path(path).stem)
 
 
-def model_from_dict(data, source: str = "model", default_name: str = "frame"):
+def model_from_dict(data, source: str = "model", default_name: str = "frame") -> tuple:
     """``(Frame2D, candidates)`` from the parsed JSON structure of a model file;
     ``(Frame3D, candidates)`` for a space frame (``"dim": 3``)."""
     spec = PLANE
@@ -466,6 +465,6 @@ def parameters_to_list(frame, candidates) -> list:
     return params
 
 
-def save_model(path, frame, candidates=None):
+def save_model(path, frame, candidates=None) -> str | Path:
     """Write ``frame`` (and the candidate parameters, if given) to ``path``; returns ``path``."""
     return _write_json(path, model_to_dict(frame, candidates))

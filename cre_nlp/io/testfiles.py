@@ -60,7 +60,7 @@ SHAPE_SCALE_BAND = (1e-30, 1e30)
 MIN_SHAPE_SCALE = 1e-290
 
 
-def load_test(path, model=None, tol=None):
+def load_test(path, model=None, tol: float | None = None) -> TestData:
     """Read a test file: ``TestData`` (frequencies in Hz, shapes per sensor).
 
     ``.uff`` / ``.unv`` files are universal files (``cre_nlp.io.uff.load_test_uff``):
@@ -104,7 +104,7 @@ def _admissible_modes(test, name):
     return TestData(test.sensors, test.freq, test.shapes * factor, test.freq_std, std, source=test.source)
 
 
-def test_from_dict(data, source="test data"):
+def test_from_dict(data, source: str = "test data") -> TestData:
     """``TestData`` from the parsed JSON structure of a test file (admissible values:
     ``FREQUENCY_RANGE`` and the constants after it)."""
     ck = _Checker(source)
@@ -233,7 +233,7 @@ def _parse_mode(ck, item, where, n, count):
 test_from_dict.__test__ = False  # not a pytest test
 
 
-def test_to_dict(test):
+def test_to_dict(test: TestData) -> dict:
     """The JSON structure of a test file (see ``load_test``)."""
     modes = []
     for i in range(test.n_modes):
@@ -250,7 +250,7 @@ def test_to_dict(test):
     return out
 
 
-def segments_to_list(fseg, sseg):
+def segments_to_list(fseg: np.ndarray, sseg: np.ndarray) -> list:
     """The ``"segments"`` list of a test file from (freq (S, m), shapes (S, n, m)), NaN = missed."""
     return [{"modes": [None if not math.isfinite(fseg[j, i]) else
                        {"frequency": float(fseg[j, i]), "shape": [float(v) for v in sseg[j, :, i]]}
@@ -260,6 +260,6 @@ def segments_to_list(fseg, sseg):
 test_to_dict.__test__ = False
 
 
-def save_test(path, test):
+def save_test(path, test: TestData) -> str | Path:
     """Write ``test`` (a ``TestData``) to ``path``; returns ``path``."""
     return _write_json(path, test_to_dict(test))

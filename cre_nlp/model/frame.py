@@ -538,7 +538,7 @@ def _check_springs(frame, kt_max, kr_max):
                              f"precision (at most {MAX_SPRING_RATIO:g} x)")
 
 
-def check_lengths_and_spread(frame, L, size, kt):
+def check_lengths_and_spread(frame: FrameBase, L: np.ndarray, size: float, kt: np.ndarray) -> None:
     """Every element of ``frame`` (plane or space) at least ``MIN_LENGTH_FRACTION`` of the
     model's ``size`` long, and their stiffnesses ``kt`` (N/m) within ``MAX_STIFFNESS_SPREAD``:
     one-line errors naming the element (the odd one out of the spread)."""
@@ -558,7 +558,7 @@ def check_lengths_and_spread(frame, L, size, kt):
                          f"factor {MAX_STIFFNESS_SPREAD:g} for the model to be solved in double precision")
 
 
-def check_point_masses(frame, masses, total):
+def check_point_masses(frame: FrameBase, masses: dict, total: float) -> None:
     """Every point mass (``masses``: node -> kg) at most ``MAX_MASS_RATIO`` x the elements'
     mass ``total``: one-line errors naming the node."""
     for nid, m in masses.items():
@@ -568,7 +568,7 @@ def check_point_masses(frame, masses, total):
                              f"solved in double precision")
 
 
-def validate_groups(frame):
+def validate_groups(frame: FrameBase) -> None:
     """The groups and per-parameter bounds of a frame (``Frame2D``, ``Frame3D``): one-line errors."""
     src = frame.source
     ids = {e.id for e in frame.elements}

@@ -19,7 +19,8 @@ from cre_nlp.hypotheses.kinds import EXTENSIONS, GROUP, GROUP_TAG, HINGE_SPRING,
 SPRING_FACTOR_BOUNDS = (1e-9, 1.0)
 
 
-def frame_parameters(frame, parameters, index, edofs, springs_by_key, n, dk, dm):
+def frame_parameters(frame, parameters, index: dict, edofs: np.ndarray, springs_by_key: dict, n: int, dk: dict,
+                     dm: dict) -> list:
     """The ``Parameter`` of every key of ``parameters`` of ``frame`` (plane or space):
     element ``(id, type)``, group ``("group", name, type)`` or extension keys.  ``dk``,
     ``dm``: per type, the stacked element blocks (n_el, k, k) it scales in K and M, or None;
@@ -64,7 +65,7 @@ def frame_parameters(frame, parameters, index, edofs, springs_by_key, n, dk, dm)
     return params
 
 
-def group_parameter(frame, key, members, eid_pos, edofs, dk, dm, n):
+def group_parameter(frame, key: tuple, members: list, eid_pos: dict, edofs: np.ndarray, dk: dict, dm: dict, n: int):
     """The ``Parameter`` of group ``key = ("group", name, type)``: the sum of its members'
     element parts, as sparse matrices on the free DOFs (``members``: its (element, type) keys)."""
     from cre_nlp.model.parametric import Parameter, coo_from_blocks
@@ -79,7 +80,7 @@ def group_parameter(frame, key, members, eid_pos, edofs, dk, dm, n):
                      text=f"group {name} ({len(members)} elements): {frame.parameter_words[typ]}")
 
 
-def extension_parameter(frame, key, index, springs_by_key, adjacent, m_ref):
+def extension_parameter(frame, key: tuple, index: dict, springs_by_key: dict, adjacent: dict, m_ref: float):
     """The ``Parameter`` of a model extension of ``frame`` (plane or space): ``("mass", node)``
     on the node's free translations (``m_ref`` kg per unit p), or a spring or hinge the model
     has (``springs_by_key``: key -> (DOFs, block)); a space frame's hinge key names its axis,

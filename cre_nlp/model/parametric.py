@@ -13,18 +13,16 @@ quadratic forms for all parameters at once are one ``np.bincount``.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, replace
 from typing import ClassVar
 
 import numpy as np
-import scipy.linalg as sla
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
-from cre_nlp.errors import InputError, SolverError
+from cre_nlp.errors import InputError
 from cre_nlp.hypotheses.kinds import kind_of
-from cre_nlp.model.linalg import EIGEN_DENSE_LIMIT, symmetric_lu
+from cre_nlp.model import tying
+from cre_nlp.model.modes import Modes, factor_stiffness, lowest_modes, singular_error
 
 
 def coo_from_blocks(dofs, blocks, n):
@@ -182,6 +180,14 @@ class ZoneSet:
                           np.full(keep.sum(), k, dtype=np.int64)))
         return cls([nm for nm, _ in named], Triplets.concat(parts, len(named)))
 
+    def remapped(self, mapping):
+        """These zones on another DOF numbering: DOF i becomes ``mapping[i]``; the entries on a
+        removed DOF (-1) are dropped."""
+        zt = self.trip
+        ok = (mapping[zt.rows] >= 0) & (mapping[zt.cols] >= 0)
+        return ZoneSet(self.names, Triplets(mapping[zt.rows][ok], mapping[zt.cols][ok], zt.vals[ok],
+                                            zt.owner[ok], zt.n_owners))
+
     def with_extra(self, name, mat):
         c = sp.coo_matrix(mat)
         k = len(self.names)
@@ -190,18 +196,6 @@ class ZoneSet:
                         np.concatenate([t.vals, c.data]),
                         np.concatenate([t.owner, np.full(c.nnz, k, dtype=np.int64)]), k + 1)
         return ZoneSet(self.names + [name], trip)
-
-
-@dataclass(frozen=True)
-class Modes:
-    """Eigen-solution of a model: ``lam`` (rad/s)^2, ``freq`` Hz, ``phi`` (n_dofs, n_modes), M-normalised."""
-
-    lam: np.ndarray
-    phi: np.ndarray
-
-    @property
-    def freq(self):
-        return np.sqrt(np.maximum(self.lam, 0.0)) / (2 * math.pi)
 
 
 @dataclass(frozen=True)
@@ -274,99 +268,23 @@ class ParametricModel:
         return cls(K0=K0, M0=M0, parameters=tuple(params), zones=zs, dof_labels=tuple(dof_labels),
                    name=name, source=source)
 
-    def rebased(self, p, indices):
-        """Move the nominal of parameters ``indices`` to their values in ``p``.
+    def rebased(self, p, indices) -> tuple:
+        """Move the nominal of parameters ``indices`` to their values in ``p``: (model, p') with the
+        same K(p), M(p) and p'_j = 0 (``cre_nlp.model.tying.rebased``)."""
+        return tying.rebased(self, p, indices)
 
-        Returns (model, p') with the same K(p), M(p): K0 gains p_j dK_j, the
-        parameter's dK_j, scale and bounds are multiplied by its factor 1 + p_j,
-        and p'_j = 0.  Used for springs, whose stiffness spans decades."""
-        p = self._p(p).copy()
-        indices = [int(j) for j in indices if p[j] != 0.0]
-        if not indices:
-            return self, p
-        w = np.zeros(self.n_params)
-        w[indices] = p[indices]
-        K0 = (self.K0 + self._weighted("K", w)).tocsc()
-        M0 = (self.M0 + self._weighted("M", w)).tocsc()
-        params = list(self.parameters)
-        for j in indices:
-            params[j] = params[j].rebased(p[j])
-            p[j] = 0.0
-        new = replace(self, K0=K0, M0=M0, parameters=tuple(params), _cache={})
-        return new, p
-
-    def rigid_extensions(self, exclude=()):
+    def rigid_extensions(self, exclude=()) -> list:
         """Indices of spring extensions still at their rigid nominal (not rebased), not in ``exclude``."""
-        ex = {int(j) for j in exclude}
-        return [j for j, par in enumerate(self.parameters)
-                if j not in ex and par.hyp.is_spring
-                and par.bounds is not None and par.bounds[1] <= 1.0]
+        return tying.rigid_extensions(self, exclude)
 
-    def tie_map(self, rigid):
-        """(mapping, keep_dofs) of tying the spring extensions ``rigid`` (see ``tied``):
-        ``mapping[i]`` is the tied model's DOF of this model's DOF i (-1: removed)."""
-        n = self.n_dofs
-        target = np.arange(n)  # DOF -> DOF it is merged into (-1: removed)
-        for j in rigid:
-            par = self.parameters[j]
-            par.hyp.tie(par, target)
-        # resolve chains (b -> a where a is itself merged or removed)
-        for _ in range(n):
-            nxt = np.where(target >= 0, target[np.maximum(target, 0)], -1)
-            if np.array_equal(nxt, target):
-                break
-            target = nxt
-        keep_dofs = np.flatnonzero(target == np.arange(n))
-        new_index = np.full(n, -1, dtype=np.int64)
-        new_index[keep_dofs] = np.arange(len(keep_dofs))
-        return np.where(target >= 0, new_index[np.maximum(target, 0)], -1), keep_dofs
+    def tie_map(self, rigid) -> tuple:
+        """(mapping, keep_dofs) of tying the spring extensions ``rigid`` (``cre_nlp.model.tying.tie_map``)."""
+        return tying.tie_map(self, rigid)
 
-    def tied(self, rigid):
-        """This model with the rigid spring extensions ``rigid`` made exactly rigid.
-
-        A support spring's DOF is removed (fixed again); a hinge's element-end
-        rotation is tied to the node's rotation.  The stiff nominal springs
-        then vanish from K (their energy is zero on the tied DOFs), which keeps
-        the joint NLP well conditioned.  Returns ``(model, keep_params,
-        keep_dofs)``: the new model's parameter j is this model's
-        ``keep_params[j]``; its DOF i was DOF ``keep_dofs[i]`` here
-        (``tie_map`` gives the whole DOF map).
-        """
-        rigid = sorted({int(j) for j in rigid})
-        if not rigid:
-            return self, np.arange(self.n_params), np.arange(self.n_dofs)
-        n = self.n_dofs
-        mapping, keep_dofs = self.tie_map(rigid)
-        m = len(keep_dofs)
-        rows = np.flatnonzero(mapping >= 0)
-        T = sp.csc_matrix((np.ones(len(rows)), (rows, mapping[rows])), shape=(n, m))
-
-        drop = set(rigid)
-        params = []
-        for j, par in enumerate(self.parameters):
-            if j in drop:
-                continue
-            if par.dofs is not None:
-                params.append(replace(par, dofs=mapping[par.dofs]))
-            else:
-                params.append(replace(par, dK_sparse=None if par.dK_sparse is None else (T.T @ par.dK_sparse @ T).tocsc(),
-                                      dM_sparse=None if par.dM_sparse is None else (T.T @ par.dM_sparse @ T).tocsc()))
-        # remove the rigid springs' own stiffness before tying (their energy is zero once tied)
-        w = np.zeros(self.n_params)
-        w[rigid] = 1.0
-        K0 = (T.T @ (self.K0 - self._weighted("K", w)) @ T).tocsc()
-        M0 = (T.T @ self.M0 @ T).tocsc()
-        K0.eliminate_zeros()
-        zt = self.zones.trip
-        ok = (mapping[zt.rows] >= 0) & (mapping[zt.cols] >= 0)
-        zones = ZoneSet(self.zones.names, Triplets(mapping[zt.rows][ok], mapping[zt.cols][ok], zt.vals[ok],
-                                                   zt.owner[ok], zt.n_owners))
-        labels = tuple(self.dof_labels[i] for i in keep_dofs)
-        coords = None if self.dof_coords is None else self.dof_coords[keep_dofs]
-        keep_params = np.array([j for j in range(self.n_params) if j not in drop], dtype=np.int64)
-        new = replace(self, K0=K0, M0=M0, parameters=tuple(params), zones=zones, dof_labels=labels,
-                      dof_coords=coords, frame=None, _cache={})
-        return new, keep_params, keep_dofs
+    def tied(self, rigid) -> tuple:
+        """This model with the rigid spring extensions ``rigid`` made exactly rigid: ``(model,
+        keep_params, keep_dofs)`` (``cre_nlp.model.tying.tied``)."""
+        return tying.tied(self, rigid)
 
     # ---------------------------------------------------------- sizes
     @property
@@ -529,57 +447,12 @@ class ParametricModel:
         return np.array(out, dtype=np.int64)
 
     # ---------------------------------------------------------- eigen
-    def modes(self, n_modes, p=None):
-        """Lowest ``n_modes`` modes of K(p) x = lam M(p) x (M may be singular)."""
-        if not isinstance(n_modes, (int, np.integer)) or n_modes < 1:
-            raise InputError(f"{self.source}: the number of modes must be a positive integer, got {n_modes!r}")
-        K, M = self.K(p), self.M(p)
-        n = self.n_dofs
-        n_mass = int(np.count_nonzero(abs(M).sum(axis=0)))
-        if n_modes > n_mass:
-            raise InputError(f"{self.source}: asked for {n_modes} modes but the model has only "
-                             f"{n_mass} DOFs with mass")
-        if n <= EIGEN_DENSE_LIMIT:
-            Kd, Md = K.toarray(), M.toarray()
-            try:
-                # M x = mu K x with K positive definite; lam = 1/mu.  Works for singular M.
-                c = sla.cholesky(Kd, lower=True)
-            except sla.LinAlgError:
-                raise self._singular_error() from None
-            dk = np.diag(Kd)
-            # each pivot against its own diagonal (stiff springs of model extensions make the
-            # largest diagonal entry a poor yardstick)
-            if np.min(np.abs(np.diag(c)) ** 2 / np.maximum(np.abs(dk), 1e-300)) < 1e-12:
-                raise self._singular_error()
-            mu, y = sla.eigh(Md, Kd, subset_by_index=[n - n_modes, n - 1], driver="gvx")
-            mu, y = mu[::-1], y[:, ::-1]
-            lam = 1.0 / mu
-        else:
-            lu = self.factor_K(p)
-            # shift-invert about sigma = 0 with our own factorization of K: ARPACK's mode 3
-            # keeps the problem symmetric in the M inner product (M may be semi-definite)
-            opinv = spla.LinearOperator((n, n), matvec=lambda x: lu.solve(np.asarray(x, float).ravel()),
-                                        dtype=float)
-            try:
-                lam, y = spla.eigsh(K, k=n_modes, M=M, sigma=0.0, which="LM", OPinv=opinv, tol=1e-12)
-            except spla.ArpackError as exc:
-                raise SolverError(f"{self.source}: eigen-solution failed: {exc}") from None
-            order = np.argsort(lam)
-            lam, y = lam[order], y[:, order]
-        # M-normalise and fix the sign (largest component positive)
-        mnorm = np.sqrt(np.einsum("ij,ij->j", y, M @ y))
-        y = y / mnorm
-        big = np.argmax(np.abs(y), axis=0)
-        y = y * np.sign(y[big, np.arange(y.shape[1])])
-        return Modes(lam=lam, phi=y)
+    def modes(self, n_modes: int, p=None) -> Modes:
+        """Lowest ``n_modes`` modes of K(p) x = lam M(p) x (M may be singular; ``cre_nlp.model.modes``)."""
+        return lowest_modes(self, n_modes, p)
 
     def _singular_error(self):
-        """The InputError of a K that failed its pivot check: a mechanism or, for a frame,
-        possibly stiffness values out of range (``Frame2D.singular_stiffness_message``)."""
-        if self.frame is not None:
-            return InputError(self.frame.singular_stiffness_message())
-        return InputError(f"{self.source}: the stiffness matrix is singular: the structure is a "
-                          f"mechanism (add supports or check connectivity)")
+        return singular_error(self)
 
     def forget(self):
         """Drop the derived data cached on this model (factorizations, working models)."""
@@ -593,21 +466,5 @@ class ParametricModel:
         return self._cache[key]
 
     def factor_K(self, p=None):
-        """Sparse LU of K(p) (symmetric ordering); raises InputError for a mechanism."""
-        key = ("luK", None if p is None else np.asarray(p).tobytes())
-        lu = self._cache.get(key)
-        if lu is None:
-            K = self.K(p)
-            K.sort_indices()
-            try:
-                lu = symmetric_lu(K)
-            except RuntimeError:
-                raise self._singular_error() from None
-            # pivot j belongs to column argsort(perm_c)[j] of K (SuperLU: Pr K Pc = L U, Pc[i, perm_c[i]] = 1)
-            d = np.abs(lu.U.diagonal()) / np.maximum(np.abs(K.diagonal()[np.argsort(lu.perm_c)]), 1e-300)
-            if d.min() < 1e-13:
-                raise self._singular_error()
-            for old in [k for k in list(self._cache) if isinstance(k, tuple)][:-2]:
-                self._cache.pop(old, None)  # keep the last few factorizations only (safe across threads)
-            self._cache[key] = lu
-        return lu
+        """Sparse LU of K(p) (symmetric ordering), cached; raises InputError for a mechanism."""
+        return factor_stiffness(self, p)
