@@ -14,6 +14,7 @@ from cre_nlp.errors import InputError
 def diagnose_from_args(args: argparse.Namespace, progress: Optional[Callable[[str], None]] = None) -> tuple:
     """(diagnosis, model): ``model()`` gives the corrected and extended model's JSON structure."""
     from cre_nlp.io import models as io
+    from cre_nlp.io import testfiles
     from cre_nlp.pipeline.diagnose import diagnose
     from cre_nlp.hypotheses.kinds import KINDS
     from cre_nlp.io.matrices import MATRIX_KINDS
@@ -35,7 +36,7 @@ def diagnose_from_args(args: argparse.Namespace, progress: Optional[Callable[[st
     if not is_frame and getattr(args, "updated_model", None):
         raise InputError(f"--updated-model: {args.model} is a matrix model; its diagnosis is in the report "
                          f"(--json); cre-nlp update --updated-model writes updated substructure factors")
-    test = io.load_test(args.test, model=frame, tol=args.node_tol)
+    test = testfiles.load_test(args.test, model=frame, tol=args.node_tol)
     held = "auto" if args.held_out is None else (args.held_out or None)
     _check_diagnose_options(args)
     from cre_nlp.decide.noise import draws_for

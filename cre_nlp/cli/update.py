@@ -33,10 +33,11 @@ def _update_rule(args):
 def update_from_args(args: argparse.Namespace, progress: Optional[Callable[[str], None]] = None) -> tuple:
     """(result, model): ``model()`` gives the updated model's JSON structure (``io.model_to_dict``)."""
     from cre_nlp.io import models as io
+    from cre_nlp.io import testfiles
     from cre_nlp.pipeline.update import update
 
     frame, candidates = io.load_model(args.model)
-    test = io.load_test(args.test, model=frame, tol=args.node_tol)
+    test = testfiles.load_test(args.test, model=frame, tol=args.node_tol)
     result = update(frame, test, _staged_from_args(args, **_update_rule(args)), candidates=candidates, progress=progress,
                     formulation=_formulation_from_args(args), ipopt_options=ipopt_options(args.ipopt))
     if not frame.is_frame:  # FE matrices: the model file with the substructures' factors

@@ -37,7 +37,8 @@ from cre_nlp.errors import InputError
 from cre_nlp.data.testdata import TestData
 from cre_nlp.identify.frf import QUANTITIES as FRF_QUANTITIES
 from cre_nlp.io.records import Records
-from cre_nlp.model.parametric import DENSE_LIMIT, Modes
+from cre_nlp.model.linalg import EIGEN_DENSE_LIMIT
+from cre_nlp.model.modes import Modes
 
 if TYPE_CHECKING:
     from cre_nlp.model.protocol import Model
@@ -513,7 +514,7 @@ def _real(v):
 def _modes_below(pm, f_top, p, src):
     """The model's modes below ``f_top`` Hz (all of them, computed in growing batches)."""
     n_mass = int(np.count_nonzero(abs(pm.M(p)).sum(axis=0)))
-    cap = n_mass if pm.n_dofs <= DENSE_LIMIT else min(n_mass, pm.n_dofs - 2)
+    cap = n_mass if pm.n_dofs <= EIGEN_DENSE_LIMIT else min(n_mass, pm.n_dofs - 2)
     n = min(cap, 12)
     while True:
         modes = pm.modes(n, p=p)

@@ -45,7 +45,7 @@ import scipy.fft as sfft
 import scipy.signal as ssig
 
 from cre_nlp.errors import InputError
-from cre_nlp.io.models import segments_to_list
+from cre_nlp.io.testfiles import segments_to_list
 from cre_nlp.data.testdata import MIN_SEGMENTS
 
 if TYPE_CHECKING:
@@ -183,7 +183,7 @@ class Identification:
         return "\n".join(lines)
 
     def test_dict(self, sensors: Sequence[tuple], rows: Sequence[int] | None = None) -> dict:
-        """The JSON structure of a test file (``cre_nlp.io.models.load_test``) for the
+        """The JSON structure of a test file (``cre_nlp.io.testfiles.load_test``) for the
         ``sensors`` [(node, dof), ...] the channels ``rows`` (default all) measure."""
         rows = range(len(self.channels)) if rows is None else list(rows)
         modes = []
