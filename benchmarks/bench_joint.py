@@ -132,7 +132,8 @@ def truss(repeat):
          timed(pm, test, active, repeat, truth=truth))
     # the NLP as the staged update solves it: stage 1 frees up to 4 parameters, started at their
     # screened (1-D optimal) values
-    from cre_nlp.pipeline.update import Staged, update
+    from cre_nlp.pipeline.settings import Staged
+    from cre_nlp.pipeline.update import update
 
     builds, solves, its = [], [], []
     for _ in range(repeat):

@@ -9,7 +9,8 @@ from cre_nlp.errors import CreError, InputError, SolverError
 from cre_nlp.model.frame2d import Element, Frame2D
 from cre_nlp.io.models import load_model, load_test
 from cre_nlp.model.parametric import ParametricModel
-from cre_nlp.pipeline.update import Staged, update
+from cre_nlp.pipeline.settings import Staged
+from cre_nlp.pipeline.update import update
 from cre_nlp.data.testdata import TestData, simulate_test
 
 __version__ = "0.1.0"

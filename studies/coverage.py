@@ -49,7 +49,8 @@ def _one(structure, effect_name, noise_model, seed):
     from cre_nlp.lab.structures import simulated
     from cre_nlp.hypotheses.frame import extend
     from cre_nlp.decide.likelihood import refine, weights
-    from cre_nlp.pipeline.update import Staged, update
+    from cre_nlp.pipeline.settings import Staged
+    from cre_nlp.pipeline.update import update
     from cre_nlp.data.testdata import MODERATE_NOISE
     from cre_nlp.decide.uncertainty import result_uncertainties, stds
 

@@ -60,7 +60,7 @@ TRUSS_STAGES = 1  # one stage of up to 4 parameters (the full 3-stage run takes 
 def case(name):
     """(model, real structure, truth {key: factor}, sensors, q, Staged)."""
     from cre_nlp import Frame2D
-    from cre_nlp.pipeline.update import Staged
+    from cre_nlp.pipeline.settings import Staged
 
     if name == "cantilever":
         model = Frame2D.beam(1.80, 15, 2e11, 1e-4, 8.33e-10, 7800, clamp=0)

@@ -102,7 +102,7 @@ def time_eigsh(pm):
 def run(dofs, formulation, seed=0):
     from cre_nlp.localize.error_map import localize
     from cre_nlp.select.greedy import score_candidates
-    from cre_nlp.pipeline.update import Staged
+    from cre_nlp.pipeline.settings import Staged
     from formulations import get
 
     if dofs > CAPS[formulation]:

@@ -6,7 +6,8 @@ import pytest
 
 from cre_nlp import InputError
 from cre_nlp.localize.error_map import localize
-from cre_nlp.pipeline.update import Staged, update
+from cre_nlp.pipeline.settings import Staged
+from cre_nlp.pipeline.update import update
 from cre_nlp.data.testdata import simulate_test
 from formulations import Correction, get, names
 

@@ -17,10 +17,9 @@ from cre_nlp.data.testdata import MODERATE_NOISE
 from formulations import cre_joint
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-DRIVING = ["cre_nlp/pipeline/update.py", "cre_nlp/pipeline/diagnose.py", "cre_nlp/pipeline/stage.py",
-           "cre_nlp/decide/likelihood.py", "cre_nlp/decide/noise.py", "cre_nlp/localize/eliminated.py",
-           "cre_nlp/localize/working.py", *sorted(
-    str(p.relative_to(ROOT)) for p in (ROOT / "cre_nlp" / "select").glob("*.py"))]
+DRIVING = ["cre_nlp/localize/eliminated.py", "cre_nlp/localize/working.py", *sorted(
+    str(p.relative_to(ROOT)) for folder in ("pipeline", "decide", "select")
+    for p in (ROOT / "cre_nlp" / folder).glob("*.py"))]
 
 
 @pytest.fixture
@@ -163,7 +162,9 @@ def test_no_import_cycles():
     assert cycles == []
 
 
-@pytest.mark.parametrize("module", ["cre_nlp.pipeline.update", "cre_nlp.pipeline.diagnose", "cre_nlp.pipeline.stage", "cre_nlp.localize.kkt",
+@pytest.mark.parametrize("module", ["cre_nlp.pipeline.update", "cre_nlp.pipeline.diagnose", "cre_nlp.pipeline.stage",
+                                    "cre_nlp.pipeline.settings", "cre_nlp.pipeline.results", "cre_nlp.decide.rules",
+                                    "cre_nlp.decide.verdict", "cre_nlp.localize.kkt",
                                     "cre_nlp.select.sparse", "cre_nlp.select.greedy", "formulations.cre_joint",
                                     "formulations.cre_reduced", "cre_nlp.io.models", "cre_nlp.io.uff", "cre_nlp.cli.app"])
 def test_each_module_imports_alone(module):

@@ -10,7 +10,8 @@ import pathlib
 import pytest
 
 from cre_nlp.cli.app import load_case
-from cre_nlp.pipeline.update import Staged, update
+from cre_nlp.pipeline.settings import Staged
+from cre_nlp.pipeline.update import update
 from cre_nlp.data.testdata import simulate_test
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]

@@ -37,7 +37,7 @@ def test_monte_carlo_p_value_and_critical_value():
 
 def test_a_level_the_draws_cannot_reach_is_refused():
     from cre_nlp.errors import InputError
-    from cre_nlp.pipeline.update import Staged
+    from cre_nlp.pipeline.settings import Staged
 
     with pytest.raises(InputError, match="needs noise_floor_draws >= 199"):
         Staged(floor_rule="level", level=0.01, noise_floor_draws=12)

@@ -24,9 +24,11 @@ import pytest
 from cre_nlp.io import models as io
 from cre_nlp.lab.structures import CANTILEVER_SENSORS, PORTAL_SENSORS, cantilever, portal
 from cre_nlp.cli.app import main
-from cre_nlp.pipeline.diagnose import _no_gain, diagnose
+from cre_nlp.decide.acceptance import no_gain
+from cre_nlp.pipeline.diagnose import diagnose
 from cre_nlp.errors import InputError, SolverError
-from cre_nlp.pipeline.update import Staged, update
+from cre_nlp.pipeline.settings import Staged
+from cre_nlp.pipeline.update import update
 from cre_nlp.data.testdata import PAPER_NOISE, PairingWarning, TestData, check_modes, mac, simulate_test
 from formulations import Stats, cre_joint, failure_hint
 
@@ -130,15 +132,15 @@ def test_diagnose_accepts_no_hypothesis_whose_refit_is_rejected(wrong_correction
 
 def test_an_accepted_set_that_does_not_improve_the_fit_is_dropped():
     gain = {"global_error": [0.5, 0.6], "max_abs_frequency_error_pct": [3.0, 2.0], "min_mac": [0.99, 0.99]}
-    assert "eps^q is 0.6, above the model's 0.5" in _no_gain(gain, 0.0)
+    assert "eps^q is 0.6, above the model's 0.5" in no_gain(gain, 0.0)
     gain = {"global_error": [0.5, 0.51], "max_abs_frequency_error_pct": [3.0, 2.0], "min_mac": [0.99, 0.99]}
-    assert _no_gain(gain, 0.0) is None  # within EPS_SLACK: eps^q is not the objective the refit minimizes
+    assert no_gain(gain, 0.0) is None  # within EPS_SLACK: eps^q is not the objective the refit minimizes
     gain = {"global_error": [0.5, 0.2], "max_abs_frequency_error_pct": [3.0, 40.0], "min_mac": [0.99, 0.99]}
-    assert "largest frequency error from 3% to 40%" in _no_gain(gain, 0.0)
+    assert "largest frequency error from 3% to 40%" in no_gain(gain, 0.0)
     gain = {"global_error": [3.162, 3.161], "max_abs_frequency_error_pct": [3.0, 2.0], "min_mac": [0.9987, 0.6836]}
-    assert "lowest MAC from 0.9987 to 0.6836" in _no_gain(gain, 0.0)
+    assert "lowest MAC from 0.9987 to 0.6836" in no_gain(gain, 0.0)
     gain = {"global_error": [0.5, 0.01], "max_abs_frequency_error_pct": [3.0, 0.1], "min_mac": [0.99, 0.999]}
-    assert _no_gain(gain, 0.0) is None
+    assert no_gain(gain, 0.0) is None
 
 
 # ---------------------------------------------------------------- inconsistent test data

@@ -52,7 +52,7 @@ def run_case(path, progress=None):
 
 
 def _staged_from_args(args, **defaults):
-    from cre_nlp.pipeline.update import Staged
+    from cre_nlp.pipeline.settings import Staged
 
     kw = dict(defaults)
     if getattr(args, "r", None):
@@ -74,13 +74,11 @@ def _staged_from_args(args, **defaults):
 
 def _update_rule(args):
     """``update``'s decision settings from --level and --min-gain."""
-    from cre_nlp.decide.noise import draws_for
+    from cre_nlp.decide.rules import check_level, level_settings
 
     kw = {}
     if args.level is not None:
-        if not (math.isfinite(args.level) and 0.0 < args.level < 0.5):
-            raise InputError(f"--level: a probability between 0 and 0.5 (e.g. 0.01), got {args.level!r}")
-        kw.update(floor_rule="level", level=args.level, noise_floor_draws=draws_for(args.level / 2))
+        kw.update(level_settings(check_level(args.level, "--level")))
     if args.min_gain is not None:
         if not (math.isfinite(args.min_gain) and 0.0 <= args.min_gain < 1.0):
             raise InputError(f"--min-gain: a share of the CRE between 0 and 1 (e.g. 0.05), got {args.min_gain!r}")
@@ -365,10 +363,9 @@ def _diagnose_from_args(args, progress):
     test = io.load_test(args.test, model=frame, tol=args.node_tol)
     held = "auto" if args.held_out is None else (args.held_out or None)
     _check_diagnose_options(args)
-    from cre_nlp.decide.noise import draws_for
+    from cre_nlp.decide.rules import level_settings
 
-    strategy = _staged_from_args(args, max_stages=4, noise_floor_draws=draws_for(args.level / 2), floor_rule="level",
-                                 level=args.level)
+    strategy = _staged_from_args(args, max_stages=4, **level_settings(args.level))
     dg = diagnose(frame, test, kinds=kinds, strategy=strategy, noise=args.noise, held_out=held,
                   draws=args.draws, n_modes=args.n_modes, progress=progress,
                   formulation=_formulation_from_args(args), ipopt_options=ipopt_options(args.ipopt),
@@ -411,8 +408,9 @@ def _posterior(text):
 
 def _check_diagnose_options(args):
     """The diagnose options' ranges, before any solve: one line naming the option."""
-    if not (math.isfinite(args.level) and 0.0 < args.level < 0.5):
-        raise InputError(f"--level: a probability between 0 and 0.5 (e.g. 0.01), got {args.level!r}")
+    from cre_nlp.decide.rules import check_level
+
+    check_level(args.level, "--level")
     _noise_scale(args.noise_scale)
     _posterior(args.posterior)
     if not 0 <= args.draws <= MAX_DRAWS:

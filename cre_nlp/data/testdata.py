@@ -74,7 +74,7 @@ class TestData:
     n_modes))`` in the units of ``shapes``, NaN where a part missed a mode.
     Their scatter / sqrt(S) is the error of the whole record's estimate, with
     its correlations between components and modes; the noise test draws its
-    noise from it (``cre_nlp.decide.noise.null_draws``)."""
+    noise from it (``cre_nlp.decide.draws.null_draws``)."""
 
     __test__ = False  # not a pytest class
 

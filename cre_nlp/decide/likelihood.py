@@ -22,7 +22,7 @@ small); the chi-square gives each datum the weight its stated std gives it.
 Two statistics go into the test: chi2 of the model itself (is the model
 consistent with the data?) and the largest LR_j of the ``TOP`` best-ranked
 candidates (does one of them explain more than noise would?); their null
-distributions are drawn by ``noise.null_draws``.
+distributions are drawn by ``draws.null_draws``.
 """
 from __future__ import annotations
 
@@ -32,9 +32,9 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.special import ndtri
 
-from cre_nlp.model.sensitivity import derivative_matrices, mode_derivatives
 from cre_nlp.data.testdata import paired_model_modes
 from cre_nlp.localize.working import working
+from cre_nlp.model.sensitivity import derivative_matrices, mode_derivatives
 
 #: the best-ranked candidates (by the CRE they remove) whose likelihood ratio is computed
 TOP = 3

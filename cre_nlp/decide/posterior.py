@@ -31,9 +31,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cre_nlp.errors import InputError, SolverError
+from cre_nlp.decide.draws import with_relative_std
 from cre_nlp.decide.likelihood import residual, weights
-from cre_nlp.decide.noise import with_relative_std
+from cre_nlp.errors import InputError, SolverError
 
 #: radius of the walkers' start ball, in std_fisher
 BALL = 0.1
@@ -179,6 +179,26 @@ def sample(dg, n_samples=1000, walkers=None, seed=0, progress=None):
                                                              (emcee.moves.DESnookerMove(), 0.2)])
     sampler.random_state = np.random.RandomState(seed).get_state()
     say(f"posterior: MCMC of {n} parameter{'s' if n > 1 else ''} ({nw} walkers) for {n_samples} samples")
+    steps, burn, thin, tau, taus = _run(sampler, p0, n_samples, nw, say, t0)
+    theta = sampler.get_chain(discard=burn, thin=thin, flat=True)[-n_samples:]
+    vals = values(theta)
+    kept = steps - burn
+    warning = _warning(tau, kept, nw, len(vals), n_samples)
+    rows = _rows(acc, pars, vals, taus)
+    seconds = time.perf_counter() - t0
+    acceptance = float(np.mean(sampler.acceptance_fraction))
+    say(f"posterior: {len(vals)} samples ({nw} walkers x {steps} steps, burn-in {burn}, thinned by {thin}; "
+        f"acceptance {acceptance:.2f}; autocorrelation time {tau:.3g} steps) in {seconds:.1f} s"
+        + (f"; {warning}" if warning else ""))
+    return Posterior(parameters=tuple(rows), keys=tuple(h.key for h in acc), samples=vals, n_samples=len(vals),
+                     walkers=nw, steps=steps, burn=burn, thin=thin, acceptance=acceptance, tau=tau,
+                     n_effective=nw * kept / tau if math.isfinite(tau) and kept > 0 else float("nan"),
+                     seconds=seconds, seed=int(seed), warning=warning)
+
+
+def _run(sampler, p0, n_samples, nw, say, t0):
+    """Run ``sampler`` from ``p0`` until it holds ``n_samples`` after the burn-in and the
+    thinning (or ``MAX_STEPS``): (steps, burn, thin, tau, per-parameter taus)."""
     steps, need, shown = 0, BURN + math.ceil(n_samples / nw), time.perf_counter()
     while True:
         for _ in sampler.sample(sampler.get_last_sample() if steps else p0, iterations=need - steps):
@@ -194,9 +214,11 @@ def sample(dg, n_samples=1000, walkers=None, seed=0, progress=None):
         if have >= n_samples or steps >= MAX_STEPS:
             break
         need = min(MAX_STEPS, max(steps + 1, burn + thin * math.ceil(n_samples / nw)))
-    theta = sampler.get_chain(discard=burn, thin=thin, flat=True)[-n_samples:]
-    vals = values(theta)
-    kept = steps - burn
+    return steps, burn, thin, tau, taus
+
+
+def _warning(tau, kept, nw, n_vals, n_samples):
+    """Why the samples may not be reliable (a sentence), or None."""
     warning = None
     if not math.isfinite(tau):
         warning = "the autocorrelation time could not be estimated: the samples are not thinned"
@@ -204,9 +226,14 @@ def sample(dg, n_samples=1000, walkers=None, seed=0, progress=None):
         warning = (f"the chain after the burn-in ({kept} steps) is shorter than {TAU_LENGTHS} autocorrelation "
                    f"times ({tau:.3g} steps): tau and the thinning are rough (ask for at least "
                    f"{TAU_LENGTHS * nw} samples)")
-    if len(vals) < n_samples:
-        short = f"{len(vals)} samples of the {n_samples} asked in {MAX_STEPS} steps"
+    if n_vals < n_samples:
+        short = f"{n_vals} samples of the {n_samples} asked in {MAX_STEPS} steps"
         warning = f"{warning}; {short}" if warning else short
+    return warning
+
+
+def _rows(acc, pars, vals, taus):
+    """Per accepted hypothesis, its posterior summary (``Posterior.parameters``)."""
     rows = []
     for k, (h, par) in enumerate(zip(acc, pars)):
         v = vals[:, k]
@@ -215,12 +242,4 @@ def sample(dg, n_samples=1000, walkers=None, seed=0, progress=None):
                      "std_fisher": _num(h.std_fisher), "mean": float(np.mean(v)),
                      "std": float(np.std(v, ddof=1)) if len(v) > 1 else None, "median": float(q50),
                      "q05": float(q05), "q95": float(q95), "tau": _num(taus[k])})
-    seconds = time.perf_counter() - t0
-    acceptance = float(np.mean(sampler.acceptance_fraction))
-    say(f"posterior: {len(vals)} samples ({nw} walkers x {steps} steps, burn-in {burn}, thinned by {thin}; "
-        f"acceptance {acceptance:.2f}; autocorrelation time {tau:.3g} steps) in {seconds:.1f} s"
-        + (f"; {warning}" if warning else ""))
-    return Posterior(parameters=tuple(rows), keys=tuple(h.key for h in acc), samples=vals, n_samples=len(vals),
-                     walkers=nw, steps=steps, burn=burn, thin=thin, acceptance=acceptance, tau=tau,
-                     n_effective=nw * kept / tau if math.isfinite(tau) and kept > 0 else float("nan"),
-                     seconds=seconds, seed=int(seed), warning=warning)
+    return rows

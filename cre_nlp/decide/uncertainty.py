@@ -32,10 +32,10 @@ import warnings
 import numpy as np
 from scipy import special
 
-from cre_nlp.localize.eliminated import EliminatedCRE
-from cre_nlp.decide.likelihood import FLOOR
-from cre_nlp.decide.noise import own_modes
 from cre_nlp.data.testdata import TestData
+from cre_nlp.decide.draws import own_modes
+from cre_nlp.decide.likelihood import FLOOR
+from cre_nlp.localize.eliminated import EliminatedCRE
 
 #: relative finite-difference step on the parameters (their p, 1 + p the factor)
 STEP = 1e-4
@@ -202,9 +202,9 @@ def cre_std(pm_w, test, p_w, act_w, js, sd, r, idx, G, units):
 
 
 def refined(res):
-    """Whether the update's values are the maximum-likelihood refinement of the CRE's (rule
-    "level" with a stated or assumed noise: ``decide.likelihood.refine``)."""
-    return res.settings.floor_rule == "level" and res.noise_floor is not None
+    """Whether the update's values are the maximum-likelihood refinement of the CRE's (a noise
+    test of the data's own statistics, with a stated or assumed noise: ``decide.likelihood.refine``)."""
+    return res.noise_floor is not None and res.noise_floor.test.tests_data
 
 
 def result_uncertainties(res, keep, sd):

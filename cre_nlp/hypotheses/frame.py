@@ -18,8 +18,14 @@ parameters:
 
 Candidates are generated automatically (every free node, every supported DOF,
 every joint); the localizer's map and the screening narrow them.
+
+``Extension`` (built once by ``extension``) holds the user's model, the
+extended one, its parametric model with the candidates and ``apply``, which
+writes an update's values into the user's frame.
 """
 from __future__ import annotations
+
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -146,3 +152,47 @@ def apply(frame, pm, p, keep=None):
     if ed.hinges:
         out = out.with_hinges(ed.hinges)
     return out
+
+
+@dataclass(frozen=True)
+class Extension:
+    """The user's model with its hypotheses in place (``extension``).
+
+    ``model``: the user's model (a frame, or FE matrices as a ParametricModel); ``extended``:
+    the extended frame (None for matrices); ``pm``: the ParametricModel of the extension whose
+    parameters are the candidates ``candidates``."""
+
+    model: object
+    extended: object
+    pm: object
+    candidates: tuple
+
+    @property
+    def is_frame(self) -> bool:
+        """Whether the user's model is a frame (its corrections can be written into it)."""
+        return bool(self.model.is_frame)
+
+    def nominal(self):
+        """The ParametricModel of the user's model itself (no candidate)."""
+        return self.model.parametric() if self.is_frame else self.model
+
+    def apply(self, p, keep=None):
+        """The user's frame with the values ``p`` of ``pm``'s parameters ``keep`` written in
+        (``apply``); None for FE matrices (their corrections stay in the parametric model)."""
+        return apply(self.model, self.pm, p, keep) if self.is_frame else None
+
+
+def extension(model, kinds=KINDS, element_types=None) -> Extension:
+    """The ``Extension`` of ``model`` with the hypotheses of ``kinds``: a frame's by ``extend``
+    (``element_types``: its element parameter types), FE matrices' by
+    ``io.matrices.matrix_hypotheses`` (substructure factors, point masses and springs to
+    ground at mapped nodes)."""
+    if model.is_frame:
+        ext, cands = extend(model, kinds=kinds, element_types=element_types)
+        return Extension(model, ext, ext.parametric(cands), tuple(cands))
+    from cre_nlp.io.matrices import matrix_hypotheses
+
+    ext_pm, cands = matrix_hypotheses(model, kinds=kinds)
+    keep_keys = set(cands)
+    pm = replace(ext_pm, parameters=tuple(par for par in ext_pm.parameters if par.key in keep_keys), _cache={})
+    return Extension(model, None, pm, tuple(cands))

@@ -8,7 +8,7 @@ Each stage (paper, "Updating Finite Element Models"):
 3. correction: ``formulation.correct`` of a registered formulation
    (``formulations``; default the joint CasADi/IPOPT NLP over (u_i, v_i, p),
    ``cre_joint``) with every parameter selected so far free;
-4. relocalize and judge the stage (``_judge``): its correction is kept only if
+4. relocalize and judge the stage (``_judge``, ``decide.acceptance``): its correction is kept only if
    it does not raise eps^q (beyond ``EPS_SLACK``), removes from the stage objective E^2 what the selection
    expected of it (``KEEP_SHARE``; always beyond the noise floor on noisy
    data) and makes neither the paired frequency errors nor the paired MAC
@@ -32,229 +32,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cre_nlp.errors import InputError, SolverError
-from cre_nlp.localize.error_map import check_r
-from cre_nlp.pipeline.stage import SELECTIONS, Localizer
+from cre_nlp.data.testdata import (PairingWarning, TestData, check_modes, check_order, covering_modes, mismatch,
+                                   pair_modes)
+from cre_nlp.decide.acceptance import Fit, frequency_std, judge
+from cre_nlp.decide.draws import with_relative_std
+from cre_nlp.decide.gate import LikelihoodGate
 from cre_nlp.decide.likelihood import statistics as lr_statistics
 from cre_nlp.decide.likelihood import weights
-from cre_nlp.decide.noise import LEVEL, NoiseFloor, draws_for, with_relative_std
-from cre_nlp.data.testdata import (PairingWarning, TestData, check_modes, check_order, covering_modes, mac, mismatch, pair_modes)
 from cre_nlp.decide.uncertainty import beyond_text, mode_consistency, stds
-
-#: A stage's correction is kept only if the share of the stage objective E^2 it removes (at
-#: the stage's measurement norm, as the selection scored it) is at least this fraction of
-#: what the selection expects of the stage: the share removed at the correction's start (the
-#: picks at their best factors alone, or the sparse refit), and never less than the
-#: selection's bar (``min_gain``, or what the best candidate removes from noise alone).  The
-#: correction starts there, so it removes at least as much, up to what the selection ignores
-#: (the orthogonality constraints, the solver's tolerance): measured on the hidden-effect
-#: benchmarks (cantilever and portal, exact and 0.5 % / 3 % noise) the removal was 1.00 to
-#: 1.02 times the greedy pick's score.  A correction far below it is not the one that was
-#: selected (a solve that stopped early or on a wrong optimum).
-KEEP_SHARE = 0.9
-#: ... and if the largest paired |frequency error| grows by no more than the largest of
-#: FREQUENCY_SLACK percentage points, 3 frequency std (stated or assumed) and FREQUENCY_GROWTH
-#: of its value (on the same benchmarks no kept stage raised it)
-FREQUENCY_SLACK = 1.0
-FREQUENCY_GROWTH = 0.1
-#: ... and if eps^q does not rise by more than this share of its value.  eps^q is not the
-#: objective the correction minimizes (E^2 also weighs the measured residuals): on noisy data
-#: a right correction may raise it a little, e.g. +1.6 % for the cantilever's I_8 x 2 found at
-#: 2.62 (0.5 % / 3 % noise, seed 26), while removing most of the stage objective
-EPS_SLACK = 0.05
-#: ... and if the lowest paired MAC falls by no more than this (the largest fall measured on
-#: the same benchmarks was 0.013, portal with two effects, its first stage)
-MAC_SLACK = 0.05
-
-
-@dataclass(frozen=True)
-class Staged:
-    """Settings of the staged strategy.
-
-    ``r``: confidence per stage (the last value repeats); None picks 0.1
-    (the paper's value, with the Guyan norm) for data without stated
-    std, and 0.5 (the paper's "current value") with std weighting, where the
-    measurement norm already carries the noise level; ``max_stages``;
-    ``max_per_stage``: parameters added per stage; ``min_gain``: a candidate
-    must remove at least this share of the stage's objective (on noisy data,
-    also more than the best candidate removes from noise alone, see
-    ``noise_floor``); ``eps_tol``: stop when eps^q is below it (None: 1e-3
-    times the initial eps^q, i.e. 99.9999% of E^2 explained, the accuracy the
-    NLP tolerance supports); ``bounds``: factor bounds
-    (1 + p) of every parameter; ``screen``: how many candidates get the exact
-    1-D removal score (the others are ranked by the map and the gradient);
-    ``weighting``: the norm on measured DOFs, "auto" (shape std if the test
-    states it, else the Guyan stiffness), "guyan" or "std"; ``selection``:
-    "auto", "greedy" or "sparse" (``cre_nlp.pipeline.stage``).
-    """
-
-    r: tuple | float | None = None
-    max_stages: int = 6
-    max_per_stage: int = 1
-    min_gain: float = 0.05
-    eps_tol: float | None = None
-    bounds: tuple = (0.05, 10.0)
-    screen: int = 80
-    noise_floor_draws: int = 8
-    seed: int = 0
-    weighting: str = "auto"
-    assumed_noise: tuple | None = None  # (frequency, shape) relative std for the noise floor of data without std
-    # noise threshold from the draws: "max" (largest draw), "z99" (see noise.upper) or "level":
-    # exact Monte Carlo tests at ``level`` of eps^q and of the size of the CRE a candidate
-    # removes (noise.NoiseFloor; noise_floor_draws is then the most drawn, at least
-    # noise.draws_for(level / 2))
-    floor_rule: str = "max"
-    level: float = LEVEL
-    # the noise test of a stage: "share" (the share of the stage's CRE removed must beat the
-    # noise's) or "size" (the size of the CRE removed must: NoiseFloor.need)
-    floor_test: str = "share"
-    # "greedy": conditional one-at-a-time picks; "sparse": one L1 joint fit of all candidates in
-    # the eliminated form, then the correction on its support; "auto": see pipeline.stage.resolve_selection
-    selection: str = "auto"
-
-    def __post_init__(self):
-        if self.r is None:
-            object.__setattr__(self, "r", None)
-        else:
-            r = (self.r,) if isinstance(self.r, (int, float)) else tuple(self.r)
-            self._check_r(r)
-            object.__setattr__(self, "r", r)
-        lo, hi = self.bounds
-        if not (0 < lo < 1 < hi):
-            raise InputError(f"Staged: factor bounds must satisfy 0 < low < 1 < high, got {self.bounds}")
-        if self.max_stages < 1 or self.max_per_stage < 1:
-            raise InputError("Staged: max_stages and max_per_stage must be >= 1")
-        if self.selection not in SELECTIONS:
-            raise InputError(f"Staged: selection must be one of {', '.join(SELECTIONS)}, got {self.selection!r}")
-        if self.floor_test not in ("share", "size"):
-            raise InputError(f"Staged: floor_test must be 'share' or 'size', got {self.floor_test!r}")
-        if self.floor_rule not in ("max", "z99", "level"):
-            raise InputError(f"Staged: floor_rule must be 'max', 'z99' or 'level', got {self.floor_rule!r}")
-        if not (isinstance(self.level, (int, float)) and 0 < self.level < 0.5):
-            raise InputError(f"Staged: level must be a probability between 0 and 0.5, got {self.level!r}")
-        if self.floor_rule == "level" and 0 < self.noise_floor_draws < draws_for(self.level / 2):
-            raise InputError(f"Staged: the noise test at level {self.level:g} needs noise_floor_draws >= "
-                             f"{draws_for(self.level / 2)} (two tests at {self.level / 2:g}), got {self.noise_floor_draws}")
-        if self.weighting not in ("auto", "guyan", "std"):
-            raise InputError(f"Staged: weighting must be 'auto', 'guyan' or 'std', got {self.weighting!r}")
-
-    @staticmethod
-    def _check_r(r):
-        if not r:
-            raise InputError("Staged: r needs at least one value")
-        for v in r:
-            check_r(v)
-
-    def resolved(self, test):
-        """These settings with r = None replaced by the default for ``test``."""
-        if self.r is not None:
-            return self
-        uses_std = self.weighting == "std" or (self.weighting == "auto" and test.shape_std is not None)
-        return dataclasses.replace(self, r=(0.5,) if uses_std else (0.1,))
-
-    def r_at(self, stage):
-        if self.r is None:
-            raise InputError("Staged.r is unresolved; call resolved(test) first")
-        return self.r[min(stage, len(self.r) - 1)]
-
-
-@dataclass(frozen=True)
-class Stage:
-    number: int
-    r: float
-    localization: object
-    scores: tuple  # Selection records of the screened candidates, best first
-    selected: tuple  # Selection records
-    active: tuple  # parameter indices free in this stage's correction
-    p_before: np.ndarray
-    p_after: np.ndarray
-    solver: object  # formulations.Stats or None
-    equilibrium_residual: float
-    orthogonality_residual: float
-    rejected: str | None = None  # why the correction was reverted (then p_after is p_before), or None
-
-
-@dataclass(frozen=True)
-class UpdateResult:
-    model: object  # ParametricModel
-    test: TestData
-    settings: Staged
-    stages: tuple
-    p: np.ndarray
-    final: object  # Localization at the final parameters (last stage's r)
-    initial_modes: object
-    updated_modes: object
-    initial_pairing: object
-    updated_pairing: object
-    noise_floor: NoiseFloor | None
-    stop_reason: str
-    seconds: float
-    initial_sensor_idx: np.ndarray | None = None  # sensors in initial_modes (None: final.sensor_idx)
-    active: tuple = ()  # parameters free in the last correction
-    refs: dict = field(default_factory=dict)  # spring nominals of the last working model (localize.working)
-    formulation: str = "cre_joint"
-    selection: str = "greedy"  # the selection the stages ran ("auto" resolved)
-    mismatch: str | None = None  # why the test does not belong to the model (nothing fitted), or None
-    #: per test mode, the updated model's residuals in the stated (or assumed) std
-    #: (``uncertainty.mode_consistency``: freq_z, shape_chi2, dof, shape_ratio, p_value, beyond); () without std
-    mode_consistency: tuple = ()
-    noise_scale: float = float("nan")  # sqrt(chi2 / degrees of freedom) of those residuals
-
-    # ------------------------------------------------------------ numbers
-    @property
-    def global_error_initial(self):
-        return self.stages[0].localization.eps if self.stages else self.final.eps
-
-    @property
-    def global_error_final(self):
-        return self.final.eps
-
-    def frequencies(self):
-        f_init = self.initial_modes.freq[self.initial_pairing.fe]
-        f_upd = self.updated_modes.freq[self.updated_pairing.fe]
-        return self.test.freq, f_init, f_upd
-
-    def corrections(self):
-        """Parameters changed by the update: list of (index, key, factor)."""
-        out = []
-        for j in self.changed():
-            out.append((int(j), self.model.parameters[j].key, 1.0 + float(self.p[j])))
-        return out
-
-    def changed(self):
-        """Indices of the parameters the update moved."""
-        return [int(j) for j in np.flatnonzero(self.p)]
-
-    def working(self, free=None):
-        """The working model of the final parameters with ``free`` (default: the changed ones) free."""
-        from cre_nlp.localize.working import working
-
-        free = self.changed() if free is None else list(free)
-        refs = {j: self.refs.get(j, 1.0 + float(self.p[j])) for j in free if self.model.parameters[j].hyp.is_spring}
-        return working(self.model, free, refs)
-
-    def findings(self, threshold=0.01):
-        """Corrections in words: element/substructure factors that moved by more
-        than ``threshold`` (relative), and every model extension the update took."""
-        out = []
-        for j, key, fac in self.corrections():
-            par = self.model.parameters[j]
-            if par.hyp.is_factor:
-                if abs(fac - 1.0) < threshold:
-                    continue
-                out.append({**par.describe(), "factor": fac, "text": f"{par.text} is {fac:.2f} times the model's"})
-            else:
-                out.append({**par.describe(), "value": par.value(self.p[j]), "unit": par.unit,
-                            "text": par.sentence(self.p[j])})
-        return out
-
-    def summary(self):
-        from cre_nlp.report.text import summary_text
-        return summary_text(self)
-
-    def to_dict(self):
-        from cre_nlp.report.text import result_dict
-        return result_dict(self)
+from cre_nlp.errors import InputError, SolverError
+from cre_nlp.pipeline.results import Stage, UpdateResult
+from cre_nlp.pipeline.settings import Staged
+from cre_nlp.pipeline.stage import Localizer
 
 
 def _as_parametric(model, candidates):
@@ -306,8 +95,8 @@ def _then(first, second):
 
 def _noise_floor(loc, pm, test, settings, say, meanwhile=None, scores=None):
     """The noise floor on the nominal model (stated std, or the assumed one), or None.
-    ``scores``: a function giving the test's stage-1 candidates, for rule "level"
-    (``decide.likelihood``)."""
+    ``scores``: a function giving the test's stage-1 candidates, for a noise test of the
+    data's own statistics (``NoiseTest.tests_data``; ``decide.likelihood``)."""
     floor_test, stated = test, "stated"
     if test.freq_std is None and test.shape_std is None and settings.assumed_noise and any(settings.assumed_noise):
         floor_test, stated = with_relative_std(test, *settings.assumed_noise), "assumed"
@@ -321,16 +110,10 @@ def _noise_floor(loc, pm, test, settings, say, meanwhile=None, scores=None):
         weighting = "std" if test.shape_std is not None else "guyan"
     p0 = np.zeros(pm.n_params)
     floor = loc.noise_floor(floor_test, p0, settings.r_at(0), weighting=weighting, meanwhile=meanwhile, data=data)
-    if floor is not None and floor.rule == "level":
-        loc.gate = (floor, floor_test, wts)
-        chi2, lr = data()
-        say(f"noise test at level {settings.level:g} ({len(floor.eps_draws)} of at most {settings.noise_floor_draws} "
-            f"draws of the {stated} noise on the nominal model): the model's chi2 = {chi2:.4g}, p = "
-            f"{floor.p_model:.3g}; the best candidates' likelihood ratio {lr:.4g}, p = {floor.p_lr(lr):.3g}")
-    elif floor is not None:
-        say(f"noise floor ({settings.noise_floor_draws} draws of the {stated} noise on the nominal model): "
-            f"eps^q = {floor.eps:.3g}; the best single parameter removes up to {100 * floor.removal:.1f}% "
-            f"from noise alone")
+    if floor is not None:
+        if floor.test.tests_data:
+            loc.gate = LikelihoodGate(pm, floor, floor_test, wts, settings.bounds)
+        say(floor.test.progress_text(floor, stated, settings.noise_floor_draws, data))
     return floor
 
 
@@ -365,70 +148,21 @@ def _correct(loc, form, plan, r, settings, ipopt_options, t, say):
     return w.full(q, plan.p_start), sol
 
 
-@dataclass(frozen=True)
-class Fit:
-    """How the model at some parameters fits the test: the largest paired |frequency
-    error| (%) and the lowest paired MAC."""
-
-    max_error: float
-    min_mac: float
-
-    @classmethod
-    def of(cls, test, modes, sensor_idx, what):
-        """The fit of ``modes`` (``what`` names them in a ``SolverError`` if non-finite)."""
-        f, phi = modes.freq, modes.phi[sensor_idx, :]
-        if not (np.all(np.isfinite(f)) and np.all(np.isfinite(phi))):
-            from formulations import failure_hint
-
-            raise SolverError(f"{what}: non-finite frequencies or shapes: {failure_hint('Invalid_Number_Detected')}",
-                              "non-finite modes")
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", PairingWarning)
-            pr = pair_modes(test.shapes, phi, warn=False)
-        err = 100.0 * (f[pr.fe] - test.freq) / test.freq
-        return cls(float(np.max(np.abs(err))), float(np.min(np.diag(mac(test.shapes, phi[:, pr.fe])))))
-
-    def worse(self, after, freq_std):
-        """Why ``after`` fits clearly worse than this fit (a phrase), or None."""
-        slack = max(FREQUENCY_SLACK, 300.0 * freq_std, FREQUENCY_GROWTH * self.max_error)
-        if after.max_error > self.max_error + slack:
-            return (f"it raised the largest frequency error from {self.max_error:.3g}% to {after.max_error:.3g}% "
-                    f"(by more than {slack:.2g} points)")
-        if after.min_mac < self.min_mac - MAC_SLACK:
-            return f"it lowered the lowest MAC from {self.min_mac:.4f} to {after.min_mac:.4f}"
-        return None
-
-
-def _freq_std(test, settings):
-    """Relative frequency std of the data: stated, else assumed, else 0."""
-    if test.freq_std is not None:
-        return float(np.median(test.freq_std / test.freq))
-    return float(settings.assumed_noise[0]) if settings.assumed_noise else 0.0
-
-
 def _judge(loc, L, fit, p, active, plan, r, need, n_fe, t, say):
-    """Relocalize after stage t's correction and judge it: (localization, fit, why it is
-    rejected or None).  It must remove at least ``KEEP_SHARE`` of what the selection
-    expects (the stage objective E^2 at the stage's measurement norm, removed at the
-    correction's start ``plan.p_start``, and never less than ``need``), must not raise
-    eps^q by more than ``EPS_SLACK`` of it, and must not make the frequency errors or the MAC clearly worse (``Fit.worse``)."""
+    """Relocalize after stage t's correction and judge it (``acceptance.judge``): (localization,
+    fit, why it is rejected or None).  What the selection expects of it: the stage objective
+    E^2 at the stage's measurement norm removed at the correction's start ``plan.p_start``,
+    and never less than ``need``."""
     refs = plan.refs
     bar = min(max(need, _expected_removal(loc, L, plan, r)), 1.0)
     L1 = loc.localize(p, active, refs, r)
     same_norm = loc.localize(p, active, refs, r, G=L.G)
     w = loc.working(active, refs)
     fit1 = Fit.of(loc.test, w.model.modes(n_fe, p=w.p(p)), L1.sensor_idx, f"stage {t + 1}: the corrected model")
-    removal = 1.0 - same_norm.objective / L.objective
-    removal = removal if np.isfinite(removal) and np.isfinite(L1.eps) else -np.inf
+    removal, why = judge(L, L1, same_norm, fit, fit1, bar, frequency_std(loc.test, loc.settings.assumed_noise))
     say(f"  check: E^2 {L.objective:.4g} -> {same_norm.objective:.4g} ({100 * removal:.1f}% removed, "
         f"{100 * bar:.1f}% selected for); eps^q {L.eps:.4g} -> {L1.eps:.4g}; largest frequency error "
         f"{fit.max_error:.3g}% -> {fit1.max_error:.3g}%; lowest MAC {fit.min_mac:.4f} -> {fit1.min_mac:.4f}")
-    why = fit.worse(fit1, _freq_std(loc.test, loc.settings))
-    if not L1.eps < L.eps * (1.0 + EPS_SLACK):
-        why = f"it raised eps^q from {L.eps:.4g} to {L1.eps:.4g}"
-    elif not removal >= KEEP_SHARE * bar:
-        why = (f"it removed {100 * removal:.1f}% of the stage's error E^2, where the selection required "
-               f"{100 * bar:.1f}% (beyond the noise; at least {100 * KEEP_SHARE:.0f}% of that must be realized)")
     return L1, fit1, why
 
 
@@ -471,8 +205,8 @@ def _stages(loc, form, run, need, ipopt_options, n_fe, say, floor=None):
     for t in range(settings.max_stages):
         r = settings.r_at(t)
         L = run.localization(loc, r)
-        if floor is not None and (settings.floor_test == "size" or floor.rule == "level") and np.isfinite(L.eps):
-            need = min(floor.need(L.eps, settings.min_gain), 1.0)
+        if floor is not None and np.isfinite(L.eps):
+            need = floor.test.stage_need(floor, L.eps, need, settings.min_gain, settings.floor_test)
         say(f"stage {t + 1}: r = {r:g}, eps^q = {L.eps:.4g} (localization {L.seconds:.2f} s)")
         if not np.isfinite(L.eps):
             from formulations import failure_hint
@@ -506,8 +240,8 @@ def _stages(loc, form, run, need, ipopt_options, n_fe, say, floor=None):
     return f"reached max_stages = {settings.max_stages}"
 
 
-def update(model, test, strategy=None, candidates=None, progress=None, ipopt_options=None, formulation=None,
-           noise_floor_draws=None):
+def update(model, test: TestData, strategy: Staged | None = None, candidates=None, progress=None,
+           ipopt_options: dict | None = None, formulation=None, noise_floor_draws: int | None = None) -> UpdateResult:
     """Update ``model`` (Frame2D or ParametricModel) from ``test`` (TestData).
 
     Returns an ``UpdateResult``; ``result.summary()`` is the readable report
@@ -548,7 +282,7 @@ def update(model, test, strategy=None, candidates=None, progress=None, ipopt_opt
         floor, stop = None, why
     else:
         sc = None
-        if settings.floor_rule == "level":  # the test's own statistics at stage 1, for the sequential draws
+        if settings.noise_test.tests_data:  # the test's own statistics at stage 1, for the sequential draws
             run.ahead = loc.localize(run.p, (), {}, settings.r_at(0))
             ahead, p0 = run.ahead, run.p.copy()
 
@@ -558,8 +292,8 @@ def update(model, test, strategy=None, candidates=None, progress=None, ipopt_opt
                                                                              ipopt_options), scores=sc)
         need = settings.min_gain if floor is None else max(settings.min_gain, floor.removal)
         stop = _stages(loc, form, run, need, ipopt_options, n_fe, say, floor)
-        if loc.gate is not None and run.active:  # rule "level": the estimate the stated noise supports best
-            run.p, c0, c1 = loc.ml_fit(run.p, run.active, run.refs)
+        if loc.gate is not None and run.active:  # the estimate the stated noise supports best
+            run.p, c0, c1 = loc.gate.ml_fit(run.p, run.active, run.refs)
             run.ahead = None
             say(f"maximum-likelihood refinement under the stated noise: chi2 {c0:.4g} -> {c1:.4g}; "
                 + ", ".join(f"{pm.parameters[j].key}: {_value_text(pm.parameters[j], 1 + run.p[j])}"
@@ -580,7 +314,7 @@ def _result(loc, form, run, floor, stop, n_fe, initial_modes, initial_pairing, i
         updated_pairing = pair_modes(test.shapes, updated_modes.phi[final.sensor_idx, :], warn=False)
     say(f"final eps^q = {final.eps:.4g} ({stop})")
     rows, scale = (), float("nan")
-    sd_test = loc.gate[1] if loc.gate is not None else test
+    sd_test = loc.gate.test if loc.gate is not None else test
     sd = stds(sd_test)
     if sd is not None and mismatch is None:
         rows, scale = mode_consistency(wf.model, sd_test, wf.p(p), sd, n_params=len(active), level=settings.level)

@@ -1,4 +1,5 @@
-"""Readable text report and JSON report of an ``UpdateResult``."""
+"""Readable text reports of an ``UpdateResult`` (``summary_text``) and a ``Diagnosis``
+(``diagnosis_text``), and the JSON report of an ``UpdateResult`` (``result_dict``)."""
 from __future__ import annotations
 
 import math
@@ -6,6 +7,7 @@ import math
 import numpy as np
 
 from cre_nlp.data.testdata import mac
+from cre_nlp.decide.draws import noise_draws_text
 from cre_nlp.decide.uncertainty import beyond_text
 
 BAR = 40
@@ -61,7 +63,7 @@ def summary_text(res):
     if res.noise_floor is not None:
         nf = res.noise_floor
         src = ("assumed" if res.test.freq_std is None and res.test.shape_std is None else "stated")
-        if nf.rule == "level" and nf.data:
+        if nf.test.tests_data and nf.data:
             out.append(f"noise test at level {nf.level:g} ({len(nf.eps_draws)} of at most {nf.planned} draws of the "
                        f"{src} noise on the nominal model): the model's chi2 = {nf.data[0]:.4g}, p = "
                        f"{nf.p_model:.3g}; the best candidates' likelihood ratio {nf.data[1]:.4g}, "
@@ -194,3 +196,104 @@ def result_dict(res):
         "noise_scale": _num(res.noise_scale),
         "seconds": res.seconds,
     }
+
+
+# --------------------------------------------------------------------------
+# the diagnosis
+# --------------------------------------------------------------------------
+def _corrected_lines(dg, acc):
+    """The accepted hypotheses with their std, bound and (when sampled) posterior."""
+    out = []
+    post = dict(zip(dg.posterior.keys, dg.posterior.parameters)) if dg.posterior is not None else {}
+    for h in acc:
+        bound = f" (Cramer-Rao bound {h.crb:.3g})" if math.isfinite(h.crb) else ""
+        out.append(f"  - {h.text}{bound}")
+        if h.key in post:
+            d = post[h.key]
+            u, sd = ("" if d["unit"] == "x" else f" {d['unit']}"), (float("nan") if d["std"] is None else d["std"])
+            out.append(f"      posterior median {d['median']:.4g}{u}, 90 % credible interval {d['q05']:.4g} .. "
+                       f"{d['q95']:.4g}{u} (posterior std {sd:.3g}; std_fisher {h.std_fisher:.3g})")
+    if dg.posterior is not None:
+        ps = dg.posterior
+        out.append(f"  (posterior by MCMC: {ps.n_samples} samples, {ps.walkers} walkers x {ps.steps} steps, "
+                   f"burn-in {ps.burn}, thinned by {ps.thin}; acceptance {ps.acceptance:.2f}; autocorrelation "
+                   f"time {ps.tau:.3g} steps; {ps.seconds:.1f} s" + (f"; {ps.warning}" if ps.warning else "") + ")")
+    return out
+
+
+def diagnosis_text(dg) -> str:
+    """The readable report of a ``Diagnosis``: what the simulation gets wrong, the cause, the
+    model corrected and extended, the gain."""
+    res, test = dg.result, dg.test
+    g = dg.gain
+    out = [(f"CRE diagnosis: {getattr(dg.model, 'name', 'model')} vs {test.source} "
+            f"({test.n_modes} modes, {len(test.sensors)} sensors)"), ""]
+    out.append("1. What the simulation gets wrong")
+    out.append(f"  {'mode':>4} {'measured Hz':>11} {'model Hz':>10} {'err %':>7} {'MAC':>6}")
+    fm, fb = g["frequencies"]["measured"], g["frequencies"]["before"]
+    m0 = res.to_dict()["mac"]["initial"]
+    for i in range(test.n_modes):
+        out.append(f"  {i + 1:>4} {fm[i]:>11.4f} {fb[i]:>10.4f} {_pct(fb[i], fm[i]):>7.2f} {m0[i]:>6.3f}")
+    for msg in res.initial_pairing.messages:
+        out.append(f"  pairing: {msg}")
+    e0 = g["global_error"][0]
+    if dg.noise_floor is not None:
+        nf = dg.noise_floor
+        src = (f"stated in the test, drawn {noise_draws_text(test)}" if dg.noise_source == "stated" else
+               f"assumed: {100 * dg.noise[0]:.2g}% on frequencies, {100 * dg.noise[1]:.2g}% on shapes; "
+               "state frequency_std/shape_std or use --noise")
+        if nf.test.tests_data:
+            out.append(f"  global CRE error eps^q = {e0:.4g}; noise alone gives {nf.eps:.4g} (median of "
+                       f"{len(nf.eps_draws)} draws; noise {src})")
+            out.append(f"  noise test at level {dg.level:g} (two Monte Carlo tests at {nf.alpha:g}, {len(nf.eps_draws)} "
+                       f"of at most {nf.planned} draws): the model's chi2 in stated std = {nf.data[0]:.4g}, "
+                       f"p = {dg.p_model:.3g}; the best candidates' likelihood ratio = {nf.data[1]:.4g}, "
+                       f"p = {nf.p_lr(nf.data[1]):.3g}")
+        else:
+            out.append(f"  global CRE error eps^q = {e0:.4g}; noise alone gives {nf.eps:.4g} "
+                       f"(median of {len(nf.eps_draws)} draws, {nf.eps_threshold:.4g} at its 99 % level; noise {src})")
+    else:
+        out.append(f"  global CRE error eps^q = {e0:.4g} (data treated as exact: no noise floor)")
+    out.append("")
+    out.append(f"2. The cause -- verdict: {dg.verdict.upper()}")
+    out.append(f"  {dg.verdict_text}")
+    if dg.hypotheses:
+        out.append("  hypotheses, ranked (share of the CRE removed when freed):")
+        for h in dg.hypotheses:
+            mark = "ACCEPTED" if h.accepted else "rejected"
+            out.append(f"    [{mark}] {h.text}" + (f"; removes {100 * h.error_removed:.1f}%" if h.accepted and
+                                                  math.isfinite(h.error_removed) else ""))
+    out.append("")
+    out.append("3. The model, corrected and extended")
+    acc = dg.accepted
+    if acc:
+        out += _corrected_lines(dg, acc)
+        if dg.updated_model is not None:
+            out.append("  (write it out with --updated-model OUT.json; it reloads with the same frequencies)")
+    else:
+        out.append("  nothing to change")
+    out.append("")
+    out.append("4. The gain")
+    out.append(f"  eps^q: {g['global_error'][0]:.4g} -> {g['global_error'][1]:.4g}")
+    out.append(f"  largest |frequency error|: {g['max_abs_frequency_error_pct'][0]:.3f}% -> "
+               f"{g['max_abs_frequency_error_pct'][1]:.3f}%")
+    out.append(f"  lowest MAC: {g['min_mac'][0]:.4f} -> {g['min_mac'][1]:.4f}")
+    ho = g["held_out"]
+    if ho["modes"]:
+        for h in ho["per_mode"]:
+            out.append(f"  held-out mode {h['mode']} (refit without it, then predicted): frequency error "
+                       f"{h['frequency_error_pct'][0]:.3f}% -> {h['frequency_error_pct'][1]:.3f}%, MAC "
+                       f"{h['mac'][0]:.4f} -> {h['mac'][1]:.4f}")
+    else:
+        out.append("  held-out modes: none (fewer than 4 modes, or none asked)")
+    if dg.mode_consistency:
+        out.append(f"  residuals of the {'corrected ' if acc else ''}model in the {dg.noise_source} std"
+                   + (f" (times {dg.noise_scale_used:.3g})" if dg.noise_scale_used != 1.0 else "") + ":")
+        out.append(f"  {'mode':>4} {'freq z':>7} {'shape chi2/dof':>15} {'p':>8}")
+        for row in dg.mode_consistency:
+            out.append(f"  {row['mode']:>4} {row['freq_z']:>7.2f} {row['shape_chi2']:>9.1f}/{row['dof']:<5d} "
+                       f"{row['p_value']:>8.2g}" + ("  beyond its stated std" if row["beyond"] else ""))
+        out.append(f"  noise scale (residuals / stated std): {dg.noise_scale:.3g}")
+    out.append("")
+    out.append(f"Stages: {len(res.stages)}; stopped: {res.stop_reason}; total {dg.seconds:.2f} s")
+    return "\n".join(out)

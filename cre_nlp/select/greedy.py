@@ -35,7 +35,7 @@ from dataclasses import replace
 import numpy as np
 
 from cre_nlp.decide.likelihood import TOP
-from cre_nlp.decide.noise import map_draws, workers
+from cre_nlp.decide.draws import map_draws, workers
 from cre_nlp.select.scoring import Screener, SpringScorer, ZoneMap, shortlist
 from cre_nlp.select.symmetric import SymmetricScreener
 from cre_nlp.localize.working import working
@@ -163,9 +163,9 @@ def reason(s, n_screened, par, conditional=False, pm=None):
 def greedy_picks(loc, L, p, active, refs, need, gate=None, fit=None):
     """The stage's conditional picks: (scores, picked, p_start, refs) with the picks at
     their 1-D optima in p_start (springs also as the nominal of the working model).
-    ``gate``: rule "level"'s likelihood-ratio test (``Localizer._gate``): a pick is made when
+    ``gate``: rule "level"'s likelihood-ratio test (``decide.gate.LikelihoodGate.gate``): a pick is made when
     one of the ``lr.TOP`` best-ranked passes it, each tried one's statistic recorded.
-    ``fit``: the maximum-likelihood fit with a candidate freed (``Localizer._fit``): the pick is
+    ``fit``: the maximum-likelihood fit with a candidate freed (``decide.gate.LikelihoodGate.fit``): the pick is
     then the one the data support best among the ``CHOICE`` best-ranked that pass (``choose``)."""
     settings, pm = loc.settings, loc.pm
     scores = loc.score(L, p, active, refs)

@@ -62,7 +62,7 @@ import numpy as np
 
 from cre_nlp.data.testdata import TestData
 from cre_nlp.localize.eliminated import EliminatedCRE
-from cre_nlp.decide.noise import has_std, null_draws, own_modes
+from cre_nlp.decide.draws import has_std, null_draws, own_modes
 from cre_nlp.select.scoring import Selection, ZoneMap
 
 #: candidates fitted jointly; beyond this many the top-ranked zones' candidates are used

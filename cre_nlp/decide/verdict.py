@@ -1,0 +1,89 @@
+"""The verdict of a diagnosis, and the test statistic of a candidate.
+
+``verdict`` reads the accepted hypotheses, the error against the noise test
+and the corrected model's per-mode residuals:
+
+* ``"no match"``: the test does not belong to the model (nothing fitted);
+* ``"adequate"``: within the noise (``NoiseTest.within``), nothing accepted;
+* ``"noise statement optimistic"``: the error is in the shapes alone, every
+  frequency within its std (``shapes_only``);
+* ``"parameter error"``: only element parameters accepted;
+* ``"model-form error"``: an extension accepted, or an error above the noise
+  that no candidate explains.
+"""
+from __future__ import annotations
+
+import math
+
+from scipy import special
+
+from cre_nlp.decide.noise import LEVEL
+from cre_nlp.decide.uncertainty import beyond_text
+
+
+def statistic(floor, s) -> tuple:
+    """(test statistic, p-value) of the scored candidate ``s``: its likelihood ratio
+    (``decide.likelihood``, where computed) against the best candidates' on noise alone
+    (``NoiseTest.p_candidate``; nan where the noise test does not test it)."""
+    stat = float(getattr(s, "test_statistic", float("nan")))
+    if floor is None:
+        return stat, float("nan")
+    return stat, floor.test.p_candidate(floor, stat)
+
+
+def shapes_only(rows, level: float) -> bool:
+    """Whether the per-mode residuals ``rows`` exceed their std in the shapes alone: every
+    frequency residual within the normal quantile of ``level`` (Bonferroni over the modes)."""
+    z = -special.ndtri(0.5 * level / max(len(rows), 1))
+    return all(not math.isfinite(r["freq_z"]) or abs(r["freq_z"]) <= z for r in rows)
+
+
+def verdict(accepted: list, floor, source: str, gain: dict, res, why: str | None = None, rows: tuple = (),
+            level: float = LEVEL) -> tuple:
+    """(verdict, its text) from the accepted hypotheses and the error against the noise floor;
+    ``why``: why the accepted set was dropped (``acceptance.no_gain``), if it was; ``rows``: the
+    corrected model's per-mode residuals (``uncertainty.mode_consistency``)."""
+    eps_before, eps_after = gain["global_error"]
+    if res.mismatch is not None:
+        return "no match", f"{res.mismatch[0].upper()}{res.mismatch[1:]}; no hypothesis was fitted."
+    if not accepted:
+        return _unexplained(floor, source, eps_before, res, why, rows, level)
+    kind = "parameter error" if all(h.kind_type.is_factor for h in accepted) else "model-form error"
+    what = "; ".join(h.text for h in accepted)
+    left = beyond_text(rows)
+    return kind, (f"{'Parameter' if kind == 'parameter error' else 'Model-form'} error: {what}. "
+                  f"eps^q {eps_before:.3g} -> {eps_after:.3g}"
+                  + (f" (noise alone: {floor.eps:.3g})" if floor is not None else "")
+                  + f"; largest frequency error {gain['max_abs_frequency_error_pct'][0]:.2f}% -> "
+                    f"{gain['max_abs_frequency_error_pct'][1]:.2f}%."
+                  + (f" Still beyond the stated std after the correction: {left}." if left else ""))
+
+
+def _unexplained(floor, source, eps_before, res, why, rows, level):
+    """The verdict with nothing accepted: adequate, a noise statement too optimistic, or a
+    model-form error no candidate explains."""
+    rejected = any(st.rejected for st in res.stages)
+    beyond = [row["mode"] for row in rows if row["beyond"]]
+    within = floor is not None and floor.test.within(floor, eps_before)
+    if not (rejected or why) and (within or eps_before <= 1e-6):
+        vt = (floor.test.adequate_text(floor, source, eps_before) if floor is not None else
+              f"The model reproduces the data: eps^q = {eps_before:.3g}")
+        return "adequate", vt + "; no hypothesis beats the noise."
+    noise = f", noise alone gives {floor.eps:.3g}" if floor is not None else ""
+    if beyond and shapes_only(rows, level):
+        return "noise statement optimistic", (
+            f"The error (eps^q = {eps_before:.3g}{noise}) is in the shapes of {beyond_text(rows)}, while every "
+            f"frequency agrees with the model within its stated std: an error of the model large enough to "
+            f"move the shapes beyond their std would move the frequencies too, so the stated shape std of "
+            f"mode{'s' if len(beyond) > 1 else ''} {', '.join(map(str, beyond))} is likely optimistic (e.g. an "
+            f"identification bias) rather than the model's form wrong. Check "
+            f"{'these modes' if len(beyond) > 1 else 'this mode'}' identification, or try --noise-scale auto.")
+    if why or rejected:
+        reason = f"the fitted hypotheses were dropped: {why}" if why else res.stop_reason
+        return "model-form error", (
+            f"No hypothesis is accepted: {reason}. The error (eps^q = {eps_before:.3g}{noise}) is not explained "
+            f"by the candidates (check geometry, boundary conditions, mass distribution).")
+    return "model-form error", (
+        f"The error (eps^q = {eps_before:.3g}{noise}) is above the noise, but no candidate hypothesis explains it: "
+        f"the model's form is wrong in a way not among the candidates (check geometry, boundary conditions, "
+        f"mass distribution).")
