@@ -6,7 +6,11 @@ springs rebased).  ``localize`` is the localization stage (eqs. 10-16);
 ``score`` ranks every candidate by the CRE it removes if freed alone
 (``scoring``); ``plan`` is one stage's selection: greedy (``greedy``) or by
 the sparse joint fit (``sparse``); ``noise_floor`` is what the stated noise
-alone produces on the model (``noise``), the threshold a finding must beat.
+alone produces on the model, the draws localized and screened like real data
+and read by the settings' noise test (``decide.rules``): the threshold a
+finding must beat.  Once a noise test of the data's own statistics has drawn,
+``gate`` (``decide.gate.LikelihoodGate``) is the likelihood-ratio test the
+greedy selection receives.  Selection and decision meet here.
 
 A formulation that localizes in its own basis (``own_localization``, e.g.
 ``cre_reduced``) provides ``localize`` and ``score`` with the same arguments.
