@@ -39,10 +39,9 @@ def diagnose_from_args(args: argparse.Namespace, progress: Optional[Callable[[st
     test = testfiles.load_test(args.test, model=frame, tol=args.node_tol)
     held = "auto" if args.held_out is None else (args.held_out or None)
     _check_diagnose_options(args)
-    from cre_nlp.decide.noise import draws_for
+    from cre_nlp.decide.rules import level_settings
 
-    strategy = _staged_from_args(args, max_stages=4, noise_floor_draws=draws_for(args.level / 2), floor_rule="level",
-                                 level=args.level)
+    strategy = _staged_from_args(args, max_stages=4, **level_settings(args.level))
     dg = diagnose(frame, test, kinds=kinds, strategy=strategy, noise=args.noise, held_out=held,
                   draws=args.draws, n_modes=args.n_modes, progress=progress,
                   formulation=_formulation_from_args(args), ipopt_options=ipopt_options(args.ipopt),
@@ -85,8 +84,9 @@ def _posterior(text):
 
 def _check_diagnose_options(args):
     """The diagnose options' ranges, before any solve: one line naming the option."""
-    if not (math.isfinite(args.level) and 0.0 < args.level < 0.5):
-        raise InputError(f"--level: a probability between 0 and 0.5 (e.g. 0.01), got {args.level!r}")
+    from cre_nlp.decide.rules import check_level
+
+    check_level(args.level, "--level")
     _noise_scale(args.noise_scale)
     _posterior(args.posterior)
     if not 0 <= args.draws <= MAX_DRAWS:

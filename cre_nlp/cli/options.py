@@ -10,12 +10,12 @@ from typing import TYPE_CHECKING
 from cre_nlp.errors import InputError
 
 if TYPE_CHECKING:
-    from cre_nlp.pipeline.update import Staged
+    from cre_nlp.pipeline.settings import Staged
 
 
 def _staged_from_args(args: argparse.Namespace, **defaults) -> Staged:
     """The ``Staged`` strategy of the parsed options over ``defaults`` (each option checked)."""
-    from cre_nlp.pipeline.update import Staged
+    from cre_nlp.pipeline.settings import Staged
 
     kw = dict(defaults)
     if getattr(args, "r", None):

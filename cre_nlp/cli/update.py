@@ -16,13 +16,11 @@ if TYPE_CHECKING:
 
 def _update_rule(args):
     """``update``'s decision settings from --level and --min-gain."""
-    from cre_nlp.decide.noise import draws_for
+    from cre_nlp.decide.rules import check_level, level_settings
 
     kw = {}
     if args.level is not None:
-        if not (math.isfinite(args.level) and 0.0 < args.level < 0.5):
-            raise InputError(f"--level: a probability between 0 and 0.5 (e.g. 0.01), got {args.level!r}")
-        kw.update(floor_rule="level", level=args.level, noise_floor_draws=draws_for(args.level / 2))
+        kw.update(level_settings(check_level(args.level, "--level")))
     if args.min_gain is not None:
         if not (math.isfinite(args.min_gain) and 0.0 <= args.min_gain < 1.0):
             raise InputError(f"--min-gain: a share of the CRE between 0 and 1 (e.g. 0.05), got {args.min_gain!r}")
