@@ -17,7 +17,8 @@ formulation that needs it computes it when not given.  It returns a
 * ``cre_joint``: the full-field joint NLP over (u_i, v_i, p) (CasADi/IPOPT).
 * ``cre_reduced``: the same NLP with u_i = T a_i, v_i = T b_i in a reduced
   basis T (modes + static residual vectors), so its size does not grow with
-  the model; it also localizes and screens in that basis.
+  the model; the stages also localize and screen in that basis
+  (``cre_nlp.localize.reduced``).
 * ``cre_eliminated``: the paper's route, u and v eliminated in closed form
   (eq. 15) and p updated by a gradient method (adjoint gradient).
 * ``eigensensitivity``: classical inverse eigensensitivity (frequencies and
@@ -27,8 +28,9 @@ formulation that needs it computes it when not given.  It returns a
 formulation object gives the object that corrects every stage of
 ``cre_nlp.update(model, test, formulation=...)`` and every refit of
 ``cre_nlp.pipeline.diagnose``.  A formulation that localizes in its own basis sets
-``own_localization = True`` and provides ``localize`` and ``score``
-(``cre_nlp.pipeline.stage.Localizer`` calls them with the same arguments).
+``own_localization = True`` and provides that basis as ``basis``, a
+localization back-end (``cre_nlp.localize.reduced.ReducedBasis``): the stages'
+``localize(..., basis=...)`` and ``cre_nlp.select.scoring.score_in_basis`` use it.
 """
 from __future__ import annotations
 
@@ -118,9 +120,8 @@ class Formulation(Protocol):
     parameters); ``scale``: the stage's E^2, the objective's scale (default
     L.objective); ``near_solution``: the start is already a refit of the stage
     (sparse selection), so the solver may start close to its optimum.
-    With ``own_localization`` True, also ``localize(pm, test, p, r, *, idx,
-    weighting, G=None)`` -> Localization and ``score(pm, test, L, p, active,
-    settings)`` -> Selection records, best first."""
+    With ``own_localization`` True, also ``basis``: the reduced-basis back-end of
+    the stages' localization and scores (``cre_nlp.localize.reduced.ReducedBasis``)."""
 
     name: str
     own_localization: bool

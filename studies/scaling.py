@@ -78,9 +78,9 @@ def frame_case(dofs):
     frame, info = building_frame(nb, ns, nsub)
     pm = frame.parametric()
     pm.triplets("K"), pm.triplets("M")
-    from formulations.cre_reduced import _owner_slices
+    from cre_nlp.localize import owner_slices
 
-    _owner_slices(pm, "K"), _owner_slices(pm, "M")
+    owner_slices(pm, "K"), owner_slices(pm, "M")
     assembly = time.perf_counter() - t0
     real = frame.with_factors({(info["base_column"], "I"): 0.5}).parametric(parameters=[])
     sensors = frame_sensors(info, nb, ns, 40)
@@ -101,7 +101,7 @@ def time_eigsh(pm):
 
 def run(dofs, formulation, seed=0):
     from cre_nlp.localize.error_map import localize
-    from cre_nlp.select.greedy import score_candidates
+    from cre_nlp.select import score_candidates, score_in_basis
     from cre_nlp.pipeline.update import Staged
     from formulations import get
 
@@ -122,15 +122,15 @@ def run(dofs, formulation, seed=0):
         warnings.simplefilter("ignore")
         t0 = time.perf_counter()
         if formulation == "cre_reduced":
-            L = form.localize(pm, test, p, 0.1, idx=idx)
-            b = form.last["basis"]
+            L = localize(pm, test, r=0.1, p=p, sensor_idx=idx, basis=form.basis)
+            b = form.basis.last
             out.update({"basis_size": b.size, "basis_seconds": b.seconds,
                         "basis_modes_seconds": b.info["seconds_modes"], "basis_static_seconds": b.info["seconds_static"]})
         else:
             L = localize(pm, test, r=0.1, p=p, sensor_idx=idx)
         t1 = time.perf_counter()
         if formulation == "cre_reduced":
-            scores = form.score(pm, test, L, p, [], settings)
+            scores = score_in_basis(form.basis, pm, test, L, p, [], settings)
         elif pm.n_dofs <= SELECT_LIMIT:
             scores = score_candidates(pm, test, L, p, (), {}, settings)
         else:

@@ -141,9 +141,9 @@ def test_cre_joint_formulation_reuses_its_compiled_nlp(exact):
 def _map_difference(pm, test, r=0.1):
     L = localize(pm, test, r=r)
     red = get("cre_reduced")
-    Lr = red.localize(pm, test, np.zeros(pm.n_params), r, idx=L.sensor_idx)
+    Lr = localize(pm, test, r=r, p=np.zeros(pm.n_params), sensor_idx=L.sensor_idx, basis=red.basis)
     return (float(np.max(np.abs(Lr.zone_eps - L.zone_eps)) / L.zone_eps.max()), L, Lr,
-            red.last["basis"].size)
+            red.basis.last.size)
 
 
 def test_reduced_error_map_agrees_with_the_full_field_map_cantilever(exact):

@@ -19,7 +19,7 @@ a dense inverse of K.  Global and local errors are eqs. 10-11 and eta^q(s).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import scipy.sparse as sp
@@ -150,10 +150,15 @@ def objective_from(K, M, lam, idx, G, um, c, method="auto", lu=None):
     return system.objective(*system.pairs(um), um)
 
 
-def localize(pm, test, r=0.1, p=None, sensor_idx=None, method="auto", G=None, weighting="auto"):
-    """The localization stage (eqs. 10-16) for model ``pm`` at parameters ``p``.
+def localize(pm, test, r: float = 0.1, p: np.ndarray | None = None, sensor_idx: np.ndarray | None = None,
+             method: str = "auto", G: np.ndarray | None = None, weighting: str = "auto",
+             basis=None) -> Localization:
+    """The localization stage (eqs. 10-16) for model ``pm`` at parameters ``p``: the
+    admissible pairs of every measured mode and the error map.
 
     ``G``: the norm on the measured DOFs (default from ``measurement_norm``).
+    ``basis``: a reduced-basis back-end (``reduced.ReducedBasis``): the pairs are
+    sought in its basis at p and expanded to the full model for the error map.
     """
     import time
 
@@ -162,6 +167,10 @@ def localize(pm, test, r=0.1, p=None, sensor_idx=None, method="auto", G=None, we
     c = r / (1 - r)
     p = np.zeros(pm.n_params) if p is None else np.asarray(p, float)
     idx = pm.sensor_index(test.sensors, test.source) if sensor_idx is None else sensor_idx
+    if basis is not None:
+        b, pmr = basis.project(pm, test, p, idx)
+        Lr = localize(pmr, test, r=r, sensor_idx=np.arange(b.m), method=method, G=G, weighting=weighting)
+        return replace(basis.expand(pm, b, Lr, p, idx), seconds=time.perf_counter() - t0)
     K, M = pm.K(p), pm.M(p)
     lu = pm.factor_K(p)
     n = pm.n_dofs

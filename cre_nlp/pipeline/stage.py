@@ -4,12 +4,13 @@
 each stage (``working.py``: spring extensions not in play tied rigid, free
 springs rebased).  ``localize`` is the localization stage (eqs. 10-16);
 ``score`` ranks every candidate by the CRE it removes if freed alone
-(``scoring``); ``plan`` is one stage's selection: greedy (``greedy``) or by
-the sparse joint fit (``sparse``); ``noise_floor`` is what the stated noise
+(``scoring``); ``plan`` is one stage's selection by its ``Selector``: greedy
+(``greedy``) or by the sparse joint fit (``sparse``); ``noise_floor`` is what the stated noise
 alone produces on the model (``noise``), the threshold a finding must beat.
 
 A formulation that localizes in its own basis (``own_localization``, e.g.
-``cre_reduced``) provides ``localize`` and ``score`` with the same arguments.
+``cre_reduced``) provides that basis, ``basis``: the localization and the
+scores are made in it (``localize(..., basis=...)``, ``score_in_basis``).
 """
 from __future__ import annotations
 
@@ -20,11 +21,10 @@ import numpy as np
 
 from cre_nlp.errors import InputError
 from cre_nlp.localize.error_map import localize, measurement_norm
-from cre_nlp.select.greedy import greedy_picks, score_candidates
+from cre_nlp.select import score_candidates, score_in_basis, selector
 from cre_nlp.decide.likelihood import (alternative_margin, candidate_lr, refine, residual_at, weights, with_candidate)
 from cre_nlp.decide.likelihood import statistics as lr_statistics
 from cre_nlp.decide.noise import NoiseFloor, decisive, has_std, map_draws, null_draws, upper
-from cre_nlp.select.sparse import sparse_stage
 from cre_nlp.localize.working import working
 
 #: the selection methods: "auto" resolves to one of the others (``resolve_selection``)
@@ -71,6 +71,7 @@ class Localizer:
         self._last_scores = None  # (L, key, scores) of the last ``score``
         self._fits = {}  # rule "level": the maximum-likelihood fit of each set of free parameters
         self.selection = resolve_selection(settings.selection, pm, formulation, test)
+        self.selector = selector(self.selection)
         if formulation.own_localization and (self.selection != "greedy" or any(p.hyp.is_spring for p in pm.parameters)):
             raise InputError(f"formulation {formulation.name!r} localizes in its own basis: it runs with the greedy "
                              f"selection and without extension hypotheses (masses, springs, hinges); use cre_joint")
@@ -83,9 +84,9 @@ class Localizer:
         """The localization of the working model at p (U, V on its DOFs)."""
         w = self.working(active, refs)
         idx = w.model.sensor_index(self.test.sensors, self.test.source)
-        if self.form.own_localization:
-            return self.form.localize(w.model, self.test, w.p(p), r, idx=idx, weighting=self.settings.weighting, G=G)
-        return localize(w.model, self.test, r=r, p=w.p(p), sensor_idx=idx, G=G, weighting=self.settings.weighting)
+        basis = self.form.basis if self.form.own_localization else None
+        return localize(w.model, self.test, r=r, p=w.p(p), sensor_idx=idx, G=G, weighting=self.settings.weighting,
+                        basis=basis)
 
     def score(self, L, p, active, refs):
         """Every candidate scored by the CRE it removes if freed alone, best first (the last
@@ -96,7 +97,7 @@ class Localizer:
             return last[2]
         if self.form.own_localization:
             w = self.working(active, refs)
-            scores = self.form.score(w.model, self.test, L, w.p(p), w.indices(active), self.settings)
+            scores = score_in_basis(self.form.basis, w.model, self.test, L, w.p(p), w.indices(active), self.settings)
         else:
             scores = score_candidates(self.pm, self.test, L, p, active, refs, self.settings)
         self._last_scores = (L, key, scores)
@@ -105,12 +106,14 @@ class Localizer:
     # ------------------------------------------------------------ one stage
     def plan(self, L, p, active, refs, need, eps_tol, say):
         """The stage's selection at localization L (greedy or sparse), as a ``Plan``."""
-        if self.selection == "sparse":
-            sp_ = sparse_stage(self.working(active, refs), self.test, L, p, active, self.settings, eps_tol, say)
-            if not sp_.proceed:
-                return Plan(L, (), (), tuple(active), np.array(p, float), dict(refs), stop=sp_.stop_reason)
-            return Plan(L, (), sp_.picked, tuple(sp_.support), sp_.p, dict(refs), near_solution=True)
-        scores, picked, p_start, refs2 = greedy_picks(self, L, p, active, refs, need, self._gate(), self._fit())
+        picks = self.selector.pick(self, L, p, active, refs, need=need, eps_tol=eps_tol, gate=self._gate(),
+                                   fit=self._fit(), say=say)
+        if picks.proceed:
+            return Plan(L, picks.scores, picks.picked, picks.support, picks.p_start, picks.refs,
+                        near_solution=picks.near_solution)
+        if picks.stop is not None:
+            return Plan(L, picks.scores, (), tuple(active), np.array(p, float), dict(refs), stop=picks.stop)
+        scores, picked = picks.scores, picks.picked
         if not picked and self.gate is not None and scores and scores[0].removal >= need:
             floor = self.gate[0]
             tried = [s for s in scores if np.isfinite(s.test_statistic)]
@@ -128,7 +131,6 @@ class Localizer:
                     + (f"({self.pm.parameters[best.index].text}) removes {100 * best.removal:.1f}% "
                        f"of the CRE (< {why})" if best else "set is empty"))
             return Plan(L, tuple(scores), (), tuple(active), np.array(p, float), dict(refs), stop=stop)
-        return Plan(L, tuple(scores), tuple(picked), tuple(active) + tuple(s.index for s in picked), p_start, refs2)
 
     def _gate(self):
         """Rule "level": the likelihood-ratio test of a candidate (``lr``), as

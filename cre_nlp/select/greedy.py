@@ -36,6 +36,7 @@ import numpy as np
 
 from cre_nlp.decide.likelihood import TOP
 from cre_nlp.decide.noise import map_draws, workers
+from cre_nlp.select.base import Picks
 from cre_nlp.select.scoring import Screener, SpringScorer, ZoneMap, shortlist
 from cre_nlp.select.symmetric import SymmetricScreener
 from cre_nlp.localize.working import working
@@ -187,6 +188,21 @@ def greedy_picks(loc, L, p, active, refs, need, gate=None, fit=None):
         on = list(active) + [q.index for q in picked]
         more = loc.score(loc.localize(p_try, on, refs_try, L.r, G=L.G), p_try, on, refs_try)
     return scores, picked, p_try, refs_try
+
+
+class GreedySelector:
+    """The greedy selection as a ``base.Selector``: the stage's conditional picks
+    (``greedy_picks``).  When nothing is picked, ``Picks.stop`` is left None: the
+    caller words why (the best candidate's removal, or its noise test)."""
+
+    name = "greedy"
+
+    def pick(self, loc, L, p, active, refs, *, need, eps_tol=None, gate=None, fit=None, say=None) -> Picks:
+        """The stage's ``Picks``: the picks at their 1-D optima in ``p_start``."""
+        scores, picked, p_start, refs2 = greedy_picks(loc, L, p, active, refs, need, gate, fit)
+        if not picked:
+            return Picks(tuple(scores), (), tuple(active), np.array(p, float), dict(refs), proceed=False)
+        return Picks(tuple(scores), tuple(picked), tuple(active) + tuple(s.index for s in picked), p_start, refs2)
 
 
 def _next(more, need, gate, p, active, refs, fit=None):

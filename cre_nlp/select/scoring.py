@@ -45,7 +45,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import minimize_scalar
 
+from cre_nlp.localize.error_map import localize
 from cre_nlp.localize.kkt import CRESystem
+from cre_nlp.localize.reduced import owner_slices, reduced_model
 
 
 @dataclass(frozen=True)
@@ -103,17 +105,6 @@ class ZoneMap:
         return Selection(index=int(j), key=pm.parameters[j].key, removal=float(removal), factor_alone=float(factor),
                          zone_rank=rank, zone_share=share, reason=reason,
                          value_alone=pm.parameters[j].value(factor - 1.0))
-
-
-def owner_slices(pm, which):
-    """Triplets of pm sorted by owner, and each owner's slice: (rows, cols, vals, starts)."""
-    def make():
-        t = pm.triplets(which)
-        order = np.argsort(t.owner, kind="stable")
-        starts = np.searchsorted(t.owner[order], np.arange(t.n_owners + 1))
-        return t.rows[order], t.cols[order], t.vals[order], starts
-
-    return pm.memo(("owner_sorted", which), make)
 
 
 def local_blocks(pm, j):
@@ -314,6 +305,24 @@ class Screener:
     def best(self, j, bounds=(0.05, 10.0), points=13):
         """(share of the CRE removed, best factor) when p_j alone is freed."""
         return search_1d(lambda d: self.objective(j, d), float(self.base.sum()), 1.0 + self.p[j], bounds, points)
+
+
+def score_in_basis(basis, pm, test, L, p, active, settings):
+    """The candidates not in ``active`` scored like ``greedy.score_candidates`` (the same
+    shortlist), by the exact 1-D removal scores of the Woodbury screening of the model
+    projected on the reduced basis ``basis`` (``cre_nlp.localize.reduced.ReducedBasis``)
+    at p; ``L``: the localization at p in that basis.  Selection records, best first."""
+    zones = ZoneMap(pm, L)
+    cand = shortlist(pm, L, test.lam, [j for j in range(pm.n_params) if j not in set(active)],
+                     settings.screen, zones)
+    b = basis.at(pm, test, p, L.sensor_idx)
+    pmr, pr = reduced_model(pm, b, cand)
+    Lr = localize(pmr, test, r=L.r, p=pr, sensor_idx=np.arange(b.m), G=L.G)
+    scr = Screener(pmr, test, Lr, pr)  # caches each candidate's eigen-decomposition
+    fb = pm.factor_bounds(settings.bounds)
+    scores = [zones.record(pm, j, *scr.best(k, tuple(fb[j]))) for k, j in enumerate(cand)]
+    scores.sort(key=lambda s: -s.removal)
+    return scores
 
 
 class SpringScorer:

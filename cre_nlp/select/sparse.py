@@ -63,6 +63,7 @@ import numpy as np
 from cre_nlp.data.testdata import TestData
 from cre_nlp.localize.eliminated import EliminatedCRE
 from cre_nlp.decide.noise import has_std, null_draws, own_modes
+from cre_nlp.select.base import Picks
 from cre_nlp.select.scoring import Selection, ZoneMap
 
 #: candidates fitted jointly; beyond this many the top-ranked zones' candidates are used
@@ -382,3 +383,17 @@ def sparse_stage(w, test, L, p, active, settings, eps_tol, say=None):
         f"of the stage's ({sel.alpha_reason}); "
         f"{sel.evaluations} evaluations, {sel.seconds:.1f} s")
     return SparseStage(tuple(picked), support, dropped, q, True, "", sel)
+
+
+class SparseSelector:
+    """The sparse joint fit as a ``base.Selector`` (``sparse_stage`` on the stage's working
+    model); the correction starts from the refit on the support (``near_solution``)."""
+
+    name = "sparse"
+
+    def pick(self, loc, L, p, active, refs, *, need=None, eps_tol, gate=None, fit=None, say=None) -> Picks:
+        """The stage's ``Picks``: the support of the sparse fit, or why the update ends."""
+        st = sparse_stage(loc.working(active, refs), loc.test, L, p, active, loc.settings, eps_tol, say)
+        if not st.proceed:
+            return Picks((), (), tuple(active), np.array(p, float), dict(refs), proceed=False, stop=st.stop_reason)
+        return Picks((), st.picked, tuple(st.support), st.p, dict(refs), near_solution=True)
