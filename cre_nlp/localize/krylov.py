@@ -264,130 +264,178 @@ def solve_pairs_pcg(K, M, lam, idx, G, um, c, lu=None, tol=1e-10, maxiter=500, d
     """
     K = sp.csc_matrix(K)
     M = sp.csc_matrix(M)
-    n = K.shape[0]
     lam = np.asarray(lam, float).reshape(-1)
-    q = len(lam)
     idx = np.asarray(idx, dtype=np.int64)
     G = np.asarray(G, float)
-    um = np.asarray(um, float).reshape(len(idx), q)
+    um = np.asarray(um, float).reshape(len(idx), len(lam))
     if not c > 0:
         raise InputError(f"CRE localization (pcg): c = r/(1-r) must be > 0, got {c!r}")
     if lu is None:
         lu = factor_stiffness(K)
     counter = []
     solve = _solver(lu, counter)
-    Mx = _multiplier(M)
     t0 = time.perf_counter()
-
-    # ------------------------------------------------------------ deflation space
-    if deflation is None:
-        D = deflation_space(K, M, lam, idx, G, lu=lu, ratio=ratio, tol_ritz=tol_ritz, keep=keep, block=block)
-    elif isinstance(deflation, Deflation):
-        D = deflation
-    else:
-        Lam, Phi = deflation
-        Phi = np.asarray(Phi, float)
-        Lam = np.atleast_1d(np.asarray(Lam, float))
-        if Phi.ndim != 2 or Phi.shape[0] != n or Phi.shape[1] != len(Lam):
-            raise InputError(f"CRE localization (pcg): deflation modes Phi must be (n_dofs, n_modes) = "
-                             f"({n}, {len(Lam)}), got {Phi.shape}")
-        D = Deflation(Phi, solve(Mx(Phi)), K, M, idx, G, ritz=Lam,
-                      reach=float(np.max(Lam)) if len(Lam) else 0.0)
-    Wd, NW, PW = D.W, D.NW, D.PW
+    D = _deflation(deflation, K, M, lam, idx, G, lu, solve, ratio, tol_ritz, keep, block)
     t1 = time.perf_counter()
+    pcg = _PairsPCG(K, M, lam, idx, G, um, c, D, solve, tol, maxiter)
+    pcg.run()
+    if info is not None:
+        info.update({"iterations": pcg.iters.copy(), "deflation_dim": D.dim, "reach": D.reach,
+                     "ritz": None if D.ritz is None else np.asarray(D.ritz).copy(),
+                     "relative_residual": pcg.relres.copy(), "rounding_level": pcg.noise,
+                     "seconds_deflation": t1 - t0, "seconds_cg": time.perf_counter() - t1,
+                     "solves": (getattr(D, "solves", []), counter), "preconditioner": pcg.preconditioner})
+    return pcg.result()
 
-    def apply_A(X, lams):
+
+def _deflation(deflation, K, M, lam, idx, G, lu, solve, ratio, tol_ritz, keep, block):
+    """The ``Deflation`` of ``solve_pairs_pcg``: built (None), given, or from modes (Lam, Phi)."""
+    if deflation is None:
+        return deflation_space(K, M, lam, idx, G, lu=lu, ratio=ratio, tol_ritz=tol_ritz, keep=keep, block=block)
+    if isinstance(deflation, Deflation):
+        return deflation
+    n = K.shape[0]
+    Lam, Phi = deflation
+    Phi = np.asarray(Phi, float)
+    Lam = np.atleast_1d(np.asarray(Lam, float))
+    if Phi.ndim != 2 or Phi.shape[0] != n or Phi.shape[1] != len(Lam):
+        raise InputError(f"CRE localization (pcg): deflation modes Phi must be (n_dofs, n_modes) = "
+                         f"({n}, {len(Lam)}), got {Phi.shape}")
+    return Deflation(Phi, solve(_multiplier(M)(Phi)), K, M, idx, G, ritz=Lam,
+                     reach=float(np.max(Lam)) if len(Lam) else 0.0)
+
+
+class _PairsPCG:
+    """The deflated PCG of every mode's A_i u_i = b_i (see the module docstring), all
+    modes as columns of one block: X = U, T = K^-1 Z X (= W), R = B - A X, Z = S^-1 R."""
+
+    def __init__(self, K, M, lam, idx, G, um, c, D, solve, tol, maxiter):
+        n, q = K.shape[0], len(lam)
+        self.K, self.lam, self.idx, self.G, self.c, self.D = K, lam, idx, G, c, D
+        self.solve, self.Mx = solve, _multiplier(M)
+        self.tol, self.maxiter = tol, maxiter
+        self.Ef = self._coarse_factors()
+        Bv = np.zeros((n, q))
+        Bv[idx, :] = c * (G @ um)
+        if not np.all(np.any(Bv != 0, axis=0)):
+            raise InputError("CRE localization (pcg): a measured shape is zero")
+        self.Bv = Bv
+        self.iters = np.zeros(q, dtype=int)
+        KB = self._one_level(um)
+        # coarse initial guess x0 = W E^-1 W^T b (so W^T r0 = 0).  A x0 is evaluated like every
+        # other product with A (not from the Gram matrices), so that the recursive and the true
+        # residuals stay consistent.
+        self.X = D.W @ self.coarse_solve(D.W.T @ Bv, range(q))
+        AX, self.T = self.apply_A(self.X, lam)
+        self.R = Bv - AX
+        self.Z = self.precond(self.R)
+        self.bnorm = np.sqrt(np.maximum(np.einsum("ij,ij->j", Bv, self.precond(Bv, KB)), 0.0))  # ||b||_{S^-1}
+        self.relres = np.sqrt(np.maximum(np.einsum("ij,ij->j", self.R, self.Z), 0.0)) / self.bnorm
+        self.check = max(100 * tol, 1e-8)
+        self.noise = np.zeros(q)
+        self.stale = np.ones(q, dtype=bool)  # noise[i] not computed for the current u_i
+
+    @property
+    def preconditioner(self):
+        return "K + c Pi^T K_r Pi" if self.sensor_term else "K"
+
+    # ------------------------------------------------------------ the operators
+    def _coarse_factors(self):
+        """Cholesky factors of the coarse matrices E_i = W^T A_i W (small, dense)."""
+        Ef = []
+        for i in range(len(self.lam)):
+            E = self.D.coarse(self.lam[i], self.c)
+            try:
+                Ef.append(sla.cho_factor(E))
+            except sla.LinAlgError:
+                raise SolverError(f"CRE localization (pcg): coarse matrix of mode {i + 1} is not positive "
+                                  f"definite (deflation space of dimension {self.D.dim} is degenerate)") from None
+        return Ef
+
+    def _one_level(self, um):
+        """Choose the one-level preconditioner S; returns K^-1 B.
+
+        S = K, or K + c Pi^T K_r Pi when K_r is far from the Guyan stiffness.  If
+        K_r = (Pi K^-1 Pi^T)^-1, then b^T K^-1 b = c^2 um^T K_r um for every mode (and
+        Pi^T K_r Pi <= K, so K is enough); otherwise (e.g. the weighting by the stated noise,
+        whose eigenvalues relative to the Guyan stiffness span many decades) the sensor term
+        would spread the spectrum and S = K + c Pi^T K_r Pi is used, applied by the Woodbury
+        formula with X = K^-1 Pi^T (one more block solve of m columns):
+        S^-1 r = K^-1 r - X (I + c K_r F)^-1 c K_r (K^-1 r)[idx],  F = Pi K^-1 Pi^T = X[idx]."""
+        c, G, idx, n = self.c, self.G, self.idx, self.K.shape[0]
+        KB = self.solve(self.Bv)
+        guyan = np.einsum("ij,ij->j", self.Bv, KB) / (c * c * np.einsum("ij,ik,kj->j", um, G, um))
+        self.sensor_term = not np.allclose(guyan, 1.0, rtol=1e-6, atol=0.0)
+        if self.sensor_term:
+            Pt = np.zeros((n, len(idx)))
+            Pt[idx, np.arange(len(idx))] = 1.0
+            self.Xs = self.solve(Pt)
+            del Pt
+            Fs = _sym(self.Xs[idx, :])
+            self.wood = sla.solve(np.eye(len(idx)) + c * (G @ Fs), c * G)
+        return KB
+
+    def apply_A(self, X, lams):
         """A_i x_i for every column; returns (A X, K^-1 Z X).  A x = Z x - lam M K^-1 Z x + c B x
         (= Z K^-1 Z x, with K (K^-1 Z x) = Z x used once more)."""
-        ZX = K @ X - Mx(X) * lams
-        T = solve(ZX)
-        AX = ZX - Mx(T) * lams
-        AX[idx, :] += c * (G @ X[idx, :])
+        ZX = self.K @ X - self.Mx(X) * lams
+        T = self.solve(ZX)
+        AX = ZX - self.Mx(T) * lams
+        AX[self.idx, :] += self.c * (self.G @ X[self.idx, :])
         return AX, T
 
-    # coarse matrices E_i = W^T A_i W (small, dense) and their factors
-    Ef = []
-    for i in range(q):
-        E = D.coarse(lam[i], c)
-        try:
-            Ef.append(sla.cho_factor(E))
-        except sla.LinAlgError:
-            raise SolverError(f"CRE localization (pcg): coarse matrix of mode {i + 1} is not positive "
-                              f"definite (deflation space of dimension {D.dim} is degenerate)") from None
-
-    def coarse_solve(Rk, cols):
+    def coarse_solve(self, Rk, cols):
         out = np.empty_like(Rk)
         for j, i in enumerate(cols):
-            out[:, j] = sla.cho_solve(Ef[i], Rk[:, j])
+            out[:, j] = sla.cho_solve(self.Ef[i], Rk[:, j])
         return out
 
-    Bv = np.zeros((n, q))
-    Bv[idx, :] = c * (G @ um)
-    if not np.all(np.any(Bv != 0, axis=0)):
-        raise InputError("CRE localization (pcg): a measured shape is zero")
-    iters = np.zeros(q, dtype=int)
-
-    # One-level preconditioner S: K, or K + c Pi^T K_r Pi when K_r is far from the Guyan
-    # stiffness.  If K_r = (Pi K^-1 Pi^T)^-1, then b^T K^-1 b = c^2 um^T K_r um for every mode
-    # (and Pi^T K_r Pi <= K, so K is enough); otherwise (e.g. the weighting by the stated
-    # noise, whose eigenvalues relative to the Guyan stiffness span many decades) the
-    # sensor term would spread the spectrum and S = K + c Pi^T K_r Pi is used,
-    # applied by the Woodbury formula with X = K^-1 Pi^T (one more block solve of m columns):
-    # S^-1 r = K^-1 r - X (I + c K_r F)^-1 c K_r (K^-1 r)[idx],  F = Pi K^-1 Pi^T = X[idx].
-    KB = solve(Bv)
-    guyan = np.einsum("ij,ij->j", Bv, KB) / (c * c * np.einsum("ij,ik,kj->j", um, G, um))
-    sensor_term = not np.allclose(guyan, 1.0, rtol=1e-6, atol=0.0)
-    if sensor_term:
-        Pt = np.zeros((n, len(idx)))
-        Pt[idx, np.arange(len(idx))] = 1.0
-        Xs = solve(Pt)
-        del Pt
-        Fs = _sym(Xs[idx, :])
-        wood = sla.solve(np.eye(len(idx)) + c * (G @ Fs), c * G)
-
-    def precond(Rb, Zb=None):
+    def precond(self, Rb, Zb=None):
         """S^-1 r for every column (Zb = K^-1 r if already known)."""
-        Zb = solve(Rb) if Zb is None else Zb
-        if sensor_term:
-            Zb = Zb - Xs @ (wood @ Zb[idx, :])
+        Zb = self.solve(Rb) if Zb is None else Zb
+        if self.sensor_term:
+            Zb = Zb - self.Xs @ (self.wood @ Zb[self.idx, :])
         return Zb
 
-    def precondition(Zc, lams, cols):
+    def precondition(self, Zc, lams, cols):
         """A-DEF2 two-level preconditioner: y = P^T S^-1 r + Q r, Q = W E^-1 W^T, P^T = I - Q A.
         With z = S^-1 r: W^T A z - W^T r = W^T (-2 lam M z) + lam^2 NW^T M z (+ c (Pi W)^T K_r Pi z
         if S = K; the term cancels for S = K + c Pi^T K_r Pi), and y = z - W E^-1 (W^T A z - W^T r)."""
-        Mz = Mx(Zc)
-        rhs = (Wd.T @ Mz) * (-2 * lams) + (NW.T @ Mz) * lams**2
-        if not sensor_term:
-            rhs += c * (PW.T @ (G @ Zc[idx, :]))
-        return Zc - Wd @ coarse_solve(rhs, cols)
+        D = self.D
+        Mz = self.Mx(Zc)
+        rhs = (D.W.T @ Mz) * (-2 * lams) + (D.NW.T @ Mz) * lams**2
+        if not self.sensor_term:
+            rhs += self.c * (D.PW.T @ (self.G @ Zc[self.idx, :]))
+        return Zc - D.W @ self.coarse_solve(rhs, cols)
 
-    def cg(X, T, R, Z, cols):
-        """PCG (A-DEF2 preconditioner) on columns ``cols`` from X, T = K^-1 Z X, R = B - A X,
-        Z = K^-1 R; updates X and T in place (T accumulated from the K^-1 Z p of every step).
+    # ------------------------------------------------------------ the iterations
+    def cg(self, cols):
+        """PCG (A-DEF2 preconditioner) on columns ``cols`` from X, T, R, Z; updates X and T
+        in place (T accumulated from the K^-1 Z p of every step).
 
         A column stops at ||r||_{K^-1} <= tol ||b||_{K^-1}, or when rounding
         dominates: the residual stalls for 3 steps, or grows tenfold in one step
         (then that step is undone).
         """
+        X, T, iters, tol, bnorm = self.X, self.T, self.iters, self.tol, self.bnorm
         cols = np.asarray(cols)
-        lams = lam[cols]
+        lams = self.lam[cols]
         Xc = X[:, cols].copy()
         Tc = T[:, cols].copy()
-        Rc, Zc = R[:, cols], Z[:, cols]
-        Pc = precondition(Zc, lams, cols)
+        Rc, Zc = self.R[:, cols], self.Z[:, cols]
+        Pc = self.precondition(Zc, lams, cols)
         rz = np.einsum("ij,ij->j", Rc, Pc)
         best = np.sqrt(np.maximum(np.einsum("ij,ij->j", Rc, Zc), 0.0)) / bnorm[cols]
         stall = np.zeros(len(cols), dtype=int)
         while len(cols):
-            AP, TP = apply_A(Pc, lams)
+            AP, TP = self.apply_A(Pc, lams)
             pap = np.einsum("ij,ij->j", Pc, AP)
             alpha = np.where(pap > 0, rz / np.where(pap > 0, pap, 1.0), 0.0)
             Xc += Pc * alpha
             Tc += TP * alpha
             Rc = Rc - AP * alpha
             iters[cols] += 1
-            Zc = precond(Rc)
+            Zc = self.precond(Rc)
             rel = np.sqrt(np.maximum(np.einsum("ij,ij->j", Rc, Zc), 0.0)) / bnorm[cols]
             better = rel < best
             grew = rel > 10 * best
@@ -396,7 +444,7 @@ def solve_pairs_pcg(K, M, lam, idx, G, um, c, lu=None, tol=1e-10, maxiter=500, d
                 Tc[:, grew] -= TP[:, grew] * alpha[grew]
             best = np.where(better, rel, best)
             stall = np.where(better, 0, stall + 1)
-            stop = (rel <= tol) | grew | (stall >= 3) | (pap <= 0) | (iters[cols] >= maxiter)
+            stop = (rel <= tol) | grew | (stall >= 3) | (pap <= 0) | (iters[cols] >= self.maxiter)
             if stop.any():
                 X[:, cols[stop]] = Xc[:, stop]
                 T[:, cols[stop]] = Tc[:, stop]
@@ -406,80 +454,66 @@ def solve_pairs_pcg(K, M, lam, idx, G, um, c, lu=None, tol=1e-10, maxiter=500, d
                 rz, best, stall = rz[live], best[live], stall[live]
                 if not len(cols):
                     return
-            Yc = precondition(Zc, lams, cols)
+            Yc = self.precondition(Zc, lams, cols)
             rz_new = np.einsum("ij,ij->j", Rc, Yc)
             beta = rz_new / rz
             rz = rz_new
             Pc = Yc + Pc * beta
 
-    def true_residual(cols):
+    def true_residual(self, cols):
         """Recompute R = B - A U (A u = Z u - lam M T + c B u with the accumulated T = K^-1 Z u),
         Z = K^-1 R and the relative residual of columns ``cols``."""
-        lc = lam[cols]
-        Xc = X[:, cols]
-        AX = K @ Xc - Mx(Xc) * lc - Mx(T[:, cols]) * lc
-        AX[idx, :] += c * (G @ Xc[idx, :])
-        R[:, cols] = Bv[:, cols] - AX
-        Z[:, cols] = precond(R[:, cols])
-        relres[cols] = np.sqrt(np.maximum(np.einsum("ij,ij->j", R[:, cols], Z[:, cols]), 0.0)) / bnorm[cols]
+        lc = self.lam[cols]
+        Xc = self.X[:, cols]
+        AX = self.K @ Xc - self.Mx(Xc) * lc - self.Mx(self.T[:, cols]) * lc
+        AX[self.idx, :] += self.c * (self.G @ Xc[self.idx, :])
+        self.R[:, cols] = self.Bv[:, cols] - AX
+        self.Z[:, cols] = self.precond(self.R[:, cols])
+        self.relres[cols] = (np.sqrt(np.maximum(np.einsum("ij,ij->j", self.R[:, cols], self.Z[:, cols]), 0.0))
+                             / self.bnorm[cols])
 
-    # coarse initial guess x0 = W E^-1 W^T b (so W^T r0 = 0).  A x0 is evaluated like every
-    # other product with A (not from the Gram matrices), so that the recursive and the true
-    # residuals stay consistent.
-    X = Wd @ coarse_solve(Wd.T @ Bv, range(q))
-    AX, T = apply_A(X, lam)
-    R = Bv - AX
-    Z = precond(R)
-    bnorm = np.sqrt(np.maximum(np.einsum("ij,ij->j", Bv, precond(Bv, KB)), 0.0))  # ||b||_{S^-1}
-    relres = np.sqrt(np.maximum(np.einsum("ij,ij->j", R, Z), 0.0)) / bnorm
-    check = max(100 * tol, 1e-8)
-    noise = np.zeros(q)
-    stale = np.ones(q, dtype=bool)  # noise[i] not computed for the current u_i
-
-    def rounding_level(cols):
+    def rounding_level(self, cols):
         """Relative size of rounding in the residual of columns ``cols``: the difference between
         two ways of evaluating it (K^-1 Z u as a solve of Z u, and as u - lam K^-1 M u)."""
-        lc = lam[cols]
-        Dt = X[:, cols] - solve(Mx(X[:, cols])) * lc - T[:, cols]
-        DR = K @ Dt - Mx(Dt) * lc
-        noise[cols] = np.sqrt(np.maximum(np.einsum("ij,ij->j", DR, precond(DR)), 0.0)) / bnorm[cols]
-        stale[cols] = False
+        lc = self.lam[cols]
+        Dt = self.X[:, cols] - self.solve(self.Mx(self.X[:, cols])) * lc - self.T[:, cols]
+        DR = self.K @ Dt - self.Mx(Dt) * lc
+        self.noise[cols] = np.sqrt(np.maximum(np.einsum("ij,ij->j", DR, self.precond(DR)), 0.0)) / self.bnorm[cols]
+        self.stale[cols] = False
 
-    def failing(cols):
+    def failing(self, cols):
         """Columns whose residual is above the tolerance and above the rounding level."""
-        cols = cols[relres[cols] > check]
+        cols = cols[self.relres[cols] > self.check]
         if len(cols):
-            if stale[cols].any():
-                rounding_level(cols[stale[cols]])
-            cols = cols[relres[cols] > np.minimum(noise[cols], ROUNDING_CAP)]
+            if self.stale[cols].any():
+                self.rounding_level(cols[self.stale[cols]])
+            cols = cols[self.relres[cols] > np.minimum(self.noise[cols], ROUNDING_CAP)]
         return cols
 
-    todo = np.flatnonzero(relres > tol)
-    for attempt in range(4):  # CG, then restarts from the true residual while they help
-        if not len(todo):
-            break
-        before = relres[todo].copy()
-        cg(X, T, R, Z, todo)
-        stale[todo] = True
-        true_residual(todo)
-        progress = relres[todo] < 0.5 * before
-        todo = failing(todo[progress & (iters[todo] < maxiter)])
-    bad = failing(np.flatnonzero(relres > check))
-    if info is not None:
-        info.update({"iterations": iters.copy(), "deflation_dim": D.dim, "reach": D.reach,
-                     "ritz": None if D.ritz is None else np.asarray(D.ritz).copy(),
-                     "relative_residual": relres.copy(), "rounding_level": noise,
-                     "seconds_deflation": t1 - t0, "seconds_cg": time.perf_counter() - t1,
-                     "solves": (getattr(D, "solves", []), counter),
-                     "preconditioner": "K + c Pi^T K_r Pi" if sensor_term else "K"})
-    if len(bad):
-        i = bad[0]
-        raise SolverError(f"CRE localization (pcg): mode {i + 1} did not converge: relative residual "
-                          f"||b - A u||_S^-1 / ||b||_S^-1 = {relres[i]:.2e} after {iters[i]} iterations "
-                          f"(tolerance {check:.0e}, rounding level {noise[i]:.1e}, maxiter {maxiter}, "
-                          f"deflation space of dimension {D.dim}, preconditioner S = "
-                          f"{'K + c Pi^T K_r Pi' if sensor_term else 'K'}); try a larger deflation space "
-                          f"(ratio) or method='direct'")
-    if not (np.all(np.isfinite(X)) and np.all(np.isfinite(T))):
-        raise SolverError("CRE localization (pcg): non-finite values in the solution")
-    return X, T
+    def run(self):
+        """CG, then restarts from the true residual while they help."""
+        todo = np.flatnonzero(self.relres > self.tol)
+        for attempt in range(4):
+            if not len(todo):
+                break
+            before = self.relres[todo].copy()
+            self.cg(todo)
+            self.stale[todo] = True
+            self.true_residual(todo)
+            progress = self.relres[todo] < 0.5 * before
+            todo = self.failing(todo[progress & (self.iters[todo] < self.maxiter)])
+        self.bad = self.failing(np.flatnonzero(self.relres > self.check))
+
+    def result(self):
+        """(U, W), or ``SolverError`` for a mode that did not converge or non-finite values."""
+        if len(self.bad):
+            i = self.bad[0]
+            raise SolverError(f"CRE localization (pcg): mode {i + 1} did not converge: relative residual "
+                              f"||b - A u||_S^-1 / ||b||_S^-1 = {self.relres[i]:.2e} after {self.iters[i]} "
+                              f"iterations (tolerance {self.check:.0e}, rounding level {self.noise[i]:.1e}, "
+                              f"maxiter {self.maxiter}, deflation space of dimension {self.D.dim}, "
+                              f"preconditioner S = {self.preconditioner}); try a larger deflation space "
+                              f"(ratio) or method='direct'")
+        if not (np.all(np.isfinite(self.X)) and np.all(np.isfinite(self.T))):
+            raise SolverError("CRE localization (pcg): non-finite values in the solution")
+        return self.X, self.T
