@@ -7,7 +7,8 @@
 * ``Blocks``: the NLP's variable (or parameter) vector as named blocks,
   packed and unpacked by name (column-major, as ``casadi.vec``).
 * ``ipopt_stats``: IPOPT's return status through one table, as a
-  ``formulations.Stats``.
+  ``formulations.Stats``; ``IPOPT_DEFAULTS``, ``SEVERAL_FREE``, ``WARM_OPTIONS``:
+  the joint NLPs' IPOPT options.
 """
 from __future__ import annotations
 
@@ -21,6 +22,32 @@ from . import Stats
 
 #: IPOPT return statuses counted as a solution
 SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
+#: IPOPT's options of the joint NLPs (cre_joint, cre_reduced), before the user's
+IPOPT_DEFAULTS = {
+    "linear_solver": "mumps",
+    "tol": 1e-9,
+    "acceptable_tol": 1e-6,
+    "max_iter": 500,
+    "print_level": 0,
+    "sb": "yes",
+    "mu_strategy": "monotone",
+    # MUMPS ordering: METIS (nested dissection): faster than QAMD per IPOPT iteration on every model
+    # measured, and far faster than "auto" and PORD (see studies/results/README.md)
+    "mumps_pivot_order": 5,
+}
+
+
+#: the barrier strategy of an NLP with several free parameters (one NLP over every parameter, or
+#: a stage that frees several): IPOPT's adaptive barrier took 33 iterations for the footbridge's
+#: four corrections where the monotone one took 47 (the same values).  With one free parameter the
+#: start is the screener's exact 1-D optimum, and the monotone barrier from mu_init converges in
+#: 3 iterations where the adaptive one took 4-5 (the 10^4-DOF frame; studies/results/README.md).
+SEVERAL_FREE = {"mu_strategy": "adaptive"}
+
+#: IPOPT options of a dual warm start (the multipliers of the previous stage's solution)
+WARM_OPTIONS = {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-8, "warm_start_slack_bound_push": 1e-8,
+                "warm_start_mult_bound_push": 1e-8, "mu_init": 1e-6}
 
 
 def sparse_keys(mat):

@@ -30,42 +30,19 @@ from cre_nlp.model.linalg import symmetric_lu
 
 from . import Base, Correction, Stats, stage_localization, with_values
 from .casadi_tools import (
+    IPOPT_DEFAULTS,
+    SEVERAL_FREE,
+    WARM_OPTIONS,
     Blocks,
+    affine_matrix,
     check_status,
     dm_sparse,
     ipopt_solver,
     ipopt_stats,
-    nonzero_map,
     sparse_keys,
 )
 
 NAME = "cre_joint"
-
-IPOPT_DEFAULTS = {
-    "linear_solver": "mumps",
-    "tol": 1e-9,
-    "acceptable_tol": 1e-6,
-    "max_iter": 500,
-    "print_level": 0,
-    "sb": "yes",
-    "mu_strategy": "monotone",
-    # MUMPS ordering: METIS (nested dissection): faster than QAMD per IPOPT iteration on every model
-    # measured, and far faster than "auto" and PORD (see studies/results/README.md)
-    "mumps_pivot_order": 5,
-}
-
-
-#: the barrier strategy of an NLP with several free parameters (one NLP over every parameter, or
-#: a stage that frees several): IPOPT's adaptive barrier took 33 iterations for the footbridge's
-#: four corrections where the monotone one took 47 (the same values).  With one free parameter the
-#: start is the screener's exact 1-D optimum, and the monotone barrier from mu_init converges in
-#: 3 iterations where the adaptive one took 4-5 (the 10^4-DOF frame; studies/results/README.md).
-SEVERAL_FREE = {"mu_strategy": "adaptive"}
-
-#: IPOPT options of a dual warm start (the multipliers of the previous stage's solution)
-WARM_OPTIONS = {"warm_start_init_point": "yes", "warm_start_bound_push": 1e-8, "warm_start_slack_bound_push": 1e-8,
-                "warm_start_mult_bound_push": 1e-8, "mu_init": 1e-6}
-
 
 @dataclass(frozen=True)
 class JointSolution:
@@ -80,171 +57,137 @@ class JointSolution:
     lam_g: np.ndarray | None = None  # constraint multipliers
 
 
-class JointNLP:
-    """The joint CRE NLP for one model, one test and one set of free parameters.
+class JointDeclaration:
+    """The joint CRE NLP declared in the paper's notation (CasADi symbols; module docstring).
 
-    Build once; ``solve`` may be called again (new warm start, bounds, r or
-    stage matrices K_r) without rebuilding.
-    """
+    Variable blocks (``variables``): u_i, v_i of every mode (columns of U, V), the free
+    parameters p and, for the Guyan norm, an auxiliary field z_i per mode; NLP parameters:
+    the measured shapes um, the measurement norm, 1/jscale and the orthogonality scales.
+    ``matrices``: K(p), M(p), affine in p on the union pattern.  ``objective``: eq. 12
+    summed over the modes.  ``constraints``: the named groups "eq" (eq. 13, rows scaled
+    by 1/diag(K_base)), "zc" (Pi z_i = Pi u_i - um_i, Guyan norm) and "orth"
+    (u_i^T M(p) u_j = 0, i < j).  ``hessian``, ``gradient`` and ``jacobian``: the
+    derivatives IPOPT is given, written out."""
 
-    def __init__(self, pm, test, active, p_fixed, sensor_idx, ipopt_options=None, orthogonality=True,
-                 measurement="guyan", symbolic="MX", warm_start=False, hessian="mode_blocks"):
-        """``measurement``: "guyan" when the norm on the measured DOFs is the Guyan
-        reduction K_r of a stiffness K_c (then ||x||^2_{K_r} = min z^T K_c z over
-        z with Pi z = x, written with an auxiliary field z_i per mode so that the
-        KKT matrix stays sparse), "diagonal" for a given diagonal G (the std
-        weighting's), or "matrix" for any given G (its m x m block is dense in every
-        mode's Hessian: 1.4 M entries per mode at 1,170 sensors).
-        ``hessian``: "mode_blocks" (default), "analytic" or "casadi".  "analytic" is
-        the Lagrangian's exact Hessian written out block by block
-        (``_lagrangian_hessian``), "casadi" the same by CasADi's AD.  "mode_blocks"
-        is "analytic" without the orthogonality constraints' curvature between
-        modes (nu_ij M(p) in the u_i u_j blocks): the objective, the constraints
-        and their Jacobians stay exact, so IPOPT converges to the same KKT point,
-        while the KKT matrix keeps one block per mode coupled only through p and
-        the orthogonality rows.  On the footbridge (946 DOFs, 5 modes) that block
-        at every mass DOF tripled the factor (3.3 M -> 10.5 M nonzeros) and an
-        IPOPT iteration took 1.6 s instead of 0.55 s, in about as many iterations
-        (studies/results/README.md)."""
-        t0 = time.perf_counter()
-        self.pm = pm
-        self.active = np.asarray(active, dtype=int)
-        self.idx = np.asarray(sensor_idx)
-        n, q, m = pm.n_dofs, test.n_modes, len(sensor_idx)
-        self.n, self.q, self.m = n, q, m
-        self.lam = np.asarray(test.lam, float)
-        p_base = np.asarray(p_fixed, float).copy()
-        p_base[self.active] = 0.0
-        self.p_base = p_base
-        Kb, Mb = pm.K(p_base), pm.M(p_base)
-        dK = [pm.triplets("K").matrix(n, select=[j]) for j in self.active]
-        dM = [pm.triplets("M").matrix(n, select=[j]) for j in self.active]
-        mass_free = [j for j, d in enumerate(dM) if d.nnz]
-
-        na = len(self.active)
-        self.na = na
-        X = {"MX": ca.MX, "SX": ca.SX}[symbolic]
-        p = X.sym("p", na)
-        U = X.sym("U", n, q)
-        V = X.sym("V", n, q)
-        # NLP parameters: measured shapes (m x q), c K_r / jscale (m x m), 1/jscale
-        um = X.sym("um", m, q)
-        Gd = X.sym("Gd", m) if measurement == "diagonal" else None
-        Gs = ca.diag(Gd) if Gd is not None else X.sym("Gs", m, m)
-        inv_j = X.sym("inv_jscale")
-        n_pairs = q * (q - 1) // 2
-        ospar = X.sym("oscale", max(n_pairs, 1))
-
-        sK, kb_nz, BK, self._kkeys = nonzero_map(Kb, dK)
-        Kp = X(sK, ca.DM(kb_nz) + ca.mtimes(dm_sparse(BK), p))
-        if mass_free:
-            sM, mb_nz, BM, _ = nonzero_map(Mb, dM)
-            Mp = X(sM, ca.DM(mb_nz) + ca.mtimes(dm_sparse(BM), p))
-        else:
-            Mp = dm_sparse(Mb)
-
-        W = U - V
-        cre = ca.sum1(ca.sum2(W * ca.mtimes(Kp, W)))
-        R = U[self.idx.tolist(), :] - um
+    def __init__(self, n, q, idx, lam, Kb, Mb, dK, dM, orthogonality, measurement, symbolic):
         if measurement not in ("guyan", "matrix", "diagonal"):
             raise ValueError(f"measurement must be 'guyan', 'matrix' or 'diagonal', got {measurement!r}")
-        self.measurement = measurement
-        zvars, zcons = [], []
-        if measurement == "guyan":
-            Z = X.sym("Z", n, q)
-            kc_nz = X.sym("Kc_nz", sK.nnz())
-            cz = X.sym("c_over_jscale")
-            meas = cz * ca.sum1(ca.sum2(Z * ca.mtimes(X(sK, kc_nz), Z)))
-            zvars, zcons = [ca.vec(Z)], [ca.vec(Z[self.idx.tolist(), :] - R)]
-            mpar = [kc_nz, cz]
-        else:
-            meas = ca.sum1(ca.sum2(R * ca.mtimes(Gs, R)))
-            mpar = [Gd] if measurement == "diagonal" else [ca.vec(Gs)]
-        J = (cre * inv_j) + meas
+        self.n, self.q, self.m, self.na = n, q, len(idx), len(dK)
+        self.idx, self.lam, self.measurement = idx, lam, measurement
+        self.X = {"MX": ca.MX, "SX": ca.SX}[symbolic]
+        self.variables()
+        self.matrices(Kb, Mb, dK, dM)
+        self.objective()
+        self.constraints(Kb, orthogonality)
+        self.layouts()
 
+    def variables(self):
+        """u_i, v_i (U, V: n x q), p (n_a); NLP parameters um (m x q), c K_r / jscale (m x m, or
+        its diagonal), 1/jscale and the orthogonality scales."""
+        X, n, q, m = self.X, self.n, self.q, self.m
+        self.p = X.sym("p", self.na)
+        self.U = X.sym("U", n, q)
+        self.V = X.sym("V", n, q)
+        self.um = X.sym("um", m, q)
+        self.Gd = X.sym("Gd", m) if self.measurement == "diagonal" else None
+        self.Gs = ca.diag(self.Gd) if self.Gd is not None else X.sym("Gs", m, m)
+        self.inv_j = X.sym("inv_jscale")
+        self.n_pairs = q * (q - 1) // 2
+        self.ospar = X.sym("oscale", max(self.n_pairs, 1))
+
+    def matrices(self, Kb, Mb, dK, dM):
+        """K(p) = K_base + sum_j p_j dK_j and M(p) likewise, through nonzero maps (``affine_matrix``)."""
+        X = self.X
+        self.mass_free = [j for j, d in enumerate(dM) if d.nnz]
+        self.Kp, self.sK, self.kkeys = affine_matrix(X, Kb, dK, self.p)
+        self.Mp = affine_matrix(X, Mb, dM, self.p)[0] if self.mass_free else dm_sparse(Mb)
+        self.dKs = [dm_sparse(d) for d in dK]
+        self.dMs = [dm_sparse(d) for d in dM] if self.mass_free else None
+
+    def objective(self):
+        """J = sum_i ||u_i - v_i||^2_{K(p)} / jscale + c/jscale ||Pi u_i - um_i||^2_{K_r} (eq. 12).
+        With the Guyan norm the measurement term is min z^T K_c z over Pi z = Pi u - um, through
+        the auxiliary fields z_i (``Z``) and the constraint group "zc"; else R^T G R."""
+        X, U, V = self.X, self.U, self.V
+        W = U - V
+        cre = ca.sum1(ca.sum2(W * ca.mtimes(self.Kp, W)))
+        self.R = R = U[self.idx.tolist(), :] - self.um
+        self.Z = self.kc_nz = self.cz = None
+        if self.measurement == "guyan":
+            self.Z = X.sym("Z", self.n, self.q)
+            self.kc_nz = X.sym("Kc_nz", self.sK.nnz())
+            self.cz = X.sym("c_over_jscale")
+            meas = self.cz * ca.sum1(ca.sum2(self.Z * ca.mtimes(X(self.sK, self.kc_nz), self.Z)))
+            self.zvars, self.zcons = [ca.vec(self.Z)], [ca.vec(self.Z[self.idx.tolist(), :] - R)]
+            self.mpar = [self.kc_nz, self.cz]
+        else:
+            meas = ca.sum1(ca.sum2(R * ca.mtimes(self.Gs, R)))
+            self.zvars, self.zcons = [], []
+            self.mpar = [self.Gd] if self.measurement == "diagonal" else [ca.vec(self.Gs)]
+        self.J = (cre * self.inv_j) + meas
+
+    def constraints(self, Kb, orthogonality):
+        """The groups: "eq" K(p) v_i = lam_i M(p) u_i (eq. 13) scaled by 1/diag(K_base), "zc" and
+        "orth" u_i^T M(p) u_j = 0 (i < j) scaled by 1/sqrt(m_ii m_jj) at the warm start."""
+        n, q, U = self.n, self.q, self.U
         k_diag = np.asarray(Kb.diagonal()).ravel()
-        rs = ca.DM(1.0 / np.where(k_diag > 0, k_diag, 1.0))
-        MU = ca.mtimes(Mp, U)
+        self.rs_dm = ca.DM(1.0 / np.where(k_diag > 0, k_diag, 1.0))
+        self.MU = ca.mtimes(self.Mp, U)
         # lam_i M u_i column by column: a product with diag(lam) as a dense DM would make every
         # mode's equilibrium structurally depend on every other mode's u (and the KKT fill 5x)
-        eq = (ca.mtimes(Kp, V) - MU * ca.repmat(ca.DM(self.lam).T, n, 1)) * ca.repmat(rs, 1, q)
-        g = [ca.vec(eq), *zcons]
-        self.n_orth = n_pairs if (orthogonality and q > 1) else 0
+        eq = (ca.mtimes(self.Kp, self.V) - self.MU * ca.repmat(ca.DM(self.lam).T, n, 1)) * ca.repmat(self.rs_dm, 1, q)
+        self.g = [ca.vec(eq), *self.zcons]
+        self.n_orth = self.n_pairs if (orthogonality and q > 1) else 0
         if self.n_orth:
-            # u_i^T M(p) u_j = 0, i < j, scaled by 1/sqrt(m_ii m_jj) at the warm start.  Its exact
-            # Hessian couples every pair of modes at every mass DOF (left out by hessian="mode_blocks")
-            g.append(ca.vertcat(*[ca.dot(U[:, i], MU[:, j]) for i in range(q) for j in range(i + 1, q)]) * ospar)
-        self.rs = np.asarray(rs).ravel()
-        self.gb = Blocks([("eq", (n, q))] + ([("zc", (m, q))] if zcons else [])
-                         + ([("orth", (self.n_orth,))] if self.n_orth else []))
-        x = ca.vertcat(ca.vec(U), ca.vec(V), p, *zvars)
-        par = ca.vertcat(ca.vec(um), *mpar, inv_j, ospar)
-        # the same layouts, by name, for packing and unpacking numbers
-        self.xb = Blocks([("U", (n, q)), ("V", (n, q)), ("p", (na,))] + ([("Z", (n, q))] if zvars else []))
-        self.pb = Blocks([("um", (m, q))]
-                         + ([("Kc_nz", (sK.nnz(),)), ("c_over_jscale", (1,))] if measurement == "guyan"
-                            else [("Gd", (m,))] if measurement == "diagonal" else [("Gs", (m, m))])
-                         + [("inv_jscale", (1,)), ("oscale", (max(n_pairs, 1),))])
-        self.ipopt_options = dict(ipopt_options or {})
-        barrier = SEVERAL_FREE if na > 1 else {}
-        ip = {**IPOPT_DEFAULTS, **barrier, **self.ipopt_options}
-        opts = {"ipopt": ip, "print_time": False, "error_on_fail": False}
-        self.warm_start = warm_start
-        gg = ca.vertcat(*g)
-        self.hessian = hessian
-        if hessian in ("analytic", "mode_blocks"):
-            # the Lagrangian is at most bilinear: its Hessian written out block by block.  CasADi's
-            # own (sparsity detection + colouring over all n q unknowns) grows like n^2 and then
-            # dominates the build (see studies/results/README.md)
-            Kc_m = X(sK, kc_nz) if measurement == "guyan" else None
-            dKs = [dm_sparse(d) for d in dK]
-            opts["hess_lag"] = self._lagrangian_hessian(
-                X, x, par, int(gg.numel()), U, V, Kp, Mp, dKs,
-                [dm_sparse(d) for d in dM] if mass_free else None, inv_j, rs, ospar,
-                Kc_m, cz if measurement == "guyan" else None, Gs if measurement != "guyan" else None)
-            opts["grad_f"] = self._objective_gradient(
-                X, x, par, J, U, V, Kp, dKs, inv_j, R, Gs if measurement != "guyan" else None,
-                (Z, Kc_m, cz) if measurement == "guyan" else None)
-            if self.n_orth:
-                opts["jac_g"] = self._constraint_jacobian(
-                    X, x, par, gg, ca.vertcat(*g[:-1]), U, MU, [dm_sparse(d) for d in dM] if mass_free else None,
-                    ospar, na, bool(zvars))
-        elif hessian != "casadi":
-            raise ValueError(f"hessian must be 'mode_blocks', 'analytic' or 'casadi', got {hessian!r}")
-        # a cold solver (IPOPT's own barrier start) and, for dual warm starts, a second one on the
-        # same expressions (made on first use): IPOPT's options are fixed when a solver is made,
-        # and a small barrier start without multipliers failed (Error_In_Step_Computation)
-        self._problem = {"x": x, "f": J, "g": gg, "p": par}
-        self._warm_opts = {**opts, "ipopt": {**ip, **WARM_OPTIONS, **self.ipopt_options}}
-        self._warm_solver = None
-        self._cold_opts, self._cold_solver = opts, None
-        if not warm_start:  # the only solver: made now (a rejected IPOPT option is an error at once)
-            self._cold_solver = ipopt_solver("cre_joint", self._problem, opts)
-        self.n_g = int(gg.numel())
-        self.Kb, self.Mb, self.dK, self.dM = Kb, Mb, dK, dM
-        self.build_seconds = time.perf_counter() - t0
+            # its exact Hessian couples every pair of modes at every mass DOF (left out by
+            # hessian="mode_blocks")
+            self.g.append(ca.vertcat(*[ca.dot(U[:, i], self.MU[:, j]) for i in range(q) for j in range(i + 1, q)])
+                          * self.ospar)
+        self.rs = np.asarray(self.rs_dm).ravel()
 
-    def _lagrangian_hessian(self, X, x, par, n_g, U, V, Kp, Mp, dK, dM, inv_j, rs, ospar, Kc, cz, Gs):
+    def layouts(self):
+        """x, the NLP parameters and g as CasADi vectors, and their layouts by name (``Blocks``)."""
+        n, q, m, na = self.n, self.q, self.m, self.na
+        self.gb = Blocks([("eq", (n, q))] + ([("zc", (m, q))] if self.zcons else [])
+                         + ([("orth", (self.n_orth,))] if self.n_orth else []))
+        self.x = ca.vertcat(ca.vec(self.U), ca.vec(self.V), self.p, *self.zvars)
+        self.par = ca.vertcat(ca.vec(self.um), *self.mpar, self.inv_j, self.ospar)
+        self.xb = Blocks([("U", (n, q)), ("V", (n, q)), ("p", (na,))] + ([("Z", (n, q))] if self.zvars else []))
+        self.pb = Blocks([("um", (m, q))]
+                         + ([("Kc_nz", (self.sK.nnz(),)), ("c_over_jscale", (1,))] if self.measurement == "guyan"
+                            else [("Gd", (m,))] if self.measurement == "diagonal" else [("Gs", (m, m))])
+                         + [("inv_jscale", (1,)), ("oscale", (max(self.n_pairs, 1),))])
+        self.gg = ca.vertcat(*self.g)
+
+    def derivatives(self, hessian):
+        """IPOPT's options for the derivatives written out: ``hess_lag``, ``grad_f`` and (with
+        orthogonality) ``jac_g``.  The Lagrangian is at most bilinear: its Hessian written out
+        block by block.  CasADi's own (sparsity detection + colouring over all n q unknowns)
+        grows like n^2 and then dominates the build (see studies/results/README.md)."""
+        guyan = self.measurement == "guyan"
+        Kc_m = self.X(self.sK, self.kc_nz) if guyan else None
+        out = {"hess_lag": self.hessian(hessian, Kc_m), "grad_f": self.gradient(Kc_m)}
+        if self.n_orth:
+            out["jac_g"] = self.jacobian()
+        return out
+
+    def hessian(self, kind, Kc):
         """``hess_lag`` for IPOPT: (x, p, lam_f, lam_g) -> upper triangle of the Hessian of
         lam_f f + lam_g^T g, with x = [vec U, vec V, p, vec Z].  Blocks (W_i = u_i - v_i,
         y_i = the equilibrium multipliers of mode i scaled as its rows, nu_ij those of the
         orthogonality constraints times their scales, a = 2 lam_f / jscale):
-        U_iU_i, V_iV_i = a K(p) (+ the measurement term), U_iV_i = -a K(p), U_iU_j = nu_ij M(p),
-        Z_iZ_i = lam_f c (K_c + K_c^T), p_kU_i = a dK_k W_i - lam_i dM_k y_i + sum_j nu_ij dM_k u_j,
+        U_iU_i, V_iV_i = a K(p) (+ the measurement term), U_iV_i = -a K(p), U_iU_j = nu_ij M(p)
+        (``kind`` "analytic" only), Z_iZ_i = lam_f c (K_c + K_c^T),
+        p_kU_i = a dK_k W_i - lam_i dM_k y_i + sum_j nu_ij dM_k u_j,
         p_kV_i = -a dK_k W_i + dK_k y_i, p p = 0 (everything is affine in p)."""
-        n, q, m, na = self.n, self.q, self.m, self.na
+        X, n, q, m, na = self.X, self.n, self.q, self.m, self.na
+        U, V, Kp, Mp, dK, dM = self.U, self.V, self.Kp, self.Mp, self.dKs, self.dMs
+        Gs = self.Gs if Kc is None else None
         lf = X.sym("lam_f")
-        lg = X.sym("lam_g", n_g)
-        Y = ca.reshape(lg[: n * q], n, q) * ca.repmat(ca.DM(rs), 1, q)
-        off = n * q + (m * q if Kc is not None else 0)
-        nu = {}
-        if self.n_orth:
-            k = 0
-            for i in range(q):
-                for j in range(i + 1, q):
-                    nu[(i, j)] = nu[(j, i)] = lg[off + k] * ospar[k]
-                    k += 1
-        a = 2 * lf * inv_j
+        lg = X.sym("lam_g", int(self.gg.numel()))
+        Y = ca.reshape(lg[: n * q], n, q) * ca.repmat(ca.DM(self.rs_dm), 1, q)
+        nu = self._orthogonality_multipliers(lg, n * q + (m * q if Kc is not None else 0))
+        a = 2 * lf * self.inv_j
         W = U - V
         aK = a * Kp
         if Gs is not None:  # matrix measurement: 2 lam_f Pi^T G Pi on every U_iU_i block
@@ -261,7 +204,7 @@ class JointNLP:
             B[i][q + i] = B[q + i][i] = -aK
             B[q + i][q + i] = aK
             for j in range(q):
-                if j != i and nu and self.hessian == "analytic":
+                if j != i and nu and kind == "analytic":
                     B[i][j] = nu[(i, j)] * Mp
             cu, cv = [], []
             for k in range(na):
@@ -280,32 +223,130 @@ class JointNLP:
                 B[q + i][P] = ca.horzcat(*cv)
                 B[P][q + i] = B[q + i][P].T
             if Kc is not None:
-                B[P + 1 + i][P + 1 + i] = lf * cz * (Kc + Kc.T)
+                B[P + 1 + i][P + 1 + i] = lf * self.cz * (Kc + Kc.T)
         H = ca.blockcat(B)
-        return ca.Function("nlp_hess_l", [x, par, lf, lg], [ca.triu(H)],
+        return ca.Function("nlp_hess_l", [self.x, self.par, lf, lg], [ca.triu(H)],
                            ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
 
-    def _objective_gradient(self, X, x, par, J, U, V, Kp, dK, inv_j, R, Gs, guyan):
+    def _orthogonality_multipliers(self, lg, off):
+        """nu_ij = nu_ji: the orthogonality rows' multipliers (from position ``off`` of lam_g)
+        times their scales; {} without those rows."""
+        nu = {}
+        if self.n_orth:
+            k = 0
+            for i in range(self.q):
+                for j in range(i + 1, self.q):
+                    nu[(i, j)] = nu[(j, i)] = lg[off + k] * self.ospar[k]
+                    k += 1
+        return nu
+
+    def gradient(self, Kc):
         """``grad_f`` for IPOPT: (x, p) -> (f, its gradient), written out: with W_i = u_i - v_i,
         d/du_i = (K + K^T) W_i / jscale (+ the measurement term on the sensors' rows),
         d/dv_i = -(K + K^T) W_i / jscale, d/dp_k = sum_i W_i^T dK_k W_i / jscale, and for the
         Guyan norm's auxiliary fields d/dz_i = c (K_c + K_c^T) z_i / jscale.  CasADi's reverse
         mode through K(p)'s nonzeros took 1.2 s per evaluation at 10^4 DOFs."""
-        n, m = self.n, self.m
-        W = U - V
+        n, m, Kp, inv_j = self.n, self.m, self.Kp, self.inv_j
+        Gs = self.Gs if Kc is None else None
+        W = self.U - self.V
         gW = inv_j * (ca.mtimes(Kp, W) + ca.mtimes(Kp.T, W))
         gU = gW
         if Gs is not None:
             E = ca.DM(ca.Sparsity.triplet(n, m, [int(v) for v in self.idx], list(range(m))), 1.0)
-            gU = gU + ca.mtimes(E, ca.mtimes(Gs + Gs.T, R))
-        gp = [inv_j * ca.sum1(ca.sum2(W * ca.mtimes(d, W))) for d in dK]
+            gU = gU + ca.mtimes(E, ca.mtimes(Gs + Gs.T, self.R))
+        gp = [inv_j * ca.sum1(ca.sum2(W * ca.mtimes(d, W))) for d in self.dKs]
         parts = [ca.vec(gU), ca.vec(-gW), *gp]
-        if guyan is not None:
-            Z, Kc, cz = guyan
-            parts.append(ca.vec(cz * (ca.mtimes(Kc, Z) + ca.mtimes(Kc.T, Z))))
+        if Kc is not None:
+            parts.append(ca.vec(self.cz * (ca.mtimes(Kc, self.Z) + ca.mtimes(Kc.T, self.Z))))
         # dense: IPOPT's gradient is a dense array, filled from the output's nonzeros in order (a
         # parameter without stiffness, e.g. a point mass, has a structurally zero entry)
-        return ca.Function("nlp_grad_f", [x, par], [J, ca.densify(ca.vertcat(*parts))], ["x", "p"], ["f", "grad_f_x"])
+        return ca.Function("nlp_grad_f", [self.x, self.par], [self.J, ca.densify(ca.vertcat(*parts))],
+                           ["x", "p"], ["f", "grad_f_x"])
+
+    def jacobian(self):
+        """The constraints' Jacobian: CasADi's for the equilibrium and measurement rows, the
+        orthogonality rows written out (d(u_i^T M u_j)/du_i = M u_j, /du_j = M u_i, /dp_l =
+        u_i^T dM_l u_j).  CasADi's own Jacobian of the pairs' dot products was 100x larger: on
+        the footbridge (946 DOFs, 5 modes) 101,846 nodes, 0.12 s per evaluation and 5.8 s to
+        build, against 711 nodes and 0.01 s without those rows."""
+        X, n, q, U, MU = self.X, self.n, self.q, self.U, self.MU
+        pairs = [(i, j) for i in range(q) for j in range(i + 1, q)]
+        rows = []
+        dMU = [ca.mtimes(d, U) for d in self.dMs] if self.dMs is not None else []
+        for k, (i, j) in enumerate(pairs):
+            blocks = [X(1, n) for _ in range(q)]
+            blocks[i], blocks[j] = MU[:, j].T, MU[:, i].T
+            dp = (ca.horzcat(*[ca.dot(U[:, i], d[:, j]) for d in dMU]) if dMU else X(1, self.na))
+            parts = [ca.horzcat(*blocks), X(1, n * q), dp] + ([X(1, n * q)] if self.zvars else [])
+            rows.append(ca.horzcat(*parts) * self.ospar[k])
+        jac = ca.vertcat(ca.jacobian(ca.vertcat(*self.g[:-1]), self.x), *rows)
+        return ca.Function("nlp_jac_g", [self.x, self.par], [self.gg, jac], ["x", "p"], ["g", "jac_g_x"])
+
+
+class JointNLP:
+    """The joint CRE NLP for one model, one test and one set of free parameters.
+
+    Build once; ``solve`` may be called again (new warm start, bounds, r or
+    stage matrices K_r) without rebuilding.  The problem itself is declared by
+    ``JointDeclaration``.
+    """
+
+    def __init__(self, pm, test, active, p_fixed, sensor_idx, ipopt_options=None, orthogonality=True,
+                 measurement="guyan", symbolic="MX", warm_start=False, hessian="mode_blocks"):
+        """``measurement``: "guyan" when the norm on the measured DOFs is the Guyan
+        reduction K_r of a stiffness K_c (then ||x||^2_{K_r} = min z^T K_c z over
+        z with Pi z = x, written with an auxiliary field z_i per mode so that the
+        KKT matrix stays sparse), "diagonal" for a given diagonal G (the std
+        weighting's), or "matrix" for any given G (its m x m block is dense in every
+        mode's Hessian: 1.4 M entries per mode at 1,170 sensors).
+        ``hessian``: "mode_blocks" (default), "analytic" or "casadi".  "analytic" is
+        the Lagrangian's exact Hessian written out block by block
+        (``JointDeclaration.hessian``), "casadi" the same by CasADi's AD.  "mode_blocks"
+        is "analytic" without the orthogonality constraints' curvature between
+        modes (nu_ij M(p) in the u_i u_j blocks): the objective, the constraints
+        and their Jacobians stay exact, so IPOPT converges to the same KKT point,
+        while the KKT matrix keeps one block per mode coupled only through p and
+        the orthogonality rows.  On the footbridge (946 DOFs, 5 modes) that block
+        at every mass DOF tripled the factor (3.3 M -> 10.5 M nonzeros) and an
+        IPOPT iteration took 1.6 s instead of 0.55 s, in about as many iterations
+        (studies/results/README.md)."""
+        t0 = time.perf_counter()
+        self.pm = pm
+        self.active = np.asarray(active, dtype=int)
+        self.idx = np.asarray(sensor_idx)
+        n, q, m = pm.n_dofs, test.n_modes, len(sensor_idx)
+        self.n, self.q, self.m, self.na = n, q, m, len(self.active)
+        self.lam = np.asarray(test.lam, float)
+        self.p_base = p_base = np.asarray(p_fixed, float).copy()
+        p_base[self.active] = 0.0
+        Kb, Mb = pm.K(p_base), pm.M(p_base)
+        dK = [pm.triplets("K").matrix(n, select=[j]) for j in self.active]
+        dM = [pm.triplets("M").matrix(n, select=[j]) for j in self.active]
+        d = JointDeclaration(n, q, self.idx, self.lam, Kb, Mb, dK, dM, orthogonality, measurement, symbolic)
+        self.measurement, self.n_orth, self.rs, self._kkeys = measurement, d.n_orth, d.rs, d.kkeys
+        self.xb, self.pb, self.gb = d.xb, d.pb, d.gb
+        self.ipopt_options = dict(ipopt_options or {})
+        barrier = SEVERAL_FREE if self.na > 1 else {}
+        ip = {**IPOPT_DEFAULTS, **barrier, **self.ipopt_options}
+        opts = {"ipopt": ip, "print_time": False, "error_on_fail": False}
+        self.warm_start = warm_start
+        self.hessian = hessian
+        if hessian in ("analytic", "mode_blocks"):
+            opts.update(d.derivatives(hessian))
+        elif hessian != "casadi":
+            raise ValueError(f"hessian must be 'mode_blocks', 'analytic' or 'casadi', got {hessian!r}")
+        # a cold solver (IPOPT's own barrier start) and, for dual warm starts, a second one on the
+        # same expressions (made on first use): IPOPT's options are fixed when a solver is made,
+        # and a small barrier start without multipliers failed (Error_In_Step_Computation)
+        self._problem = {"x": d.x, "f": d.J, "g": d.gg, "p": d.par}
+        self._warm_opts = {**opts, "ipopt": {**ip, **WARM_OPTIONS, **self.ipopt_options}}
+        self._warm_solver = None
+        self._cold_opts, self._cold_solver = opts, None
+        if not warm_start:  # the only solver: made now (a rejected IPOPT option is an error at once)
+            self._cold_solver = ipopt_solver("cre_joint", self._problem, opts)
+        self.n_g = int(d.gg.numel())
+        self.Kb, self.Mb, self.dK, self.dM = Kb, Mb, dK, dM
+        self.build_seconds = time.perf_counter() - t0
 
     def _orth_residual(self, x):
         q = self.q

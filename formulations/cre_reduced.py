@@ -28,7 +28,7 @@ from cre_nlp.localize.error_map import localize
 from cre_nlp.localize.reduced import ReducedBasis, reduced_model
 
 from . import Base, Correction, Stats, with_values
-from .casadi_tools import check_status, ipopt_solver, ipopt_stats
+from .casadi_tools import IPOPT_DEFAULTS, check_status, ipopt_solver, ipopt_stats
 
 NAME = "cre_reduced"
 
@@ -53,8 +53,6 @@ class ReducedNLP:
     """
 
     def __init__(self, pmr, test, m, ipopt_options=None, orthogonality=True):
-        from .cre_joint import IPOPT_DEFAULTS
-
         t0 = time.perf_counter()
         nr, q, na = pmr.n_dofs, test.n_modes, pmr.n_params
         self.nr, self.q, self.na, self.m = nr, q, na, m
