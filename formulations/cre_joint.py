@@ -29,18 +29,8 @@ from cre_nlp.localize.kkt import is_diagonal
 from cre_nlp.model.linalg import symmetric_lu
 
 from . import Base, Correction, Stats, stage_localization, with_values
-from .casadi_tools import (
-    IPOPT_DEFAULTS,
-    SEVERAL_FREE,
-    WARM_OPTIONS,
-    Blocks,
-    affine_matrix,
-    check_status,
-    dm_sparse,
-    ipopt_solver,
-    ipopt_stats,
-    sparse_keys,
-)
+from .casadi_tools import (IPOPT_DEFAULTS, SEVERAL_FREE, WARM_OPTIONS, Blocks, affine_matrix, check_status, dm_sparse,
+                           ipopt_solver, ipopt_stats, sparse_keys)
 
 NAME = "cre_joint"
 
@@ -69,7 +59,8 @@ class JointDeclaration:
     (u_i^T M(p) u_j = 0, i < j).  ``hessian``, ``gradient`` and ``jacobian``: the
     derivatives IPOPT is given, written out."""
 
-    def __init__(self, n, q, idx, lam, Kb, Mb, dK, dM, orthogonality, measurement, symbolic):
+    def __init__(self, n: int, q: int, idx: np.ndarray, lam: np.ndarray, Kb, Mb, dK: list, dM: list,
+                 orthogonality: bool, measurement: str, symbolic: str):
         if measurement not in ("guyan", "matrix", "diagonal"):
             raise ValueError(f"measurement must be 'guyan', 'matrix' or 'diagonal', got {measurement!r}")
         self.n, self.q, self.m, self.na = n, q, len(idx), len(dK)
@@ -291,8 +282,9 @@ class JointNLP:
     ``JointDeclaration``.
     """
 
-    def __init__(self, pm, test, active, p_fixed, sensor_idx, ipopt_options=None, orthogonality=True,
-                 measurement="guyan", symbolic="MX", warm_start=False, hessian="mode_blocks"):
+    def __init__(self, pm, test, active, p_fixed: np.ndarray, sensor_idx: np.ndarray, ipopt_options: dict | None = None,
+                 orthogonality: bool = True, measurement: str = "guyan", symbolic: str = "MX",
+                 warm_start: bool = False, hessian: str = "mode_blocks"):
         """``measurement``: "guyan" when the norm on the measured DOFs is the Guyan
         reduction K_r of a stiffness K_c (then ||x||^2_{K_r} = min z^T K_c z over
         z with Pi z = x, written with an auxiliary field z_i per mode so that the

@@ -176,14 +176,17 @@ class Formulation(Base):
     name = NAME
     own_localization = True
 
-    def __init__(self, n_modes=None, mass_enrichment=1, refresh=3, orthogonality=False, tol=1e-6):
+    def __init__(self, n_modes: int | None = None, mass_enrichment: int = 1, refresh: int = 3,
+                 orthogonality: bool = False, tol: float = 1e-6):
         self.refresh, self.orthogonality, self.tol = refresh, orthogonality, tol
         #: the localization's back-end (``localize(..., basis=form.basis)``), shared by its stages
         self.basis = ReducedBasis(n_modes, mass_enrichment)
 
     # ------------------------------------------------------------ correction
-    def correct(self, pm, test, active, p, r, bounds, *, L=None, ipopt_options=None, near_solution=False,
-                scale=None):
+    def correct(self, pm, test, active, p: np.ndarray, r: float, bounds, *, L=None, ipopt_options: dict | None = None,
+                near_solution: bool = False, scale: float | None = None) -> Correction:
+        """The stage's correction by ``ReducedNLP`` in the basis at L.p enriched with the free
+        parameters' directions, rebuilt at the corrected parameters up to ``refresh`` times."""
         t0 = time.perf_counter()
         active = list(active)
         p = np.asarray(p, float)

@@ -100,7 +100,7 @@ def time_eigsh(pm):
 
 
 def run(dofs, formulation, seed=0):
-    from cre_nlp.localize.error_map import localize
+    from cre_nlp.localize import localize
     from cre_nlp.select import score_candidates, score_in_basis
     from cre_nlp.pipeline.update import Staged
     from formulations import get

@@ -273,3 +273,31 @@ def test_cre_joint_mode_blocks_hessian_same_solution():
     assert np.max(np.abs(c.U - a.U)) <= 1e-6 * np.max(np.abs(a.U))
     with pytest.raises(ValueError, match="diagonal"):
         d.solve(p[act], L.U, L.V, L.um, L.G + 1e-3 * np.max(L.G), 0.1, lb=-0.9, ub=9.0)
+
+
+def test_no_formulation_imports_the_selection():
+    """A formulation never reaches into select/ (the reduced basis is a localization back-end,
+    ``cre_nlp.localize.reduced``; its scores are ``cre_nlp.select.scoring.score_in_basis``)."""
+    import ast
+
+    root = pathlib.Path(__file__).resolve().parents[1] / "formulations"
+    found = []
+    for path in sorted(root.glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                     else [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            found += [(path.name, n) for n in names if n == "cre_nlp.select" or n.startswith("cre_nlp.select.")]
+    assert found == []
+
+
+def test_reduced_basis_is_a_localization_back_end(exact):
+    """``localize(..., basis=form.basis)`` is the stages' localization of ``cre_reduced``: the
+    basis of the last localization is kept, and a second call at the same p reuses it."""
+    _, pm, test, L = exact
+    red = get("cre_reduced")
+    p = np.zeros(pm.n_params)
+    L1 = localize(pm, test, r=0.1, p=p, sensor_idx=L.sensor_idx, basis=red.basis)
+    b = red.basis.last
+    L2 = localize(pm, test, r=0.1, p=p, sensor_idx=L.sensor_idx, basis=red.basis)
+    assert red.basis.last is b and b.size < pm.n_dofs
+    assert np.array_equal(L1.zone_eps, L2.zone_eps) and L1.U.shape == L.U.shape

@@ -223,3 +223,16 @@ def test_a_single_picks_score_is_the_share_its_start_removes(monkeypatch, name):
     assert pairs and all(n == 1 for *_, n in pairs)
     for score, relocalized, _ in pairs:
         assert 0.5 < relocalized < 1.0 and score == pytest.approx(relocalized, abs=1e-9)
+
+
+def test_one_selector_interface():
+    """Greedy and sparse selection behind one ``Selector`` interface, resolved by name."""
+    from cre_nlp import InputError
+    from cre_nlp.select import GreedySelector, Selector, SparseSelector, selector
+
+    assert isinstance(selector("greedy"), GreedySelector) and isinstance(selector("sparse"), SparseSelector)
+    for name in ("greedy", "sparse"):
+        s = selector(name)
+        assert isinstance(s, Selector) and s.name == name
+    with pytest.raises(InputError, match="unknown selection 'nope'; choose from greedy, sparse"):
+        selector("nope")

@@ -245,8 +245,10 @@ def deflation_space(K, M, lam, idx, G, lu=None, ratio=RATIO, tol_ritz=TOL_RITZ, 
     return D
 
 
-def solve_pairs_pcg(K, M, lam, idx, G, um, c, lu=None, tol=1e-10, maxiter=500, deflation=None,
-                    ratio=RATIO, block=None, info=None, tol_ritz=TOL_RITZ, keep=KEEP):
+def solve_pairs_pcg(K, M, lam: np.ndarray, idx: np.ndarray, G: np.ndarray, um: np.ndarray, c: float, lu=None,
+                    tol: float = 1e-10, maxiter: int = 500, deflation=None, ratio: float = RATIO,
+                    block: int | None = None, info: dict | None = None, tol_ritz: float = TOL_RITZ,
+                    keep: float = KEEP) -> tuple[np.ndarray, np.ndarray]:
     """Admissible pairs (U, W = U - V) of every mode by deflated PCG.
 
     Same inputs and outputs as ``localize.solve_pairs``: ``lam`` (q,), ``idx``

@@ -38,7 +38,7 @@ import scipy.sparse as sp
 from cre_nlp.model.parametric import Parameter, ParametricModel, ZoneSet
 
 
-def owner_slices(pm, which):
+def owner_slices(pm: ParametricModel, which: str) -> tuple:
     """Triplets of pm sorted by owner, and each owner's slice: (rows, cols, vals, starts)."""
     def make():
         t = pm.triplets(which)
@@ -103,7 +103,8 @@ def _k_orthonormal(Xn, K, against=None, drop=1e-13):
     return Xn @ (Q[:, keep] / np.sqrt(s[keep])), int((~keep).sum())
 
 
-def build_basis(pm, p, idx, n_modes, mass_enrichment=1, modes=None, drop=1e-13):
+def build_basis(pm: ParametricModel, p: np.ndarray, idx: np.ndarray, n_modes: int, mass_enrichment: int = 1,
+                modes=None, drop: float = 1e-13) -> Basis:
     """The reduced basis at parameters p (see module doc), without parameter
     directions (``add_directions``); ``modes``: precomputed modes of K(p)."""
     t0 = time.perf_counter()
@@ -148,7 +149,7 @@ def build_basis(pm, p, idx, n_modes, mass_enrichment=1, modes=None, drop=1e-13):
                  seconds=time.perf_counter() - t0, info=info)
 
 
-def add_directions(pm, basis, directions, q, drop=1e-13):
+def add_directions(pm: ParametricModel, basis: Basis, directions, q: int, drop: float = 1e-13) -> Basis:
     """The basis enriched with the static responses K^-1 dK_j phi_i, K^-1 dM_j phi_i
     (j in ``directions``, i < q) of the basis' modes: the parameter directions."""
     if not len(directions):
@@ -191,7 +192,7 @@ def add_directions(pm, basis, directions, q, drop=1e-13):
                  seconds=basis.seconds + time.perf_counter() - t0, info=info)
 
 
-def reduced_model(pm, basis, select=()):
+def reduced_model(pm: ParametricModel, basis: Basis, select=()) -> tuple[ParametricModel, np.ndarray]:
     """The Galerkin projection of ``pm`` on the basis, with parameters ``select``
     (indices of pm; the reduced parameter k is pm's select[k], with the same
     p value).  Returns (pm_r, p_r)."""

@@ -197,7 +197,8 @@ class GreedySelector:
 
     name = "greedy"
 
-    def pick(self, loc, L, p, active, refs, *, need, eps_tol=None, gate=None, fit=None, say=None) -> Picks:
+    def pick(self, loc, L, p: np.ndarray, active: tuple, refs: dict, *, need: float, eps_tol: float | None = None,
+             gate=None, fit=None, say=None) -> Picks:
         """The stage's ``Picks``: the picks at their 1-D optima in ``p_start``."""
         scores, picked, p_start, refs2 = greedy_picks(loc, L, p, active, refs, need, gate, fit)
         if not picked:

@@ -307,7 +307,7 @@ class Screener:
         return search_1d(lambda d: self.objective(j, d), float(self.base.sum()), 1.0 + self.p[j], bounds, points)
 
 
-def score_in_basis(basis, pm, test, L, p, active, settings):
+def score_in_basis(basis, pm, test, L, p: np.ndarray, active, settings) -> list[Selection]:
     """The candidates not in ``active`` scored like ``greedy.score_candidates`` (the same
     shortlist), by the exact 1-D removal scores of the Woodbury screening of the model
     projected on the reduced basis ``basis`` (``cre_nlp.localize.reduced.ReducedBasis``)

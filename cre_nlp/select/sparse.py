@@ -391,7 +391,8 @@ class SparseSelector:
 
     name = "sparse"
 
-    def pick(self, loc, L, p, active, refs, *, need=None, eps_tol, gate=None, fit=None, say=None) -> Picks:
+    def pick(self, loc, L, p: np.ndarray, active: tuple, refs: dict, *, need: float | None = None, eps_tol: float,
+             gate=None, fit=None, say=None) -> Picks:
         """The stage's ``Picks``: the support of the sparse fit, or why the update ends."""
         st = sparse_stage(loc.working(active, refs), loc.test, L, p, active, loc.settings, eps_tol, say)
         if not st.proceed:
