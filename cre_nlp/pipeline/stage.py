@@ -4,8 +4,8 @@
 each stage (``working.py``: spring extensions not in play tied rigid, free
 springs rebased).  ``localize`` is the localization stage (eqs. 10-16);
 ``score`` ranks every candidate by the CRE it removes if freed alone
-(``scoring``); ``plan`` is one stage's selection: greedy (``greedy``) or by
-the sparse joint fit (``sparse``); ``noise_floor`` is what the stated noise
+(``scoring``); ``plan`` is one stage's selection by its ``Selector``: greedy
+(``greedy``) or by the sparse joint fit (``sparse``); ``noise_floor`` is what the stated noise
 alone produces on the model, the draws localized and screened like real data
 and read by the settings' noise test (``decide.rules``): the threshold a
 finding must beat.  Once a noise test of the data's own statistics has drawn,
@@ -13,7 +13,8 @@ finding must beat.  Once a noise test of the data's own statistics has drawn,
 greedy selection receives.  Selection and decision meet here.
 
 A formulation that localizes in its own basis (``own_localization``, e.g.
-``cre_reduced``) provides ``localize`` and ``score`` with the same arguments.
+``cre_reduced``) provides that basis, ``basis``: the localization and the
+scores are made in it (``localize(..., basis=...)``, ``score_in_basis``).
 """
 from __future__ import annotations
 
@@ -28,10 +29,9 @@ from cre_nlp.decide.noise import upper
 from cre_nlp.decide.rules import NoiseFloor
 from cre_nlp.errors import InputError
 from cre_nlp.localize.error_map import localize, measurement_norm
+from cre_nlp.select import score_candidates, score_in_basis, selector
 from cre_nlp.localize.working import working
 from cre_nlp.pipeline.settings import SELECTIONS
-from cre_nlp.select.greedy import greedy_picks, score_candidates
-from cre_nlp.select.sparse import sparse_stage
 
 
 def resolve_selection(selection, pm, formulation, test):
@@ -75,6 +75,7 @@ class Localizer:
         self.gate = None
         self._last_scores = None  # (L, key, scores) of the last ``score``
         self.selection = resolve_selection(settings.selection, pm, formulation, test)
+        self.selector = selector(self.selection)
         if formulation.own_localization and (self.selection != "greedy" or any(p.hyp.is_spring for p in pm.parameters)):
             raise InputError(f"formulation {formulation.name!r} localizes in its own basis: it runs with the greedy "
                              f"selection and without extension hypotheses (masses, springs, hinges); use cre_joint")
@@ -87,9 +88,9 @@ class Localizer:
         """The localization of the working model at p (U, V on its DOFs)."""
         w = self.working(active, refs)
         idx = w.model.sensor_index(self.test.sensors, self.test.source)
-        if self.form.own_localization:
-            return self.form.localize(w.model, self.test, w.p(p), r, idx=idx, weighting=self.settings.weighting, G=G)
-        return localize(w.model, self.test, r=r, p=w.p(p), sensor_idx=idx, G=G, weighting=self.settings.weighting)
+        basis = self.form.basis if self.form.own_localization else None
+        return localize(w.model, self.test, r=r, p=w.p(p), sensor_idx=idx, G=G, weighting=self.settings.weighting,
+                        basis=basis)
 
     def score(self, L, p, active, refs):
         """Every candidate scored by the CRE it removes if freed alone, best first (the last
@@ -100,7 +101,7 @@ class Localizer:
             return last[2]
         if self.form.own_localization:
             w = self.working(active, refs)
-            scores = self.form.score(w.model, self.test, L, w.p(p), w.indices(active), self.settings)
+            scores = score_in_basis(self.form.basis, w.model, self.test, L, w.p(p), w.indices(active), self.settings)
         else:
             scores = score_candidates(self.pm, self.test, L, p, active, refs, self.settings)
         self._last_scores = (L, key, scores)
@@ -109,14 +110,15 @@ class Localizer:
     # ------------------------------------------------------------ one stage
     def plan(self, L, p, active, refs, need, eps_tol, say):
         """The stage's selection at localization L (greedy or sparse), as a ``Plan``."""
-        if self.selection == "sparse":
-            sp_ = sparse_stage(self.working(active, refs), self.test, L, p, active, self.settings, eps_tol, say)
-            if not sp_.proceed:
-                return Plan(L, (), (), tuple(active), np.array(p, float), dict(refs), stop=sp_.stop_reason)
-            return Plan(L, (), sp_.picked, tuple(sp_.support), sp_.p, dict(refs), near_solution=True)
         gate = self.gate
-        scores, picked, p_start, refs2 = greedy_picks(self, L, p, active, refs, need, gate and gate.gate(),
-                                                      gate and gate.fit())
+        picks = self.selector.pick(self, L, p, active, refs, need=need, eps_tol=eps_tol,
+                                   gate=gate and gate.gate(), fit=gate and gate.fit(), say=say)
+        if picks.proceed:
+            return Plan(L, picks.scores, picks.picked, picks.support, picks.p_start, picks.refs,
+                        near_solution=picks.near_solution)
+        if picks.stop is not None:
+            return Plan(L, picks.scores, (), tuple(active), np.array(p, float), dict(refs), stop=picks.stop)
+        scores, picked = picks.scores, picks.picked
         if not picked and gate is not None and scores and scores[0].removal >= need:
             return Plan(L, tuple(scores), (), tuple(active), np.array(p, float), dict(refs),
                         stop=gate.no_finding(scores))
@@ -129,7 +131,6 @@ class Localizer:
                     + (f"({self.pm.parameters[best.index].text}) removes {100 * best.removal:.1f}% "
                        f"of the CRE (< {why})" if best else "set is empty"))
             return Plan(L, tuple(scores), (), tuple(active), np.array(p, float), dict(refs), stop=stop)
-        return Plan(L, tuple(scores), tuple(picked), tuple(active) + tuple(s.index for s in picked), p_start, refs2)
 
     # ------------------------------------------------------------ the noise floor
     def noise_floor(self, test, p, r, G=None, weighting=None, meanwhile=None, data=None):
