@@ -170,7 +170,7 @@ def test_error_without_sdypy(cantilever, sensors, monkeypatch):
     monkeypatch.setitem(sys.modules, "sdypy", None)
     monkeypatch.setitem(sys.modules, "sdypy.EMA", None)
     with pytest.raises(InputError, match=r"^simulated FRFs: identification from FRFs needs sdypy-EMA: "
-                                         r"pip install sdypy-ema$"):
+                                         r"pip install 'cre_nlp\[frf\]'$"):
         identify_frf(rec)
 
 

@@ -218,7 +218,7 @@ def test_missing_extra_names_its_install(short_record, monkeypatch):
     _, rec = short_record
     monkeypatch.setitem(sys.modules, "pyoma2", None)
     monkeypatch.setitem(sys.modules, "pyoma2.functions", None)
-    with pytest.raises(InputError, match=r"pip install 'cre-nlp\[oma\]'"):
+    with pytest.raises(InputError, match=r"pip install 'cre_nlp\[oma\]'"):
         identify(rec, n_modes=3)
 
 
@@ -364,7 +364,7 @@ def test_missing_frf_extra_names_its_install(tmp_path, monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "sdypy", None)
     monkeypatch.setitem(sys.modules, "sdypy.EMA", None)
     msg = _bad(["identify", str(path), "--out", str(tmp_path / "t.json")], capsys)
-    assert "pip install sdypy-ema" in msg and "frf.uff" in msg
+    assert "pip install 'cre_nlp[frf]'" in msg and "frf.uff" in msg
 
 
 def test_missing_oma_extra_from_the_command_line(files, monkeypatch, capsys):
@@ -372,4 +372,4 @@ def test_missing_oma_extra_from_the_command_line(files, monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "pyoma2", None)
     monkeypatch.setitem(sys.modules, "pyoma2.functions", None)
     msg = _bad(["identify", str(rec), "--sensors", str(sens), "--out", str(tmp / "t.json")], capsys)
-    assert "pip install 'cre-nlp[oma]'" in msg
+    assert "pip install 'cre_nlp[oma]'" in msg

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cre_nlp.errors import InputError, SolverError
+from cre_nlp.errors import InputError, SolverError, require
 from cre_nlp.decide.likelihood import residual, weights
 from cre_nlp.decide.noise import with_relative_std
 
@@ -49,12 +49,7 @@ PROGRESS_SECONDS = 10.0
 
 def require_emcee():
     """The emcee module, or the one-line error naming the extra that installs it."""
-    try:
-        import emcee
-    except ImportError:
-        raise InputError("posterior samples need emcee: pip install 'cre_nlp[posterior]' "
-                         "(or pip install emcee)") from None
-    return emcee
+    return require("emcee", "posterior", "drawing posterior samples")
 
 
 @dataclass(frozen=True)

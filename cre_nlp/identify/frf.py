@@ -32,7 +32,7 @@ import warnings
 
 import numpy as np
 
-from cre_nlp.errors import InputError
+from cre_nlp.errors import InputError, require
 from cre_nlp.model.parametric import DENSE_LIMIT, Modes
 from cre_nlp.io.records import Records
 
@@ -173,10 +173,7 @@ def identify_frf(records, *, n_modes=None, band=None, max_order=MAX_ORDER, quant
     if getattr(records, "kind", None) != "frf" or getattr(records, "freq", None) is None:
         raise InputError(f"{src}: identification from FRFs needs FRF records (kind 'frf'), "
                          f"got kind {getattr(records, 'kind', None)!r}")
-    try:
-        from sdypy import EMA
-    except ImportError:
-        raise InputError(f"{src}: identification from FRFs needs sdypy-EMA: pip install sdypy-ema") from None
+    EMA = require("sdypy.EMA", "frf", f"{src}: identification from FRFs")
 
     quantity = quantity if quantity is not None else (getattr(records, "quantity", None) or "accelerance")
     if quantity not in QUANTITIES:

@@ -42,7 +42,7 @@ import numpy as np
 import scipy.fft as sfft
 import scipy.signal as ssig
 
-from cre_nlp.errors import InputError
+from cre_nlp.errors import InputError, require
 from cre_nlp.io.models import segments_to_list
 from cre_nlp.data.testdata import MIN_SEGMENTS
 
@@ -59,12 +59,8 @@ SEGMENTS = 16
 
 
 def _pyoma(src="records"):
-    try:
-        from pyoma2.functions import gen, ssi
-    except ImportError:
-        raise InputError(f"{src}: identification from records needs pyOMA2: pip install 'cre-nlp[oma]' "
-                         "(or pip install pyoma-2)") from None
-    return ssi, gen
+    functions = require("pyoma2.functions", "oma", f"{src}: identification from records")
+    return functions.ssi, functions.gen
 
 
 @contextlib.contextmanager

@@ -61,7 +61,7 @@ import numpy as np
 import scipy.io as sio
 import scipy.sparse as sp
 
-from cre_nlp.errors import InputError
+from cre_nlp.errors import InputError, require
 from cre_nlp.io.files import read_bytes
 from cre_nlp.io.jsonfile import Checker as _Check
 from cre_nlp.io.jsonfile import describe as _describe
@@ -203,11 +203,7 @@ def _v73(name):
 
 def _read_op4(path):
     _, name = read_bytes(path, limit=0)  # a missing or non-regular file: the usual one-line error
-    try:
-        from pyNastran.op4.op4 import read_op4
-    except ImportError:
-        raise InputError("reading Nastran OP4 files needs pyNastran: pip install --no-deps pyNastran cpylog "
-                         "(pyNastran 1.4 pins numpy < 2)") from None
+    read_op4 = require("pyNastran.op4.op4", "op4", "reading Nastran OP4 files").read_op4
     try:
         found = read_op4(str(path), debug=False)
     except Exception as exc:  # noqa: BLE001  (pyNastran's errors on malformed files are of any type)
@@ -660,12 +656,9 @@ def _write_matrices(matrices, folder, stem, fmt, src):
     if fmt == "mat":
         sio.savemat(folder / file, {var: sp.csc_matrix(A) for var, A in matrices.items()}, do_compression=True)
     else:
-        try:
-            from pyNastran.op2.result_objects.matrix import Matrix
-            from pyNastran.op4.op4 import OP4
-        except ImportError:
-            raise InputError("writing Nastran OP4 files needs pyNastran: pip install --no-deps pyNastran cpylog "
-                             "(pyNastran 1.4 pins numpy < 2)") from None
+        what = "writing Nastran OP4 files"
+        Matrix = require("pyNastran.op2.result_objects.matrix", "op4", what).Matrix
+        OP4 = require("pyNastran.op4.op4", "op4", what).OP4
         # ASCII, 17 significant digits (format 3E23.16): exact; form 6 = symmetric, 1 = square
         op4 = {var: Matrix(var, 6 if abs(A - A.T).nnz == 0 else 1, sp.coo_matrix(A)) for var, A in matrices.items()}
         OP4().write_op4(str(folder / file), op4, name_order=list(op4), precision="double", is_binary=False)

@@ -59,7 +59,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from cre_nlp.errors import InputError
+from cre_nlp.errors import InputError, require
 from cre_nlp.io.files import read_bytes
 from cre_nlp.data.testdata import TestData
 
@@ -108,11 +108,8 @@ def _xyz(c):
 
 
 def _pyuff():
-    try:
-        import pyuff
-    except ImportError:  # pragma: no cover - pyuff is the optional extra [uff]
-        raise InputError("reading or writing UFF files needs pyuff: pip install 'cre_nlp[uff]' (or pip install pyuff)") from None
-    return pyuff
+    """pyuff, or the one-line error of the missing extra [uff]."""
+    return require("pyuff", "uff", "reading or writing UFF files")
 
 
 # --------------------------------------------------------------------------

@@ -59,7 +59,7 @@ try:
 except ImportError:  # not a POSIX system: the lock falls back to the owner's pid
     fcntl = None
 
-from cre_nlp.errors import InputError
+from cre_nlp.errors import InputError, require
 
 STANDARD = ("key", "status", "wall_seconds", "peak_rss_mb", "worker", "finished")
 REWRITTEN = ("results.csv", "summary.md", "hit_rate_vs_noise.png", "time_vs_dofs.png")  # via _write_atomically
@@ -599,10 +599,8 @@ def make_executor(executor=None, scheduler=None, workers=1, module=None):
         return cf.ThreadPoolExecutor(max_workers=workers), workers, True
     if kind == "process":
         return ForkExecutor(workers), workers, True
-    try:
-        from distributed import Client, LocalCluster
-    except ImportError:
-        raise InputError("the dask executor needs dask: pip install 'cre_nlp[study]' (or use --executor process)") from None
+    distributed = require("distributed", "study", "the dask executor")
+    Client, LocalCluster = distributed.Client, distributed.LocalCluster
     if scheduler:
         ex = _DaskExecutor(_connect(Client, scheduler), own=True)
         return ex, ex.workers, True

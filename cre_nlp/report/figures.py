@@ -29,7 +29,7 @@ import os
 
 import numpy as np
 
-from cre_nlp.errors import InputError
+from cre_nlp.errors import InputError, require
 from cre_nlp.hypotheses.kinds import ELEMENT, SUBSTRUCTURE, kind
 from cre_nlp.io.outputs import atomic_write, atomic_write_json, atomic_write_text
 
@@ -44,10 +44,7 @@ C_MEASURED, C_INITIAL, C_UPDATED = "#333333", "#dd8452", "#4c72b0"
 # small pieces
 # --------------------------------------------------------------------------
 def _plt():
-    try:
-        import matplotlib
-    except ImportError:
-        raise InputError("--report needs matplotlib: pip install 'cre_nlp[report]' (or pip install matplotlib)") from None
+    matplotlib = require("matplotlib", "report", "--report")
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
