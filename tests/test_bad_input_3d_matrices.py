@@ -11,7 +11,7 @@ from cre_nlp import Frame2D, simulate_test
 from cre_nlp.lab.structures import space_frame
 from cre_nlp.cli.app import main
 from cre_nlp.io.models import model_to_dict, save_test
-from cre_nlp.io.matrices import export_matrix_model
+from cre_nlp.io.matrix_export import export_matrix_model
 
 
 @pytest.fixture(scope="module")

@@ -13,7 +13,10 @@ import scipy.io as sio
 import scipy.sparse as sp
 
 from cre_nlp import Frame2D, InputError, Staged, simulate_test, update
-from cre_nlp.io.matrices import (GROUND_SPRING_BOUNDS, POINT_MASS_BOUNDS, export_matrix_model, load_mat_test, load_matrix_model, matrix_hypotheses, matrix_model_from_dict, read_matrix, test_from_mat)
+from cre_nlp.hypotheses.matrix import GROUND_SPRING_BOUNDS, POINT_MASS_BOUNDS, matrix_hypotheses
+from cre_nlp.io.matrices import load_mat_test, load_matrix_model, matrix_model_from_dict, test_from_mat
+from cre_nlp.io.matrix_export import export_matrix_model
+from cre_nlp.io.matrix_files import read_matrix
 
 HAVE_PYNASTRAN = importlib.util.find_spec("pyNastran") is not None
 FORMATS = ["mtx", "mat", pytest.param("op4", marks=pytest.mark.skipif(not HAVE_PYNASTRAN,

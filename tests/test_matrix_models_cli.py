@@ -9,7 +9,7 @@ from cre_nlp import Frame2D, simulate_test
 from cre_nlp.cli.app import main
 from cre_nlp.pipeline.diagnose import diagnose
 from cre_nlp.io.models import load_model, save_model, save_test
-from cre_nlp.io.matrices import export_matrix_model
+from cre_nlp.io.matrix_export import export_matrix_model
 
 SENSORS = [(n, "uy") for n in (2, 4, 6, 8)] + [(8, "ux")]
 

@@ -343,7 +343,7 @@ def _diagnose_from_args(args, progress):
     from cre_nlp.io import models as io
     from cre_nlp.pipeline.diagnose import diagnose
     from cre_nlp.hypotheses.kinds import KINDS
-    from cre_nlp.io.matrices import MATRIX_KINDS
+    from cre_nlp.hypotheses.matrix import MATRIX_KINDS
 
     frame, candidates = io.load_model(args.model)
     if candidates is not None:

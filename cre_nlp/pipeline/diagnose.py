@@ -585,7 +585,7 @@ def _diagnose_once(model, test, noise, kinds, strategy, held_out, draws, say, fo
         ext, cands = extend(model, kinds=kinds, element_types=element_types)
         pm = ext.parametric(cands)
     else:
-        from cre_nlp.io.matrices import matrix_hypotheses
+        from cre_nlp.hypotheses.matrix import matrix_hypotheses
 
         ext_pm, cands = matrix_hypotheses(model, kinds=kinds)
         keep_keys = set(cands)
@@ -632,10 +632,10 @@ def _consistency(res, keep, sd):
 
 def _kinds_for(model, kinds, say):
     """The hypothesis kinds for ``model``: a frame's (``KINDS``) or a matrix model's
-    (``matrices.MATRIX_KINDS``: substructure factors, point masses and springs to ground
+    (``hypotheses.matrix.MATRIX_KINDS``: substructure factors, point masses and springs to ground
     at mapped nodes); ``None`` is all of them, a kind the model cannot have is dropped
     with a message."""
-    from cre_nlp.io.matrices import MATRIX_KINDS
+    from cre_nlp.hypotheses.matrix import MATRIX_KINDS
 
     allowed = KINDS if model.is_frame else MATRIX_KINDS
     if kinds is None:
