@@ -10,7 +10,7 @@ from scipy.signal import lfilter, welch
 
 from cre_nlp import Frame2D, InputError, ParametricModel
 from cre_nlp.data.simulate import default_loads, exact_modes, modal_filter, simulate_ambient
-from cre_nlp.io.records import Records
+from cre_nlp.identify.records import Records
 
 
 def cantilever():

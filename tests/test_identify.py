@@ -22,7 +22,8 @@ from cre_nlp.lab.structures import PORTAL, portal
 from cre_nlp.cli.app import main
 from cre_nlp.errors import InputError
 from cre_nlp.identify.ssi import hankel, identify, mac, mpc, real_shape
-from cre_nlp.io.records import Records, write_records
+from cre_nlp.identify.records import Records
+from cre_nlp.io.records import write_records
 from cre_nlp.data.testdata import TestData
 
 pytest.importorskip("pyoma2")

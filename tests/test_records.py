@@ -8,7 +8,10 @@ import numpy as np
 import pytest
 
 from cre_nlp import Frame2D, InputError
-from cre_nlp.io.records import (MIN_SAMPLES, Records, check_against_model, read_records, read_sensors, sensors_from_records, write_records)
+from cre_nlp.identify.records import Records
+from cre_nlp.io.record_checks import MIN_SAMPLES
+from cre_nlp.io.records import read_records, write_records
+from cre_nlp.io.sensors import check_against_model, read_sensors, sensors_from_records
 
 FS = 256.0
 N = 300

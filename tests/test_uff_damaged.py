@@ -16,7 +16,8 @@ from cre_nlp import InputError
 from cre_nlp.io import models as io
 from cre_nlp.cli.app import main
 from cre_nlp.data.testdata import simulate_test
-from cre_nlp.io.uff import UFFWarning, load_test_uff, save_test_uff
+from cre_nlp.io.uff import load_test_uff, save_test_uff
+from cre_nlp.io.uff_format import UFFWarning
 
 N_MODES = 5
 RTOL = 5e-6  # pyuff's E13.5: 6 significant digits

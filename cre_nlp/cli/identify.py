@@ -53,7 +53,8 @@ def identify_to_test(args, progress=None):
 
     from cre_nlp.io import models as io
     from cre_nlp.identify.ssi import identify, identify_from_frf
-    from cre_nlp.io.records import check_against_model, read_records, read_sensors, sensors_from_records
+    from cre_nlp.io.records import read_records
+    from cre_nlp.io.sensors import check_against_model, read_sensors, sensors_from_records
 
     records = read_records(args.records, fs=args.fs)
     smap = read_sensors(args.sensors, records) if args.sensors else sensors_from_records(records)

@@ -24,7 +24,7 @@ import scipy.linalg as sla
 from scipy.signal import lfilter, lfiltic
 
 from cre_nlp.errors import InputError
-from cre_nlp.io.records import Records
+from cre_nlp.identify.records import Records
 
 #: with ``n_modes=None`` the modes kept are those below this fraction of fs (0.9 x Nyquist)
 MODE_BAND = 0.45

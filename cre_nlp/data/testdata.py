@@ -152,8 +152,18 @@ class TestData:
 
 #: the fewest record parts whose scatter is a std (``TestData.segments``)
 MIN_SEGMENTS = 3
+#: the DOF names a test file's sensors may have: a plane or space frame's, or "dof" (a matrix
+#: model's numbered rows); the model says which it has (``ParametricModel.sensor_index``)
+SENSOR_DOFS = ("ux", "uy", "uz", "rx", "ry", "rz", "dof")
 #: a part's frequency of a mode within this ratio of the whole record's: the same mode
 SEGMENT_FREQUENCY_RATIO = 1.2
+
+
+def segments_to_list(fseg: np.ndarray, sseg: np.ndarray) -> list:
+    """The ``"segments"`` list of a test file from (freq (S, m), shapes (S, n, m)), NaN = missed."""
+    return [{"modes": [None if not math.isfinite(fseg[j, i]) else
+                       {"frequency": float(fseg[j, i]), "shape": [float(v) for v in sseg[j, :, i]]}
+                       for i in range(fseg.shape[1])]} for j in range(fseg.shape[0])]
 
 
 def _checked_segments(test, src):

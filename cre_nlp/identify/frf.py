@@ -34,7 +34,7 @@ import numpy as np
 
 from cre_nlp.errors import InputError, require
 from cre_nlp.model.parametric import DENSE_LIMIT, Modes
-from cre_nlp.io.records import Records
+from cre_nlp.identify.records import Records
 
 QUANTITIES = ("receptance", "mobility", "accelerance")
 METHOD = "LSCF + LSFD (sdypy-EMA)"

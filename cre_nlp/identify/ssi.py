@@ -43,8 +43,7 @@ import scipy.fft as sfft
 import scipy.signal as ssig
 
 from cre_nlp.errors import InputError, require
-from cre_nlp.io.models import segments_to_list
-from cre_nlp.data.testdata import MIN_SEGMENTS
+from cre_nlp.data.testdata import MIN_SEGMENTS, segments_to_list
 
 #: defaults of the pole picking; see ``identify``
 PICKING = {"err_fn": 0.01, "err_xi": 0.05, "err_phi": 0.02,  # stability between orders (pyOMA2 SC_apply)
@@ -59,8 +58,8 @@ SEGMENTS = 16
 
 
 def _pyoma(src="records"):
-    functions = require("pyoma2.functions", "oma", f"{src}: identification from records")
-    return functions.ssi, functions.gen
+    what = f"{src}: identification from records"
+    return require("pyoma2.functions.ssi", "oma", what), require("pyoma2.functions.gen", "oma", what)
 
 
 @contextlib.contextmanager
@@ -290,7 +289,7 @@ def _scaled(shape, ref):
 
 def identify(records, *, n_modes=None, band=None, br=None, ordmax=None, segments=SEGMENTS, picking=None,
              progress=None):
-    """Identify the modes of time ``records`` (``cre_nlp.io.records.Records``;
+    """Identify the modes of time ``records`` (``cre_nlp.identify.records.Records``;
     every channel used, signs already applied) by covariance-driven SSI.
 
     ``band`` (f1, f2) Hz: the modes sought (default 0 .. 0.45 fs); ``n_modes``:

@@ -69,7 +69,7 @@ class MatrixFiles:
         suffix = path.suffix.lower()
         if suffix not in FORMATS:
             raise matrix_error(self.source, what, f"{path.name}: unknown matrix file type {path.suffix or '(none)'!r}; "
-                                           f"use {', '.join(f'{s} ({t})' for s, t in FORMATS.items())}")
+                                                  f"use {', '.join(f'{s} ({t})' for s, t in FORMATS.items())}")
         key = str(path)
         if key not in self._read:
             reader = {".mtx": _read_mtx, ".mat": _read_mat, ".op4": _read_op4}[suffix]
@@ -91,7 +91,7 @@ class MatrixFiles:
             file, name = ref, None
         else:
             raise matrix_error(self.source, what, f"must be a file name or {{\"file\": ..., \"name\": ...}}, "
-                                           f"got {describe(ref)}")
+                                                  f"got {describe(ref)}")
         found, fname = self.variables(file, what)
         if None in found:  # a Matrix Market file holds one matrix
             if name is not None:
@@ -101,7 +101,7 @@ class MatrixFiles:
             matrices = [k for k, v in found.items() if _is_matrix(v)]
             if len(matrices) != 1:
                 raise matrix_error(self.source, what, f"{fname} holds {len(matrices)} matrices ({_known(matrices)}); "
-                                               f"pick one with {{\"file\": \"{file}\", \"name\": ...}}")
+                                                      f"pick one with {{\"file\": \"{file}\", \"name\": ...}}")
             name = matrices[0]
         if name not in found:
             raise matrix_error(self.source, what, f"{fname} has no variable {name!r}; known: {_known(sorted(found))}")
@@ -164,7 +164,7 @@ def _as_float_csc(value, source, what):
         raise matrix_error(source, what, "has complex entries; a mass or stiffness matrix is real")
     if kind not in "biuf":
         raise matrix_error(source, what, f"is not a numeric matrix (numpy dtype {mat.dtype}: a MATLAB struct, cell or "
-                                  f"char array?)")
+                                         f"char array?)")
     out = sp.csc_matrix(mat, dtype=float)
     out.sum_duplicates()
     out.eliminate_zeros()
@@ -172,7 +172,7 @@ def _as_float_csc(value, source, what):
         c = out.tocoo()
         k = int(np.flatnonzero(~np.isfinite(c.data))[0])
         raise matrix_error(source, what, f"has NaN or inf entries (the first at row {c.row[k] + 1}, column "
-                                  f"{c.col[k] + 1}: {c.data[k]})")
+                                         f"{c.col[k] + 1}: {c.data[k]})")
     out.sort_indices()
     return out
 
@@ -217,7 +217,7 @@ def table_rows(files: MatrixFiles, ref: str, what: str, n_cols: tuple) -> tuple:
             continue  # header
         if len(fields) not in n_cols:
             raise matrix_error(files.source, what, f"{name} line {k + 1}: expected {' or '.join(map(str, n_cols))} "
-                                            f"columns, got {len(fields)}")
+                                                   f"columns, got {len(fields)}")
         rows.append((k + 1, fields))
     if not rows:
         raise matrix_error(files.source, what, f"{name}: no rows")

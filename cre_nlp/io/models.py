@@ -56,7 +56,7 @@ from cre_nlp.io.jsonfile import known as _known
 from cre_nlp.io.jsonfile import plain_int as _plain_int
 from cre_nlp.io.jsonfile import read_json as _read_json
 from cre_nlp.io.jsonfile import write_json as _write_json
-from cre_nlp.data.testdata import MIN_SEGMENTS, TestData
+from cre_nlp.data.testdata import MIN_SEGMENTS, SENSOR_DOFS, TestData, segments_to_list
 
 __all__ = [
     "load_model",
@@ -487,11 +487,6 @@ def _parse_segments(ck, items, m, n, count, factors):
     return fseg, sseg
 
 
-#: the DOF names a test file's sensors may have: a plane or space frame's, or "dof" (a matrix
-#: model's numbered rows); the model says which it has (``ParametricModel.sensor_index``)
-SENSOR_DOFS = ("ux", "uy", "uz", "rx", "ry", "rz", "dof")
-
-
 def _parse_sensors(ck, items):
     sensors = []
     first = {}
@@ -571,13 +566,6 @@ def test_to_dict(test):
     if test.segments is not None:
         out["segments"] = segments_to_list(*test.segments)
     return out
-
-
-def segments_to_list(fseg, sseg):
-    """The ``"segments"`` list of a test file from (freq (S, m), shapes (S, n, m)), NaN = missed."""
-    return [{"modes": [None if not math.isfinite(fseg[j, i]) else
-                       {"frequency": float(fseg[j, i]), "shape": [float(v) for v in sseg[j, :, i]]}
-                       for i in range(fseg.shape[1])]} for j in range(fseg.shape[0])]
 
 
 test_to_dict.__test__ = False
