@@ -48,7 +48,7 @@ from threadpoolctl import threadpool_limits
 
 from cre_nlp import Staged, update
 from cre_nlp.errors import InputError
-from cre_nlp.io.matrices import load_mat_test, load_matrix_model
+from cre_nlp.io import load_mat_test, load_matrix_model
 from cre_nlp.data.testdata import PairingWarning, pair_modes
 
 ENV_VAR = "CRE_NLP_SMU_DATA"

@@ -68,7 +68,7 @@ from cre_nlp.data.simulate import exact_modes, simulate_ambient
 from cre_nlp.lab.structures import PORTAL, PORTAL_MODES, PORTAL_SENSORS, portal
 from cre_nlp.identify.ssi import mac
 from cre_nlp.io.models import save_model
-from cre_nlp.io.records import write_records
+from cre_nlp.io import write_records
 
 NOISE = 0.03  # channel noise, fraction of each channel's rms
 FIXTURES = ROOT / "tests" / "data" / "identified"
