@@ -36,7 +36,7 @@ GROUND_SPRING_BOUNDS = (1.0, 1.0 + 1e3)
 MATRIX_KINDS = ("element", "point_mass", "ground_spring")
 
 
-def matrix_hypotheses(pm: ParametricModel, kinds: tuple = MATRIX_KINDS, nodes=None) -> tuple:
+def matrix_hypotheses(pm: ParametricModel, kinds: tuple = MATRIX_KINDS, nodes: list | None = None) -> tuple:
     """``(extended_pm, candidate_keys)``: ``pm`` with the model-form hypotheses of a
     matrix model added as parameters, and the keys ``diagnose`` screens.
 

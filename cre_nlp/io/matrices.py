@@ -323,7 +323,7 @@ def _dof_coords(ck, files, spec, labels, mapped):
     return coords
 
 
-def load_matrix_model(path, data_dir=None):
+def load_matrix_model(path: str | Path, data_dir: str | Path | None = None) -> ParametricModel:
     """Read a model file with a "matrices" object: ``ParametricModel``.
 
     ``data_dir``: read the referenced files by their names from this folder."""
@@ -335,7 +335,7 @@ def load_matrix_model(path, data_dir=None):
                                   data_dir=data_dir)
 
 
-def updated_model_dict(path, factors, out_path):
+def updated_model_dict(path: str | Path, factors: dict, out_path: str | Path) -> dict:
     """The model file ``path`` (a "matrices" object) with each substructure's ``factor``
     multiplied by ``factors[name]`` (the update's factors on the file's model), its file
     names made relative to ``out_path``'s folder: the updated model's JSON structure."""
@@ -370,7 +370,7 @@ _MAT_TEST_REQUIRED = ("file", "shapes", "sensors")
 _MAT_TEST_OPTIONAL = ("frequencies", "eigenvalues", "frequency_std", "eigenvalue_std", "shape_std")
 
 
-def test_from_mat(spec, base_dir, source, data_dir=None):
+def test_from_mat(spec: dict, base_dir: str | Path, source: str, data_dir: str | Path | None = None) -> TestData:
     """``TestData`` from the "mat" object of a test file (modes identified and kept in
     MATLAB): frequencies (Hz) or eigenvalues ((rad/s)^2), optional std of either
     (d lam = 8 pi^2 f df), shapes (n_sensors x n_modes) with optional std, and the
@@ -473,7 +473,7 @@ def _mat_sensors(ck, files, file, spec):
     return [(int(k), NUMBERED_DOF) for k in rows]
 
 
-def load_mat_test(path, data_dir=None):
+def load_mat_test(path: str | Path, data_dir: str | Path | None = None) -> TestData:
     """Read a test file with a "mat" object: ``TestData``.
 
     ``data_dir``: read the referenced files by their names from this folder."""

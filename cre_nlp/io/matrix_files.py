@@ -79,7 +79,7 @@ class MatrixFiles:
                 raise matrix_error(self.source, what, str(exc)) from None
         return self._read[key], path.name
 
-    def matrix(self, ref, what: str) -> tuple:
+    def matrix(self, ref: str | dict, what: str) -> tuple:
         """(array or sparse, description) of ``ref``: a file name or {"file": ..., "name": ...}."""
         if isinstance(ref, dict):
             ck = Checker(self.source)
@@ -177,7 +177,8 @@ def _as_float_csc(value, source, what):
     return out
 
 
-def read_matrix(ref, base_dir, source: str, what: str, data_dir=None, files=None) -> sp.csc_matrix:
+def read_matrix(ref: str | dict, base_dir: str | Path, source: str, what: str, data_dir: str | Path | None = None,
+                files: MatrixFiles | None = None) -> sp.csc_matrix:
     """The matrix ``ref`` as a scipy.sparse CSC float matrix.
 
     ``ref``: a file name relative to ``base_dir`` (``.mtx``, ``.mat``: its only
@@ -188,7 +189,7 @@ def read_matrix(ref, base_dir, source: str, what: str, data_dir=None, files=None
     return read_checked(files or MatrixFiles(base_dir, source, data_dir), ref, what)[0]
 
 
-def read_checked(files: MatrixFiles, ref, what: str) -> tuple:
+def read_checked(files: MatrixFiles, ref: str | dict, what: str) -> tuple:
     """(matrix, item): the float CSC matrix ``ref`` and its name in messages, "K0 (K.mtx)"."""
     value, desc = files.matrix(ref, what)
     item = f"{what} ({desc})"

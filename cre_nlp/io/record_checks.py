@@ -45,7 +45,7 @@ def fail(name: str, msg: str) -> NoReturn:
     raise InputError(" ".join(f"{name}: {msg}".split()))  # one line whatever a library said
 
 
-def channel_name(channel) -> str:
+def channel_name(channel: object) -> str:
     """A channel name as messages show it."""
     return describe(str(channel))
 
@@ -58,7 +58,7 @@ def g6(x: float) -> str:
 # --------------------------------------------------------------------------
 # Checks shared by every format
 # --------------------------------------------------------------------------
-def given_fs(name: str, fs) -> float | None:
+def given_fs(name: str, fs: object) -> float | None:
     """The ``fs`` argument checked: None, or a finite number > 0 (Hz)."""
     if fs is None:
         return None
@@ -93,7 +93,7 @@ def too_few(name: str, n: int, frf: bool = False) -> NoReturn:
     fail(name, f"{n} {what} per channel; at least {MIN_SAMPLES} are needed")
 
 
-def uniform_rate(name: str, t, what: str, where: Callable[[int], str]) -> tuple[float, float]:
+def uniform_rate(name: str, t: np.ndarray, what: str, where: Callable[[int], str]) -> tuple[float, float]:
     """(fs, t0) of the time axis ``t`` (s; ``what`` names it, ``where(i)`` its i-th entry): it must
     increase with a uniform step (``TIME_STEP_RTOL``)."""
     t = np.asarray(t, dtype=float)
@@ -127,7 +127,7 @@ def refuse_transposed(name: str, shape: tuple) -> None:
                    f"is the array transposed? Records are (n_samples, n_channels)")
 
 
-def check_distinct(name: str, channels) -> None:
+def check_distinct(name: str, channels: tuple | list) -> None:
     """Channel names must be distinct: the first repeated one is an error."""
     first = {}
     for j, c in enumerate(channels):

@@ -19,6 +19,7 @@ A damaged file is refused as the modes' UFF reader refuses it (``cre_nlp.io.uff_
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 
@@ -107,7 +108,7 @@ def _uff_sets(path, name, raw):
     return sets
 
 
-def read_uff_records(path, fs: float | None) -> Records:
+def read_uff_records(path: str | Path, fs: float | None) -> Records:
     """The records of a UFF file (its datasets 58: time responses or FRFs); ``fs``: the checked
     sampling rate given, or None."""
     raw, name = read_bytes(path)
@@ -249,7 +250,7 @@ def _uff_dir(name, where, loc):
     return int(node), (DIRECTIONS.index(dof) + 1) * int(sign)
 
 
-def write_uff_records(path, name: str, records: Records, data: np.ndarray, channels: tuple, frf: bool,
+def write_uff_records(path: str | Path, name: str, records: Records, data: np.ndarray, channels: tuple, frf: bool,
                       t: np.ndarray | None) -> None:
     """Write ``records`` (``data`` and ``channels`` checked by ``write_records``; ``t`` the time axis of
     time records) as one dataset 58 per channel."""

@@ -63,7 +63,7 @@ def _format(path):
     return FORMATS[ext]
 
 
-def read_records(path, fs=None) -> Records:
+def read_records(path: str | Path, fs: float | None = None) -> Records:
     """Read a record file: ``Records`` (time records, or FRFs from UFF).
 
     ``fs``: sampling rate, Hz, for files without a time axis; when the file
@@ -299,7 +299,7 @@ def _csv_name_problem(c):
     return None
 
 
-def write_records(path, records: Records):
+def write_records(path: str | Path, records: Records) -> str | Path:
     """Write ``records`` to ``path``: ``.csv`` / ``.txt`` (a ``t`` column, s, then one column per
     channel, named), ``.npz`` (``data``, ``fs``, ``channels``; ``t0`` when not 0), ``.npy`` (the
     data only: reading it back needs ``fs``) or ``.uff`` /

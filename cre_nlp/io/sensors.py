@@ -19,6 +19,7 @@ sensor and the problem.
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import numpy as np
 
@@ -27,11 +28,12 @@ from cre_nlp.errors import InputError
 from cre_nlp.identify.records import Records, SensorMap
 from cre_nlp.io.jsonfile import Checker, describe, known, read_json
 from cre_nlp.io.record_checks import channel_name, fail
+from cre_nlp.model.protocol import Model
 
 __all__ = ["check_against_model", "read_sensors", "sensors_from_records"]
 
 
-def read_sensors(path, records: Records) -> SensorMap:
+def read_sensors(path: str | Path, records: Records) -> SensorMap:
     """Read a sensors file (JSON, see the module's description): which channel of ``records``
     measures which model node and DOF, with which sign."""
     data, name = read_json(path)
@@ -125,7 +127,7 @@ _TAG = "<<sensors>>"
 _SENSOR_MSG = re.compile(re.escape(_TAG) + r": sensor (\d+)(?: \(([^()]*)\))?(.*)$", re.DOTALL)
 
 
-def check_against_model(sensor_map: SensorMap, model) -> np.ndarray:
+def check_against_model(sensor_map: SensorMap, model: Model) -> np.ndarray:
     """The model DOF index of each sensor (``ParametricModel.sensor_index``; a frame is taken by
     its ``parametric()``).  A sensor on a node not in the model, on a DOF fixed by a support or on
     a DOF the model lacks raises ``InputError`` naming the sensors' file, the sensor and its channel."""

@@ -209,7 +209,8 @@ def _ignored(name, data, nodes, modes, view):
 # --------------------------------------------------------------------------
 # Public functions
 # --------------------------------------------------------------------------
-def load_test_uff(path, model=None, tol=None, n_modes=None):
+def load_test_uff(path: str | Path, model: object | None = None, tol: float | None = None,
+                  n_modes: int | None = None) -> TestData:
     """Read measured modes from a UFF/UNV file: ``TestData`` (Hz, shapes per sensor).
 
     ``model``: a ``Frame2D`` (plane frame in x-y: ``ux``, ``uy``, ``rz`` are
@@ -287,7 +288,7 @@ def load_test_uff(path, model=None, tol=None, n_modes=None):
     return TestData(tuple(sensors), np.array([m["freq"] for m in modes]), shapes, source=name)
 
 
-def save_test_uff(path, test, model=None):
+def save_test_uff(path: str | Path, test: TestData, model: object | None = None) -> str | Path:
     """Write ``test`` (a ``TestData``) as a UFF file; returns ``path``.
 
     Dataset 15 holds the sensor nodes' coordinates (x, y, z; z = 0 for a

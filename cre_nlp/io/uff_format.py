@@ -20,6 +20,8 @@ import itertools
 import math
 import re
 import sys
+from pathlib import Path
+from types import ModuleType
 from typing import NamedTuple, NoReturn
 
 import numpy as np
@@ -427,7 +429,7 @@ def _unterminated(name, ds, last):
 # --------------------------------------------------------------------------
 # Reading the datasets
 # --------------------------------------------------------------------------
-def pyuff_sets(pyuff, path, name: str, blocks: list) -> tuple:
+def pyuff_sets(pyuff: ModuleType, path: str | Path, name: str, blocks: list) -> tuple:
     """(pyuff.UFF of ``path``, its dataset types), checked against our own split of the
     file into ``blocks`` (``split_datasets``): a one-line error where pyuff fails or disagrees."""
     try:

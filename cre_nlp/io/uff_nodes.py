@@ -38,7 +38,7 @@ def metres(x: float) -> str:
     return f"{x:.4g} m"
 
 
-def xyz_text(c) -> str:
+def xyz_text(c: np.ndarray) -> str:
     """Coordinates ``(x, y, z)`` with 6 significant digits."""
     return "(" + ", ".join(g6(float(v)) for v in c) + ")"
 
@@ -55,7 +55,7 @@ def _int_ids(name, where, values):
 class Systems:
     """The file's coordinate systems (datasets 18 and 2420), resolved to global ones on demand."""
 
-    def __init__(self, name, sets):
+    def __init__(self, name: str, sets: list):
         self.name, self.raw, self.done, self.undefined = name, {}, {}, set()
         for t, k, d in sets:
             where = f"dataset {t} record {k}"
@@ -87,7 +87,7 @@ class Systems:
             return
         self.raw[c] = (definition, where)
 
-    def resolve(self, c, chain=()):
+    def resolve(self, c: int, chain: tuple = ()) -> tuple:
         """(origin (3,), axes A (3, 3), type, where) of system ``c``: A's columns its axes in global."""
         if c in self.done:
             return self.done[c]
@@ -123,7 +123,7 @@ class Systems:
         self.done[c] = (o_ref + A_ref @ o, A_ref @ A, typ, where)
         return self.done[c]
 
-    def cartesian(self, c, what):
+    def cartesian(self, c: int, what: str) -> tuple:
         """(origin, axes) of system ``c``; one that is not cartesian is an error naming ``what`` uses it."""
         o, A, typ, where = self.resolve(c)
         if typ != 0:
@@ -133,7 +133,7 @@ class Systems:
         return o, A
 
 
-def node_coordinates(name, sets, systems):
+def node_coordinates(name: str, sets: list, systems: Systems) -> tuple[dict, dict]:
     """(test node -> global coordinates (3,) in metres, or {} when the file has none;
     test node -> (displacement coordinate system, the dataset that says so))."""
     length = 1.0
@@ -173,7 +173,7 @@ def node_coordinates(name, sets, systems):
     return {n: v[0] for n, v in both.items()}, {n: v[1:] for n, v in both.items()}
 
 
-def to_global(name, modes, disp_cs, systems, kept):
+def to_global(name: str, modes: list, disp_cs: dict, systems: Systems, kept: tuple) -> None:
     """Shape values given in their node's displacement coordinate system, turned to global axes in place.
 
     A local component zero in every mode was not measured; when a kept global component (``kept``:
@@ -238,7 +238,7 @@ def _dim_of(model, width, names, name, source):
     return int(dim)
 
 
-def model_view(model, name):
+def model_view(model: object | None, name: str) -> ModelView | None:
     """The model (a frame with ``nodes`` and ``supports``, or a ``ParametricModel``) as ``ModelView``;
     ``name``: the UFF file's, for the messages."""
     if model is None:
@@ -284,7 +284,7 @@ def model_view(model, name):
 # --------------------------------------------------------------------------
 # Mapping test nodes to model nodes
 # --------------------------------------------------------------------------
-def map_nodes(name, nodes, coords, view, tol):
+def map_nodes(name: str, nodes: list, coords: dict, view: ModelView | None, tol: float | None) -> dict:
     """test node -> model node, for the measured test ``nodes``."""
     if view is None:
         if tol is not None:
@@ -351,6 +351,7 @@ def map_nodes(name, nodes, coords, view, tol):
     return out
 
 
-def short_list(ids, limit=12):
+def short_list(ids, limit: int = 12) -> str:
+    """Up to ``limit`` ids, comma-separated, with the count of the rest."""
     ids = [str(i) for i in ids]
     return ", ".join(ids[:limit]) + (f", ... ({len(ids)} in all)" if len(ids) > limit else "")
