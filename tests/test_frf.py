@@ -11,7 +11,7 @@ import scipy.linalg as sla
 from cre_nlp import InputError
 from cre_nlp.data.simulate import simulate_frf
 from cre_nlp.identify.frf import identify_frf, real_shapes
-from cre_nlp.io.records import Records
+from cre_nlp.identify.records import Records
 from cre_nlp.data.testdata import mac
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -171,7 +171,7 @@ def test_error_without_sdypy(cantilever, sensors, monkeypatch):
     monkeypatch.setitem(sys.modules, "sdypy", None)
     monkeypatch.setitem(sys.modules, "sdypy.EMA", None)
     with pytest.raises(InputError, match=r"^simulated FRFs: identification from FRFs needs sdypy-EMA: "
-                                         r"pip install sdypy-ema$"):
+                                         r"pip install 'cre_nlp\[frf\]'$"):
         identify_frf(rec)
 
 

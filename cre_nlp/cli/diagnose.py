@@ -17,7 +17,7 @@ def diagnose_from_args(args: argparse.Namespace, progress: Optional[Callable[[st
     from cre_nlp.io import testfiles
     from cre_nlp.pipeline.diagnose import diagnose
     from cre_nlp.hypotheses.kinds import KINDS
-    from cre_nlp.io.matrices import MATRIX_KINDS
+    from cre_nlp.hypotheses.matrix import MATRIX_KINDS
 
     frame, candidates = io.load_model(args.model)
     if candidates is not None:

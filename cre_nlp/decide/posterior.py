@@ -33,7 +33,7 @@ import numpy as np
 
 from cre_nlp.decide.draws import with_relative_std
 from cre_nlp.decide.likelihood import residual, weights
-from cre_nlp.errors import InputError, SolverError
+from cre_nlp.errors import InputError, SolverError, require
 
 #: radius of the walkers' start ball, in std_fisher
 BALL = 0.1
@@ -49,12 +49,7 @@ PROGRESS_SECONDS = 10.0
 
 def require_emcee():
     """The emcee module, or the one-line error naming the extra that installs it."""
-    try:
-        import emcee
-    except ImportError:
-        raise InputError("posterior samples need emcee: pip install 'cre_nlp[posterior]' "
-                         "(or pip install emcee)") from None
-    return emcee
+    return require("emcee", "posterior", "drawing posterior samples")
 
 
 @dataclass(frozen=True)

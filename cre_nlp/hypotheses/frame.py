@@ -185,12 +185,12 @@ class Extension:
 def extension(model, kinds=KINDS, element_types=None) -> Extension:
     """The ``Extension`` of ``model`` with the hypotheses of ``kinds``: a frame's by ``extend``
     (``element_types``: its element parameter types), FE matrices' by
-    ``io.matrices.matrix_hypotheses`` (substructure factors, point masses and springs to
+    ``hypotheses.matrix.matrix_hypotheses`` (substructure factors, point masses and springs to
     ground at mapped nodes)."""
     if model.is_frame:
         ext, cands = extend(model, kinds=kinds, element_types=element_types)
         return Extension(model, ext, ext.parametric(cands), tuple(cands))
-    from cre_nlp.io.matrices import matrix_hypotheses
+    from cre_nlp.hypotheses.matrix import matrix_hypotheses
 
     ext_pm, cands = matrix_hypotheses(model, kinds=kinds)
     keep_keys = set(cands)

@@ -39,11 +39,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from cre_nlp.errors import InputError
+from cre_nlp.errors import InputError, require
 from cre_nlp.identify.ssi import Identification, scaled_onto
 
 if TYPE_CHECKING:
-    from cre_nlp.io.records import Records
+    from cre_nlp.identify.records import Records
 
 QUANTITIES = ("receptance", "mobility", "accelerance")
 METHOD = "LSCF + LSFD (sdypy-EMA)"
@@ -98,10 +98,7 @@ def identify_frf(records: Records, *, n_modes: int | None = None, band: tuple[fl
     if getattr(records, "kind", None) != "frf" or getattr(records, "freq", None) is None:
         raise InputError(f"{src}: identification from FRFs needs FRF records (kind 'frf'), "
                          f"got kind {getattr(records, 'kind', None)!r}")
-    try:
-        from sdypy import EMA
-    except ImportError:
-        raise InputError(f"{src}: identification from FRFs needs sdypy-EMA: pip install sdypy-ema") from None
+    EMA = require("sdypy.EMA", "frf", f"{src}: identification from FRFs")
 
     quantity, max_order = _checked_options(records, quantity, n_modes, max_order, src)
     freq, data = _checked_frf(records, src)

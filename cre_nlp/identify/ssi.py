@@ -44,12 +44,11 @@ import numpy as np
 import scipy.fft as sfft
 import scipy.signal as ssig
 
-from cre_nlp.errors import InputError
-from cre_nlp.io.testfiles import segments_to_list
-from cre_nlp.data.testdata import MIN_SEGMENTS
+from cre_nlp.errors import InputError, require
+from cre_nlp.data.testdata import MIN_SEGMENTS, segments_to_list
 
 if TYPE_CHECKING:
-    from cre_nlp.io.records import Records
+    from cre_nlp.identify.records import Records
 
 #: defaults of the pole picking; see ``identify``
 PICKING = {"err_fn": 0.01, "err_xi": 0.05, "err_phi": 0.02,  # stability between orders (pyOMA2 SC_apply)
@@ -64,12 +63,8 @@ SEGMENTS = 16
 
 
 def _pyoma(src="records"):
-    try:
-        from pyoma2.functions import gen, ssi
-    except ImportError:
-        raise InputError(f"{src}: identification from records needs pyOMA2: pip install 'cre-nlp[oma]' "
-                         "(or pip install pyoma-2)") from None
-    return ssi, gen
+    what = f"{src}: identification from records"
+    return require("pyoma2.functions.ssi", "oma", what), require("pyoma2.functions.gen", "oma", what)
 
 
 @contextlib.contextmanager
@@ -303,7 +298,7 @@ def scaled_onto(shape: np.ndarray, ref: np.ndarray) -> np.ndarray:
 def identify(records: Records, *, n_modes: int | None = None, band: tuple[float, float] | None = None,
              br: int | None = None, ordmax: int | None = None, segments: int = SEGMENTS, picking: dict | None = None,
              progress: Callable[[str], None] | None = None) -> Identification:
-    """Identify the modes of time ``records`` (``cre_nlp.io.records.Records``;
+    """Identify the modes of time ``records`` (``cre_nlp.identify.records.Records``;
     every channel used, signs already applied) by covariance-driven SSI.
 
     ``band`` (f1, f2) Hz: the modes sought (default 0 .. 0.45 fs); ``n_modes``:

@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cre_nlp.data.testdata import MIN_SEGMENTS, TestData
+from cre_nlp.data.testdata import MIN_SEGMENTS, SENSOR_DOFS, TestData, segments_to_list
 from cre_nlp.errors import InputError
 from cre_nlp.io.jsonfile import Checker as _Checker
 from cre_nlp.io.jsonfile import describe as _describe
@@ -40,7 +40,7 @@ from cre_nlp.io.jsonfile import plain_int as _plain_int
 from cre_nlp.io.jsonfile import read_json as _read_json
 from cre_nlp.io.jsonfile import write_json as _write_json
 
-__all__ = ["load_test", "save_test", "segments_to_list", "test_from_dict", "test_to_dict"]
+__all__ = ["load_test", "save_test", "test_from_dict", "test_to_dict"]
 
 #: Admissible test data.  Frequencies: 1e-6 Hz (a period of 11 days) to 1e9 Hz.
 #: A frequency_std at most 0.2 x its frequency: the noise draws of the update
@@ -164,11 +164,6 @@ def _parse_segments(ck, items, m, n, count, factors):
     return fseg, sseg
 
 
-#: the DOF names a test file's sensors may have: a plane or space frame's, or "dof" (a matrix
-#: model's numbered rows); the model says which it has (``ParametricModel.sensor_index``)
-SENSOR_DOFS = ("ux", "uy", "uz", "rx", "ry", "rz", "dof")
-
-
 def _parse_sensors(ck, items):
     sensors = []
     first = {}
@@ -248,13 +243,6 @@ def test_to_dict(test: TestData) -> dict:
     if test.segments is not None:
         out["segments"] = segments_to_list(*test.segments)
     return out
-
-
-def segments_to_list(fseg: np.ndarray, sseg: np.ndarray) -> list:
-    """The ``"segments"`` list of a test file from (freq (S, m), shapes (S, n, m)), NaN = missed."""
-    return [{"modes": [None if not math.isfinite(fseg[j, i]) else
-                       {"frequency": float(fseg[j, i]), "shape": [float(v) for v in sseg[j, :, i]]}
-                       for i in range(fseg.shape[1])]} for j in range(fseg.shape[0])]
 
 
 test_to_dict.__test__ = False

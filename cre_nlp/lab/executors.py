@@ -13,7 +13,7 @@ import time
 from types import ModuleType
 from typing import Callable
 
-from cre_nlp.errors import InputError
+from cre_nlp.errors import InputError, require
 from cre_nlp.lab.lock import HELD_LOCKS
 from cre_nlp.lab.rows import error_text, plain
 
@@ -265,10 +265,8 @@ def make_executor(executor: str | cf.Executor | None = None, scheduler: str | No
         return cf.ThreadPoolExecutor(max_workers=workers), workers, True
     if kind == "process":
         return ForkExecutor(workers), workers, True
-    try:
-        from distributed import Client, LocalCluster
-    except ImportError:
-        raise InputError("the dask executor needs dask: pip install 'cre_nlp[study]' (or use --executor process)") from None
+    distributed = require("distributed", "study", "the dask executor")
+    Client, LocalCluster = distributed.Client, distributed.LocalCluster
     if scheduler:
         ex = _DaskExecutor(_connect(Client, scheduler), own=True)
         return ex, ex.workers, True

@@ -217,7 +217,7 @@ def _kinds_for(model, kinds, say):
     (``matrices.MATRIX_KINDS``: substructure factors, point masses and springs to ground
     at mapped nodes); ``None`` is all of them, a kind the model cannot have is dropped
     with a message."""
-    from cre_nlp.io.matrices import MATRIX_KINDS
+    from cre_nlp.hypotheses.matrix import MATRIX_KINDS
 
     allowed = KINDS if model.is_frame else MATRIX_KINDS
     if kinds is None:

@@ -31,7 +31,7 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from cre_nlp.errors import InputError
+from cre_nlp.errors import InputError, require
 from cre_nlp.hypotheses.kinds import ELEMENT, kind
 from cre_nlp.io.outputs import atomic_write, atomic_write_json, atomic_write_text
 from cre_nlp.report.markdown import diagnosis_markdown, markdown, param_label, ranked_zones, stage_shares
@@ -46,10 +46,7 @@ C_MEASURED, C_INITIAL, C_UPDATED = "#333333", "#dd8452", "#4c72b0"
 # small pieces
 # --------------------------------------------------------------------------
 def _plt():
-    try:
-        import matplotlib
-    except ImportError:
-        raise InputError("--report needs matplotlib: pip install 'cre_nlp[report]' (or pip install matplotlib)") from None
+    matplotlib = require("matplotlib", "report", "--report")
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
