@@ -47,9 +47,9 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from cre_nlp import Staged, update
+from cre_nlp.data import PairingWarning, pair_modes
 from cre_nlp.errors import InputError
 from cre_nlp.io import load_mat_test, load_matrix_model
-from cre_nlp.data.testdata import PairingWarning, pair_modes
 
 ENV_VAR = "CRE_NLP_SMU_DATA"
 CASE_DIR = pathlib.Path(__file__).resolve().parent

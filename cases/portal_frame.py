@@ -20,9 +20,9 @@ The script runs ``diagnose``: verdict, ranked hypotheses (element I/A, point
 masses, support springs, flexible joints), the extended model and the gain,
 including the held-out highest mode.
 """
-from cre_nlp.lab import PORTAL, PORTAL_MODES, PORTAL_SENSORS, portal
-from cre_nlp.pipeline.diagnose import diagnose
+from cre_nlp import diagnose
 from cre_nlp.data import MODERATE_NOISE, simulate_test
+from cre_nlp.lab import PORTAL, PORTAL_MODES, PORTAL_SENSORS, portal
 
 SEED = 0
 NOISE = MODERATE_NOISE

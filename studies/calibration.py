@@ -46,7 +46,7 @@ def _one(structure, noise_name, seed, level, noise_model):
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     os.environ.setdefault("CRE_NLP_WORKERS", "1")
     warnings.simplefilter("ignore")
-    from cre_nlp.pipeline.diagnose import diagnose
+    from cre_nlp import diagnose
     from cre_nlp.data import simulate_test
 
     t0 = time.perf_counter()

@@ -12,8 +12,7 @@ import warnings
 
 import numpy as np
 
-from cre_nlp import Frame2D
-from cre_nlp.pipeline.update import update
+from cre_nlp import Frame2D, update
 from cre_nlp.data import MODERATE_NOISE, PAPER_NOISE, simulate_test
 
 MODEL = Frame2D.beam(1.80, 15, 2e11, 1e-4, 8.33e-10, 7800, clamp=0)

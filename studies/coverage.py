@@ -45,14 +45,12 @@ Z90 = 1.6449
 def _one(structure, effect_name, noise_model, seed):
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     warnings.simplefilter("ignore")
+    from cre_nlp import Staged, update
+    from cre_nlp.data import MODERATE_NOISE
+    from cre_nlp.decide import refine, result_uncertainties, stds, weights
+    from cre_nlp.hypotheses import extend
     from cre_nlp.lab import EFFECTS as ALL
     from cre_nlp.lab import simulated
-    from cre_nlp.hypotheses.frame import extend
-    from cre_nlp.decide.likelihood import refine, weights
-    from cre_nlp.pipeline.settings import Staged
-    from cre_nlp.pipeline.update import update
-    from cre_nlp.data import MODERATE_NOISE
-    from cre_nlp.decide.uncertainty import result_uncertainties, stds
 
     t0 = time.perf_counter()
     eff = next(e for e in ALL if e.structure == structure and e.name == effect_name)

@@ -40,9 +40,9 @@ FIELDS = ["structure", "effect", "seed", "verdict", "hit", "within_tol", "wrong"
 def _one(structure, effect_name, seed, noise, noise_model="multiplicative"):
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     warnings.simplefilter("ignore")
-    from cre_nlp.lab import EFFECTS, STRUCTURES, simulated
-    from cre_nlp.pipeline.diagnose import diagnose
+    from cre_nlp import diagnose
     from cre_nlp.data import simulate_test
+    from cre_nlp.lab import EFFECTS, STRUCTURES, simulated
 
     t0 = time.perf_counter()
     if effect_name == "null":
@@ -106,8 +106,8 @@ def table(path):
 
 
 def main(argv=None):
-    from cre_nlp.lab import EFFECTS
     from cre_nlp.data import MODERATE_NOISE
+    from cre_nlp.lab import EFFECTS
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=50)

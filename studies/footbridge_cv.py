@@ -27,7 +27,7 @@ import warnings
 
 import numpy as np
 
-from cre_nlp.data.testdata import PairingWarning, pair_modes
+from cre_nlp.data import PairingWarning, pair_modes
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -158,8 +158,7 @@ def consistency(rows, title):
 def all_free(pm, test, strategy):
     """Can the candidates explain the data at all?  The maximum-likelihood fit (stated std)
     with all 17 factors free within their bounds, from the nominal model; its residuals."""
-    from cre_nlp.decide.likelihood import refine, weights
-    from cre_nlp.decide.uncertainty import mode_consistency, stds
+    from cre_nlp.decide import mode_consistency, refine, stds, weights
 
     t0 = time.perf_counter()
     all_ = tuple(range(pm.n_params))

@@ -62,13 +62,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from cre_nlp import Frame2D
-from cre_nlp import cli
+from cre_nlp import Frame2D, cli
 from cre_nlp.data import exact_modes, simulate_ambient
+from cre_nlp.identify import mac
+from cre_nlp.io import save_model, write_records
 from cre_nlp.lab import PORTAL, PORTAL_MODES, PORTAL_SENSORS, portal
-from cre_nlp.identify.ssi import mac
-from cre_nlp.io.models import save_model
-from cre_nlp.io import write_records
 
 NOISE = 0.03  # channel noise, fraction of each channel's rms
 FIXTURES = ROOT / "tests" / "data" / "identified"

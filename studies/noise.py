@@ -59,8 +59,7 @@ TRUSS_STAGES = 1  # one stage of up to 4 parameters (the full 3-stage run takes 
 @functools.cache
 def case(name):
     """(model, real structure, truth {key: factor}, sensors, q, Staged)."""
-    from cre_nlp import Frame2D
-    from cre_nlp.pipeline.settings import Staged
+    from cre_nlp import Frame2D, Staged
 
     if name == "cantilever":
         model = Frame2D.beam(1.80, 15, 2e11, 1e-4, 8.33e-10, 7800, clamp=0)
@@ -112,7 +111,7 @@ def metrics(res, truth, test_all, q, real_pm):
     errs += [abs(fac[pm.param_index(key)] - 1.0) for key in changed if key not in truth]
     f_meas, _, f_upd = res.frequencies()
     # held-out modes: the updated model against the true structure
-    from cre_nlp.data.testdata import pair_modes
+    from cre_nlp.data import pair_modes
 
     idx = pm.sensor_index(test_all.sensors)
     n_fe = min(q + HELD_OUT + 6, pm.n_dofs)
@@ -146,7 +145,7 @@ def metrics(res, truth, test_all, q, real_pm):
 
 
 def run(case_name, formulation, noise, seed):
-    from cre_nlp.pipeline.update import update
+    from cre_nlp import update
     from cre_nlp.data import PAPER_NOISE, simulate_test
 
     model, real, truth, sensors, q, strategy = case(case_name)

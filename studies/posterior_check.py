@@ -18,8 +18,8 @@ import time
 import warnings
 
 from cre_nlp import diagnose
-from cre_nlp.lab import EFFECTS, simulated
 from cre_nlp.data import MODERATE_NOISE
+from cre_nlp.lab import EFFECTS, simulated
 
 CASES = (("cantilever", "stiffness down"), ("cantilever", "stiffness up"), ("portal", "flexible joint"))
 

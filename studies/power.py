@@ -81,8 +81,8 @@ def effect(kind, size):
 def stated_test(real, noise=NOISE):
     """The noise-free modes of ``real`` at the cantilever's sensors, with the std a noisy
     test of it states (``simulate_test`` noise model "channel")."""
-    from cre_nlp.lab import STRUCTURES
     from cre_nlp.data import TestData, simulate_test
+    from cre_nlp.lab import STRUCTURES
 
     _, sensors, n_modes = STRUCTURES["cantilever"]
     t = simulate_test(real, list(sensors), n_modes)
@@ -94,8 +94,8 @@ def stated_test(real, noise=NOISE):
 def shift(kind, size, noise=NOISE):
     """s(size): the whitened residual of the nominal cantilever against the noise-free
     modes with the effect, in the stated std (``decide.likelihood.residual``)."""
+    from cre_nlp.decide import residual, weights
     from cre_nlp.lab import cantilever
-    from cre_nlp.decide.likelihood import residual, weights
 
     pm = cantilever().parametric()
     t = stated_test(effect(kind, size).real(cantilever()), noise)
@@ -138,8 +138,8 @@ def _one(kind, point, seed, size, level, noise):
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     os.environ.setdefault("CRE_NLP_WORKERS", "1")
     warnings.simplefilter("ignore")
+    from cre_nlp import diagnose
     from cre_nlp.lab import simulated
-    from cre_nlp.pipeline.diagnose import diagnose
 
     t0 = time.perf_counter()
     eff = effect(kind, float(size))

@@ -100,9 +100,9 @@ def time_eigsh(pm):
 
 
 def run(dofs, formulation, seed=0):
+    from cre_nlp import Staged
     from cre_nlp.localize import localize
     from cre_nlp.select import score_candidates, score_in_basis
-    from cre_nlp.pipeline.settings import Staged
     from formulations import get
 
     if dofs > CAPS[formulation]:

@@ -37,8 +37,8 @@ def realistic(test, rng, level=0.03, bias=0.003, optimism=0.5):
 
 def one(name, noise, seed, selection):
     from cre_nlp import Staged, simulate_test, update
-    from cre_nlp.lab import CANTILEVER_SENSORS, cantilever
     from cre_nlp.data import MODERATE_NOISE
+    from cre_nlp.lab import CANTILEVER_SENSORS, cantilever
 
     model = cantilever()
     real = model.with_factors(HIDDEN[name])

@@ -22,9 +22,8 @@ import numpy as np
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from cre_nlp import Staged, update
 from cre_nlp.cli import load_case
-from cre_nlp.pipeline.settings import Staged
-from cre_nlp.pipeline.update import update
 from cre_nlp.data import PAPER_NOISE, simulate_test
 
 CASE = load_case(str(ROOT / "cases" / "garteur_truss.py"))

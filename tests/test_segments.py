@@ -1,5 +1,5 @@
 """A test's record parts (``TestData.segments``): the file format and the noise draws made
-from their scatter (``cre_nlp.decide.draws.SegmentNoise``)."""
+from their scatter (``cre_nlp.data.draws.SegmentNoise``)."""
 import json
 import math
 
@@ -9,7 +9,7 @@ import pytest
 from cre_nlp import load_test
 from cre_nlp.errors import InputError
 from cre_nlp.io.testfiles import save_test
-from cre_nlp.decide.draws import SegmentNoise
+from cre_nlp.data.draws import SegmentNoise
 from cre_nlp.data.testdata import TestData
 from cre_nlp.decide.uncertainty import with_scaled_std
 

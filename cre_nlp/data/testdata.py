@@ -68,7 +68,7 @@ class TestData:
     n_modes))`` in the units of ``shapes``, NaN where a part missed a mode.
     Their scatter / sqrt(S) is the error of the whole record's estimate, with
     its correlations between components and modes; the noise test draws its
-    noise from it (``cre_nlp.decide.draws.null_draws``)."""
+    noise from it (``cre_nlp.data.draws.null_draws``)."""
 
     __test__ = False  # not a pytest class
 
@@ -380,3 +380,14 @@ def mismatch(test, f_model, pairing):
                 f"check the sensors' nodes and directions, and that the test is of this structure; {checks}")
     return None
 
+
+def has_std(test: TestData) -> bool:
+    """Whether the test states a std (of its frequencies, its shapes or both): the one place
+    that says so for every rule, draw and weighting."""
+    return test.freq_std is not None or test.shape_std is not None
+
+
+def own_modes(pm, test: TestData, p) -> tuple[np.ndarray, np.ndarray]:
+    """The model's own modes at p paired to the test: (frequencies, shapes at the sensors)."""
+    modes, idx, pr = paired_model_modes(pm, test, p, test.n_modes + 4)
+    return modes.freq[pr.fe], modes.phi[np.ix_(idx, pr.fe)]

@@ -23,7 +23,7 @@ import numpy as np
 
 from cre_nlp.data.testdata import TestData
 
-from cre_nlp.decide.likelihood import alternative_margin, candidate_lr, refine, residual_at, with_candidate
+from cre_nlp.decide.likelihood import TOP, alternative_margin, candidate_lr, refine, residual_at, with_candidate
 from cre_nlp.decide.rules import NoiseFloor
 
 
@@ -38,7 +38,8 @@ class LikelihoodGate:
 
     def gate(self) -> Callable:
         """The test of a candidate, as (candidate, p, active, refs) -> (its likelihood ratio,
-        whether it passes)."""
+        whether it passes); its ``top`` is how many best-ranked candidates a stage tests
+        (``likelihood.TOP``, the multiplicity the draws' statistic accounts for)."""
         threshold = self.floor.lr_threshold
 
         def gate(s, p, active, refs):
@@ -50,6 +51,7 @@ class LikelihoodGate:
             lr = c_b - self.ml_fit(q, on, refs2)[2]
             return lr, bool(lr > threshold)
 
+        gate.top = TOP
         return gate
 
     def fit(self) -> Callable:

@@ -8,7 +8,7 @@ null (the model exact, the noise as stated), p = (1 + #{draws >= statistic}) /
 of at most ``level`` whatever the statistic's distribution (Barnard 1963;
 Besag & Clifford 1991, whose sequential form stops drawing once the answer
 cannot change: ``decisive``, ``sequential_threshold``, ``sequential_p``).
-The draws themselves are ``decide.draws``; the rules that read them,
+The draws themselves are ``data.draws`` (run by ``decide.draws``); the rules that read them,
 ``decide.rules``.
 """
 from __future__ import annotations

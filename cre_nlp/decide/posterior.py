@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cre_nlp.decide.draws import with_relative_std
+from cre_nlp.data.draws import with_relative_std
 from cre_nlp.decide.likelihood import residual, weights
 from cre_nlp.errors import InputError, SolverError, require
 

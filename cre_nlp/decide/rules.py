@@ -1,7 +1,7 @@
 """The noise tests: one object per rule, with the interface every caller uses.
 
 A finding must beat what the stated measurement noise alone produces on the
-(exact) model, measured on null draws (``decide.draws.null_draws``) and
+(exact) model, measured on null draws (``data.draws.null_draws``) and
 summed up in a ``NoiseFloor``.  How the draws decide is the rule, parsed from
 the user's settings in one place (``noise_test``):
 
@@ -27,7 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cre_nlp.decide.draws import map_draws, sequential_draws
+from cre_nlp.parallel import map_draws
+from cre_nlp.decide.draws import sequential_draws
 from cre_nlp.decide.noise import LEVEL, REACH, draws_for, sequential_p, sequential_threshold, upper
 from cre_nlp.errors import InputError
 
@@ -70,7 +71,7 @@ class NoiseTest:
         """An ``InputError`` if ``n`` draws (> 0) are too few for the test."""
 
     def draw(self, one, draws, n, data=None, meanwhile=None) -> list:
-        """``one`` of the ``draws`` (``n`` planned): all of them (``draws.map_draws``)."""
+        """``one`` of the ``draws`` (``n`` planned): all of them (``parallel.map_draws``)."""
         return map_draws(one, draws, meanwhile=meanwhile)
 
     def need(self, floor: NoiseFloor, eps: float, min_gain: float) -> float:

@@ -25,7 +25,7 @@ orders (``pyoma2.functions.gen.SC_apply``).  Around it, this module
   segments cannot see).  The segments' modes go into the test file
   (``"segments"``): the noise test of ``diagnose`` draws the noise from their
   scatter, with its correlations between components and modes
-  (``cre_nlp.decide.draws.SegmentNoise``).
+  (``cre_nlp.data.draws.SegmentNoise``).
 
 Frequencies in Hz, damping ratios (fraction of critical), shapes unit-free.
 """

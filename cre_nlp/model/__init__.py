@@ -16,6 +16,18 @@
                          direct / Krylov thresholds
     protocol.py          the ``Model`` protocol: ``parametric()`` and ``is_frame``
 
-Import the names from their modules (``from cre_nlp.model.frame2d import Frame2D``); the
-package's own face is ``cre_nlp``.
+The public names, loaded from their modules when first asked for (``from cre_nlp.model import
+Frame3D``): ``Frame2D``, ``Element``, ``Frame3D``, ``Element3D``, ``FrameBase``, ``ParametricModel``,
+``Parameter``, ``Modes``, ``Model``, ``PROPERTY_LIMITS``.
 """
+
+from cre_nlp._lazy import lazy_face
+
+__getattr__, __dir__, __all__ = lazy_face(__name__, {
+    "cre_nlp.model.frame": ("FrameBase", "PROPERTY_LIMITS",),
+    "cre_nlp.model.frame2d": ("Element", "Frame2D",),
+    "cre_nlp.model.frame3d": ("Element3D", "Frame3D",),
+    "cre_nlp.model.parametric": ("Parameter", "ParametricModel",),
+    "cre_nlp.model.modes": ("Modes",),
+    "cre_nlp.model.protocol": ("Model",),
+})

@@ -13,7 +13,7 @@ supports, hinges and point masses at nodes can be hypothesised
 (their hypotheses are ``cre_nlp.hypotheses.matrix``'s).
 
 Code that must tell a frame from matrices reads ``model.is_frame``, never
-``hasattr(model, "parametric")``.  A ``ParametricModel`` is its own parametric
+whether the model has some method.  A ``ParametricModel`` is its own parametric
 form: its ``parametric()`` returns itself (its parameters are fixed by the
 matrices given, so ``parameters`` must be None).  A frame's ``parametric`` takes
 the candidate parameter keys (element, group and extension keys,

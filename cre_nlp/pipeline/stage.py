@@ -22,7 +22,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cre_nlp.decide.draws import has_std, null_draws
+from cre_nlp.data.testdata import has_std
+from cre_nlp.data.draws import null_draws
 from cre_nlp.decide.likelihood import statistics as lr_statistics
 from cre_nlp.decide.likelihood import weights
 from cre_nlp.decide.noise import upper
@@ -137,7 +138,7 @@ class Localizer:
         """Monte Carlo null on the nominal model: its own modes perturbed with the
         (stated or assumed) std of ``test``, localized and screened like real data.
         None if ``test`` states no std.  ``meanwhile``: optional work to do while the
-        draws run in other processes (``decide.draws.map_draws``).
+        draws run in other processes (``parallel.map_draws``).
 
         Under a noise test of the data's own statistics (``tests_data``, rule "level")
         ``noise_floor_draws`` is the most drawn; with ``data`` = (chi2 of the model, largest

@@ -13,7 +13,7 @@ screened again, so that a parameter merely mimicking one already picked is
 not taken as well.
 
 Under rule "level" (a stated noise) the likelihood-ratio test decides whether
-the stage finds anything: whether one of the ``lr.TOP`` best-ranked passes
+the stage finds anything: whether one of the ``gate.top`` best-ranked passes
 it.  Which candidate is taken is then the data's choice (``choose``): the CRE
 removed by near twins differs by less than a percent (a column's stiffness, the
 joint above it, the base below), while their maximum-likelihood fits under the
@@ -34,8 +34,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from cre_nlp.decide.likelihood import TOP
-from cre_nlp.decide.draws import map_draws, workers
+from cre_nlp.parallel import map_draws, workers
 from cre_nlp.select.base import Picks
 from cre_nlp.select.scoring import Screener, SpringScorer, ZoneMap, shortlist
 from cre_nlp.select.symmetric import SymmetricScreener
@@ -164,7 +163,7 @@ def greedy_picks(loc, L, p, active, refs, need, gate=None, fit=None):
     """The stage's conditional picks: (scores, picked, p_start, refs) with the picks at
     their 1-D optima in p_start (springs also as the nominal of the working model).
     ``gate``: rule "level"'s likelihood-ratio test (``decide.gate.LikelihoodGate.gate``): a pick is made when
-    one of the ``lr.TOP`` best-ranked passes it, each tried one's statistic recorded.
+    one of the ``gate.top`` best-ranked passes it, each tried one's statistic recorded.
     ``fit``: the maximum-likelihood fit with a candidate freed (``decide.gate.LikelihoodGate.fit``): the pick is
     then the one the data support best among the ``CHOICE`` best-ranked that pass (``choose``)."""
     settings, pm = loc.settings, loc.pm
@@ -210,7 +209,7 @@ def _next(more, need, gate, p, active, refs, fit=None):
     if gate is None:
         return more[0], more
     more = list(more)
-    for k, s in enumerate(more[:TOP]):
+    for k, s in enumerate(more[:gate.top]):
         if s.removal < need:
             break
         lr, ok = gate(s, p, active, refs)
