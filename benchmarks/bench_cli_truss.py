@@ -30,9 +30,9 @@ def main(argv=None):
     spec = importlib.util.spec_from_file_location("garteur_truss", ROOT / "cases" / "garteur_truss.py")
     case = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(case)
+    from cre_nlp import simulate_test
     from cre_nlp.io import models as io
     from cre_nlp.io import testfiles
-    from cre_nlp import simulate_test
 
     with tempfile.TemporaryDirectory() as tmp:
         tmp = pathlib.Path(tmp)

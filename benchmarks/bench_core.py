@@ -32,10 +32,10 @@ import time
 import numpy as np
 import scipy.sparse.linalg as spla
 
-from cre_nlp.model.frame2d import Element, Frame2D
-from cre_nlp.localize.krylov import solve_pairs_pcg
-from cre_nlp.localize.error_map import localize, measurement_norm, normalise_shapes
 from cre_nlp.data import TestData, simulate_test
+from cre_nlp.localize.error_map import localize, measurement_norm, normalise_shapes
+from cre_nlp.localize.krylov import solve_pairs_pcg
+from cre_nlp.model.frame2d import Element, Frame2D
 
 # steel: HEB 300 columns, IPE 400 beams; bays 6 m, storeys 3.5 m
 STEEL = {"E": 2.1e11, "rho": 7850.0}

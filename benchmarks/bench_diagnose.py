@@ -88,10 +88,15 @@ def run_case(bays, storeys, noise):
     import warnings
 
     import cre_nlp
-    from cre_nlp.lab.structures import BUILDING_MODES, building, building_joint_effect, building_sensors
-    from cre_nlp.pipeline.diagnose import diagnose
-    from cre_nlp.hypotheses.frame import extend
     from cre_nlp.data import MODERATE_NOISE, simulate_test
+    from cre_nlp.hypotheses.frame import extend
+    from cre_nlp.lab.structures import (
+        BUILDING_MODES,
+        building,
+        building_joint_effect,
+        building_sensors,
+    )
+    from cre_nlp.pipeline.diagnose import diagnose
 
     model = building(bays, storeys)
     effect = building_joint_effect(bays, storeys)

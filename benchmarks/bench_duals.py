@@ -47,7 +47,12 @@ def truss():
 
 def building(size):
     from cre_nlp import simulate_test
-    from cre_nlp.lab.structures import BUILDING_MODES, BUILDING_SIZES, building_joint_effect, building_sensors
+    from cre_nlp.lab.structures import (
+        BUILDING_MODES,
+        BUILDING_SIZES,
+        building_joint_effect,
+        building_sensors,
+    )
     from cre_nlp.lab.structures import building as make
 
     bays, storeys = dict(zip((50, 150, 350, 750, 3000), BUILDING_SIZES))[size]

@@ -39,8 +39,8 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
-from cre_nlp.localize.error_map import localize
 from cre_nlp.data import simulate_test
+from cre_nlp.localize.error_map import localize
 from formulations.cre_joint import JointNLP
 
 

@@ -34,11 +34,11 @@ if ROOT not in sys.path:
 
 import numpy as np
 
-from cre_nlp.localize import kkt
-from cre_nlp.model import linalg as sparse_lu
-from cre_nlp.lab.structures import building, building_sensors
-from cre_nlp.localize.error_map import measurement_norm
 from cre_nlp.data import simulate_test
+from cre_nlp.lab.structures import building, building_sensors
+from cre_nlp.localize import kkt
+from cre_nlp.localize.error_map import measurement_norm
+from cre_nlp.model import linalg as sparse_lu
 
 
 def one(bays, storeys, repeat):

@@ -16,7 +16,6 @@ from threadpoolctl import threadpool_limits
 
 from cre_nlp.errors import InputError
 
-
 #: environment variable: how many draws run at once (default: the cores this process may use)
 WORKERS_VARIABLE = "CRE_NLP_WORKERS"
 

@@ -8,12 +8,10 @@ parameters p.  With K(p) = K_base + sum_j p_j dK_j and M(p) likewise:
                 u_i^T M(p) u_j = 0                             for i < j                 ("orthogonality")
                 p_lo <= p <= p_hi                              (K(p), M(p) stay positive definite)
 
-The paper eliminates u, v (eq. 15) and runs a conjugate gradient on p; here the
-whole problem is one NLP solved by IPOPT (exact Hessian, MUMPS).  K(p) is
-built (CasADi MX) through a nonzero map on the union pattern of |K_base| and every |dK_j|
-(never from a numeric sum, where couplings could cancel).  Equilibrium rows are
-scaled by 1/diag(K_base); the objective by its value at the warm start.
-Measured data (lam, Pi u_meas, K_r, r) enter as NLP parameters.
+The paper eliminates u, v (eq. 15) and runs a conjugate gradient on p; here the whole problem is one
+NLP solved by IPOPT (exact Hessian, MUMPS).  K(p) is built (CasADi MX) through a nonzero map on the union
+pattern of |K_base| and every |dK_j| (never a numeric sum, where couplings could cancel).  Rows scaled by
+1/diag(K_base), objective by its warm-start value; data (lam, Pi u_meas, K_r, r) are NLP parameters.
 """
 from __future__ import annotations
 
@@ -29,8 +27,18 @@ from cre_nlp.localize.kkt import is_diagonal
 from cre_nlp.model.linalg import symmetric_lu
 
 from . import Base, Correction, Stats, stage_localization, with_values
-from .casadi_tools import (IPOPT_DEFAULTS, SEVERAL_FREE, WARM_OPTIONS, Blocks, affine_matrix, check_status, dm_sparse,
-                           ipopt_solver, ipopt_stats, sparse_keys)
+from .casadi_tools import (
+    IPOPT_DEFAULTS,
+    SEVERAL_FREE,
+    WARM_OPTIONS,
+    Blocks,
+    affine_matrix,
+    check_status,
+    dm_sparse,
+    ipopt_solver,
+    ipopt_stats,
+    sparse_keys,
+)
 
 NAME = "cre_joint"
 

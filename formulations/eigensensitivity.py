@@ -26,8 +26,8 @@ import time
 
 import numpy as np
 
-from cre_nlp.model.sensitivity import nelson
 from cre_nlp.data.testdata import covering_modes, pair_modes
+from cre_nlp.model.sensitivity import nelson
 
 from . import Base, Correction, Stats, with_values
 

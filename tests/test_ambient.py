@@ -9,7 +9,12 @@ from conftest import L_BEAM, N_EL, RHO, SENSORS, A, E, I
 from scipy.signal import lfilter, welch
 
 from cre_nlp import Frame2D, InputError, ParametricModel
-from cre_nlp.data.simulate import default_loads, exact_modes, modal_filter, simulate_ambient
+from cre_nlp.data.simulate import (
+    default_loads,
+    exact_modes,
+    modal_filter,
+    simulate_ambient,
+)
 from cre_nlp.identify.records import Records
 
 

@@ -8,11 +8,11 @@ import scipy.io as sio
 import scipy.sparse as sp
 
 from cre_nlp import Frame2D, simulate_test
-from cre_nlp.lab.structures import space_frame
 from cre_nlp.cli.app import main
+from cre_nlp.io.matrix_export import export_matrix_model
 from cre_nlp.io.models import model_to_dict
 from cre_nlp.io.testfiles import save_test
-from cre_nlp.io.matrix_export import export_matrix_model
+from cre_nlp.lab.structures import space_frame
 
 
 @pytest.fixture(scope="module")

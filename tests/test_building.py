@@ -6,9 +6,18 @@ to be seen in frequency 1 (> 0.5 %) on the frames up to ~350 DOFs.
 """
 import pytest
 
-from cre_nlp.lab.structures import (BUILDING_SIZES, building, building_beam_elements, building_dofs, building_joint, building_joint_effect, building_midspan, building_sensors)
 from cre_nlp.errors import InputError
 from cre_nlp.hypotheses.frame import extend
+from cre_nlp.lab.structures import (
+    BUILDING_SIZES,
+    building,
+    building_beam_elements,
+    building_dofs,
+    building_joint,
+    building_joint_effect,
+    building_midspan,
+    building_sensors,
+)
 
 DOFS = {(2, 2): 48, (5, 3): 153, (5, 7): 357, (7, 11): 759, (16, 20): 3000, (24, 45): 9990}
 SMALL = BUILDING_SIZES[:3]

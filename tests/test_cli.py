@@ -4,10 +4,10 @@ import pathlib
 
 import pytest
 
-from cre_nlp.io import models as io
-from cre_nlp.io import testfiles
 from cre_nlp.cli.app import main
 from cre_nlp.data.simulate import simulate_test
+from cre_nlp.io import models as io
+from cre_nlp.io import testfiles
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 

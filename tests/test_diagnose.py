@@ -21,13 +21,13 @@ import math
 import numpy as np
 import pytest
 
+from cre_nlp.cli.app import main
+from cre_nlp.data.simulate import MODERATE_NOISE, simulate_test
+from cre_nlp.errors import InputError
 from cre_nlp.io import models as io
 from cre_nlp.io import testfiles
 from cre_nlp.lab.structures import EFFECTS, STRUCTURES, simulated
-from cre_nlp.cli.app import main
 from cre_nlp.pipeline.diagnose import diagnose
-from cre_nlp.errors import InputError
-from cre_nlp.data.simulate import MODERATE_NOISE, simulate_test
 
 IDS = [f"{e.structure}-{e.name.replace(' ', '-')}" for e in EFFECTS]
 

@@ -11,9 +11,9 @@ import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 FACES = ["cre_nlp", "cre_nlp.model", "cre_nlp.data", "cre_nlp.hypotheses", "cre_nlp.decide", "cre_nlp.pipeline",
-         "cre_nlp.identify"]
-#: the faces that import their names (small folders whose modules are imported together anyway)
-EAGER = ["cre_nlp.localize", "cre_nlp.select", "cre_nlp.io", "cre_nlp.report", "cre_nlp.cli", "cre_nlp.lab"]
+         "cre_nlp.identify", "cre_nlp.report", "cre_nlp.cli"]
+#: the faces that import their names (folders whose modules are imported together anyway)
+EAGER = ["cre_nlp.localize", "cre_nlp.select", "cre_nlp.io", "cre_nlp.lab"]
 
 
 @pytest.mark.parametrize("face", FACES)
@@ -26,7 +26,7 @@ def test_every_name_is_its_module_own_documented_and_unshadowed(face):
         assert f"``{name}``" in pkg.__doc__, name
         assert importlib.util.find_spec(f"{face}.{name}") is None, f"{face}.{name} is also a module"
     with pytest.raises(AttributeError, match="no attribute 'nothing'"):
-        getattr(pkg, "nothing")
+        pkg.__getattr__("nothing")
 
 
 @pytest.mark.parametrize("face", EAGER)

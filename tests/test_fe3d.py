@@ -10,9 +10,16 @@ import pytest
 import scipy.linalg as sla
 
 from cre_nlp.errors import InputError
-from cre_nlp.model.frame2d import Element, Frame2D
-from cre_nlp.model.frame3d import DOF_NAMES_3D, Element3D, Frame3D, local_parts, local_terms, to_global
 from cre_nlp.io.models import model_from_dict, model_to_dict
+from cre_nlp.model.frame2d import Element, Frame2D
+from cre_nlp.model.frame3d import (
+    DOF_NAMES_3D,
+    Element3D,
+    Frame3D,
+    local_parts,
+    local_terms,
+    to_global,
+)
 
 # a steel tube-like section with unequal bending inertias (SI units)
 E, G, RHO = 2.1e11, 8.1e10, 7850.0

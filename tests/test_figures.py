@@ -8,10 +8,10 @@ import pytest
 
 pytest.importorskip("matplotlib")
 
-from cre_nlp.report import figures
 from cre_nlp.cli.app import main
 from cre_nlp.cli.run import run_case
 from cre_nlp.errors import InputError
+from cre_nlp.report import figures
 
 ROOT = pathlib.Path(__file__).parents[1]
 CASE = ROOT / "cases" / "cantilever.py"

@@ -20,8 +20,8 @@ DATA = pathlib.Path(os.environ.get("CRE_NLP_SMU_DATA") or ROOT.parent / "shared"
 if not all((DATA / f).is_file() for f in ("SteelPedestrianBridgeExp.mat", "ExpModeInfo_FEM.mat")):
     pytest.skip(f"SMU footbridge data not found in {DATA} (set CRE_NLP_SMU_DATA)", allow_module_level=True)
 
-from cre_nlp.localize.error_map import localize
 from cre_nlp.data.testdata import PairingWarning, pair_modes
+from cre_nlp.localize.error_map import localize
 
 # README of the data (../shared/data/smu-ywang-structures/README.md), "Our check"
 NOMINAL_HZ = [4.660, 4.875, 6.654, 9.901, 11.381]

@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 
 from cre_nlp import InputError
+from cre_nlp.data.simulate import simulate_test
 from cre_nlp.localize.error_map import localize
 from cre_nlp.pipeline.settings import Staged
 from cre_nlp.pipeline.update import update
-from cre_nlp.data.simulate import simulate_test
 from formulations import Correction, get, names
 
 ALL = ("cre_joint", "cre_reduced", "cre_eliminated", "eigensensitivity")

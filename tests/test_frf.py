@@ -10,9 +10,9 @@ import scipy.linalg as sla
 
 from cre_nlp import InputError
 from cre_nlp.data.simulate import simulate_frf
+from cre_nlp.data.testdata import mac
 from cre_nlp.identify.frf import identify_frf, real_shapes
 from cre_nlp.identify.records import Records
-from cre_nlp.data.testdata import mac
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 

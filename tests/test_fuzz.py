@@ -49,11 +49,11 @@ if not (hasattr(signal, "SIGALRM") and hasattr(os, "mkfifo")):
     pytest.skip("the per-case alarm and the named pipes need a POSIX system", allow_module_level=True)
 
 from cre_nlp import Frame2D
+from cre_nlp.cli.app import main
+from cre_nlp.data.simulate import simulate_test
+from cre_nlp.data.testdata import TestData
 from cre_nlp.io import models as cio
 from cre_nlp.io import testfiles
-from cre_nlp.cli.app import main
-from cre_nlp.data.testdata import TestData
-from cre_nlp.data.simulate import simulate_test
 
 SEED = 20240611
 CASE_TIMEOUT = 10  # s per case

@@ -6,9 +6,19 @@ import scipy.sparse as sp
 
 from cre_nlp import InputError, ParametricModel
 from cre_nlp.hypotheses import kinds as hypotheses
-from cre_nlp.lab.structures import portal
 from cre_nlp.hypotheses.frame import apply, hypothesis_model
-from cre_nlp.hypotheses.kinds import (ELEMENT, HINGE_SPRING, KINDS, POINT_MASS, SUBSTRUCTURE, SUPPORT_SPRING, FrameEdits, kind, kind_of)
+from cre_nlp.hypotheses.kinds import (
+    ELEMENT,
+    HINGE_SPRING,
+    KINDS,
+    POINT_MASS,
+    SUBSTRUCTURE,
+    SUPPORT_SPRING,
+    FrameEdits,
+    kind,
+    kind_of,
+)
+from cre_nlp.lab.structures import portal
 
 
 @pytest.fixture(scope="module")

@@ -17,14 +17,14 @@ import numpy as np
 import pytest
 
 from cre_nlp import Frame2D, diagnose, load_test
-from cre_nlp.data.simulate import exact_modes, simulate_ambient
-from cre_nlp.lab.structures import PORTAL, portal
 from cre_nlp.cli.app import main
-from cre_nlp.errors import InputError
-from cre_nlp.identify.ssi import hankel, identify, mac, mpc, real_shape
-from cre_nlp.identify.records import Records
-from cre_nlp.io.records import write_records
+from cre_nlp.data.simulate import exact_modes, simulate_ambient
 from cre_nlp.data.testdata import TestData
+from cre_nlp.errors import InputError
+from cre_nlp.identify.records import Records
+from cre_nlp.identify.ssi import hankel, identify, mac, mpc, real_shape
+from cre_nlp.io.records import write_records
+from cre_nlp.lab.structures import PORTAL, portal
 
 pytest.importorskip("pyoma2")
 

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from cre_nlp import Frame2D, InputError
+from cre_nlp.data.simulate import simulate_test
+from cre_nlp.data.testdata import TestData
 from cre_nlp.io import models as io
 from cre_nlp.io import testfiles
-from cre_nlp.data.testdata import TestData
-from cre_nlp.data.simulate import simulate_test
 
 
 # --------------------------------------------------------------------------

@@ -5,11 +5,11 @@ import numpy as np
 import pytest
 import scipy.sparse.linalg as spla
 
-from cre_nlp.errors import SolverError
-from cre_nlp.model.frame2d import Element, Frame2D
-from cre_nlp.localize.krylov import deflation_space, solve_pairs_pcg
-from cre_nlp.localize.error_map import localize, solve_pairs
 from cre_nlp.data.simulate import simulate_test
+from cre_nlp.errors import SolverError
+from cre_nlp.localize.error_map import localize, solve_pairs
+from cre_nlp.localize.krylov import deflation_space, solve_pairs_pcg
+from cre_nlp.model.frame2d import Element, Frame2D
 
 R = 0.1
 C = R / (1 - R)

@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 
 from cre_nlp import InputError
-from cre_nlp.localize.error_map import localize, solve_pairs
 from cre_nlp.data.simulate import simulate_test
+from cre_nlp.localize.error_map import localize, solve_pairs
 
 
 def test_exact_model_gives_zero_error(cantilever, sensors):

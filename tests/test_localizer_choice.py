@@ -6,8 +6,8 @@ from dataclasses import replace
 
 import pytest
 
-from cre_nlp.select.greedy import CHOICE, choose
 from cre_nlp.decide.likelihood import alternative_margin
+from cre_nlp.select.greedy import CHOICE, choose
 from cre_nlp.select.scoring import Selection
 
 

@@ -13,8 +13,17 @@ import scipy.io as sio
 import scipy.sparse as sp
 
 from cre_nlp import Frame2D, InputError, Staged, simulate_test, update
-from cre_nlp.hypotheses.matrix import GROUND_SPRING_BOUNDS, POINT_MASS_BOUNDS, matrix_hypotheses
-from cre_nlp.io.matrices import load_mat_test, load_matrix_model, matrix_model_from_dict, test_from_mat
+from cre_nlp.hypotheses.matrix import (
+    GROUND_SPRING_BOUNDS,
+    POINT_MASS_BOUNDS,
+    matrix_hypotheses,
+)
+from cre_nlp.io.matrices import (
+    load_mat_test,
+    load_matrix_model,
+    matrix_model_from_dict,
+    test_from_mat,
+)
 from cre_nlp.io.matrix_export import export_matrix_model
 from cre_nlp.io.matrix_files import read_matrix
 

@@ -7,10 +7,10 @@ import pytest
 
 from cre_nlp import Frame2D, simulate_test
 from cre_nlp.cli.app import main
-from cre_nlp.pipeline.diagnose import diagnose
+from cre_nlp.io.matrix_export import export_matrix_model
 from cre_nlp.io.models import load_model, save_model
 from cre_nlp.io.testfiles import save_test
-from cre_nlp.io.matrix_export import export_matrix_model
+from cre_nlp.pipeline.diagnose import diagnose
 
 SENSORS = [(n, "uy") for n in (2, 4, 6, 8)] + [(8, "ux")]
 

@@ -8,11 +8,11 @@ import os
 import pytest
 
 from cre_nlp.cli import run as cli_run
-from cre_nlp.io import models as io, outputs
-from cre_nlp.io import testfiles
 from cre_nlp.cli.app import main
-from cre_nlp.errors import InputError
 from cre_nlp.data.simulate import simulate_test
+from cre_nlp.errors import InputError
+from cre_nlp.io import models as io
+from cre_nlp.io import outputs, testfiles
 
 
 @pytest.fixture

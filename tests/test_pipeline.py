@@ -11,9 +11,9 @@ import pytest
 
 import formulations
 from cre_nlp import Staged, simulate_test, update
+from cre_nlp.data.simulate import MODERATE_NOISE
 from cre_nlp.lab.structures import CANTILEVER_SENSORS, EFFECTS, cantilever, simulated
 from cre_nlp.pipeline.diagnose import diagnose
-from cre_nlp.data.simulate import MODERATE_NOISE
 from formulations import cre_joint
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]

@@ -16,13 +16,13 @@ import numpy as np
 import pytest
 
 from cre_nlp import diagnose
-from cre_nlp.lab.structures import EFFECTS, simulated
 from cre_nlp.cli.app import main
+from cre_nlp.data.simulate import MODERATE_NOISE
+from cre_nlp.decide.posterior import TAU_LENGTHS, sample
 from cre_nlp.errors import InputError
 from cre_nlp.io.models import save_model
 from cre_nlp.io.testfiles import save_test
-from cre_nlp.decide.posterior import TAU_LENGTHS, sample
-from cre_nlp.data.simulate import MODERATE_NOISE
+from cre_nlp.lab.structures import EFFECTS, simulated
 
 needs_emcee = pytest.mark.skipif(importlib.util.find_spec("emcee") is None, reason="needs emcee")
 FIELDS = {"unit", "value", "std_fisher", "mean", "std", "median", "q05", "q95", "tau"}

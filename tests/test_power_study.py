@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from cre_nlp.lab.structures import CANTILEVER_SENSORS, cantilever
 from cre_nlp.data.simulate import simulate_test
 from cre_nlp.decide.uncertainty import crb
+from cre_nlp.lab.structures import CANTILEVER_SENSORS, cantilever
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "studies"))
 import power

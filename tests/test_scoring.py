@@ -4,14 +4,14 @@ score, and the ordered KKT factorization gives the pivoting LU's solution."""
 import numpy as np
 import pytest
 
-from cre_nlp.lab.structures import EFFECTS, building, building_sensors, simulated
+from cre_nlp.data.simulate import MODERATE_NOISE, simulate_test
 from cre_nlp.hypotheses.frame import extend
-from cre_nlp.localize.kkt import CRESystem
+from cre_nlp.lab.structures import EFFECTS, building, building_sensors, simulated
 from cre_nlp.localize.error_map import localize, measurement_norm
+from cre_nlp.localize.kkt import CRESystem
+from cre_nlp.localize.working import working
 from cre_nlp.select.greedy import SPRING_SCREEN_REF
 from cre_nlp.select.scoring import Screener, SpringScorer
-from cre_nlp.localize.working import working
-from cre_nlp.data.simulate import MODERATE_NOISE, simulate_test
 
 R = 0.1
 SPRING_EFFECTS = [e for e in EFFECTS if e.structure == "portal" and e.name in ("flexible joint", "flexible support")]

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 from cre_nlp import load_test
-from cre_nlp.errors import InputError
-from cre_nlp.io.testfiles import save_test
 from cre_nlp.data.draws import SegmentNoise
 from cre_nlp.data.testdata import TestData
 from cre_nlp.decide.uncertainty import with_scaled_std
+from cre_nlp.errors import InputError
+from cre_nlp.io.testfiles import save_test
 
 S, N, M = 16, 6, 2
 

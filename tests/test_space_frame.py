@@ -6,13 +6,13 @@ import json
 
 import pytest
 
-from cre_nlp.lab.structures import EFFECTS, STRUCTURES, simulated
 from cre_nlp.cli.app import main
-from cre_nlp.pipeline.diagnose import diagnose
+from cre_nlp.data.simulate import MODERATE_NOISE, simulate_test
+from cre_nlp.data.testdata import COVER_RATIO, covering_modes, pairing_count
 from cre_nlp.io.models import load_model, save_model
 from cre_nlp.io.testfiles import save_test
-from cre_nlp.data.testdata import COVER_RATIO, covering_modes, pairing_count
-from cre_nlp.data.simulate import MODERATE_NOISE, simulate_test
+from cre_nlp.lab.structures import EFFECTS, STRUCTURES, simulated
+from cre_nlp.pipeline.diagnose import diagnose
 
 SPACE = [e for e in EFFECTS if e.structure == "space frame"]
 

@@ -16,14 +16,20 @@ import pytest
 import scipy.sparse as sp
 from threadpoolctl import threadpool_limits
 
-from cre_nlp.lab.structures import PORTAL_SENSORS, portal
+from cre_nlp.data.simulate import simulate_test
 from cre_nlp.errors import SolverError
+from cre_nlp.lab.structures import PORTAL_SENSORS, portal
 from cre_nlp.localize.error_map import localize, objective_at
+from cre_nlp.model.parametric import ParametricModel, coo_from_blocks
 from cre_nlp.select import scoring
 from cre_nlp.select.scoring import Screener
-from cre_nlp.select.symmetric import (NotApplicableError, SingularShiftError, SymmetricScreener, SymmetricScreenerError, psd_factors)
-from cre_nlp.model.parametric import ParametricModel, coo_from_blocks
-from cre_nlp.data.simulate import simulate_test
+from cre_nlp.select.symmetric import (
+    NotApplicableError,
+    SingularShiftError,
+    SymmetricScreener,
+    SymmetricScreenerError,
+    psd_factors,
+)
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 DATA = pathlib.Path(os.environ.get("CRE_NLP_SMU_DATA") or ROOT.parent / "shared" / "data" / "smu-ywang-structures"

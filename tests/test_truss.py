@@ -10,9 +10,9 @@ import pathlib
 import pytest
 
 from cre_nlp.cli.run import load_case
+from cre_nlp.data.simulate import simulate_test
 from cre_nlp.pipeline.settings import Staged
 from cre_nlp.pipeline.update import update
-from cre_nlp.data.simulate import simulate_test
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared" / "data"
@@ -79,9 +79,9 @@ def test_table_1_is_recovered_from_the_command_line_with_defaults(case, tmp_path
     recovers Table 1 (HYPOTHETICAL geometry): every factor within 1 %, nothing else beyond 2 %."""
     import json
 
+    from cre_nlp.cli.app import main
     from cre_nlp.io import models as io
     from cre_nlp.io import testfiles
-    from cre_nlp.cli.app import main
 
     model, test, out = tmp_path / "truss.json", tmp_path / "truss_test.json", tmp_path / "report.json"
     io.save_model(model, case.model)

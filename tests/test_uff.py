@@ -8,14 +8,14 @@ import pytest
 pyuff = pytest.importorskip("pyuff")
 
 from cre_nlp import InputError
+from cre_nlp.cli.app import main
+from cre_nlp.data.simulate import simulate_test
+from cre_nlp.data.testdata import mac
 from cre_nlp.io import models as io
 from cre_nlp.io import testfiles
-from cre_nlp.cli.app import main
-from cre_nlp.model.frame2d import Frame2D
-from cre_nlp.data.testdata import mac
-from cre_nlp.data.simulate import simulate_test
 from cre_nlp.io.uff import load_test_uff, save_test_uff
 from cre_nlp.io.uff_format import UFFWarning
+from cre_nlp.model.frame2d import Frame2D
 
 SENSORS = [(n, "uy") for n in (3, 5, 7, 9, 11, 13, 15)]
 # pyuff writes dataset 55 values as E13.5: 6 significant digits, so each value

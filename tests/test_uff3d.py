@@ -13,11 +13,11 @@ import scipy.sparse as sp
 pyuff = pytest.importorskip("pyuff")
 
 from cre_nlp import InputError
-from cre_nlp.model.parametric import ParametricModel
-from cre_nlp.data.testdata import TestData
 from cre_nlp.data.simulate import simulate_test
+from cre_nlp.data.testdata import TestData
 from cre_nlp.io.uff import load_test_uff, save_test_uff
 from cre_nlp.io.uff_format import UFFWarning
+from cre_nlp.model.parametric import ParametricModel
 
 DOFS = ("ux", "uy", "uz", "rx", "ry", "rz")
 RTOL = 5e-6  # pyuff's E13.5: 6 significant digits

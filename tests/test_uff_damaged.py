@@ -13,9 +13,9 @@ import pytest
 pytest.importorskip("pyuff")
 
 from cre_nlp import InputError
-from cre_nlp.io import models as io
 from cre_nlp.cli.app import main
 from cre_nlp.data.simulate import simulate_test
+from cre_nlp.io import models as io
 from cre_nlp.io.uff import load_test_uff, save_test_uff
 from cre_nlp.io.uff_format import UFFWarning
 

@@ -12,14 +12,14 @@ import numpy as np
 import pytest
 
 from cre_nlp import diagnose
-from cre_nlp.lab.structures import CANTILEVER_SENSORS, EFFECTS, cantilever, simulated
 from cre_nlp.cli.app import main
+from cre_nlp.data.simulate import MODERATE_NOISE, simulate_test
+from cre_nlp.data.testdata import TestData
+from cre_nlp.decide.noise import critical, draws_for, p_value, sequential_p
+from cre_nlp.decide.uncertainty import crb, mode_consistency
 from cre_nlp.io.models import save_model
 from cre_nlp.io.testfiles import save_test
-from cre_nlp.decide.noise import critical, draws_for, p_value, sequential_p
-from cre_nlp.data.testdata import TestData
-from cre_nlp.data.simulate import MODERATE_NOISE, simulate_test
-from cre_nlp.decide.uncertainty import crb, mode_consistency
+from cre_nlp.lab.structures import CANTILEVER_SENSORS, EFFECTS, cantilever, simulated
 
 
 def test_monte_carlo_p_value_and_critical_value():

@@ -21,17 +21,22 @@ import warnings
 import numpy as np
 import pytest
 
+from cre_nlp.cli.app import main
+from cre_nlp.data.simulate import PAPER_NOISE, simulate_test
+from cre_nlp.data.testdata import PairingWarning, TestData, check_modes, mac
+from cre_nlp.decide.acceptance import no_gain
+from cre_nlp.errors import InputError, SolverError
 from cre_nlp.io import models as io
 from cre_nlp.io import testfiles
-from cre_nlp.lab.structures import CANTILEVER_SENSORS, PORTAL_SENSORS, cantilever, portal
-from cre_nlp.cli.app import main
-from cre_nlp.decide.acceptance import no_gain
+from cre_nlp.lab.structures import (
+    CANTILEVER_SENSORS,
+    PORTAL_SENSORS,
+    cantilever,
+    portal,
+)
 from cre_nlp.pipeline.diagnose import diagnose
-from cre_nlp.errors import InputError, SolverError
 from cre_nlp.pipeline.settings import Staged
 from cre_nlp.pipeline.update import update
-from cre_nlp.data.testdata import PairingWarning, TestData, check_modes, mac
-from cre_nlp.data.simulate import PAPER_NOISE, simulate_test
 from formulations import Stats, cre_joint, failure_hint
 
 

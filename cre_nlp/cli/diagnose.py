@@ -5,19 +5,19 @@ from __future__ import annotations
 
 import argparse
 import math
-from typing import Callable, Optional
+from collections.abc import Callable
 
 from cre_nlp.cli.options import _formulation_from_args, _staged_from_args, ipopt_options
 from cre_nlp.errors import InputError
 
 
-def diagnose_from_args(args: argparse.Namespace, progress: Optional[Callable[[str], None]] = None) -> tuple:
+def diagnose_from_args(args: argparse.Namespace, progress: Callable[[str], None] | None = None) -> tuple:
     """(diagnosis, model): ``model()`` gives the corrected and extended model's JSON structure."""
+    from cre_nlp.hypotheses.kinds import KINDS
+    from cre_nlp.hypotheses.matrix import MATRIX_KINDS
     from cre_nlp.io import models as io
     from cre_nlp.io import testfiles
     from cre_nlp.pipeline.diagnose import diagnose
-    from cre_nlp.hypotheses.kinds import KINDS
-    from cre_nlp.hypotheses.matrix import MATRIX_KINDS
 
     frame, candidates = io.load_model(args.model)
     if candidates is not None:

@@ -11,7 +11,7 @@ import math
 import os
 import sys
 import warnings
-from typing import Callable, Optional
+from collections.abc import Callable
 
 from cre_nlp.errors import InputError
 
@@ -47,18 +47,22 @@ def _check_outputs(args):
     check_outputs(inputs, files, ("--report", args.report) if args.report else None)
 
 
-def identify_to_test(args: argparse.Namespace, progress: Optional[Callable[[str], None]] = None) -> tuple:
+def identify_to_test(args: argparse.Namespace, progress: Callable[[str], None] | None = None) -> tuple:
     """(identification, test-file structure) from the parsed arguments."""
     from dataclasses import replace
 
     import numpy as np
 
-    from cre_nlp.io import models as io
-    from cre_nlp.io import testfiles
     from cre_nlp.identify.frf import identify_from_frf
     from cre_nlp.identify.ssi import identify
+    from cre_nlp.io import models as io
+    from cre_nlp.io import testfiles
     from cre_nlp.io.records import read_records
-    from cre_nlp.io.sensors import check_against_model, read_sensors, sensors_from_records
+    from cre_nlp.io.sensors import (
+        check_against_model,
+        read_sensors,
+        sensors_from_records,
+    )
 
     records = read_records(args.records, fs=args.fs)
     smap = read_sensors(args.sensors, records) if args.sensors else sensors_from_records(records)
@@ -81,7 +85,7 @@ def identify_to_test(args: argparse.Namespace, progress: Optional[Callable[[str]
     return ident, test
 
 
-def run_identify(args: argparse.Namespace, progress: Optional[Callable[[str], None]] = None) -> None:
+def run_identify(args: argparse.Namespace, progress: Callable[[str], None] | None = None) -> None:
     """Run ``cre-nlp identify``: write the outputs and print the summary.  Bad input or an
     output that cannot be written raises ``InputError`` (``cli.main``: one line, exit 2)."""
     from cre_nlp.io.outputs import atomic_write_json

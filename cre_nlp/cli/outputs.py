@@ -8,7 +8,8 @@ import argparse
 import os
 import sys
 import warnings
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 from cre_nlp.errors import InputError
 

@@ -2,8 +2,9 @@
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from types import ModuleType
-from typing import Any, Callable, Optional
+from typing import Any
 
 from cre_nlp.cli.scripts import load_script
 from cre_nlp.errors import InputError
@@ -15,7 +16,7 @@ def load_case(path: str) -> ModuleType:
     return load_script(path, "case script", "cre_case_")
 
 
-def run_case(path: str, progress: Optional[Callable[[str], None]] = None) -> Any:
+def run_case(path: str, progress: Callable[[str], None] | None = None) -> Any:
     """The UpdateResult of the case script ``path``: its ``run(progress)``, or
     ``update(model, test, strategy)`` of the names it defines."""
     from cre_nlp.pipeline.update import update
@@ -28,6 +29,6 @@ def run_case(path: str, progress: Optional[Callable[[str], None]] = None) -> Any
     raise InputError(f"{path}: a case script must define run(progress=None), or model and test")
 
 
-def run_from_args(args: argparse.Namespace, progress: Optional[Callable[[str], None]] = None) -> tuple:
+def run_from_args(args: argparse.Namespace, progress: Callable[[str], None] | None = None) -> tuple:
     """(result, None): ``cre-nlp run`` writes no updated model."""
     return run_case(args.case, progress), None

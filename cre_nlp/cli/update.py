@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import argparse
 import math
-from typing import TYPE_CHECKING, Callable, Optional
+from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from cre_nlp.cli.options import _formulation_from_args, _staged_from_args, ipopt_options
 from cre_nlp.errors import InputError
@@ -28,7 +29,7 @@ def _update_rule(args):
     return kw
 
 
-def update_from_args(args: argparse.Namespace, progress: Optional[Callable[[str], None]] = None) -> tuple:
+def update_from_args(args: argparse.Namespace, progress: Callable[[str], None] | None = None) -> tuple:
     """(result, model): ``model()`` gives the updated model's JSON structure (``io.model_to_dict``)."""
     from cre_nlp.io import models as io
     from cre_nlp.io import testfiles

@@ -33,8 +33,8 @@ import numpy as np
 import scipy.linalg as sla
 from scipy.signal import lfilter, lfiltic
 
-from cre_nlp.errors import InputError
 from cre_nlp.data.testdata import TestData
+from cre_nlp.errors import InputError
 from cre_nlp.identify.frf import QUANTITIES as FRF_QUANTITIES
 from cre_nlp.identify.records import Records
 from cre_nlp.model.linalg import EIGEN_DENSE_LIMIT

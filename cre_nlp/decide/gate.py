@@ -22,8 +22,14 @@ from collections.abc import Callable
 import numpy as np
 
 from cre_nlp.data.testdata import TestData
-
-from cre_nlp.decide.likelihood import TOP, alternative_margin, candidate_lr, refine, residual_at, with_candidate
+from cre_nlp.decide.likelihood import (
+    TOP,
+    alternative_margin,
+    candidate_lr,
+    refine,
+    residual_at,
+    with_candidate,
+)
 from cre_nlp.decide.rules import NoiseFloor
 
 

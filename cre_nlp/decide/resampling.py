@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from cre_nlp.data.testdata import TestData
 from cre_nlp.data.draws import resampled
+from cre_nlp.data.testdata import TestData
 from cre_nlp.localize.error_map import localize
 
 #: options of the formulation that refits (resampling, held-out modes), by name

@@ -27,10 +27,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cre_nlp.parallel import map_draws
 from cre_nlp.decide.draws import sequential_draws
-from cre_nlp.decide.noise import LEVEL, REACH, draws_for, sequential_p, sequential_threshold, upper
+from cre_nlp.decide.noise import (
+    LEVEL,
+    REACH,
+    draws_for,
+    sequential_p,
+    sequential_threshold,
+    upper,
+)
 from cre_nlp.errors import InputError
+from cre_nlp.parallel import map_draws
 
 #: the rules a ``Staged(floor_rule=...)`` may name
 RULES = ("max", "z99", "level")

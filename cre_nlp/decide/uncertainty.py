@@ -32,8 +32,7 @@ import warnings
 import numpy as np
 from scipy import special
 
-from cre_nlp.data.testdata import TestData
-from cre_nlp.data.testdata import own_modes
+from cre_nlp.data.testdata import TestData, own_modes
 from cre_nlp.decide.likelihood import FLOOR
 from cre_nlp.localize.eliminated import EliminatedCRE
 

@@ -30,7 +30,15 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from cre_nlp.errors import InputError
-from cre_nlp.hypotheses.kinds import ELEMENT, HINGE_SPRING, KINDS, POINT_MASS, SUPPORT_SPRING, FrameEdits, kind
+from cre_nlp.hypotheses.kinds import (
+    ELEMENT,
+    HINGE_SPRING,
+    KINDS,
+    POINT_MASS,
+    SUPPORT_SPRING,
+    FrameEdits,
+    kind,
+)
 
 #: "rigid" = this many times the DOF's own diagonal stiffness (frequencies within
 #: ~5e-8 of the rigid model on the cantilever; 1e8 already hits round-off)

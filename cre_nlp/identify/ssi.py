@@ -44,8 +44,8 @@ import numpy as np
 import scipy.fft as sfft
 import scipy.signal as ssig
 
-from cre_nlp.errors import InputError, require
 from cre_nlp.data.testdata import MIN_SEGMENTS, segments_to_list
+from cre_nlp.errors import InputError, require
 
 if TYPE_CHECKING:
     from cre_nlp.identify.records import Records

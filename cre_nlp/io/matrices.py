@@ -60,6 +60,7 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 
+from cre_nlp.data.testdata import TestData
 from cre_nlp.errors import InputError
 from cre_nlp.io.jsonfile import Checker as _Check
 from cre_nlp.io.jsonfile import describe as _describe
@@ -70,7 +71,6 @@ from cre_nlp.io.matrix_files import matrix_error as _fail
 from cre_nlp.io.matrix_files import read_checked as _read
 from cre_nlp.io.matrix_files import table_rows as _table_rows
 from cre_nlp.model.parametric import ParametricModel
-from cre_nlp.data.testdata import TestData
 
 __all__ = ["load_mat_test", "load_matrix_model", "matrix_model_from_dict", "test_from_mat", "updated_model_dict"]
 

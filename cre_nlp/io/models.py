@@ -44,21 +44,34 @@ precision, so a saved model loads back exactly.  Test files are
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 from cre_nlp.errors import InputError
 from cre_nlp.io.jsonfile import Checker as _Checker
 from cre_nlp.io.jsonfile import describe as _describe
-from cre_nlp.io.jsonfile import element_item, frame_header, node_item, property_table, support_items
+from cre_nlp.io.jsonfile import (
+    element_item,
+    frame_header,
+    node_item,
+    property_table,
+    support_items,
+)
 from cre_nlp.io.jsonfile import known as _known
 from cre_nlp.io.jsonfile import plain_int as _plain_int
 from cre_nlp.io.jsonfile import read_json as _read_json
 from cre_nlp.io.jsonfile import write_json as _write_json
 from cre_nlp.model.frame import PROPERTY_LIMITS, property_problem
 from cre_nlp.model.frame2d import DOF_NAMES, ELEMENT_PARAMETER_TYPES, Element, Frame2D
-from cre_nlp.model.frame3d import DOF_NAMES_3D, ELEMENT_TYPES_3D, PROPERTY_LIMITS_3D, ROTATIONS_3D, Element3D, Frame3D
+from cre_nlp.model.frame3d import (
+    DOF_NAMES_3D,
+    ELEMENT_TYPES_3D,
+    PROPERTY_LIMITS_3D,
+    ROTATIONS_3D,
+    Element3D,
+    Frame3D,
+)
 
 __all__ = ["load_model", "model_from_dict", "model_to_dict", "parameters_to_list", "save_model"]
 

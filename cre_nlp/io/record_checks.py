@@ -20,8 +20,23 @@ from cre_nlp.io.jsonfile import describe
 if TYPE_CHECKING:
     from cre_nlp.identify.records import Records
 
-__all__ = ["FS_RTOL", "MIN_SAMPLES", "TIME_COLUMNS", "TIME_STEP_RTOL", "UFF_FS_RTOL", "check_distinct", "checked",
-           "channel_name", "fail", "g6", "given_fs", "refuse_transposed", "sampling_rate", "too_few", "uniform_rate"]
+__all__ = [
+    "FS_RTOL",
+    "MIN_SAMPLES",
+    "TIME_COLUMNS",
+    "TIME_STEP_RTOL",
+    "UFF_FS_RTOL",
+    "channel_name",
+    "check_distinct",
+    "checked",
+    "fail",
+    "g6",
+    "given_fs",
+    "refuse_transposed",
+    "sampling_rate",
+    "too_few",
+    "uniform_rate",
+]
 
 #: Fewest samples (or frequency lines) per channel: below, no mode can be identified.
 MIN_SAMPLES = 64

@@ -26,8 +26,19 @@ import numpy as np
 from cre_nlp.errors import require
 from cre_nlp.identify.records import Records
 from cre_nlp.io.files import read_bytes
-from cre_nlp.io.record_checks import (FS_RTOL, MIN_SAMPLES, UFF_FS_RTOL, channel_name, check_distinct, checked, fail,
-                                      g6, sampling_rate, too_few, uniform_rate)
+from cre_nlp.io.record_checks import (
+    FS_RTOL,
+    MIN_SAMPLES,
+    UFF_FS_RTOL,
+    channel_name,
+    check_distinct,
+    checked,
+    fail,
+    g6,
+    sampling_rate,
+    too_few,
+    uniform_rate,
+)
 from cre_nlp.io.uff_format import pyuff_sets, split_datasets
 
 __all__ = ["DIRECTIONS", "read_uff_records", "write_uff_records"]

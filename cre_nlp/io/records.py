@@ -38,8 +38,19 @@ from cre_nlp.errors import InputError
 from cre_nlp.identify.records import Records
 from cre_nlp.io.files import read_bytes
 from cre_nlp.io.jsonfile import describe
-from cre_nlp.io.record_checks import (FS_RTOL, TIME_COLUMNS, channel_name, check_distinct, checked, fail, g6,
-                                      given_fs, refuse_transposed, sampling_rate, uniform_rate)
+from cre_nlp.io.record_checks import (
+    FS_RTOL,
+    TIME_COLUMNS,
+    channel_name,
+    check_distinct,
+    checked,
+    fail,
+    g6,
+    given_fs,
+    refuse_transposed,
+    sampling_rate,
+    uniform_rate,
+)
 from cre_nlp.io.record_uff import read_uff_records, write_uff_records
 
 __all__ = ["read_records", "write_records"]

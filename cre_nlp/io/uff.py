@@ -51,11 +51,28 @@ from pathlib import Path
 
 import numpy as np
 
+from cre_nlp.data.testdata import TestData
 from cre_nlp.errors import InputError, require
 from cre_nlp.io.files import read_bytes
-from cre_nlp.data.testdata import TestData
-from cre_nlp.io.uff_format import COMPONENTS, MODAL, WORDS, UFFWarning, check_dataset, fail, g6, pyuff_sets, split_datasets
-from cre_nlp.io.uff_nodes import IN_PLANE, Systems, map_nodes, model_view, node_coordinates, to_global
+from cre_nlp.io.uff_format import (
+    COMPONENTS,
+    MODAL,
+    WORDS,
+    UFFWarning,
+    check_dataset,
+    fail,
+    g6,
+    pyuff_sets,
+    split_datasets,
+)
+from cre_nlp.io.uff_nodes import (
+    IN_PLANE,
+    Systems,
+    map_nodes,
+    model_view,
+    node_coordinates,
+    to_global,
+)
 
 __all__ = ["load_test_uff", "save_test_uff"]
 

@@ -28,8 +28,18 @@ import numpy as np
 
 from cre_nlp.errors import InputError
 
-__all__ = ["COMPONENTS", "MODAL", "UFFWarning", "WORDS", "check_dataset", "fail", "g6", "pyuff_sets", "show",
-           "split_datasets"]
+__all__ = [
+    "COMPONENTS",
+    "MODAL",
+    "WORDS",
+    "UFFWarning",
+    "check_dataset",
+    "fail",
+    "g6",
+    "pyuff_sets",
+    "show",
+    "split_datasets",
+]
 
 #: The six values per node of dataset 55, in their order.
 COMPONENTS = ("ux", "uy", "uz", "rx", "ry", "rz")

@@ -26,9 +26,25 @@ folder's lock), ``lab.executors`` (where runs execute), ``lab.progress`` and
 ``lab.summary``.
 """
 from cre_nlp.lab.rows import read_rows, run_key
-from cre_nlp.lab.structures import (CANTILEVER_MODES, CANTILEVER_SENSORS, EFFECTS, PORTAL, PORTAL_MODES,
-                                    PORTAL_SENSORS, SPACE_MODES, SPACE_SENSORS, STRUCTURES, Effect, building,
-                                    building_sensors, cantilever, portal, simulated, space_building, space_frame)
+from cre_nlp.lab.structures import (
+                                    CANTILEVER_MODES,
+                                    CANTILEVER_SENSORS,
+                                    EFFECTS,
+                                    PORTAL,
+                                    PORTAL_MODES,
+                                    PORTAL_SENSORS,
+                                    SPACE_MODES,
+                                    SPACE_SENSORS,
+                                    STRUCTURES,
+                                    Effect,
+                                    building,
+                                    building_sensors,
+                                    cantilever,
+                                    portal,
+                                    simulated,
+                                    space_building,
+                                    space_frame,
+)
 from cre_nlp.lab.study import Study, execute, restrict
 
 __all__ = ["CANTILEVER_MODES", "CANTILEVER_SENSORS", "EFFECTS", "PORTAL", "PORTAL_MODES", "PORTAL_SENSORS",

@@ -10,8 +10,8 @@ import socket
 import sys
 import threading
 import time
+from collections.abc import Callable
 from types import ModuleType
-from typing import Callable
 
 from cre_nlp.errors import InputError, require
 from cre_nlp.lab.lock import HELD_LOCKS

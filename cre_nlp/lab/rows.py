@@ -9,7 +9,8 @@ import json
 import os
 import sys
 import traceback
-from typing import IO, Any, Callable, Iterable, TextIO
+from collections.abc import Callable, Iterable
+from typing import IO, Any, TextIO
 
 from cre_nlp.errors import InputError
 

@@ -46,15 +46,30 @@ import glob
 import itertools
 import os
 import time
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from types import ModuleType
-from typing import Iterable, TextIO
+from typing import TextIO
 
 from cre_nlp.errors import InputError
-from cre_nlp.lab.executors import by_value, check_executor, execute_blob, execute_point, make_executor
+from cre_nlp.lab.executors import (
+    by_value,
+    check_executor,
+    execute_blob,
+    execute_point,
+    make_executor,
+)
 from cre_nlp.lab.lock import OutputLock
 from cre_nlp.lab.progress import Progress
-from cre_nlp.lab.rows import REWRITTEN, append_row, plain, read_rows, run_key, warn, write_csv
+from cre_nlp.lab.rows import (
+    REWRITTEN,
+    append_row,
+    plain,
+    read_rows,
+    run_key,
+    warn,
+    write_csv,
+)
 from cre_nlp.lab.summary import write_summary
 
 

@@ -29,8 +29,14 @@ What it offers:
   (``reduced``): the reduced-basis back-end (u_i = T a_i, v_i = T b_i).
 """
 from cre_nlp.localize.eliminated import EliminatedCRE
-from cre_nlp.localize.error_map import (Localization, check_r, localize, measurement_norm, normalise_shapes,
-                                        objective_at)
+from cre_nlp.localize.error_map import (
+                                        Localization,
+                                        check_r,
+                                        localize,
+                                        measurement_norm,
+                                        normalise_shapes,
+                                        objective_at,
+)
 from cre_nlp.localize.kkt import CRESystem
 from cre_nlp.localize.krylov import solve_pairs_pcg
 from cre_nlp.localize.reduced import Basis, ReducedBasis, owner_slices, reduced_model

@@ -18,10 +18,9 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 from scipy.linalg import lapack
 
-from cre_nlp.localize.kkt import CRESystem
 from cre_nlp.localize.error_map import normalise_shapes
+from cre_nlp.localize.kkt import CRESystem
 from cre_nlp.model.linalg import MODAL_LIMIT
-
 
 
 class EliminatedCRE:

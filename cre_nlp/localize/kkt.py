@@ -54,7 +54,12 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from cre_nlp.errors import SolverError
-from cre_nlp.model.linalg import DENSE_NORM_SENSORS, KKT_DENSE_LIMIT, KKT_DIRECT_LIMIT, symmetric_lu
+from cre_nlp.model.linalg import (
+    DENSE_NORM_SENSORS,
+    KKT_DENSE_LIMIT,
+    KKT_DIRECT_LIMIT,
+    symmetric_lu,
+)
 
 #: relative residual of a KKT solve that is accepted (else refined once, then a pivoting LU)
 SOLVE_TOL = 1e-9

@@ -20,7 +20,13 @@ import numpy as np
 
 from cre_nlp.errors import InputError
 from cre_nlp.hypotheses.kinds import ELEMENT_TYPES, HINGE_SPRING, SUPPORT_SPRING
-from cre_nlp.model.frame import MAX_COORDINATE, FrameBase, _finite, _is_number, property_problem
+from cre_nlp.model.frame import (
+    MAX_COORDINATE,
+    FrameBase,
+    _finite,
+    _is_number,
+    property_problem,
+)
 
 DOF_NAMES = ("ux", "uy", "rz")
 ELEMENT_PARAMETER_TYPES = ELEMENT_TYPES

@@ -57,7 +57,14 @@ import numpy as np
 
 from cre_nlp.errors import InputError
 from cre_nlp.hypotheses.kinds import HINGE_SPRING, SUPPORT_SPRING
-from cre_nlp.model.frame import MAX_COORDINATE, PROPERTY_LIMITS, FrameBase, _finite, _is_number, property_problem
+from cre_nlp.model.frame import (
+    MAX_COORDINATE,
+    PROPERTY_LIMITS,
+    FrameBase,
+    _finite,
+    _is_number,
+    property_problem,
+)
 
 DOF_NAMES_3D = ("ux", "uy", "uz", "rx", "ry", "rz")
 TRANSLATIONS_3D = DOF_NAMES_3D[:3]

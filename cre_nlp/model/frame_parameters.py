@@ -13,7 +13,14 @@ import numpy as np
 import scipy.sparse as sp
 
 from cre_nlp.errors import InputError
-from cre_nlp.hypotheses.kinds import EXTENSIONS, GROUP, GROUP_TAG, HINGE_SPRING, POINT_MASS, SUPPORT_SPRING
+from cre_nlp.hypotheses.kinds import (
+    EXTENSIONS,
+    GROUP,
+    GROUP_TAG,
+    HINGE_SPRING,
+    POINT_MASS,
+    SUPPORT_SPRING,
+)
 
 #: factor bounds of a spring parameter relative to its stiffness in the model (softening only)
 SPRING_FACTOR_BOUNDS = (1e-9, 1.0)

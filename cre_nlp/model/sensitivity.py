@@ -25,7 +25,6 @@ import scipy.sparse as sp
 from cre_nlp.model.linalg import SENSITIVITY_DENSE_LIMIT, symmetric_lu
 
 
-
 def nelson(K, M, lam, phi, dK, dM, dlam):
     """dphi (n, n_par) of the M-normalised mode (lam, phi) for the derivatives ``dK``, ``dM``
     (lists of matrices, one per parameter) with the eigenvalue derivatives ``dlam``."""

@@ -22,17 +22,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cre_nlp.data.testdata import has_std
 from cre_nlp.data.draws import null_draws
+from cre_nlp.data.testdata import has_std
 from cre_nlp.decide.likelihood import statistics as lr_statistics
 from cre_nlp.decide.likelihood import weights
 from cre_nlp.decide.noise import upper
 from cre_nlp.decide.rules import NoiseFloor
 from cre_nlp.errors import InputError
 from cre_nlp.localize.error_map import localize, measurement_norm
-from cre_nlp.select import score_candidates, score_in_basis, selector
 from cre_nlp.localize.working import working
 from cre_nlp.pipeline.settings import SELECTIONS
+from cre_nlp.select import score_candidates, score_in_basis, selector
 
 
 def resolve_selection(selection, pm, formulation, test):

@@ -32,10 +32,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cre_nlp.data.testdata import (PairingWarning, TestData, check_modes, check_order, covering_modes, mismatch,
-                                   pair_modes)
-from cre_nlp.decide.acceptance import Fit, frequency_std, judge
 from cre_nlp.data.draws import with_relative_std
+from cre_nlp.data.testdata import (
+    PairingWarning,
+    TestData,
+    check_modes,
+    check_order,
+    covering_modes,
+    mismatch,
+    pair_modes,
+)
+from cre_nlp.decide.acceptance import Fit, frequency_std, judge
 from cre_nlp.decide.gate import LikelihoodGate
 from cre_nlp.decide.likelihood import statistics as lr_statistics
 from cre_nlp.decide.likelihood import weights

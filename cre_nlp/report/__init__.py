@@ -10,16 +10,10 @@ The figures need matplotlib (the ``report`` extra).
 Offers ``write_report`` and ``write_identification_report``, imported when first
 asked for: the result types import ``report.text``, and this face stays light.
 """
-import importlib
 
-#: name -> the module that defines it
-_OFFERED = {"write_report": "cre_nlp.report.figures",
-            "write_identification_report": "cre_nlp.report.identification"}
+from cre_nlp._lazy import lazy_face
 
-__all__ = sorted(_OFFERED)
-
-
-def __getattr__(name):
-    if name not in _OFFERED:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    return getattr(importlib.import_module(_OFFERED[name]), name)
+__getattr__, __dir__, __all__ = lazy_face(__name__, {
+    "cre_nlp.report.figures": ("write_report",),
+    "cre_nlp.report.identification": ("write_identification_report",),
+})

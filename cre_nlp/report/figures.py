@@ -26,15 +26,22 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Iterable
 from types import SimpleNamespace
-from typing import Any, Iterable
+from typing import Any
 
 import numpy as np
 
 from cre_nlp.errors import InputError, require
 from cre_nlp.hypotheses.kinds import ELEMENT, kind
 from cre_nlp.io.outputs import atomic_write, atomic_write_json, atomic_write_text
-from cre_nlp.report.markdown import diagnosis_markdown, markdown, param_label, ranked_zones, stage_shares
+from cre_nlp.report.markdown import (
+    diagnosis_markdown,
+    markdown,
+    param_label,
+    ranked_zones,
+    stage_shares,
+)
 
 DPI = 120
 C_ZONE = "#4c72b0"  # ordinary zone

@@ -8,8 +8,8 @@ import os
 import numpy as np
 
 from cre_nlp.errors import InputError
-from cre_nlp.report.figures import _plt, _save
 from cre_nlp.io.outputs import atomic_write_json, atomic_write_text
+from cre_nlp.report.figures import _plt, _save
 
 
 def auto_mac(shapes):

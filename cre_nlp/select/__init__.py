@@ -36,5 +36,14 @@ def selector(name: str) -> Selector:
     return SELECTORS[name]()
 
 
-__all__ = ["GreedySelector", "Picks", "SELECTORS", "Selection", "Selector", "SparseSelector", "score_candidates",
-           "score_in_basis", "selector"]
+__all__ = [
+    "SELECTORS",
+    "GreedySelector",
+    "Picks",
+    "Selection",
+    "Selector",
+    "SparseSelector",
+    "score_candidates",
+    "score_in_basis",
+    "selector",
+]

@@ -11,8 +11,9 @@ L1 penalty.  ``cre_nlp.select.selector(name)`` gives either by its name.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable, Protocol, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 

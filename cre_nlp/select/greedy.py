@@ -34,12 +34,12 @@ from dataclasses import replace
 
 import numpy as np
 
+from cre_nlp.localize.working import working
+from cre_nlp.model.linalg import SYMMETRIC_LIMIT
 from cre_nlp.parallel import map_draws, workers
 from cre_nlp.select.base import Picks
 from cre_nlp.select.scoring import Screener, SpringScorer, ZoneMap, shortlist
 from cre_nlp.select.symmetric import SymmetricScreener
-from cre_nlp.localize.working import working
-from cre_nlp.model.linalg import SYMMETRIC_LIMIT
 
 #: the best-ranked candidates among which the maximum-likelihood fits choose (rule "level")
 CHOICE = 6

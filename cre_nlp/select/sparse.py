@@ -60,10 +60,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cre_nlp.data.testdata import TestData
-from cre_nlp.localize.eliminated import EliminatedCRE
-from cre_nlp.data.testdata import has_std, own_modes
 from cre_nlp.data.draws import null_draws
+from cre_nlp.data.testdata import TestData, has_std, own_modes
+from cre_nlp.localize.eliminated import EliminatedCRE
 from cre_nlp.select.base import Picks
 from cre_nlp.select.scoring import Selection, ZoneMap
 
