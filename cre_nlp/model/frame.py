@@ -359,8 +359,8 @@ class FrameBase:
             what.append(f"element stiffnesses max(EA/L, 12EI/L^3) span {kt[lo]:.3g} N/m (element "
                         f"{self.elements[lo].id}) to {kt[hi]:.3g} N/m (element {self.elements[hi].id})")
         rot = self.rotations
-        soft = [(k / (kr.max() if d in rot else kt[hi]), f"spring at node {nd} {d} ({k:.3g} "
-                                                          f"{'N m/rad' if d in rot else 'N/m'})")
+        soft = [(k / (kr.max() if d in rot else kt[hi]), (f"spring at node {nd} {d} ({k:.3g} "
+                                                           f"{'N m/rad' if d in rot else 'N/m'})"))
                 for nd, d, k in self.springs]
         soft += [(k / kr.max(), f"hinge at node {nd}, element {e}{self._about(d)} ({k:.3g} N m/rad)")
                  for nd, e, d, k in self._hinge_items()]
