@@ -181,7 +181,7 @@ def test_n_modes_and_held_out_arguments_are_checked():
 
 def test_report_directory_of_a_diagnosis(tmp_path):
     pytest.importorskip("matplotlib")
-    from cre_nlp.report.figures import write_report
+    from cre_nlp.report.write import write_report
 
     effect = next(e for e in EFFECTS if e.structure == "cantilever" and e.name == "flexible support")
     model, test = simulated(effect)

@@ -11,7 +11,7 @@ pytest.importorskip("matplotlib")
 from cre_nlp.cli.app import main
 from cre_nlp.cli.run import run_case
 from cre_nlp.errors import InputError
-from cre_nlp.report import figures
+from cre_nlp.report import figures, write
 
 ROOT = pathlib.Path(__file__).parents[1]
 CASE = ROOT / "cases" / "cantilever.py"
@@ -26,7 +26,7 @@ def result():
 @pytest.fixture(scope="module")
 def report(result, tmp_path_factory):
     out = tmp_path_factory.mktemp("report")
-    return out, figures.write_report(result, out)
+    return out, write.write_report(result, out)
 
 
 def _plain(d):
@@ -126,7 +126,7 @@ def test_non_frame_model_skips_the_drawing(result, tmp_path, monkeypatch):
     called = []
     monkeypatch.setattr(figures, "plot_structure", lambda *a, **k: called.append(1))
     res = dataclasses.replace(result, model=dataclasses.replace(result.model, frame=None))
-    out = figures.write_report(res, tmp_path)
+    out = write.write_report(res, tmp_path)
     assert not called and "structure" not in out["figures"]
     md = (tmp_path / "report.md").read_text(encoding="utf-8")
     assert "No structure drawing: the model is not a Frame2D" in md
@@ -144,7 +144,7 @@ def test_missing_matplotlib_is_an_input_error(result, tmp_path, monkeypatch):
 
     monkeypatch.setattr(builtins, "__import__", fake)
     with pytest.raises(InputError, match=r"--report needs matplotlib: pip install 'cre_nlp\[report\]'"):
-        figures.write_report(result, tmp_path / "r")
+        write.write_report(result, tmp_path / "r")
     assert not (tmp_path / "r").exists()
 
 

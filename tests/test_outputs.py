@@ -238,7 +238,7 @@ def test_a_model_that_cannot_be_written_costs_neither_the_json_report_nor_the_re
         outputs.atomic_write_json(os.path.join(folder, "report.json"), result.to_dict(), "the JSON report")
 
     monkeypatch.setattr(os, "fsync", fsync)
-    monkeypatch.setattr(importlib.import_module("cre_nlp.report.figures"), "write_report", write_report)
+    monkeypatch.setattr(importlib.import_module("cre_nlp.report.write"), "write_report", write_report)
     argv = ["update", str(model), str(test), "--quiet", "--json", str(out), "--updated-model", str(upd),
             "--report", str(rep)]
     assert main(argv) == 2

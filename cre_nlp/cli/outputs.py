@@ -74,7 +74,7 @@ def write_outputs(args: argparse.Namespace, result: Any, model: Callable[[], dic
                                                 indent=1, allow_nan=False)))
     if args.report:
         def report():
-            from cre_nlp.report.figures import write_report
+            from cre_nlp.report.write import write_report
             write_report(result, args.report)
         steps.append((f"--report {args.report}",
                       f"Report written to {os.path.join(args.report, 'report.md')}", report))

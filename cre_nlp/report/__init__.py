@@ -1,7 +1,7 @@
 """Reports of an update, a diagnosis or an identification: text, Markdown and figures.
 
 Modules: ``text`` (the readable summary and the JSON report of a result),
-``figures`` (``write_report(result, directory)``: ``report.md`` with its PNG
+``write`` (``write_report(result, directory)``: ``report.md`` with its PNG
 figures and ``report.json``; one function per figure), ``markdown`` (the text of
 ``report.md``) and ``identification`` (``write_identification_report(ident,
 directory)``: the stabilization diagram, the auto-MAC and the modes' table).
@@ -14,6 +14,6 @@ asked for: the result types import ``report.text``, and this face stays light.
 from cre_nlp._lazy import lazy_face
 
 __getattr__, __dir__, __all__ = lazy_face(__name__, {
-    "cre_nlp.report.figures": ("write_report",),
+    "cre_nlp.report.write": ("write_report",),
     "cre_nlp.report.identification": ("write_identification_report",),
 })

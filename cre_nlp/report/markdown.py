@@ -1,5 +1,5 @@
 """The text of the Markdown report (``report.md``) from the report dictionary
-(``figures.report_dict``): the verdict, the frequency table, each stage's error
+(``write.report_dict``): the verdict, the frequency table, each stage's error
 map ranked, the diagnosis; and the small readings of that dictionary the
 figures share (``stage_shares``, ``ranked_zones``)."""
 from __future__ import annotations
