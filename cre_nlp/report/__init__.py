@@ -2,8 +2,10 @@
 
 Modules: ``text`` (the readable summary and the JSON report of a result),
 ``write`` (``write_report(result, directory)``: ``report.md`` with its PNG
-figures and ``report.json``; one function per figure), ``markdown`` (the text of
-``report.md``) and ``identification`` (``write_identification_report(ident,
+figures and ``report.json``), ``figures`` (one function per figure, returning the data
+it drew; with ``marks`` for the findings on the structure, ``noise_figures`` for the
+residuals and the noise test, ``shapes`` for the mode shapes, ``plotting`` for what they
+share), ``markdown`` (the text of ``report.md``) and ``identification`` (``write_identification_report(ident,
 directory)``: the stabilization diagram, the auto-MAC and the modes' table).
 The figures need matplotlib (the ``report`` extra).
 

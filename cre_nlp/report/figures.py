@@ -17,7 +17,14 @@ check the figures against the JSON without looking at pixels:
   stage-1 error share, corrected elements, supports and sensors marked;
 * ``plot_frequencies(d, path)``: measured / initial / updated frequencies and
   the frequency error per mode;
-* ``plot_mac(d, path)``: MAC matrices before / after as annotated heat maps.
+* ``plot_mac(d, path)``: MAC matrices before / after as annotated heat maps;
+* ``plot_residuals(d, path)``, ``plot_noise_test(d, path)`` (``report.noise_figures``): the
+  per-mode residuals in the stated std, and the noise test's draws against the data;
+* ``plot_mode_shapes(d, frame_or_view_or_None, path)`` (``report.shapes``): measured, initial
+  and updated mode shapes.
+
+Every function returns the data it plotted with a ``"caption"`` (what to look for), or None
+when the figure does not apply; the path's extension chooses the format (``.png``, ``.svg``).
 
 matplotlib is optional (``pip install matplotlib``); without it
 ``write_report`` raises ``InputError``.
@@ -25,48 +32,25 @@ matplotlib is optional (``pip install matplotlib``); without it
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Iterable
 from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 
-from cre_nlp.errors import require
 from cre_nlp.hypotheses.kinds import ELEMENT, kind
-from cre_nlp.io.outputs import atomic_write
 from cre_nlp.report.markdown import (
     param_label,
     ranked_zones,
     stage_shares,
 )
+from cre_nlp.report.marks import draw_findings, finding_items, finding_text
+from cre_nlp.report.noise_figures import plot_noise_test, plot_residuals
+from cre_nlp.report.plotting import C_BAND, C_INITIAL, C_MEASURED, C_SELECTED, C_UPDATED, C_ZONE, _plt, _save
+from cre_nlp.report.shapes import plot_mode_shapes
 
-DPI = 120
-C_ZONE = "#4c72b0"  # ordinary zone
-C_SELECTED = "#d62728"  # zone of a parameter selected in the stage
-C_MEASURED, C_INITIAL, C_UPDATED = "#333333", "#dd8452", "#4c72b0"
-
-
-# --------------------------------------------------------------------------
-# small pieces
-# --------------------------------------------------------------------------
-def _plt():
-    matplotlib = require("matplotlib", "report", "--report")
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _save(plt, fig, path, crop=False):
-    """Write the figure to ``path`` whole or not at all (``outputs.atomic_write``)."""
-    fig.tight_layout()
-    fmt = os.path.splitext(os.fspath(path))[1][1:] or "png"
-    kw = {"bbox_inches": "tight", "pad_inches": 0.1} if crop else {}
-    try:
-        atomic_write(path, lambda fh: fig.savefig(fh, format=fmt, dpi=DPI, **kw), "the figure")
-    finally:
-        plt.close(fig)
+__all__ = ["final_corrections", "oblique_view", "param_zone", "plot_error_map", "plot_frequencies", "plot_mac",
+           "plot_mode_shapes", "plot_noise_test", "plot_residuals", "plot_structure"]
 
 
 def param_zone(item: dict, zones: dict) -> str | None:
@@ -178,22 +162,26 @@ OBLIQUE = (0.5, 0.35)
 
 def oblique_view(frame: Any) -> SimpleNamespace:
     """A space frame drawn in an oblique view: a stand-in with 2D ``nodes`` (x + 0.5 y,
-    z + 0.35 y), its ``elements`` and ``supports``, for ``plot_structure``."""
+    z + 0.35 y), its ``elements`` and ``supports``, for ``plot_structure``; ``frame`` the space
+    frame itself (``plot_mode_shapes`` draws it in three views)."""
     a, b = OBLIQUE
     nodes = {n: (x + a * y, z + b * y) for n, (x, y, z) in frame.nodes.items()}
     return SimpleNamespace(nodes=nodes, elements=frame.elements, supports=frame.supports,
-                           axes=(f"x + {a:g} y (m)", f"z + {b:g} y (m)"))
+                           axes=(f"x + {a:g} y (m)", f"z + {b:g} y (m)"), frame=frame)
 
 
 def plot_structure(d: dict, frame: Any, path: str, sensors: Iterable[tuple] = ()) -> dict:
     """The frame drawn (a space frame in ``oblique_view``), elements coloured by their
-    stage-1 error share (%).
+    stage-1 error share (%), and the findings at their places with their value +- std.
 
-    Corrected elements (``d["findings"]``, final factors) are drawn thicker
-    and labelled with their factors; supports and ``sensors`` ((node, dof)
-    pairs) are marked.  Returns ``shares`` {element id: share in %},
-    ``corrected`` {element id: label}, ``supports`` {node: dofs},
-    ``sensors`` [(node, dof)] and ``worst`` (element id of the largest share).
+    Corrected elements (``d["findings"]``, final factors) are drawn thicker and labelled
+    with their factors; the accepted hypotheses (``d["hypotheses"]`` of a diagnosis, else the
+    update's findings) are drawn where they act (``marks.draw_findings``: a ring at a flexible
+    joint, a square at a point mass, a zig-zag at a spring); supports and ``sensors`` ((node,
+    dof) pairs) are marked.  Returns ``shares`` {element id: share in %}, ``corrected``
+    {element id: label}, ``findings`` [{kind, element / node / dof, x, y, text}], ``supports``
+    {node: dofs}, ``sensors`` [(node, dof)], ``worst`` (element id of the largest share) and
+    the ``caption``.
     """
     plt = _plt()
     st = d["stages"][0]
@@ -203,7 +191,11 @@ def plot_structure(d: dict, frame: Any, path: str, sensors: Iterable[tuple] = ()
     pct = np.array([100 * share.get(str(e.id), 0.0) for e in els])
     in_map = {e.id: str(e.id) in share for e in els}
     corr = final_corrections(d)
-    labels = {eid: f"el. {eid}: " + ", ".join(f"{t} x{fac:.2f}" for t, fac in items)
+    texts = {}
+    for it in finding_items(d):
+        if it["kind"] == ELEMENT.name and "element" in it:
+            texts.setdefault(it["element"], []).append(finding_text(it))
+    labels = {eid: f"el. {eid}: " + ", ".join(texts.get(eid) or [f"{t} x{fac:.2f}" for t, fac in items])
               for eid, items in corr.items()}
     fig, ax, box = _structure_figure(plt, frame)
     _draw_elements(plt, fig, ax, frame, seg, pct, corr)
@@ -211,13 +203,20 @@ def plot_structure(d: dict, frame: Any, path: str, sensors: Iterable[tuple] = ()
     handles = _element_legend(corr)
     supports = _draw_supports(ax, frame, handles)
     sens = _draw_sensors(ax, frame, sensors, box["span"], handles)
+    found = draw_findings(ax, frame, d, box["span"], handles)
+    for f in found:
+        if f["kind"] == ELEMENT.name and f.get("element") in labels:
+            f["text"] = labels[f["element"]]
     worst = els[int(np.argmax(pct))].id if len(els) else None
     title = (f"{d['model']}\nstage-1 error share per element ($r$ = {st['r']:g}, "
-             f"$\\varepsilon^q$ = {st['global_error']:.4g}); corrected elements labelled")
+             f"$\\varepsilon^q$ = {st['global_error']:.4g}); findings in red with their value $\\pm$ std")
     _finish_structure(ax, frame, box, title, handles)
     _save(plt, fig, path, crop=True)  # crop: the legend is outside the axes
     return {"shares": {e.id: float(p) for e, p in zip(els, pct)}, "corrected": labels,
-            "factors": corr, "supports": supports, "sensors": sens, "worst": worst}
+            "factors": corr, "findings": found, "supports": supports, "sensors": sens, "worst": worst,
+            "caption": ("The structure coloured by each element's share of the CRE error before the update; "
+                        "the findings are drawn in red where they act, with their value and std. Look for "
+                        "the finding at the bright (high-error) part of the structure.")}
 
 
 def _structure_figure(plt, frame):
@@ -350,8 +349,37 @@ def _finish_structure(ax, frame, box, title, handles):
 # --------------------------------------------------------------------------
 # figure 3: frequencies
 # --------------------------------------------------------------------------
+def frequency_std_pct(d: dict) -> list | None:
+    """Per test mode, the frequency std in % of the measured frequency: stated (or the noise
+    test's assumed, ``d["frequency_std_pct"]``), else a diagnosis' assumed relative noise, else None."""
+    fs = d.get("frequency_std_pct")
+    if fs is not None:
+        return [None if v is None else float(v) for v in fs]
+    rel = (d.get("noise") or {}).get("frequency")
+    if rel:
+        return [100.0 * float(rel)] * len(d["frequencies"]["measured"])
+    return None
+
+
+def _std_bands(ax, x, std):
+    """The +-1 and +-2 std bands (grey) of the frequency std per mode, behind the bars."""
+    s = np.array([np.nan if v is None else v for v in std], float)
+    edges = np.concatenate([[x[0] - 0.5], (x[:-1] + x[1:]) / 2, [x[-1] + 0.5]]) if len(x) else []
+    for k in range(len(x)):
+        if not math.isfinite(s[k]):
+            continue
+        for m, alpha in ((2, 0.25), (1, 0.45)):
+            ax.fill_between([edges[k], edges[k + 1]], -m * s[k], m * s[k], color=C_BAND, alpha=alpha, lw=0,
+                            zorder=0, label=f"$\\pm${m} std" if k == 0 else None)
+
+
 def plot_frequencies(d: dict, path: str) -> dict:
-    """Measured / initial / updated frequencies (Hz) and the error (%) per mode."""
+    """Measured / initial / updated frequencies (Hz) and the error (%) per mode, the latter
+    with the +-1 and +-2 std bands of the stated (or assumed) frequency std (``frequency_std_pct``).
+
+    Returns ``modes``, ``measured``, ``initial``, ``updated``, ``error_initial``,
+    ``error_updated`` (%), ``std_pct`` (per mode, or None), ``bands`` ({"1": [(low, high)],
+    "2": [...]} in %, per mode) and the ``caption``."""
     plt = _plt()
     fr, er = d["frequencies"], d["frequency_errors_pct"]
     meas, init, upd = (list(map(float, fr[k])) for k in ("measured", "initial", "updated"))
@@ -382,18 +410,27 @@ def plot_frequencies(d: dict, path: str) -> dict:
             a2.annotate(f"{v:.2f}", (b.get_x() + b.get_width() / 2, v), xytext=(0, 2 if v >= 0 else -2),
                         textcoords="offset points", ha="center", va="bottom" if v >= 0 else "top", fontsize=7)
     a2.axhline(0.0, color="black", lw=0.8)
-    lim = max([abs(v) for v in e_i + e_u] + [1e-3])
+    std = frequency_std_pct(d)
+    bands = None
+    if std is not None:
+        _std_bands(a2, x, std)
+        bands = {str(m): [None if v is None else (-m * v, m * v) for v in std] for m in (1, 2)}
+    lim = max([abs(v) for v in e_i + e_u] + [2 * v for v in (std or []) if v is not None] + [1e-3])
     a2.set_ylim(-1.25 * lim, 1.25 * lim)
     a2.set_xticks(x)
     a2.set_xticklabels([str(m) for m in modes])
     a2.set_xlabel("test mode")
     a2.set_ylabel("frequency error (FE - test)/test (%)")
-    a2.set_title("Frequency error before / after updating")
+    a2.set_title("Frequency error before / after updating" + ("" if std is None else ", grey: the noise"))
     a2.legend(fontsize=8)
     a2.grid(axis="y", alpha=0.3)
     _save(plt, fig, path)
+    caption = ("Frequencies per test mode (left) and their error in % (right), before (orange) and after (blue) "
+               "the update" + (". No frequency std stated: no noise bands." if std is None else
+                               "; grey: +-1 and +-2 std of the stated (or assumed) frequency noise. Look for the "
+                               "blue bars inside the grey bands: the updated model is then as close as the noise."))
     return {"modes": modes, "measured": meas, "initial": init, "updated": upd,
-            "error_initial": e_i, "error_updated": e_u}
+            "error_initial": e_i, "error_updated": e_u, "std_pct": std, "bands": bands, "caption": caption}
 
 
 # --------------------------------------------------------------------------
@@ -432,9 +469,7 @@ def plot_mac(d: dict, path: str) -> dict:
     cax = make_axes_locatable(axes[1]).append_axes("right", size="3%", pad=0.1)
     fig.colorbar(im, cax=cax, label="MAC (-)")
     _save(plt, fig, path)
-    return {"initial": mats["initial"].tolist(), "updated": mats["updated"].tolist(), "pairing": pairs}
-
-
-# --------------------------------------------------------------------------
-# everything
-# --------------------------------------------------------------------------
+    return {"initial": mats["initial"].tolist(), "updated": mats["updated"].tolist(), "pairing": pairs,
+            "caption": ("MAC of every test mode (rows) with every model mode (columns), before (left) and after "
+                        "(right) the update; the paired cells are outlined in red. Look for a dark diagonal on "
+                        "the right: each test mode then pairs with one model mode at a MAC near 1.")}

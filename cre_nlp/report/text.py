@@ -8,7 +8,8 @@ import numpy as np
 
 from cre_nlp.data.testdata import mac
 from cre_nlp.decide.draws import noise_draws_text
-from cre_nlp.decide.uncertainty import beyond_text
+from cre_nlp.decide.noise import p_value
+from cre_nlp.decide.uncertainty import beyond_text, mode_consistency, stds
 
 BAR = 40
 
@@ -148,10 +149,64 @@ def _num(x):
     return x if math.isfinite(x) else None
 
 
+def _rows(rows):
+    return [{k: (_num(v) if isinstance(v, float) else v) for k, v in row.items()} for row in rows]
+
+
+def _std(res):
+    """The frequency and shape std of the residuals (stated, else the noise test's assumed), or None."""
+    return stds(res.test, getattr(res.settings, "assumed_noise", None))
+
+
+def initial_consistency(res) -> list:
+    """Per test mode, the initial model's residuals in the std of ``mode_consistency`` (the same
+    std as the updated model's rows); [] without std or for a test that does not match."""
+    sd = _std(res)
+    if sd is None or res.mismatch is not None or not res.mode_consistency:
+        return []
+    w = res.working(())
+    rows, _ = mode_consistency(w.model, res.test, w.p(np.zeros(res.model.n_params)), sd, n_params=0,
+                               level=res.settings.level)
+    return _rows(rows)
+
+
+def noise_test_dict(nf, best_removal: float | None, eps_initial: float) -> dict | None:
+    """The noise test's draws as JSON lists: per null draw eps^q (``eps_draws``), the best
+    candidate's share (``removal_draws``) and, when the test tests the data's own statistics,
+    the model's chi2 (``chi2_draws``) and the best likelihood ratio (``lr_draws``); the data's
+    statistics (``data``: [chi2, LR]; ``data_removal``: the best stage-1 candidate's share;
+    ``data_eps``: eps^q of the initial model) with their p-values and thresholds."""
+    if nf is None:
+        return None
+    t = nf.test
+    tests = bool(t.tests_data and nf.data)
+    out = {"rule": t.rule, "level": t.level, "alpha": t.alpha, "tests_data": tests,
+           "draws": len(nf.eps_draws), "planned": nf.planned,
+           "eps": _num(nf.eps), "eps_threshold": _num(nf.eps_threshold), "eps_draws": [_num(v) for v in nf.eps_draws],
+           "removal": _num(nf.removal), "removal_draws": [_num(v) for v in nf.removal_draws],
+           "chi2_draws": [_num(v) for v in nf.chi2_draws], "lr_draws": [_num(v) for v in nf.lr_draws],
+           "data": [_num(v) for v in nf.data] if nf.data else None,
+           "data_eps": _num(eps_initial), "p_eps": _num(p_value(eps_initial, nf.eps_draws)),
+           "data_removal": None if best_removal is None else _num(best_removal),
+           "p_removal": None if best_removal is None else _num(p_value(best_removal, nf.removal_draws))}
+    if tests:
+        out.update({"p_model": _num(nf.p_model), "p_lr": _num(nf.p_lr(nf.data[1])),
+                    "chi2_threshold": _num(nf.chi2_threshold), "lr_threshold": _num(nf.lr_threshold)})
+    return out
+
+
+def _frequency_std_pct(res):
+    sd = _std(res)
+    if sd is None:
+        return None
+    return [_num(v) for v in 100.0 * np.asarray(sd[0], float) / np.abs(res.test.freq)]
+
+
 def result_dict(res):
     pm = res.model
     f_meas, f_init, f_upd = res.frequencies()
     stages = []
+    best = max((s.removal for s in res.stages[0].scores), default=None) if res.stages else None
     for st in res.stages:
         L = st.localization
         stages.append({
@@ -191,8 +246,10 @@ def result_dict(res):
         "stages": stages,
         "findings": res.findings(),
         "stop_reason": res.stop_reason,
-        "mode_consistency": [{k: (_num(v) if isinstance(v, float) else v) for k, v in row.items()}
-                             for row in res.mode_consistency],
+        "mode_consistency": _rows(res.mode_consistency),
+        "mode_consistency_initial": initial_consistency(res),
+        "frequency_std_pct": _frequency_std_pct(res),
+        "noise_test": noise_test_dict(res.noise_floor, best, res.global_error_initial),
         "noise_scale": _num(res.noise_scale),
         "seconds": res.seconds,
     }

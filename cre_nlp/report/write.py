@@ -14,13 +14,16 @@ from cre_nlp.errors import InputError
 from cre_nlp.io.outputs import atomic_write_json, atomic_write_text
 from cre_nlp.report.figures import _plt, oblique_view, plot_error_map, plot_frequencies, plot_mac, plot_structure
 from cre_nlp.report.markdown import diagnosis_markdown, markdown
+from cre_nlp.report.shapes import mode_shape_dict
 
 
 def report_dict(result: Any) -> dict:
-    """``result.to_dict()`` plus the full MAC matrices (test x FE modes)."""
+    """``result.to_dict()`` plus the full MAC matrices (test x FE modes) and the mode shapes
+    (``shapes.mode_shape_dict``: at the sensors, and a frame's nodal translations)."""
     d = result.to_dict()
     d["mac_matrix"] = {"initial": np.asarray(result.initial_pairing.mac_matrix, float).tolist(),
                        "updated": np.asarray(result.updated_pairing.mac_matrix, float).tolist()}
+    d["mode_shapes"] = mode_shape_dict(result)
     return d
 
 
