@@ -256,6 +256,7 @@ def test_portal_noise_test_draws_against_the_data(portal_report):
     assert lr["draws"] == nt["lr_draws"] == list(nf.lr_draws)
     assert (chi2["p"], lr["p"]) == (nf.p_model, nf.p_lr(nf.data[1])) == (d["model_p_value"], nt["p_lr"])
     assert nt["removal_draws"] == list(nf.removal_draws) and nt["eps_draws"] == list(nf.eps_draws)
+    assert _plain(dg.to_dict()["noise_test"]) == nt  # the diagnosis' JSON report carries the same draws
 
 
 def test_portal_mode_shapes_measured_initial_updated(portal_report):
