@@ -3,7 +3,7 @@
 and ``cre-nlp study STUDY.py``.
 
 Each prints the readable report; ``--json OUT`` also writes the JSON report,
-``--updated-model OUT`` the updated model, ``--report DIR`` a Markdown report.
+``--updated-model OUT`` the updated model, ``--report DIR`` the report (``report.html``, ``report.md``).
 Every output path is checked before the run (not an input file, not another
 output, in a writable folder); each output is replaced whole or not at all
 (``outputs.atomic_write``), the JSON report first.  Errors in the input or the

@@ -13,7 +13,8 @@ import sys
 import warnings
 from collections.abc import Callable
 
-from cre_nlp.errors import InputError
+from cre_nlp.cli.outputs import report_written
+from cre_nlp.errors import InputError, require
 
 #: ranges of the options (checked before any work)
 MAX_SEGMENTS = 64
@@ -45,6 +46,8 @@ def _check_outputs(args):
                                               ("the model file", args.model)) if path]
     files = [(option, path) for option, path in (("--out", args.out), ("--json", args.json)) if path]
     check_outputs(inputs, files, ("--report", args.report) if args.report else None)
+    if args.report:  # the figures need matplotlib: say so before the identification, not after it
+        require("matplotlib", "report", "--report")
 
 
 def identify_to_test(args: argparse.Namespace, progress: Callable[[str], None] | None = None) -> tuple:
@@ -105,7 +108,7 @@ def run_identify(args: argparse.Namespace, progress: Callable[[str], None] | Non
             from cre_nlp.report.identification import write_identification_report
 
             write_identification_report(ident, args.report)
-            written.append(f"Report written to {os.path.join(args.report, 'report.md')}")
+            written.append(report_written(args.report))
     except OSError as exc:
         raise InputError(f"{exc.filename or args.out}: {exc.strerror or exc}") from None
     for w in caught:

@@ -11,7 +11,7 @@ import warnings
 from collections.abc import Callable
 from typing import Any
 
-from cre_nlp.errors import InputError
+from cre_nlp.errors import InputError, require
 
 
 def run_and_report(args: argparse.Namespace, compute: Callable[[], tuple]) -> int:
@@ -56,6 +56,8 @@ def check_outputs(args: argparse.Namespace) -> None:
     files = [(option, path) for option, path in (("--json", args.json),
                                                  ("--updated-model", getattr(args, "updated_model", None))) if path]
     check_paths(inputs, files, ("--report", args.report) if args.report else None)
+    if args.report:  # the figures need matplotlib: say so before the run, not after it
+        require("matplotlib", "report", "--report")
 
 
 def write_outputs(args: argparse.Namespace, result: Any, model: Callable[[], dict] | None) -> tuple[list, list]:
@@ -77,7 +79,7 @@ def write_outputs(args: argparse.Namespace, result: Any, model: Callable[[], dic
             from cre_nlp.report.write import write_report
             write_report(result, args.report)
         steps.append((f"--report {args.report}",
-                      f"Report written to {os.path.join(args.report, 'report.md')}", report))
+                      report_written(args.report), report))
     problems, written = [], []
     for option, message, write in steps:
         try:
@@ -90,3 +92,9 @@ def write_outputs(args: argparse.Namespace, result: Any, model: Callable[[], dic
             written.append((option, message))
     return problems, written
 
+
+
+def report_written(directory: str) -> str:
+    """The line saying where the report of ``--report DIR`` was written."""
+    return (f"Report written to {os.path.join(directory, 'report.md')} and "
+            f"{os.path.join(directory, 'report.html')} (the page to open or send)")

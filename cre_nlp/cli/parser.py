@@ -31,7 +31,8 @@ def _output_arguments(p):
     """``--json``, ``--quiet`` and ``--report`` of ``run``, ``update`` and ``diagnose``."""
     p.add_argument("--json", metavar="OUT", help="write the JSON report here")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
-    p.add_argument("--report", metavar="DIR", help="write a Markdown report with figures and the JSON report here")
+    p.add_argument("--report", metavar="DIR", help="write the report here: report.html (one page to open "
+                   "or send), report.md with PNG figures, report.json")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -129,8 +130,8 @@ def _identify_arguments(sub):
                       "(default 16)")
     p_id.add_argument("--out", metavar="TEST.json", required=True, help="the test file to write")
     p_id.add_argument("--json", metavar="OUT", help="write the identification (JSON) here")
-    p_id.add_argument("--report", metavar="DIR", help="write the stabilization diagram, auto-MAC and "
-                      "table here")
+    p_id.add_argument("--report", metavar="DIR", help="write the report here: report.html (one page), "
+                      "report.md, the stabilization diagram, auto-MAC and table")
     p_id.add_argument("--quiet", action="store_true", help="no progress lines")
 
 

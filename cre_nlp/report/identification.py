@@ -4,12 +4,23 @@ table of frequency, damping, MPC and their stds (Markdown and JSON)."""
 from __future__ import annotations
 
 import os
+import tempfile
+from typing import Any
 
 import numpy as np
 
 from cre_nlp.errors import InputError
 from cre_nlp.io.outputs import atomic_write_json, atomic_write_text
 from cre_nlp.report.figures import _plt, _save
+from cre_nlp.report.html import identification_page
+
+#: the figures: (name, function, caption)
+FIGURES = (("stabilization", "plot_stabilization",
+            "Every pole by frequency and model order: a mode is a column of stable poles (filled); "
+            "the picked poles are ringed, one per mode."),
+           ("auto_mac", "plot_auto_mac",
+            "MAC of the picked modes with each other: the off-diagonal cells should be pale, "
+            "or two picked modes are the same mode."))
 
 
 def auto_mac(shapes):
@@ -70,18 +81,22 @@ def plot_auto_mac(ident, path):
     return A.tolist()
 
 
-def markdown(ident, figures):
+def how(ident: Any) -> str:
+    """How the identification ran, in one sentence (its method and settings)."""
     s = ident.settings
     if "fs_hz" in s:  # time records, SSI
-        how = (f"{ident.method}; {len(ident.channels)} channels, {s['n_samples']} samples at {s['fs_hz']:g} Hz "
-               f"({s['n_samples'] / s['fs_hz']:.0f} s); {s['block_rows']} block rows, model orders "
-               f"{s['orders'][0]}..{s['orders'][1]} (step {s['order_step']}); band {s['band_hz'][0]:g}-"
-               f"{s['band_hz'][1]:g} Hz; {ident.seconds:.1f} s.")
-    else:  # FRFs
-        how = (f"{ident.method}; {len(ident.channels)} FRFs ({s['quantity']}), {s['frequency_lines']} frequency "
-               f"lines in {s['band_hz'][0]:g}-{s['band_hz'][1]:g} Hz; model orders {s['orders'][0]}.."
-               f"{s['orders'][1]}; {ident.seconds:.1f} s.")
-    lines = [f"# Identification: {ident.source}", "", how, "",
+        return (f"{ident.method}; {len(ident.channels)} channels, {s['n_samples']} samples at {s['fs_hz']:g} Hz "
+                f"({s['n_samples'] / s['fs_hz']:.0f} s); {s['block_rows']} block rows, model orders "
+                f"{s['orders'][0]}..{s['orders'][1]} (step {s['order_step']}); band {s['band_hz'][0]:g}-"
+                f"{s['band_hz'][1]:g} Hz; {ident.seconds:.1f} s.")
+    return (f"{ident.method}; {len(ident.channels)} FRFs ({s['quantity']}), {s['frequency_lines']} frequency "
+            f"lines in {s['band_hz'][0]:g}-{s['band_hz'][1]:g} Hz; model orders {s['orders'][0]}.."
+            f"{s['orders'][1]}; {ident.seconds:.1f} s.")
+
+
+def markdown(ident: Any, figures: dict) -> str:
+    """The text of ``report.md``; ``figures`` maps figure names to PNG file names."""
+    lines = [f"# Identification: {ident.source}", "", how(ident), "",
              "| mode | frequency [Hz] | std [Hz] | damping [%] | std [%] | MPC | shape std (median / max) |",
              "|---:|---:|---:|---:|---:|---:|---:|"]
     for i in range(ident.n_modes):
@@ -101,8 +116,8 @@ def markdown(ident, figures):
     return "\n".join(lines)
 
 
-def write_identification_report(ident, directory):
-    """Write ``report.md``, ``identification.json``, ``stabilization.png`` and
+def write_identification_report(ident: Any, directory: str | os.PathLike) -> dict:
+    """Write ``report.html``, ``report.md``, ``identification.json``, ``stabilization.png`` and
     ``auto_mac.png`` into ``directory``.  Returns {name: path}."""
     _plt()
     directory = os.fspath(directory)
@@ -110,12 +125,20 @@ def write_identification_report(ident, directory):
         os.makedirs(directory, exist_ok=True)
     except OSError as exc:
         raise InputError(f"{directory}: cannot create the report directory: {exc.strerror}") from None
-    figures = {"stabilization": "stabilization.png", "auto_mac": "auto_mac.png"}
+    figures = {name: f"{name}.png" for name, _, _ in FIGURES}
     data = ident.to_dict()
-    data["stabilization"] = plot_stabilization(ident, os.path.join(directory, figures["stabilization"]))
-    data["auto_mac"] = plot_auto_mac(ident, os.path.join(directory, figures["auto_mac"]))
-    out = {"json": os.path.join(directory, "identification.json"), "markdown": os.path.join(directory, "report.md")}
+    svgs = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, fn_name, caption in FIGURES:
+            fn = globals()[fn_name]
+            data[name] = fn(ident, os.path.join(directory, figures[name]))
+            fn(ident, os.path.join(tmp, f"{name}.svg"))
+            with open(os.path.join(tmp, f"{name}.svg"), encoding="utf-8") as fh:
+                svgs.append((name, fh.read(), caption))
+    out = {"json": os.path.join(directory, "identification.json"), "markdown": os.path.join(directory, "report.md"),
+           "html": os.path.join(directory, "report.html")}
     atomic_write_json(out["json"], data, "the identification report")
     atomic_write_text(out["markdown"], markdown(ident, figures), "the report")
+    atomic_write_text(out["html"], identification_page(data, how(ident), svgs), "the HTML report")
     out.update({k: os.path.join(directory, v) for k, v in figures.items()})
     return out

@@ -27,6 +27,12 @@ def ranked_zones(stage: dict) -> list:
     return [items[k][0] for k in order]
 
 
+def shown_std(h: dict) -> str:
+    """The key of the std a hypothesis dict shows: ``std_fisher`` (the Laplace std the
+    finding's sentence gives) when it has one, else ``std`` (noise resampling)."""
+    return "std_fisher" if h.get("std_fisher") is not None else "std"
+
+
 def _esc(s):
     return str(s).replace("|", "\\|")
 
@@ -132,6 +138,10 @@ def markdown(d: dict, figures: dict, structure_note: str | None = None) -> str:
     L += ["## Frequency comparison", ""]
     if "frequencies" in figures:
         L += [f"![frequencies]({figures['frequencies']})", ""]
+    for name, title in (("residuals", "Per-mode residuals"), ("noise_test", "Noise test"),
+                        ("mode_shapes", "Mode shapes")):
+        if name in figures:
+            L += [f"## {title}", "", f"![{name.replace('_', ' ')}]({figures[name]})", ""]
     L += ["The numbers are in `report.json` (`result.to_dict()` plus `mac_matrix`).", ""]
     return "\n".join(L)
 
@@ -146,11 +156,13 @@ def diagnosis_markdown(d: dict) -> str:
         L += [(f"Noise floor: eps^q = {nf:.4g} (median; {d.get('noise_floor_max', nf):.4g} at its 99 % level) from "
                f"{noise.get('source', 'stated')} noise of {100 * noise.get('frequency', 0):.2g}% on frequencies and "
                f"{100 * noise.get('shape', 0):.2g}% on shapes."), ""]
-    L += ["| hypothesis | value | std | CRE removed | accepted |", "|---|---|---|---|---|"]
+    L += ["| hypothesis | value | std | CRE removed | p | accepted |", "|---|---|---|---|---|---|"]
     for h in d["hypotheses"]:
-        L.append(f"| {_esc(h['text'].split('; not accepted')[0])} | {_g(h['value'])} {h['unit'] if h['unit'] != 'x' else ''} "
-                 f"| {_g(h['std'], '.2g')} | {_g(100 * h['error_removed'] if h['error_removed'] is not None else None, '.3g')}% "
-                 f"| {'yes' if h['accepted'] else 'no'} |")
+        unit = f" {h['unit']}" if h["unit"] != "x" else ""
+        removed = None if h["error_removed"] is None else 100 * h["error_removed"]
+        L.append(f"| {_esc(h['text'].split('; not accepted')[0])} | {_g(h['value'])}{unit} "
+                 f"| {_g(h[shown_std(h)], '.2g')}{unit if h[shown_std(h)] is not None else ''} "
+                 f"| {_g(removed, '.3g')}% | {_g(h.get('p_value'), '.2g')} | {'yes' if h['accepted'] else 'no'} |")
     L += ["", "| gain | before | after |", "|---|---|---|",
           f"| global error eps^q | {_g(g['global_error'][0])} | {_g(g['global_error'][1])} |",
           f"| largest frequency error % | {_g(g['max_abs_frequency_error_pct'][0])} | {_g(g['max_abs_frequency_error_pct'][1])} |",
