@@ -129,3 +129,27 @@ def test_identification_page_numbers(tmp_path):
     for path, spec, scale, text in p.found:
         assert text == fmt(lookup(d, path), spec, scale), path
     assert [a["data-figure"] for t, a in p.tags if t == "figure"] == ["stabilization", "auto_mac"]
+
+
+@pytest.mark.parametrize("argv", [["run", "cases/cantilever.py"], ["update", "M.json", "T.json"],
+                                  ["diagnose", "M.json", "T.json"], ["identify", "R.uff", "--out", "T.json"]],
+                         ids=["run", "update", "diagnose", "identify"])
+def test_report_without_matplotlib_is_one_line_before_any_work(argv, tmp_path, monkeypatch, capsys):
+    """``--report`` of every subcommand without the ``[report]`` extra: one line naming the pip
+    install, before the run (the input files here do not even exist)."""
+    import builtins
+
+    real_import = builtins.__import__
+
+    def fake(name, *args, **kw):
+        if name == "matplotlib" or name.startswith("matplotlib."):
+            raise ImportError(name)
+        return real_import(name, *args, **kw)
+
+    monkeypatch.chdir(ROOT if argv[0] == "run" else tmp_path)
+    monkeypatch.setattr(builtins, "__import__", fake)
+    code = cli.main([*argv, "--quiet", "--report", str(tmp_path / "rep")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1, err
+    assert "--report needs matplotlib" in err and "pip install 'cre_nlp[report]'" in err
+    assert not (tmp_path / "rep").exists()

@@ -22,7 +22,7 @@ import stat
 from cre_nlp.errors import InputError
 
 # The files that ``report.write.write_report`` writes into the report folder.
-REPORT_FILES = ("report.md", "report.json", "structure.png", "frequencies.png", "mac.png")
+REPORT_FILES = ("report.md", "report.json", "structure.png", "frequencies.png", "mac.png", "report.html")
 REPORT_STAGE_FIGURE = re.compile(r"error_map_stage\d+\.png")
 
 

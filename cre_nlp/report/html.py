@@ -174,13 +174,14 @@ def hypotheses_table(d: dict) -> str:
     rows = []
     for i, h in enumerate(items):
         unit = "" if h.get("unit", "x") == "x" else f" {h['unit']}"
+        at = f"{key}.{i}."
+        cell = (lambda k, spec=".4g", scale=1.0, u="": number(d, at + k, spec, scale, unit=u) if k in h else "<td>-</td>")
         rows.append([text_cell(h["text"].split("; not accepted")[0]),
-                     number(d, f"{key}.{i}.value", unit=unit),
-                     number(d, f"{key}.{i}.{shown_std(h)}", ".2g", unit=unit),
-                     number(d, f"{key}.{i}.error_removed", ".3g", 100.0, unit=" %"),
-                     number(d, f"{key}.{i}.p_value", ".2g"),
+                     cell("value" if "value" in h else "factor", u=unit), cell(shown_std(h), ".2g", u=unit),
+                     cell("error_removed", ".3g", 100.0, " %"), cell("p_value", ".2g"),
                      text_cell("yes" if h.get("accepted", True) else "no")])
-    head = ["text:hypothesis", "value", "std", "CRE removed", "p", "text:accepted"]
+    head = ["text:hypothesis" if key == "hypotheses" else "text:finding", "value", "std", "CRE removed", "p",
+            "text:accepted"]
     return table(head, rows, [bool(h.get("accepted", True)) for h in items])
 
 

@@ -100,11 +100,13 @@ def draw_figures(ctx: dict, directory: str) -> tuple[dict, dict, dict]:
                 if os.path.exists(png):
                     os.remove(png)
                 continue
+            files[name], data[name] = f"{name}.png", got
             svg_path = os.path.join(tmp, f"{name}.svg")
             fn(*args, svg_path, **kw)
+            if not os.path.exists(svg_path):  # a function that drew nothing: the page goes without it
+                continue
             with open(svg_path, encoding="utf-8") as fh:
                 svg = fh.read()
-            files[name], data[name] = f"{name}.png", got
             cap = got.get("caption") if isinstance(got, dict) else None
             svgs.setdefault(section, []).append((name, svg, cap or caption))
     return files, data, svgs
