@@ -54,7 +54,7 @@ def find_chromium() -> str | None:
 def _chromium(browser: str, url: str, *extra: str, timeout: float = 120) -> subprocess.CompletedProcess:
     with tempfile.TemporaryDirectory() as profile:
         cmd = [browser, *FLAGS, f"--user-data-dir={profile}", f"--window-size={WINDOW[0]},{WINDOW[1]}", *extra, url]
-        return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+        return subprocess.run(cmd, check=False, capture_output=True, text=True, timeout=timeout)
 
 
 class _Dom(HTMLParser):

@@ -43,7 +43,8 @@ figcaption {{ font-size: .9rem; color: #555; margin-top: .3rem; }}
 table {{ border-collapse: collapse; font-size: .9rem; margin: .5rem 0; }}
 th, td {{ padding: .25rem .6rem; border-bottom: 1px solid #ddd; text-align: right; vertical-align: top; }}
 th {{ background: #f4f6fa; }}
-td.text, th.text {{ text-align: left; }}
+td {{ white-space: nowrap; }}
+td.text, th.text {{ text-align: left; white-space: normal; }}
 tr.accepted td {{ font-weight: 600; }}
 .note {{ color: #555; font-style: italic; }}
 @media (max-width: 40rem) {{ body {{ font-size: 15px; padding: .5rem; }} th, td {{ padding: .2rem .3rem; }} }}
@@ -119,8 +120,8 @@ def text_cell(s: Any) -> str:
 def svg_inline(svg: str) -> str:
     """An SVG file's text without its XML prolog, to be placed in the page."""
     svg = re.sub(r"<\?xml[^>]*\?>", "", svg)
-    svg = re.sub(r"<!DOCTYPE[^>]*>", "", svg, flags=re.S)
-    return re.sub(r"<metadata>.*?</metadata>", "", svg, flags=re.S).strip()
+    svg = re.sub(r"<!DOCTYPE[^>]*>", "", svg, flags=re.DOTALL)
+    return re.sub(r"<metadata>.*?</metadata>", "", svg, flags=re.DOTALL).strip()
 
 
 def figure_html(name: str, svg: str, caption: str | None) -> str:
@@ -165,6 +166,10 @@ def verdict_section(d: dict) -> str:
             f'in {len(d["stages"])} stage(s); stopped: {_e(d["stop_reason"])}.</p>')
 
 
+def _cell(d: dict, item: dict, at: str, key: str, spec: str = ".4g", scale: float = 1.0, unit: str = "") -> str:
+    return number(d, at + key, spec, scale, unit=unit) if key in item else "<td>-</td>"
+
+
 def hypotheses_table(d: dict) -> str:
     """The hypotheses of a diagnosis (value, std, CRE removed, p), or the update's findings."""
     key = "hypotheses" if "hypotheses" in d else "findings"
@@ -175,11 +180,11 @@ def hypotheses_table(d: dict) -> str:
     for i, h in enumerate(items):
         unit = "" if h.get("unit", "x") == "x" else f" {h['unit']}"
         at = f"{key}.{i}."
-        cell = (lambda k, spec=".4g", scale=1.0, u="": number(d, at + k, spec, scale, unit=u) if k in h else "<td>-</td>")
         rows.append([text_cell(h["text"].split("; not accepted")[0]),
-                     cell("value" if "value" in h else "factor", u=unit), cell(shown_std(h), ".2g", u=unit),
-                     cell("error_removed", ".3g", 100.0, " %"), cell("p_value", ".2g"),
-                     text_cell("yes" if h.get("accepted", True) else "no")])
+                     _cell(d, h, at, "value" if "value" in h else "factor", unit=unit),
+                     _cell(d, h, at, shown_std(h), ".2g", unit=unit),
+                     _cell(d, h, at, "error_removed", ".3g", 100.0, " %"),
+                     _cell(d, h, at, "p_value", ".2g"), text_cell("yes" if h.get("accepted", True) else "no")])
     head = ["text:hypothesis" if key == "hypotheses" else "text:finding", "value", "std", "CRE removed", "p",
             "text:accepted"]
     return table(head, rows, [bool(h.get("accepted", True)) for h in items])
@@ -271,9 +276,9 @@ def page(d: dict, figures: dict, structure_note: str | None = None) -> str:
     stages = "".join(f"<h3>Stage {k + 1}</h3>{_figures(figures, f'error_map_stage{k + 1}')}{stage_table(d, k)}"
                      for k in range(len(d["stages"])))
     body = [f"<h1>CRE model updating report: {_e(d['model'])}</h1>",
-            f"<p>Model <em>{_e(d['model'])}</em> ({number(d, 'n_dofs', 'd', tag='span')} DOFs) against "
-            f"<em>{_e(d['test'])}</em>, by the error in constitutive relation (Ladeveze, Nedjar &amp; "
-            "Reynier 1994).</p>",
+            (f"<p>Model <em>{_e(d['model'])}</em> ({number(d, 'n_dofs', 'd', tag='span')} DOFs) against "
+             f"<em>{_e(d['test'])}</em>, by the error in constitutive relation (Ladeveze, Nedjar &amp; "
+             "Reynier 1994).</p>"),
             "<h2>Verdict</h2>", verdict_section(d),
             "<h2>Findings on the structure</h2>",
             f("structure") or f'<p class="note">{_e(structure_note or "No structure drawing.")}</p>',
@@ -308,7 +313,8 @@ def identification_page(data: dict, how: str, figures: list[tuple[str, str, str]
              "of +1; their stds per component are in identification.json.</p>"),
             f"<p>How each std was obtained:</p><ul>{how_std}</ul>"]
     for name, svg, caption in figures:
-        body += [f"<h2>{_e(name.replace('_', ' ').capitalize())}</h2>", figure_html(name, svg, caption)]
+        title = {"stabilization": "Stabilization diagram", "auto_mac": "Auto-MAC"}.get(name, name)
+        body += [f"<h2>{_e(title)}</h2>", figure_html(name, svg, caption)]
     body += ["<h2>Versions</h2>", table(["text:package", "text:version"],
                                         [[text_cell(n), text_cell(v)] for n, v in versions()])]
     return document(f"Identification: {data['source']}", body, len(figures))

@@ -16,11 +16,11 @@ from cre_nlp.report.html import identification_page
 
 #: the figures: (name, function, caption)
 FIGURES = (("stabilization", "plot_stabilization",
-            "Every pole by frequency and model order: a mode is a column of stable poles (filled); "
-            "the picked poles are ringed, one per mode."),
+            ("Every pole by frequency and model order: a mode is a column of stable poles (filled); "
+             "the picked poles are ringed, one per mode.")),
            ("auto_mac", "plot_auto_mac",
-            "MAC of the picked modes with each other: the off-diagonal cells should be pale, "
-            "or two picked modes are the same mode."))
+            ("MAC of the picked modes with each other: the off-diagonal cells should be pale, "
+             "or two picked modes are the same mode.")))
 
 
 def auto_mac(shapes):

@@ -16,9 +16,9 @@ from typing import Any
 
 import numpy as np
 
+import cre_nlp.report.figures as figs
 from cre_nlp.errors import InputError
 from cre_nlp.io.outputs import atomic_write_json, atomic_write_text
-import cre_nlp.report.figures as figs
 from cre_nlp.report.figures import _plt, oblique_view
 from cre_nlp.report.html import page
 from cre_nlp.report.markdown import diagnosis_markdown, markdown
@@ -31,13 +31,14 @@ from cre_nlp.report.markdown import diagnosis_markdown, markdown
 #: "sensors" the test's sensors.
 FIGURES = (
     ("structure", "structure", "plot_structure", ("d", "view"), {"sensors": "sensors"},
-     "Elements coloured by their share of (eps^q)^2 in stage 1: the brightest (yellow) are where "
-     "the model is most wrong; corrected elements and accepted hypotheses are thick and labelled; supports and sensors marked."),
+     ("Elements coloured by their share of (eps^q)^2 in stage 1: the brightest (yellow) are where the "
+      "model is most wrong; corrected elements and accepted hypotheses are thick and labelled; supports "
+      "and sensors marked.")),
     ("error_map_stage{n}", "error_map_stage{n}", "plot_error_map", ("d", "stage"), {},
      "eps^q(s) per zone: a few tall bars point at the error; the zones selected in the stage are in red."),
     ("frequencies", "frequencies", "plot_frequencies", ("d",), {},
-     "Measured, initial and updated frequencies and their errors: the updated ones should fall within "
-     "the measurement's +-1 and +-2 std bands."),
+     ("Measured, initial and updated frequencies and their errors: the updated ones should fall within "
+      "the measurement's +-1 and +-2 std bands.")),
     ("residuals", "residuals", "plot_residuals", ("d",), {},
      "Per-mode residuals in std before and after: after the update they should be of order 1."),
     ("noise_test", "noise_test", "plot_noise_test", ("d",), {},
@@ -45,8 +46,8 @@ FIGURES = (
     ("mode_shapes", "mode_shapes", "plot_mode_shapes", ("d", "view_or_none"), {},
      "Mode shapes measured, initial and updated: the updated should follow the measured."),
     ("mac", "mac", "plot_mac", ("d",), {},
-     "Test modes (rows) against FE modes (columns), paired cells outlined: after the update the "
-     "diagonal should be dark and the rest pale."),
+     ("Test modes (rows) against FE modes (columns), paired cells outlined: after the update the "
+      "diagonal should be dark and the rest pale.")),
 )
 
 
