@@ -44,7 +44,7 @@ table {{ border-collapse: collapse; font-size: .9rem; margin: .5rem 0; }}
 th, td {{ padding: .25rem .6rem; border-bottom: 1px solid #ddd; text-align: right; vertical-align: top; }}
 th {{ background: #f4f6fa; }}
 td {{ white-space: nowrap; }}
-td.text, th.text {{ text-align: left; white-space: normal; }}
+td.text, th.text {{ text-align: left; white-space: normal; min-width: 10rem; }}
 tr.accepted td {{ font-weight: 600; }}
 .note {{ color: #555; font-style: italic; }}
 @media (max-width: 40rem) {{ body {{ font-size: 15px; padding: .5rem; }} th, td {{ padding: .2rem .3rem; }} }}
