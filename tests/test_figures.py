@@ -38,7 +38,10 @@ def test_files_exist_and_figures_are_png(report):
     out, paths = report
     assert pathlib.Path(paths["markdown"]) == out / "report.md"
     assert pathlib.Path(paths["json"]) == out / "report.json"
-    assert set(paths["figures"]) == {"error_map_stage1", "error_map_stage2", "structure", "frequencies", "mac"}
+    assert pathlib.Path(paths["html"]) == out / "report.html"
+    # no stated std: no residuals in std and no noise test to draw
+    assert set(paths["figures"]) == {"error_map_stage1", "error_map_stage2", "structure", "frequencies",
+                                     "mode_shapes", "mac"}
     md = (out / "report.md").read_text(encoding="utf-8")
     for name, p in paths["figures"].items():
         p = pathlib.Path(p)

@@ -22,7 +22,8 @@ import stat
 from cre_nlp.errors import InputError
 
 # The files that ``report.write.write_report`` writes into the report folder.
-REPORT_FILES = ("report.md", "report.json", "structure.png", "frequencies.png", "mac.png", "report.html")
+REPORT_FILES = ("report.md", "report.json", "report.html", "structure.png", "frequencies.png", "residuals.png",
+                "noise_test.png", "mode_shapes.png", "mac.png")
 REPORT_STAGE_FIGURE = re.compile(r"error_map_stage\d+\.png")
 
 

@@ -5,8 +5,8 @@ self-contained page ``report.html`` (``cre_nlp.report.html``), all from one dict
 that every number in them is the same.
 
 ``FIGURES`` is the one table of the figures: the page's section, the figure's name, the
-function's name in ``figures`` and its arguments.  A function ``figures`` does not offer is
-left out; so is a figure whose data say it does not apply (None, or a None caption).
+function's name in ``figures`` and its arguments.  A figure whose data say it does not apply
+(None, or a None caption) is left out.
 """
 from __future__ import annotations
 
@@ -62,9 +62,13 @@ def report_dict(result: Any) -> dict:
     return d
 
 
-def _context(result: Any, d: dict) -> tuple[dict, str | None]:
-    """The figures' arguments (see ``FIGURES``) and the note replacing a missing structure drawing."""
+def _context(result: Any, d: dict, diagnosis: Any = None) -> tuple[dict, str | None]:
+    """The figures' arguments (see ``FIGURES``) and the note replacing a missing structure drawing.
+    A diagnosis draws the user's frame (its supports as given), not the extended one, whose
+    supports are released onto stiff springs."""
     frame = getattr(result.model, "frame", None)
+    if diagnosis is not None and frame is not None and diagnosis.model.is_frame:
+        frame = diagnosis.model
     view, note = None, None
     if frame is not None and d["stages"]:
         view = oblique_view(frame) if getattr(frame, "dim", 2) == 3 else frame
@@ -78,8 +82,8 @@ def _calls(ctx: dict) -> list[tuple]:
     """(section, name, function, args, kwargs, caption) of every figure ``figures`` offers."""
     out = []
     for section, name, fn_name, args, kwargs, caption in FIGURES:
-        fn = getattr(figs, fn_name, None)
-        if fn is None or ("view" in args and ctx["view"] is None):
+        fn = getattr(figs, fn_name)
+        if "view" in args and ctx["view"] is None:
             continue
         kw = {k: ctx[v] for k, v in kwargs.items()}
         if "stage" in args:
@@ -140,7 +144,7 @@ def write_report(result: Any, directory: str | os.PathLike) -> dict:
             "findings", "noise_floor", "seconds")})
     json_path = os.path.join(directory, "report.json")
     atomic_write_json(json_path, d, "the JSON report")
-    ctx, note = _context(result, d)
+    ctx, note = _context(result, d, diagnosis)
     files, data, svgs = draw_figures(ctx, directory)
 
     md_path = os.path.join(directory, "report.md")
