@@ -29,7 +29,7 @@ VERSIONED = ("cre_nlp", "numpy", "scipy", "casadi", "matplotlib")
 
 CSS = f"""
 :root {{ color-scheme: light; }}
-body {{ font: 16px/1.5 system-ui, -apple-system, "Segoe UI", Roboto, sans-serif; color: {INK};
+body {{ font: 16px/1.5 "DejaVu Sans", Verdana, sans-serif; color: {INK};
   margin: 0 auto; padding: 1rem; max-width: 62rem; background: #fff; }}
 h1 {{ font-size: 1.5rem; margin: .5rem 0; }}
 h2 {{ font-size: 1.2rem; margin: 2rem 0 .5rem; border-bottom: 2px solid {UPDATED}; padding-bottom: .2rem; }}

@@ -26,7 +26,7 @@ def _plt() -> Any:
 
     plt.rcParams["font.family"] = FONT
     plt.rcParams["mathtext.fontset"] = "dejavusans"
-    plt.rcParams["svg.fonttype"] = "path"
+    plt.rcParams["svg.fonttype"] = "none"  # text stays text in the page (its font: FONT), a fraction of the size
     return plt
 
 
