@@ -29,6 +29,9 @@ Data
     test, ``PAPER_NOISE``, ``MODERATE_NOISE``), ``mac``, ``pair_modes``, ``PairingWarning``.
 Update and diagnose
     ``Staged`` (the settings), ``update``, ``diagnose``.
+Plan a test
+    ``plan`` (before the test: what a sensor set can detect at the stated noise, its blind
+    spots, the modes it cannot tell apart, and a better set), returning a ``Plan``.
 Identify
     ``read_records``, ``read_sensors``, ``identify_from_frf`` (FRFs; time records by SSI:
     ``cre_nlp.identify.identify``), ``simulate_ambient``, ``simulate_frf``.
@@ -44,7 +47,7 @@ Errors
 
 Finer parts have their own documented faces: ``cre_nlp.model``, ``cre_nlp.data``,
 ``cre_nlp.hypotheses``, ``cre_nlp.localize``, ``cre_nlp.select``, ``cre_nlp.decide``,
-``cre_nlp.pipeline``, ``cre_nlp.identify``, ``cre_nlp.io``, ``cre_nlp.report``,
+``cre_nlp.pipeline``, ``cre_nlp.planning``, ``cre_nlp.identify``, ``cre_nlp.io``, ``cre_nlp.report``,
 ``cre_nlp.cli``, ``cre_nlp.lab`` (benchmark structures and the study runner); the
 corrections are the ``formulations`` package.  Names load when first used.
 """
@@ -63,6 +66,8 @@ __getattr__, __dir__, __all__ = lazy_face(__name__, {
     "cre_nlp.pipeline.update": ("update",),
     "cre_nlp.pipeline.diagnose": ("diagnose",),
     "cre_nlp.pipeline.results": ("Diagnosis", "Hypothesis", "Stage", "UpdateResult"),
+    "cre_nlp.planning.planner": ("plan",),
+    "cre_nlp.planning.result": ("Plan",),
     "cre_nlp.identify.ssi": ("Identification",),
     "cre_nlp.identify.frf": ("identify_from_frf",),
     "cre_nlp.io.records": ("read_records", "write_records"),

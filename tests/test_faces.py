@@ -10,7 +10,7 @@ import pathlib
 import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-FACES = ["cre_nlp", "cre_nlp.model", "cre_nlp.data", "cre_nlp.hypotheses", "cre_nlp.decide", "cre_nlp.pipeline",
+FACES = ["cre_nlp", "cre_nlp.model", "cre_nlp.data", "cre_nlp.hypotheses", "cre_nlp.decide", "cre_nlp.pipeline", "cre_nlp.planning",
          "cre_nlp.identify", "cre_nlp.report", "cre_nlp.cli"]
 #: the faces that import their names (folders whose modules are imported together anyway)
 EAGER = ["cre_nlp.localize", "cre_nlp.select", "cre_nlp.io", "cre_nlp.lab"]

@@ -12,7 +12,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 SOURCES = sorted(p for d in ("cre_nlp", "formulations") for p in (ROOT / d).rglob("*.py"))
 LIMITS = {"module": 600, "class": 300, "function": 80}
 FOLDERS = ("model", "data", "hypotheses", "localize", "select", "decide", "pipeline", "identify", "io", "report",
-           "cli", "lab")
+           "cli", "lab", "planning")
 
 
 def _rel(p):

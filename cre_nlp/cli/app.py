@@ -1,6 +1,6 @@
 """Command line: ``cre-nlp run CASE.py``, ``cre-nlp update MODEL.json TEST.json``,
-``cre-nlp diagnose MODEL.json TEST.json``, ``cre-nlp identify RECORDS --out TEST.json``
-and ``cre-nlp study STUDY.py``.
+``cre-nlp diagnose MODEL.json TEST.json``, ``cre-nlp identify RECORDS --out TEST.json``,
+``cre-nlp plan MODEL.json --modes M --noise FREQ SHAPE`` and ``cre-nlp study STUDY.py``.
 
 Each prints the readable report; ``--json OUT`` also writes the JSON report,
 ``--updated-model OUT`` the updated model, ``--report DIR`` the report (``report.html``, ``report.md``).
@@ -41,6 +41,11 @@ def main(argv: list[str] | None = None) -> int:
             from cre_nlp.cli.identify import run_identify
 
             run_identify(args, progress)
+            return 0
+        if args.command == "plan":
+            from cre_nlp.cli.plan import run_plan
+
+            run_plan(args, progress)
             return 0
         return run_and_report(args, lambda: REPORTING[args.command](args, progress))
     except InputError as exc:

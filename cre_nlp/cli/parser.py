@@ -43,6 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
     for add in (_run_arguments, _update_arguments, _diagnose_arguments):
         _output_arguments(add(sub))
     _identify_arguments(sub)
+    _plan_arguments(sub)
     _study_arguments(sub)
     return parser
 
@@ -133,6 +134,40 @@ def _identify_arguments(sub):
     p_id.add_argument("--report", metavar="DIR", help="write the report here: report.html (one page), "
                       "report.md, the stabilization diagram, auto-MAC and table")
     p_id.add_argument("--quiet", action="store_true", help="no progress lines")
+
+
+def _plan_arguments(sub):
+    """``cre-nlp plan MODEL.json --modes M --noise FREQ SHAPE`` and its options."""
+    p = sub.add_parser("plan", help="before the test: what a sensor set can detect, its blind spots, and "
+                       "where to put the sensors")
+    p.add_argument("model", metavar="MODEL.json")
+    p.add_argument("--modes", type=int, required=True, metavar="M", help="the target modes: the M lowest")
+    p.add_argument("--noise", type=float, nargs=2, required=True, metavar=("FREQ", "SHAPE"),
+                   help="the relative std the test will state: frequencies (e.g. 0.005) and shapes (0.03)")
+    p.add_argument("--noise-model", choices=("channel", "multiplicative"), default="channel",
+                   help="the shapes' noise: one std per mode and channel, SHAPE x the mode's largest value at "
+                        "the sensors (channel, default), or SHAPE x each value (multiplicative)")
+    p.add_argument("--sensors", metavar="SENSORS.json", help="the planned sensors: {\"sensors\": [{\"node\": "
+                   "3, \"dof\": \"uy\"}, ...]}")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--candidates", metavar="CANDIDATES.json", help="where sensors may go (same format, key "
+                   "\"candidates\" or \"sensors\")")
+    g.add_argument("--candidate-dofs", nargs="+", metavar="DOF", help="sensors may go on these DOFs of every "
+                   "node, e.g. ux uy")
+    p.add_argument("--n-sensors", type=int, metavar="N", help="how many sensors to place (default: as many "
+                   "as --sensors)")
+    p.add_argument("--kinds", nargs="+", metavar="KIND", help="the hypothesis kinds (default all: element, "
+                   "point_mass, support_spring, hinge_spring for a frame; element, point_mass, ground_spring "
+                   "for FE matrices)")
+    p.add_argument("--hypotheses", nargs="+", metavar="LABEL", help="the hypotheses the placement serves, "
+                   "by label, e.g. \"point mass at node 11\" (default all)")
+    p.add_argument("--level", type=float, default=0.01, metavar="P", help="the noise test's level "
+                   "(default 0.01)")
+    p.add_argument("--power", type=float, default=0.8, metavar="P", help="the chance of detection that "
+                   "defines the smallest detectable change (default 0.8)")
+    p.add_argument("--json", metavar="OUT", help="write the plan (JSON) here")
+    p.add_argument("--report", metavar="DIR", help="write the report here: report.html, report.md, figures")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
 
 
 def _study_arguments(sub):

@@ -30,7 +30,7 @@ from cre_nlp.io.jsonfile import Checker, describe, known, read_json
 from cre_nlp.io.record_checks import channel_name, fail
 from cre_nlp.model.protocol import Model
 
-__all__ = ["check_against_model", "read_sensors", "sensors_from_records"]
+__all__ = ["check_against_model", "read_sensor_dofs", "read_sensors", "sensors_from_records"]
 
 
 def read_sensors(path: str | Path, records: Records) -> SensorMap:
@@ -92,6 +92,29 @@ def read_sensors(path: str | Path, records: Records) -> SensorMap:
         sensors.append((node, dof))
         signs.append(sign)
     return _sensor_map(records, channels, sensors, signs, name)
+
+
+def read_sensor_dofs(path: str | Path, key: str = "sensors") -> list:
+    """The (node, dof) pairs of a sensors or candidates file, JSON
+    ``{"sensors": [{"node": 3, "dof": "uy"}, ...]}`` (``key`` "sensors" or "candidates"; a
+    ``channel`` or ``sign`` per item is allowed and ignored): the DOFs a test plan measures."""
+    data, name = read_json(path)
+    ck = Checker(name)
+    if isinstance(data, dict) and key not in data and ("sensors" in data or "candidates" in data):
+        key = "sensors" if "sensors" in data else "candidates"
+    ck.obj(data, "", (key,))
+    items = ck.lst(data[key], key, nonempty=True)
+    out, seen = [], {}
+    for k, item in enumerate(items):
+        where = f"{key} item {k + 1}"
+        ck.obj(item, where, ("node", "dof"), ("channel", "sign"))
+        node = ck.integer(item["node"], f"{where}: node")
+        dof = ck.dof(item["dof"], f"{where} (node {node})", names=SENSOR_DOFS)
+        if (node, dof) in seen:
+            ck.fail(where, f"node {node} {dof} is listed twice (also item {seen[(node, dof)] + 1})")
+        seen[(node, dof)] = k
+        out.append((node, dof))
+    return out
 
 
 def _sensor_map(records, channels, sensors, signs, source):

@@ -1,0 +1,218 @@
+"""Does ``cre-nlp plan`` predict what ``diagnose`` detects?  Simulated tests at the predicted change.
+
+For the cantilever (7 sensors, 5 modes), the portal frame (14 sensors, 6 modes)
+and the space frame (32 sensors, 4 modes), each with the four hidden-effect
+places of ``cre_nlp.lab.structures.EFFECTS`` (an element's bending stiffness
+lowered, a point mass, a support and a joint made flexible), ``plan`` predicts
+the smallest change its noise test detects with probability 80 % at level 1 %
+(noise 0.5 % / 3 %, channel noise).  Tests of the structure with the effect
+at that change ("predicted") and at half of it ("half": half the stiffness
+loss, half the mass, twice the spring's stiffness, i.e. half its compliance)
+are simulated as a test produces them (``simulate_test``, additive channel
+noise, the std stated as generated; the real structure is the frame with the
+effect written in, ``Effect.real``, not the plan's parametrization) and
+diagnosed with the defaults.  A run is *detected* when the verdict is
+anything but "adequate", *found* when the effect's kind and place is accepted.
+Target: detection rate 80 % +- 10 % at the predicted change, well below at half.
+
+``--placement``: on the portal and the space frame, ``plan`` also places as
+many sensors as the case has among every translational DOF, for the same four
+hypotheses; the worst of them at the proposed set's predicted change is
+simulated with the case's set and with the proposed one.
+
+    OPENBLAS_NUM_THREADS=1 python studies/plan_check.py --seeds 100 --workers 2 --out studies/results/plan_check.csv
+    OPENBLAS_NUM_THREADS=1 python studies/plan_check.py --placement --seeds 100 --out studies/results/plan_placement.csv
+
+Rows are appended as runs finish, seeds round-robin over the cases (a stopped
+study is balanced, and resumes when run again); the table is printed at the end
+(``--table`` prints it alone).  Seeds start at 1000.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import functools
+import math
+import os
+import sys
+import time
+import warnings
+
+import resumable
+
+FIELDS = ["structure", "effect", "point", "seed", "size", "unit", "verdict", "detected", "found", "draws",
+          "seconds"]
+NOISE = (0.005, 0.03)
+LEVEL = 0.01
+SEED0 = 1000
+#: effect name -> the plan's hypothesis (kind and place) and how the effect is written at a size
+CASES = {
+    "cantilever": {"stiffness down": ("element", {"element": 3, "type": "I"}),
+                   "missing mass": ("point_mass", {"node": 11}),
+                   "flexible support": ("support_spring", {"node": 0, "dof": "rz"}),
+                   "flexible joint": ("hinge_spring", {"node": 6, "element": 7})},
+    "portal": {"stiffness down": ("element", {"element": 3, "type": "I"}),
+               "missing mass": ("point_mass", {"node": 10}),
+               "flexible support": ("support_spring", {"node": 20, "dof": "rz"}),
+               "flexible joint": ("hinge_spring", {"node": 6, "element": 7})},
+    "space frame": {"column Iy down": ("element", {"element": 1, "type": "Iy"}),
+                    "corner mass": ("point_mass", {"node": 11}),
+                    "flexible base": ("support_spring", {"node": 0, "dof": "ry"}),
+                    "semi-rigid joint": ("hinge_spring", {"node": 11, "element": 28, "dof": "ry"})},
+}
+
+
+def _row_of(assessment, kind, where):
+    for r in assessment.hypotheses:
+        if r.where.get("kind") == kind and all(r.where.get(k) == v for k, v in where.items()):
+            return r
+    raise KeyError(f"no hypothesis {kind} {where}")
+
+
+@functools.cache
+def planned(structure, placement=False):
+    """The plan of the case's sensors (and, with ``placement``, the proposed set)."""
+    from cre_nlp import plan
+    from cre_nlp.lab import STRUCTURES
+
+    build, sensors, n_modes = STRUCTURES[structure]
+    model = build()
+    kw = {}
+    if placement:
+        dofs = ("ux", "uy", "uz") if getattr(model, "dim", 2) == 3 else ("ux", "uy")
+        kw = {"candidate_dofs": dofs, "hypotheses": [
+            _label(model, k, w) for k, w in CASES[structure].values()]}
+    return plan(model, n_modes, noise=NOISE, sensors=list(sensors), level=LEVEL, **kw)
+
+
+def _label(model, kind, where):
+    from cre_nlp.hypotheses import extension
+    from cre_nlp.planning import HypothesisRow
+
+    pm = extension(model).pm
+    for par in pm.parameters:
+        row = HypothesisRow.of(par, None, None, math.nan)
+        if row.where.get("kind") == kind and all(row.where.get(k) == v for k, v in where.items()):
+            return row.label
+    raise KeyError(f"no hypothesis {kind} {where}")
+
+
+def effect_at(structure, name, size):
+    """The ``Effect`` of ``name`` at ``size`` (a factor's loss, kg, or N/m | N m/rad)."""
+    from cre_nlp.lab import Effect
+
+    kind, w = CASES[structure][name]
+    if kind == "element":
+        return Effect(name, structure, factors=((w["element"], w["type"], 1.0 - size),))
+    if kind == "point_mass":
+        return Effect(name, structure, masses=((w["node"], size),))
+    if kind == "support_spring":
+        return Effect(name, structure, support_springs=((w["node"], w["dof"], size),))
+    if "dof" in w:
+        return Effect(name, structure, hinges=((w["node"], w["element"], w["dof"], size),))
+    return Effect(name, structure, hinges=((w["node"], w["element"], size),))
+
+
+def predicted(structure, name, assessment):
+    """(size at the predicted detectable change, unit): a factor's decrease, kg, a spring's k."""
+    kind, w = CASES[structure][name]
+    r = _row_of(assessment, kind, w)
+    if kind == "element":
+        return r.detectable_decrease, "loss"
+    return r.detectable_change, r.unit
+
+
+def at_point(kind, size, point):
+    if point in ("predicted", "planned", "proposed"):
+        return size
+    return 2.0 * size if kind in ("support_spring", "hinge_spring") else 0.5 * size
+
+
+def _one(structure, name, point, seed, placement):
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    os.environ.setdefault("CRE_NLP_WORKERS", "1")
+    warnings.simplefilter("ignore")
+    from cre_nlp import diagnose, simulate_test
+    from cre_nlp.lab import STRUCTURES
+
+    t0 = time.perf_counter()
+    pl = planned(structure, placement)
+    size, unit = predicted(structure, name, pl.proposed if placement else pl.planned)
+    size = at_point(CASES[structure][name][0], size, point)
+    build, sensors, n_modes = STRUCTURES[structure]
+    if point == "proposed":
+        sensors = pl.proposed.sensors
+    eff = effect_at(structure, name, size)
+    model = build()
+    test = simulate_test(eff.real(model), sensors=[tuple(s) for s in sensors], n_modes=n_modes, noise=NOISE,
+                         seed=seed, noise_model="channel")
+    dg = diagnose(model, test, level=LEVEL)
+    (ex,) = eff.expected()
+    return {"structure": structure, "effect": name, "point": point, "seed": seed, "size": f"{size:.6g}",
+            "unit": unit, "verdict": dg.verdict, "detected": int(dg.verdict != "adequate"),
+            "found": int(any(ex.matches(h) for h in dg.findings())), "draws": len(dg.noise_floor.eps_draws),
+            "seconds": f"{time.perf_counter() - t0:.2f}"}
+
+
+def worst_effect(structure):
+    """The case's effect whose detectable change is worst at the proposed set (``--placement``)."""
+    pl = planned(structure, True)
+    rel = {n: _row_of(pl.proposed, k, w).relative for n, (k, w) in CASES[structure].items()}
+    return max(rel, key=rel.get)
+
+
+def jobs(seeds, placement):
+    out = []
+    for s in range(SEED0, SEED0 + seeds):
+        if placement:
+            for st in ("portal", "space frame"):
+                name = worst_effect(st)
+                out += [(st, name, pt, s) for pt in ("planned", "proposed")]
+        else:
+            for st, effs in CASES.items():
+                out += [(st, name, pt, s) for name in effs for pt in ("predicted", "half")]
+    return out
+
+
+def table(path):
+    with open(path, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    groups = {}
+    for r in rows:
+        groups.setdefault((r["structure"], r["effect"], r["point"]), []).append(r)
+    print("| structure | effect | point | size | runs | detected | found | median s |")
+    print("|---|---|---|---|---|---|---|---|")
+    for (st, ef, pt), g in groups.items():
+        n = len(g)
+        det = sum(int(r["detected"]) for r in g)
+        fnd = sum(int(r["found"]) for r in g)
+        sec = sorted(float(r["seconds"]) for r in g)[n // 2]
+        ci = 1.96 * math.sqrt(max(det * (n - det), 1) / n) / n
+        print(f"| {st} | {ef} | {pt} | {g[0]['size']} {g[0]['unit']} | {n} | {100 * det / n:.0f} % "
+              f"(+- {100 * ci:.0f}) | {100 * fnd / n:.0f} % | {sec:.1f} |")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--seeds", type=int, default=100)
+    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--placement", action="store_true")
+    ap.add_argument("--out", default=None)
+    ap.add_argument("--table", action="store_true")
+    a = ap.parse_args(argv)
+    out = a.out or os.path.join(os.path.dirname(__file__), "results",
+                                "plan_placement.csv" if a.placement else "plan_check.csv")
+    if not a.table:
+        if a.placement:
+            for st in ("portal", "space frame"):
+                pl = planned(st, True)
+                print(f"{st}: worst detectable change planned {pl.planned.worst(pl.named):.4g}, proposed "
+                      f"{pl.proposed.worst(pl.named):.4g} ({pl.gain:.3g} x); proposed sensors "
+                      f"{list(pl.proposed.sensors)}", file=sys.stderr)
+        resumable.run(jobs(a.seeds, a.placement), _one, out, FIELDS, ["structure", "effect", "point", "seed"],
+                      a.workers, extra=(a.placement,))
+    table(out)
+
+
+if __name__ == "__main__":
+    main()
