@@ -15,10 +15,12 @@ diagnosed with the defaults.  A run is *detected* when the verdict is
 anything but "adequate", *found* when the effect's kind and place is accepted.
 Target: detection rate 80 % +- 10 % at the predicted change, well below at half.
 
-``--placement``: on the portal and the space frame, ``plan`` also places as
-many sensors as the case has among every translational DOF, for the same four
-hypotheses; the worst of them at the proposed set's predicted change is
-simulated with the case's set and with the proposed one.
+``--placement``: on the portal and the space frame, ``plan`` places as many
+sensors as the case has among every translational DOF for the same four
+hypotheses, and prints the gain and its bound (every candidate at once); then,
+four sensors crowded near the cantilever's clamp (nodes 1-4, uy) against the
+four ``plan`` places among all 15 uy DOFs for the tip's hypotheses: the worst of
+them at the proposed set's predicted change is simulated with both sets.
 
     OPENBLAS_NUM_THREADS=1 python studies/plan_check.py --seeds 100 --workers 2 --out studies/results/plan_check.csv
     OPENBLAS_NUM_THREADS=1 python studies/plan_check.py --placement --seeds 100 --out studies/results/plan_placement.csv
@@ -62,6 +64,19 @@ CASES = {
 }
 
 
+#: ``--placement``: sensors crowded near the cantilever's clamp, and the tip's hypotheses (the
+#: cases' own sets already see their effects: ``plan`` finds no set of as many sensors that
+#: does much better there, and prints by how much at most)
+CROWDED = ((1, "uy"), (2, "uy"), (3, "uy"), (4, "uy"))
+PLACED = {"cantilever": {"tip stiffness": ("element", {"element": 15, "type": "I"}),
+                         "tip joint": ("hinge_spring", {"node": 14, "element": 15}),
+                         "tip mass": ("point_mass", {"node": 15})}}
+
+
+def _case(structure, name):
+    return {**CASES[structure], **PLACED.get(structure, {})}[name]
+
+
 def _row_of(assessment, kind, where):
     for r in assessment.hypotheses:
         if r.where.get("kind") == kind and all(r.where.get(k) == v for k, v in where.items()):
@@ -79,9 +94,8 @@ def planned(structure, placement=False):
     model = build()
     kw = {}
     if placement:
-        dofs = ("ux", "uy", "uz") if getattr(model, "dim", 2) == 3 else ("ux", "uy")
-        kw = {"candidate_dofs": dofs, "hypotheses": [
-            _label(model, k, w) for k, w in CASES[structure].values()]}
+        sensors = CROWDED
+        kw = {"candidate_dofs": ("uy",), "hypotheses": [_label(model, k, w) for k, w in PLACED[structure].values()]}
     return plan(model, n_modes, noise=NOISE, sensors=list(sensors), level=LEVEL, **kw)
 
 
@@ -101,7 +115,7 @@ def effect_at(structure, name, size):
     """The ``Effect`` of ``name`` at ``size`` (a factor's loss, kg, or N/m | N m/rad)."""
     from cre_nlp.lab import Effect
 
-    kind, w = CASES[structure][name]
+    kind, w = _case(structure, name)
     if kind == "element":
         return Effect(name, structure, factors=((w["element"], w["type"], 1.0 - size),))
     if kind == "point_mass":
@@ -115,7 +129,7 @@ def effect_at(structure, name, size):
 
 def predicted(structure, name, assessment):
     """(size at the predicted detectable change, unit): a factor's decrease, kg, a spring's k."""
-    kind, w = CASES[structure][name]
+    kind, w = _case(structure, name)
     r = _row_of(assessment, kind, w)
     if kind == "element":
         return r.detectable_decrease, "loss"
@@ -138,10 +152,12 @@ def _one(structure, name, point, seed, placement):
     t0 = time.perf_counter()
     pl = planned(structure, placement)
     size, unit = predicted(structure, name, pl.proposed if placement else pl.planned)
-    size = at_point(CASES[structure][name][0], size, point)
+    size = at_point(_case(structure, name)[0], size, point)
     build, sensors, n_modes = STRUCTURES[structure]
     if point == "proposed":
         sensors = pl.proposed.sensors
+    elif point == "planned":
+        sensors = CROWDED
     eff = effect_at(structure, name, size)
     model = build()
     test = simulate_test(eff.real(model), sensors=[tuple(s) for s in sensors], n_modes=n_modes, noise=NOISE,
@@ -157,7 +173,7 @@ def _one(structure, name, point, seed, placement):
 def worst_effect(structure):
     """The case's effect whose detectable change is worst at the proposed set (``--placement``)."""
     pl = planned(structure, True)
-    rel = {n: _row_of(pl.proposed, k, w).relative for n, (k, w) in CASES[structure].items()}
+    rel = {n: _row_of(pl.proposed, k, w).relative for n, (k, w) in PLACED[structure].items()}
     return max(rel, key=rel.get)
 
 
@@ -165,7 +181,7 @@ def jobs(seeds, placement):
     out = []
     for s in range(SEED0, SEED0 + seeds):
         if placement:
-            for st in ("portal", "space frame"):
+            for st in PLACED:
                 name = worst_effect(st)
                 out += [(st, name, pt, s) for pt in ("planned", "proposed")]
         else:
@@ -204,7 +220,19 @@ def main(argv=None):
                                 "plan_placement.csv" if a.placement else "plan_check.csv")
     if not a.table:
         if a.placement:
-            for st in ("portal", "space frame"):
+            for st in ("portal", "space frame"):  # the cases' sets, as many sensors, all translations
+                from cre_nlp import plan
+                from cre_nlp.lab import STRUCTURES
+
+                build, sensors, n_modes = STRUCTURES[st]
+                model = build()
+                names = [_label(model, k, w) for k, w in CASES[st].values()]
+                dofs = ("ux", "uy", "uz") if getattr(model, "dim", 2) == 3 else ("ux", "uy")
+                pc = plan(model, n_modes, noise=NOISE, sensors=list(sensors), candidate_dofs=dofs, hypotheses=names)
+                print(f"{st}: worst detectable change of {len(names)} hypotheses: planned "
+                      f"{pc.planned.worst(pc.named):.4g}, proposed {pc.proposed.worst(pc.named):.4g} ({pc.gain:.3g} x; "
+                      f"every candidate at once, first order: {pc.gain_bound:.3g} x)", file=sys.stderr)
+            for st in PLACED:
                 pl = planned(st, True)
                 print(f"{st}: worst detectable change planned {pl.planned.worst(pl.named):.4g}, proposed "
                       f"{pl.proposed.worst(pl.named):.4g} ({pl.gain:.3g} x); proposed sensors "

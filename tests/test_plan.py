@@ -196,3 +196,23 @@ def test_bad_input_one_line_exit_2(tmp_path, capsys):
     _bad(["plan", model, "--modes", "6", "--noise", "0", "0.03", "--sensors", sensors], capsys, "FREQ")
     _bad(base + ["--sensors", sensors, "--hypotheses", "point mass at node 99", "--candidate-dofs", "ux"], capsys,
          "no hypothesis")
+
+
+def test_adjoint_shape_derivatives_equal_nelson():
+    """The pool rows of dphi through the adjoint (n_pool + 1 solves) are those of the package's
+    Nelson solve per parameter (``model.sensitivity``), for every hypothesis of the portal."""
+    from cre_nlp.hypotheses import extension
+    from cre_nlp.model.sensitivity import derivative_matrices, mode_derivatives
+    from cre_nlp.planning.jacobian import mode_sensitivities
+
+    pm = extension(S.portal()).pm
+    modes = pm.modes(4)
+    pool = pm.sensor_index(S.PORTAL_SENSORS)
+    hyps = list(range(len(pm.parameters)))
+    K, M = pm.K(), pm.M()
+    dK, dM = derivative_matrices(pm, hyps)
+    for i in range(4):
+        dl, dp = mode_sensitivities(pm, K, M, modes.lam[i], modes.phi[:, i], pool, hyps)
+        dl_ref, dp_ref = mode_derivatives(K, M, modes.lam[i], modes.phi[:, i], dK, dM)
+        assert np.allclose(dl, dl_ref, rtol=1e-10, atol=1e-12 * np.abs(dl_ref).max())
+        assert np.allclose(dp, dp_ref[pool], rtol=1e-6, atol=1e-7 * np.abs(dp_ref[pool]).max())

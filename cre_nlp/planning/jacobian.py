@@ -6,8 +6,8 @@ for M), the eigenvalue derivatives dlam_ij = phi_i^T (dK_j - lam_i dM_j) phi_i
 and the shape derivatives dphi_ij by Nelson's method (as
 ``cre_nlp.model.sensitivity.nelson``: one factorization of K - lam_i M per mode
 serves every hypothesis), kept at the candidate sensor DOFs only: the right-hand
-sides go through the factorization in blocks (``BLOCK`` columns), so a model
-of 10^4 DOFs and 10^4 hypotheses never holds a dense n x n_hyp array.
+shapes are read at the candidate DOFs through the adjoint (``mode_sensitivities``): the
+number of solves is the number of candidate DOFs, whatever the number of hypotheses.
 """
 from __future__ import annotations
 
@@ -18,10 +18,6 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 
 from cre_nlp.model.linalg import SENSITIVITY_DENSE_LIMIT, symmetric_lu
-
-#: right-hand sides per block of the Nelson solves
-BLOCK = 512
-
 
 @dataclass(frozen=True)
 class Sensitivities:
@@ -68,26 +64,29 @@ def _pinned(Z, k, n):
 
 def mode_sensitivities(pm, K, M, lam, phi, pool, hyps):
     """(dlam (n_hyp,), dphi at ``pool`` (n_pool, n_hyp)) of the M-normalised mode (lam, phi) for
-    the parameters ``hyps`` of ``pm``."""
+    the parameters ``hyps`` of ``pm``: Nelson's dphi = x + c phi read at the pool rows through
+    the adjoint -- with Z the pinned K - lam M (symmetric), x[pool] = (Z^-1 E_pool)^T F and
+    phi^T M x = (Z^-1 M phi)^T F, so n_pool + 1 solves serve every hypothesis."""
     n = pm.n_dofs
     tK, tM = pm.triplets("K"), pm.triplets("M")
-    GK = columns(tK, phi, n)[:, hyps]
-    GM = columns(tM, phi, n)[:, hyps]
+    GK = columns(tK, phi, n)[:, hyps].tocsc()
+    GM = columns(tM, phi, n)[:, hyps].tocsc()
     dK_phi = np.asarray(GK.T @ phi).ravel()
     dM_phi = np.asarray(GM.T @ phi).ravel()
     dlam = dK_phi - lam * dM_phi
     k = int(np.argmax(np.abs(phi)))
     Mphi = M @ phi
     solve = _pinned((K - lam * M).tocsr() if sp.issparse(K) else K - lam * M, k, n)
-    out = np.empty((len(pool), len(hyps)))
-    for a in range(0, len(hyps), BLOCK):
-        b = min(a + BLOCK, len(hyps))
-        F = (-(GK[:, a:b]) + lam * GM[:, a:b]).toarray() + np.outer(Mphi, dlam[a:b])
-        F[k, :] = 0.0
-        V = solve(F)
-        c = -(Mphi @ V) - 0.5 * dM_phi[a:b]
-        out[:, a:b] = V[pool] + np.outer(phi[pool], c)
-    return dlam, out
+    R = np.zeros((n, len(pool) + 1))
+    R[pool, np.arange(len(pool))] = 1.0
+    R[:, -1] = Mphi
+    R[k, :] = 0.0  # the pinned row: x_k = 0
+    W = solve(R)  # (n, n_pool + 1): Z^-1 [E_pool, M phi]
+    Fk = np.asarray((-GK[k, :] + lam * GM[k, :]).todense()).ravel() + Mphi[k] * dlam
+    WF = (-(GK.T @ W).T + lam * (GM.T @ W).T) + np.outer(W.T @ Mphi, dlam) - np.outer(W[k], Fk)
+    V_pool, MphiV = WF[:-1], WF[-1]
+    c = -MphiV - 0.5 * dM_phi
+    return dlam, V_pool + np.outer(phi[pool], c)
 
 
 def sensitivities(pm, modes, n_targets, pool, hyps):

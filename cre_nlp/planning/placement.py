@@ -100,8 +100,22 @@ class Placement:
         return S
 
 
+#: the search serves the hardest this many hypotheses (by their first-order change at the set
+#: it starts from, or with every candidate); the others are far from the worst
+HARDEST = 256
+
+
 def place(sens, noise, hyps, scale, n, start=None):
-    """The chosen set (pool indices) of ``n`` sensors for the hypotheses ``hyps``."""
+    """The chosen set (pool indices) of ``n`` sensors for the hypotheses ``hyps`` (the ``HARDEST``
+    of them: the worst detectable change is theirs)."""
+    hyps, scale = np.asarray(hyps), np.asarray(scale, float)
+    if len(hyps) > HARDEST:
+        full = Placement(sens, noise, hyps, scale)
+        ref = list(start) if start is not None else list(range(sens.phi.shape[0]))
+        A, B, C = full.sums(ref)
+        s = (full.F + np.sum(A - B * B / np.where(C > 0, C, np.inf)[:, None], axis=0)) * full.wt
+        keep = np.argsort(s)[:HARDEST]
+        hyps, scale = hyps[keep], scale[keep]
     pl = Placement(sens, noise, hyps, scale)
     tries = [pl.exchange(pl.forward(n))]
     if start is not None and len(start) == n:

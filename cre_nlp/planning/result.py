@@ -152,8 +152,28 @@ class Plan:
         """The worst detectable change over the named hypotheses, planned over proposed."""
         if self.planned is None or self.proposed is None:
             return None
-        a, b = self.planned.worst(self.named), self.proposed.worst(self.named)
-        return None if math.isinf(a) and math.isinf(b) else a / b
+        cols = self.compared
+        if not cols:
+            return None
+        return self.planned.worst(cols) / self.proposed.worst(cols)
+
+    @property
+    def compared(self) -> tuple:
+        """The named hypotheses the gain compares: those detectable at both sets (``only``: at one)."""
+        if self.planned is None or self.proposed is None:
+            return ()
+        return tuple(c for c in self.named if math.isfinite(self.planned.hypotheses[c].relative)
+                     and math.isfinite(self.proposed.hypotheses[c].relative))
+
+    @property
+    def only(self) -> tuple:
+        """(named hypotheses detectable at the planned set only, at the proposed set only)."""
+        if self.planned is None or self.proposed is None:
+            return (), ()
+        fin = [(math.isfinite(self.planned.hypotheses[c].relative), math.isfinite(self.proposed.hypotheses[c].relative))
+               for c in self.named]
+        return (tuple(c for c, (a, b) in zip(self.named, fin) if a and not b),
+                tuple(c for c, (a, b) in zip(self.named, fin) if b and not a))
 
     def summary(self) -> str:
         nz = self.noise
@@ -166,8 +186,10 @@ class Plan:
             if a is not None:
                 L += a.summary_lines(self.freq)
         if self.gain is not None:
-            L.append(f"worst detectable change over {len(self.named)} hypotheses: planned "
-                     f"{self.planned.worst(self.named):.3g}, proposed {self.proposed.worst(self.named):.3g} "
+            mine, theirs = self.only
+            L.append(f"worst detectable change over {len(self.compared)} hypotheses (detectable at both sets; "
+                     f"{len(mine)} at the planned set only, {len(theirs)} at the proposed set only): planned {self.planned.worst(self.compared):.3g}, proposed "
+                     f"{self.proposed.worst(self.compared):.3g} "
                      f"({self.gain:.3g} x smaller); relative scale: a factor's change, a mass over the "
                      f"structure's, a spring's DOF stiffness over the spring's")
             L.append(f"  every candidate DOF at once would make it {self.gain_bound:.3g} x smaller (first order): "
@@ -182,7 +204,8 @@ class Plan:
                 "planned": None if self.planned is None else self.planned.to_dict(),
                 "proposed": None if self.proposed is None else self.proposed.to_dict(),
                 "named": [self._any().hypotheses[c].label for c in self.named] if self._any() else [],
-                "gain": self.gain, "gain_bound": self.gain_bound, "seconds": self.seconds}
+                "gain": self.gain, "gain_bound": self.gain_bound,
+                "detectable_only_planned": len(self.only[0]), "detectable_only_proposed": len(self.only[1]), "seconds": self.seconds}
 
     def _any(self):
         return self.planned or self.proposed

@@ -8,8 +8,8 @@ static response to its first-order load (K0 + s M0)^-1 (dK_j - lam_i dM_j)
 phi_i, M-orthogonalized against the modes -- for a spring, its static
 correction, which holds the local deformation a softened joint allows (the
 residual flexibility of component mode synthesis).  One factorization of
-K0 + s M0 serves every hypothesis, the hypotheses' right-hand sides go through
-it in blocks, and a change is then a small dense eigenproblem, solved for a
+K0 + s M0 serves every hypothesis; a block's loads act on its hypotheses' own
+DOFs, so one static response per DOF of the block serves them all, and a change is then a small dense eigenproblem, solved for a
 whole block of hypotheses at once (``Batch.noncentrality``).
 """
 from __future__ import annotations
@@ -34,8 +34,9 @@ class Ritz:
 
     def __init__(self, pm, modes, n_targets, pool):
         self.pm = pm
-        self.K0, self.M0 = pm.K().tocsc(), pm.M().tocsc()
+        self.K0, self.M0 = pm.K().tocsr(), pm.M().tocsr()  # row-major: fast products with dense blocks
         self.Phi = np.asarray(modes.phi)
+        self.MPhi = self.M0 @ self.Phi
         self.lam = np.asarray(modes.lam, float)
         self.nt = n_targets
         self.pool = np.asarray(pool, dtype=np.int64)
@@ -52,16 +53,27 @@ class Ritz:
         """The ``Batch`` of the hypotheses ``js`` (parameter indices)."""
         js = np.asarray(js, dtype=np.int64)
         H, nt, m = len(js), self.nt, self.Phi.shape[1]
-        F = sp.hstack([self.G[i][:, js] for i in range(nt)]).toarray()  # column i * H + h
-        X = self._solve(F)
-        size = np.einsum("ni,ni->i", X, self.M0 @ X).reshape(nt, H).sum(axis=0)  # before the projection
-        X -= self.Phi @ (self.Phi.T @ (self.M0 @ X))
+        Fs = sp.hstack([self.G[i][:, js] for i in range(nt)]).tocsr()  # column i * H + h
+        D = np.flatnonzero(np.diff(Fs.indptr))  # the rows the block's loads touch: its DOFs
+        if len(D) < Fs.shape[1]:  # one static response per DOF, shared by the block's hypotheses
+            E = np.zeros((Fs.shape[0], len(D)))
+            E[D, np.arange(len(D))] = 1.0
+            X = np.asarray((Fs[D].T @ self._solve(E).T).T)  # each load has a few nonzeros
+        else:
+            X = self._solve(Fs.toarray())
+        X = np.ascontiguousarray(X)
+        MX = self.M0 @ X  # the one product with M: the projection's is M Phi's
+        size = np.einsum("ni,ni->i", X, MX).reshape(nt, H).sum(axis=0)  # before the projection
+        C = self.Phi.T @ MX
+        X -= self.Phi @ C
+        MX -= self.MPhi @ C
         X3 = X.reshape(-1, nt, H).transpose(2, 0, 1)  # (H, n, nt)
-        MX3 = (self.M0 @ X).reshape(-1, nt, H).transpose(2, 0, 1)
+        MX3 = MX.reshape(-1, nt, H).transpose(2, 0, 1)
         g, Q = np.linalg.eigh(np.matmul(X3.transpose(0, 2, 1), MX3))
         keep = g > DROP * np.maximum(size[:, None], 1e-300)
         Xn = np.matmul(X3, Q * np.where(keep, 1.0 / np.sqrt(np.where(keep, g, 1.0)), 0.0)[:, None, :])
-        KXn = (self.K0 @ Xn.transpose(1, 0, 2).reshape(-1, H * nt)).reshape(-1, H, nt).transpose(1, 0, 2)
+        KXn = (self.K0 @ np.ascontiguousarray(Xn.transpose(1, 0, 2)).reshape(-1, H * nt)).reshape(-1, H, nt)
+        KXn = KXn.transpose(1, 0, 2)
         k = m + nt
         Kr = np.zeros((H, k, k))
         Kr[:, np.arange(m), np.arange(m)] = self.lam
