@@ -19,6 +19,7 @@ import scipy.sparse as sp
 
 from cre_nlp.model.linalg import SENSITIVITY_DENSE_LIMIT, symmetric_lu
 
+
 @dataclass(frozen=True)
 class Sensitivities:
     """The target modes and their derivatives (``sensitivities``).
