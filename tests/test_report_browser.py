@@ -49,3 +49,18 @@ def test_the_check_fails_on_a_broken_page(tmp_path):
         page.write_text(f"<!DOCTYPE html><html><head><meta charset='utf-8'></head>{body}</html>")
         with pytest.raises(AssertionError):
             ex.check_page(page, tmp_path / f"{name}.png", browser)
+
+
+def test_plan_report_in_chromium(tmp_path):
+    """``cre-nlp plan --report``: the page opens with its two figures, no console message."""
+    pytest.importorskip("matplotlib")
+    ex = _examples()
+    browser = ex.find_chromium()
+    if browser is None:
+        pytest.skip("no Chromium on this machine (apt-get install chromium): the page is not opened in a browser")
+    out = tmp_path / "plan"
+    assert cli.main(["plan", str(ROOT / "cases" / "portal_frame.json"), "--modes", "6", "--noise", "0.005", "0.03",
+                     "--sensors", str(ROOT / "cases" / "portal_sensors.json"), "--candidate-dofs", "ux", "uy",
+                     "--quiet", "--report", str(out)]) == 0
+    info = ex.check_page(out / "report.html", tmp_path / "screenshot.png", browser)
+    assert info["figures"] == 2 and info["text_chars"] > 1000
