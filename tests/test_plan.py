@@ -216,3 +216,12 @@ def test_adjoint_shape_derivatives_equal_nelson():
         dl_ref, dp_ref = mode_derivatives(K, M, modes.lam[i], modes.phi[:, i], dK, dM)
         assert np.allclose(dl, dl_ref, rtol=1e-10, atol=1e-12 * np.abs(dl_ref).max())
         assert np.allclose(dp, dp_ref[pool], rtol=1e-6, atol=1e-7 * np.abs(dp_ref[pool]).max())
+
+
+def test_repeated_modes_are_flagged():
+    """The symmetric space frame's modes 5 and 6 share a frequency: the plan says so."""
+    sens = [(n, d) for n in range(4, 12) for d in ("ux", "uy")]
+    pl = plan(S.space_frame(), 6, noise=(0.005, SS), sensors=sens)
+    assert pl.repeated == [(5, 6)]
+    assert "repeated target modes 5 and 6" in pl.summary()
+    assert plan(S.space_frame(), 4, noise=(0.005, SS), sensors=sens).repeated == []

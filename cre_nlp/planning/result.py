@@ -11,6 +11,8 @@ from cre_nlp.planning.detect import change_of, relative
 
 #: blind spots and twins listed in the summary
 LISTED = 8
+#: two target modes closer than this (relative) in frequency are taken as repeated
+REPEATED = 1e-3
 
 
 @dataclass(frozen=True)
@@ -148,6 +150,14 @@ class Plan:
     gain_bound: float | None = None  # first order: the planned set's worst over that of every candidate at once
 
     @property
+    def repeated(self) -> list:
+        """Pairs of target modes (1-based) within ``REPEATED`` of each other in frequency: their
+        sensitivities (a simple eigenvalue's) are not defined, their numbers not to be trusted."""
+        f = self.freq
+        return [(i + 1, j + 1) for i in range(len(f)) for j in range(i + 1, len(f))
+                if abs(f[j] - f[i]) <= REPEATED * max(abs(f[i]), 1e-300)]
+
+    @property
     def gain(self) -> float | None:
         """The worst detectable change over the named hypotheses, planned over proposed."""
         if self.planned is None or self.proposed is None:
@@ -182,6 +192,10 @@ class Plan:
              (f"noise as the test will state it: frequencies {100 * nz.freq:.3g} %, shapes {100 * nz.shape:.3g} % "
               f"({nz.model}); noise test at level {self.level:g}; a change is detectable when its noise test "
               f"rejects the model with probability {self.power:g}")]
+        if self.repeated:
+            L.append("warning: repeated target modes " + ", ".join(f"{i} and {j}" for i, j in self.repeated)
+                     + ": their sensitivities are not defined (a symmetric structure?); what depends on them is "
+                       "not to be trusted, and a test may pair them either way")
         for a in (self.planned, self.proposed):
             if a is not None:
                 L += a.summary_lines(self.freq)
@@ -201,6 +215,7 @@ class Plan:
         return {"model": self.model_name, "n_modes": self.n_modes, "frequencies_hz": self.freq.tolist(),
                 "noise": {"frequency": self.noise.freq, "shape": self.noise.shape, "model": self.noise.model},
                 "level": self.level, "power": self.power, "kinds": list(self.kinds),
+                "repeated_modes": [list(p) for p in self.repeated],
                 "planned": None if self.planned is None else self.planned.to_dict(),
                 "proposed": None if self.proposed is None else self.proposed.to_dict(),
                 "named": [self._any().hypotheses[c].label for c in self.named] if self._any() else [],
