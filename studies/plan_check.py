@@ -74,7 +74,7 @@ PLACED = {"cantilever": {"tip stiffness": ("element", {"element": 15, "type": "I
 
 
 def _case(structure, name):
-    return {**CASES[structure], **PLACED.get(structure, {})}[name]
+    return {**CASES[structure], **PLACED.get(structure, {})}[name]  # the effect names differ
 
 
 def _row_of(assessment, kind, where):
@@ -191,21 +191,33 @@ def jobs(seeds, placement):
 
 
 def table(path):
+    """The Markdown table: per case, the detection rates at the two points, in ``CASES`` order."""
     with open(path, newline="") as fh:
         rows = list(csv.DictReader(fh))
     groups = {}
     for r in rows:
-        groups.setdefault((r["structure"], r["effect"], r["point"]), []).append(r)
-    print("| structure | effect | point | size | runs | detected | found | median s |")
-    print("|---|---|---|---|---|---|---|---|")
-    for (st, ef, pt), g in groups.items():
-        n = len(g)
-        det = sum(int(r["detected"]) for r in g)
-        fnd = sum(int(r["found"]) for r in g)
-        sec = sorted(float(r["seconds"]) for r in g)[n // 2]
-        ci = 1.96 * math.sqrt(max(det * (n - det), 1) / n) / n
-        print(f"| {st} | {ef} | {pt} | {g[0]['size']} {g[0]['unit']} | {n} | {100 * det / n:.0f} % "
-              f"(+- {100 * ci:.0f}) | {100 * fnd / n:.0f} % | {sec:.1f} |")
+        groups.setdefault((r["structure"], r["effect"]), {}).setdefault(r["point"], []).append(r)
+    order = [(st, ef) for cases in (CASES, PLACED) for st, effs in cases.items() for ef in effs]
+    points = sorted({r["point"] for r in rows}, key=["predicted", "half", "planned", "proposed"].index)
+    print("| structure | effect | change at " + " | ".join(points) + " | runs | "
+          + " | ".join(f"detected at {p} (95 %)" for p in points) + f" | found at {points[0]} |")
+    print("|---|---|" + "---|" * len(points) + "---|" + "---|" * len(points) + "---|")
+    for key in order:
+        if key not in groups:
+            continue
+        g = groups[key]
+        cells, sizes = [], []
+        for p in points:
+            rs = g.get(p, [])
+            n, det = len(rs), sum(int(r["detected"]) for r in rs)
+            sizes.append(f"{float(rs[0]['size']):.4g} {rs[0]['unit']}" if rs else "-")
+            half = 1.96 * math.sqrt(det * (n - det) / n) / n if n else math.nan
+            cells.append(f"{100 * det / n:.0f} % (+- {100 * half:.0f})" if n else "-")
+        first = g.get(points[0], [])
+        fnd = sum(int(r["found"]) for r in first)
+        n = min(len(g.get(p, [])) for p in points)
+        print(f"| {key[0]} | {key[1]} | " + " | ".join(sizes) + f" | {n} | " + " | ".join(cells)
+              + f" | {100 * fnd / max(len(first), 1):.0f} % |")
 
 
 def main(argv=None):
