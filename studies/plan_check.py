@@ -26,7 +26,8 @@ them at the proposed set's predicted change is simulated with both sets.
     OPENBLAS_NUM_THREADS=1 python studies/plan_check.py --placement --seeds 100 --out studies/results/plan_placement.csv
 
 Rows are appended as runs finish, seeds round-robin over the cases (a stopped
-study is balanced, and resumes when run again); the table is printed at the end
+study is balanced, and resumes when run again; ``--first cantilever`` runs one
+structure's seeds first); the table is printed at the end
 (``--table`` prints it alone).  Seeds start at 1000.
 """
 from __future__ import annotations
@@ -177,7 +178,8 @@ def worst_effect(structure):
     return max(rel, key=rel.get)
 
 
-def jobs(seeds, placement):
+def jobs(seeds, placement, first=None):
+    """The runs, seeds round-robin over the cases; ``first``: that structure's runs first."""
     out = []
     for s in range(SEED0, SEED0 + seeds):
         if placement:
@@ -187,7 +189,7 @@ def jobs(seeds, placement):
         else:
             for st, effs in CASES.items():
                 out += [(st, name, pt, s) for name in effs for pt in ("predicted", "half")]
-    return out
+    return sorted(out, key=lambda j: j[0] != first) if first else out
 
 
 def table(path):
@@ -227,6 +229,7 @@ def main(argv=None):
     ap.add_argument("--placement", action="store_true")
     ap.add_argument("--out", default=None)
     ap.add_argument("--table", action="store_true")
+    ap.add_argument("--first", choices=sorted(CASES), help="run this structure's seeds before the others'")
     a = ap.parse_args(argv)
     out = a.out or os.path.join(os.path.dirname(__file__), "results",
                                 "plan_placement.csv" if a.placement else "plan_check.csv")
@@ -249,7 +252,7 @@ def main(argv=None):
                 print(f"{st}: worst detectable change planned {pl.planned.worst(pl.named):.4g}, proposed "
                       f"{pl.proposed.worst(pl.named):.4g} ({pl.gain:.3g} x); proposed sensors "
                       f"{list(pl.proposed.sensors)}", file=sys.stderr)
-        resumable.run(jobs(a.seeds, a.placement), _one, out, FIELDS, ["structure", "effect", "point", "seed"],
+        resumable.run(jobs(a.seeds, a.placement, a.first), _one, out, FIELDS, ["structure", "effect", "point", "seed"],
                       a.workers, extra=(a.placement,))
     table(out)
 

@@ -109,7 +109,20 @@ class Assessment:
                    else "no single candidate sensor separates them")
             L.append(f"  cannot be told apart: {names}; {fix}")
         det = [r for r in self.hypotheses if r.detectable_change is not None]
-        L.append(f"  detectable: {len(det)} of {len(self.hypotheses)} hypotheses; blind spots (hardest first):")
+        L.append(f"  detectable: {len(det)} of {len(self.hypotheses)} hypotheses; per kind, the median "
+                 f"detectable change (best, worst):")
+        for kd in dict.fromkeys(r.where.get("kind") for r in self.hypotheses):
+            rs = sorted((r for r in det if r.where.get("kind") == kd), key=lambda r: r.relative)
+            n_all = sum(r.where.get("kind") == kd for r in self.hypotheses)
+            if not rs:
+                L.append(f"    {kd}: none of {n_all} detectable")
+                continue
+            med = rs[len(rs) // 2]
+            val = (f"{med.relative:.3g} (the smaller of up and down)" if med.unit == "relative"
+                   else f"{med.detectable_change:.3g} {med.unit}")
+            L.append(f"    {kd} ({len(rs)} of {n_all} detectable): {val} "
+                     f"(best {rs[0].label}, worst {rs[-1].label})")
+        L.append("  blind spots (hardest first):")
         L += [f"    {r.words()}" for r in self.blind_spots()]
         best = sorted(self.hypotheses, key=lambda r: r.relative)[:4]
         L.append("  easiest: " + "; ".join(r.words() for r in best))
