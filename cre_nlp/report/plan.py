@@ -143,6 +143,7 @@ def write_plan_report(pl, model, directory: str | os.PathLike) -> dict:
             draw(svg)
             with open(svg, encoding="utf-8") as fh:
                 svgs[name] = fh.read()
+            os.remove(svg)  # inline in report.html
     atomic_write_json(os.path.join(directory, "report.json"), d, "the plan (JSON)")
     atomic_write_text(os.path.join(directory, "report.md"), markdown(pl, figs), "the report")
     body = [f"<h1>Test plan: {html.escape(pl.model_name)}</h1>", f"<pre>{html.escape(pl.summary())}</pre>"]
