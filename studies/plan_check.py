@@ -18,9 +18,11 @@ Target: detection rate 80 % +- 10 % at the predicted change, well below at half.
 ``--placement``: on the portal and the space frame, ``plan`` places as many
 sensors as the case has among every translational DOF for the same four
 hypotheses, and prints the gain and its bound (every candidate at once); then,
-four sensors crowded near the cantilever's clamp (nodes 1-4, uy) against the
-four ``plan`` places among all 15 uy DOFs for the tip's hypotheses: the worst of
-them at the proposed set's predicted change is simulated with both sets.
+five sensors crowded near the cantilever's clamp (nodes 1-5, uy) against the
+five ``plan`` places among all 15 uy DOFs for the tip's hypotheses, and the space
+frame's 32 sensors against the 32 ``plan`` places among every translation for all
+284 default hypotheses: the worst hypothesis at the proposed set's predicted
+change is simulated with both sets.
 
     OPENBLAS_NUM_THREADS=1 python studies/plan_check.py --seeds 100 --workers 2 --out studies/results/plan_check.csv
     OPENBLAS_NUM_THREADS=1 python studies/plan_check.py --placement --seeds 100 --out studies/results/plan_placement.csv
@@ -65,17 +67,19 @@ CASES = {
 }
 
 
-#: ``--placement``: sensors crowded near the cantilever's clamp, and the tip's hypotheses (the
-#: cases' own sets already see their effects: ``plan`` finds no set of as many sensors that
-#: does much better there, and prints by how much at most)
-CROWDED = ((1, "uy"), (2, "uy"), (3, "uy"), (4, "uy"))
-PLACED = {"cantilever": {"tip stiffness": ("element", {"element": 15, "type": "I"}),
-                         "tip joint": ("hinge_spring", {"node": 14, "element": 15}),
-                         "tip mass": ("point_mass", {"node": 15})}}
+#: ``--placement``: the planned set (None: the case's), the candidate DOFs, the hypotheses the
+#: placement serves (None: every default one) -- sensors crowded near the cantilever's clamp
+#: for the tip's hypotheses, and the space frame's own 32 sensors for all 284 hypotheses (the
+#: cases' own sets see the four effects of CASES about as well as any set: ``plan`` prints the
+#: gain and its bound for them)
+CROWDED = ((1, "uy"), (2, "uy"), (3, "uy"), (4, "uy"), (5, "uy"))
+PLACED = {"cantilever": (CROWDED, ("uy",), ("element 15: I", "joint of element 15 at node 14",
+                                             "point mass at node 15")),
+          "space frame": (None, ("ux", "uy", "uz"), None)}
 
 
 def _case(structure, name):
-    return {**CASES[structure], **PLACED.get(structure, {})}[name]  # the effect names differ
+    return CASES[structure][name]
 
 
 def _row_of(assessment, kind, where):
@@ -95,8 +99,9 @@ def planned(structure, placement=False):
     model = build()
     kw = {}
     if placement:
-        sensors = CROWDED
-        kw = {"candidate_dofs": ("uy",), "hypotheses": [_label(model, k, w) for k, w in PLACED[structure].values()]}
+        mine, dofs, named = PLACED[structure]
+        sensors = mine or sensors
+        kw = {"candidate_dofs": dofs, "hypotheses": None if named is None else list(named)}
     return plan(model, n_modes, noise=NOISE, sensors=list(sensors), level=LEVEL, **kw)
 
 
@@ -112,11 +117,12 @@ def _label(model, kind, where):
     raise KeyError(f"no hypothesis {kind} {where}")
 
 
-def effect_at(structure, name, size):
-    """The ``Effect`` of ``name`` at ``size`` (a factor's loss, kg, or N/m | N m/rad)."""
+def effect_at(structure, name, size, case=None):
+    """The ``Effect`` ``name`` at ``size`` (a factor's loss, kg, or N/m | N m/rad); ``case``: its
+    (kind, place), default ``CASES``'."""
     from cre_nlp.lab import Effect
 
-    kind, w = _case(structure, name)
+    kind, w = case or _case(structure, name)
     if kind == "element":
         return Effect(name, structure, factors=((w["element"], w["type"], 1.0 - size),))
     if kind == "point_mass":
@@ -152,14 +158,15 @@ def _one(structure, name, point, seed, placement):
 
     t0 = time.perf_counter()
     pl = planned(structure, placement)
-    size, unit = predicted(structure, name, pl.proposed if placement else pl.planned)
-    size = at_point(_case(structure, name)[0], size, point)
     build, sensors, n_modes = STRUCTURES[structure]
-    if point == "proposed":
-        sensors = pl.proposed.sensors
-    elif point == "planned":
-        sensors = CROWDED
-    eff = effect_at(structure, name, size)
+    if placement:
+        case, size, unit = placement_case(structure, name)
+        sensors = pl.proposed.sensors if point == "proposed" else (PLACED[structure][0] or sensors)
+    else:
+        case = _case(structure, name)
+        size, unit = predicted(structure, name, pl.planned)
+        size = at_point(case[0], size, point)
+    eff = effect_at(structure, name, size, case)
     model = build()
     test = simulate_test(eff.real(model), sensors=[tuple(s) for s in sensors], n_modes=n_modes, noise=NOISE,
                          seed=seed, noise_model="channel")
@@ -171,11 +178,38 @@ def _one(structure, name, point, seed, placement):
             "seconds": f"{time.perf_counter() - t0:.2f}"}
 
 
-def worst_effect(structure):
-    """The case's effect whose detectable change is worst at the proposed set (``--placement``)."""
+def placement_cases(structure):
+    """The hypotheses the placement check simulates: the worst at the proposed set and the worst
+    at the planned set (labels; one when they are the same)."""
     pl = planned(structure, True)
-    rel = {n: _row_of(pl.proposed, k, w).relative for n, (k, w) in PLACED[structure].items()}
-    return max(rel, key=rel.get)
+    cols = pl.compared
+    worst = [max(cols, key=lambda c, a=a: a.hypotheses[c].relative) for a in (pl.proposed, pl.planned)]
+    return list(dict.fromkeys(pl.proposed.hypotheses[c].label for c in worst))
+
+
+def placement_case(structure, label):
+    """((kind, place), size, unit) of the hypothesis ``label`` at the proposed set's worst
+    detectable change (``detect.relative``: a spring's DOF stiffness over k, a factor's
+    decrease, a mass in structure masses)."""
+    from cre_nlp.hypotheses import extension
+    from cre_nlp.hypotheses.frame import RIGID
+    from cre_nlp.lab import STRUCTURES
+    from cre_nlp.planning import HypothesisRow
+
+    pl = planned(structure, True)
+    r_p = pl.proposed.worst(pl.compared)
+    row = next(r for r in pl.proposed.hypotheses if r.label == label)
+    w = {k: v for k, v in row.where.items() if k != "kind"}
+    kind = row.where["kind"]
+    pm = extension(STRUCTURES[structure][0]()).pm
+    par = next(p for p in pm.parameters if HypothesisRow.label_of(p) == label)
+    if kind in ("support_spring", "hinge_spring"):
+        if kind == "hinge_spring" and getattr(STRUCTURES[structure][0](), "dim", 2) != 3:
+            w.pop("dof", None)
+        return (kind, w), par.scale / RIGID / r_p, row.unit
+    if kind == "point_mass":
+        return (kind, w), r_p * par.scale / 0.05, "kg"
+    return (kind, w), r_p, "loss"
 
 
 def jobs(seeds, placement, first=None):
@@ -184,8 +218,7 @@ def jobs(seeds, placement, first=None):
     for s in range(SEED0, SEED0 + seeds):
         if placement:
             for st in PLACED:
-                name = worst_effect(st)
-                out += [(st, name, pt, s) for pt in ("planned", "proposed")]
+                out += [(st, name, pt, s) for name in placement_cases(st) for pt in ("planned", "proposed")]
         else:
             for st, effs in CASES.items():
                 out += [(st, name, pt, s) for name in effs for pt in ("predicted", "half")]
@@ -199,7 +232,8 @@ def table(path):
     groups = {}
     for r in rows:
         groups.setdefault((r["structure"], r["effect"]), {}).setdefault(r["point"], []).append(r)
-    order = [(st, ef) for cases in (CASES, PLACED) for st, effs in cases.items() for ef in effs]
+    order = [(st, ef) for st, effs in CASES.items() for ef in effs]
+    order += [k for k in dict.fromkeys((r["structure"], r["effect"]) for r in rows) if k not in order]
     points = sorted({r["point"] for r in rows}, key=["predicted", "half", "planned", "proposed"].index)
     print("| structure | effect | change at " + " | ".join(points) + " | runs | "
           + " | ".join(f"detected at {p} (95 %)" for p in points) + f" | found at {points[0]} |")

@@ -99,17 +99,17 @@ def test_thresholds_and_sight_of_the_portal():
     assert a.observability.min() > 0.5 and not a.groups
 
 
-def test_two_sensors_cannot_tell_five_modes_apart():
-    a = plan(S.cantilever(), 5, noise=(0.005, SS), sensors=[(15, "uy"), (13, "uy")],
+def test_three_sensors_near_the_tip_cannot_tell_three_modes_apart():
+    a = plan(S.cantilever(), 3, noise=(0.005, SS), sensors=[(15, "uy"), (14, "uy"), (13, "uy")],
              candidate_dofs=("uy",)).planned
-    assert a.groups, "two sensors on five modes: some look alike"
+    assert a.groups, "three sensors near the tip on three modes: some look alike"
     g, sep, mac = a.groups[0]
     assert sep is not None and mac < np.max(a.mac[np.ix_(g, g)] - np.eye(len(g)))
 
 
 def test_placement_finds_the_best_set_and_shrinks_a_poor_ones_worst_change():
-    """Four sensors crowded near the clamp see little of the tip: the placed set is the best of
-    all 1,365 sets of four (first order, modes kept apart), and shrinks the worst detectable
+    """Five sensors crowded near the clamp see little of the tip: the placed set is the best of
+    all 3,003 sets of five (first order, modes kept apart), and shrinks the worst detectable
     change of the tip's hypotheses (re-assessed at the chosen set) by more than 1.5 x."""
     import itertools
 
@@ -119,7 +119,7 @@ def test_placement_finds_the_best_set_and_shrinks_a_poor_ones_worst_change():
     from cre_nlp.planning.whitened import Noise
 
     names = ["element 15: I", "joint of element 15 at node 14", "point mass at node 15"]
-    crowded = [(1, "uy"), (2, "uy"), (3, "uy"), (4, "uy")]
+    crowded = [(1, "uy"), (2, "uy"), (3, "uy"), (4, "uy"), (5, "uy")]
     pl = plan(S.cantilever(), 5, noise=(0.005, SS), sensors=crowded, candidate_dofs=("uy",), hypotheses=names)
     assert pl.gain > 1.5 and pl.gain <= pl.gain_bound
     pm = extension(S.cantilever()).pm
@@ -129,7 +129,7 @@ def test_placement_finds_the_best_set_and_shrinks_a_poor_ones_worst_change():
     named = list(pl.named)
     scale = np.array([pl.planned.hypotheses[c].relative for c in named]) * pl.planned.norms[named]
     P = Placement(sens, Noise(0.005, SS), named, scale)
-    best = min(itertools.combinations(range(len(pool)), 4),
+    best = min(itertools.combinations(range(len(pool)), 5),
                key=lambda c: P.worst(list(c)) if P.mac(list(c)) <= 0.9 else math.inf)
     chosen = [pool.index(tuple(s)) for s in pl.proposed.sensors]
     assert P.worst(chosen) == pytest.approx(P.worst(list(best)), rel=1e-9)
@@ -192,6 +192,7 @@ def test_bad_input_one_line_exit_2(tmp_path, capsys):
     _bad(["plan", model, "--modes", "1000", "--noise", "0.005", "0.03", "--sensors", sensors], capsys, "1000 target modes")
     _bad(base + ["--sensors", sensors, "--kinds", "magic"], capsys, "magic")
     _bad(base + ["--candidate-dofs", "uz", "--n-sensors", "4"], capsys, "'uz'")
+    _bad(base + ["--candidate-dofs", "ux", "--n-sensors", "4"], capsys, "4 placed sensors for 6 modes")
     _bad(base, capsys, "--sensors")
     _bad(["plan", model, "--modes", "6", "--noise", "0", "0.03", "--sensors", sensors], capsys, "FREQ")
     _bad(base + ["--sensors", sensors, "--hypotheses", "point mass at node 99", "--candidate-dofs", "ux"], capsys,

@@ -184,6 +184,10 @@ def plan(model, n_modes: int, noise: tuple = (0.005, 0.03), sensors=None, candid
     if has_cands and (not isinstance(n_place, (int, np.integer)) or n_place < 2 or n_place > len(pool)):
         raise InputError(f"plan: {n_place!r} sensors asked for but there are {len(pool)} candidate DOFs "
                          f"(the number must be from 2 to {len(pool)})")
+    for what, n in (("planned", len(user) if user else None), ("placed", n_place if has_cands else None)):
+        if n is not None and n < n_modes:  # diagnose refuses such a test (``data.testdata.check_modes``)
+            raise InputError(f"plan: {n} {what} sensors for {n_modes} modes: the shapes cannot tell the modes "
+                             f"apart (their rank is at most {n}); give at least {n_modes} sensors or fewer modes")
     hyps = list(range(len(pm.parameters)))
     say(f"plan: {len(hyps)} hypotheses ({', '.join(kinds)}) on {model.name}, {len(pool)} candidate DOFs, "
         f"{n_modes} target modes")
