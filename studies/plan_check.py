@@ -246,7 +246,7 @@ def table(path):
         for p in points:
             rs = g.get(p, [])
             n, det = len(rs), sum(int(r["detected"]) for r in rs)
-            sizes.append(f"{float(rs[0]['size']):.4g} {rs[0]['unit']}" if rs else "-")
+            sizes.append(f"{float(rs[-1]['size']):.4g} {rs[-1]['unit']}" if rs else "-")  # the latest code's
             half = 1.96 * math.sqrt(det * (n - det) / n) / n if n else math.nan
             cells.append(f"{100 * det / n:.0f} % (+- {100 * half:.0f})" if n else "-")
         first = g.get(points[0], [])
