@@ -197,6 +197,8 @@ def test_bad_input_one_line_exit_2(tmp_path, capsys):
     _bad(["plan", model, "--modes", "6", "--noise", "0", "0.03", "--sensors", sensors], capsys, "FREQ")
     _bad(base + ["--sensors", sensors, "--hypotheses", "point mass at node 99", "--candidate-dofs", "ux"], capsys,
          "no hypothesis")
+    _bad(base + ["--sensors", sensors, "--power", "1.5"], capsys, "power")
+    _bad(base + ["--sensors", sensors, "--level", "0"], capsys, "level")
 
 
 def test_adjoint_shape_derivatives_equal_nelson():

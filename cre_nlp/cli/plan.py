@@ -51,7 +51,7 @@ def plan_from_args(args: argparse.Namespace, progress: Callable[[str], None] | N
     pl = plan(model, args.modes, noise=tuple(args.noise), sensors=sensors, candidates=cands,
               candidate_dofs=tuple(args.candidate_dofs) if args.candidate_dofs else None,
               n_sensors=args.n_sensors, kinds=tuple(args.kinds) if args.kinds else None, level=args.level,
-              power_=args.power, hypotheses=args.hypotheses, noise_model=args.noise_model, progress=progress)
+              power=args.power, hypotheses=args.hypotheses, noise_model=args.noise_model, progress=progress)
     return pl, model
 
 

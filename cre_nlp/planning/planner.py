@@ -37,10 +37,10 @@ TRANSLATIONS = ("ux", "uy", "uz")
 KEEP_BATCHES = 5e7
 
 
-def _check(n_modes, level, power_, kinds, model):
+def _check(n_modes, level, power, kinds, model):
     check_level(level)
-    if not (isinstance(power_, (int, float)) and 0.5 <= power_ < 1):
-        raise InputError(f"plan: power must be in [0.5, 1), e.g. 0.8, got {power_!r}")
+    if not (isinstance(power, (int, float)) and 0.5 <= power < 1):
+        raise InputError(f"plan: power must be in [0.5, 1), e.g. 0.8, got {power!r}")
     if not isinstance(n_modes, (int, np.integer)) or isinstance(n_modes, bool) or n_modes < 1:
         raise InputError(f"plan: the number of target modes must be a positive integer, got {n_modes!r}")
     n_model = _n_mass(model.parametric() if model.is_frame else model)
@@ -155,7 +155,7 @@ def _named(pm, hyps, names):
 
 
 def plan(model, n_modes: int, noise: tuple = (0.005, 0.03), sensors=None, candidates=None, candidate_dofs=None,
-         n_sensors: int | None = None, kinds=None, element_types=None, level: float = LEVEL, power_: float = POWER,
+         n_sensors: int | None = None, kinds=None, element_types=None, level: float = LEVEL, power: float = POWER,
          hypotheses=None, noise_model: str = "channel", seed: int = 0, progress=None) -> Plan:
     """Plan a test of the ``n_modes`` lowest modes of ``model`` (a frame or FE matrices).
 
@@ -165,11 +165,11 @@ def plan(model, n_modes: int, noise: tuple = (0.005, 0.03), sensors=None, candid
     where sensors may go; with candidates, a set of ``n_sensors`` (default: as many as
     ``sensors``) is placed to shrink the worst detectable change over ``hypotheses`` (labels,
     e.g. "point mass at node 11"; default all).  ``kinds``, ``element_types``: the hypotheses,
-    as ``diagnose`` takes them.  ``level``: the noise test's level; ``power_``: the chance of
+    as ``diagnose`` takes them.  ``level``: the noise test's level; ``power``: the chance of
     detection that defines the smallest detectable change.  Returns a ``Plan``."""
     t0 = time.perf_counter()
     say = progress or (lambda s: None)
-    kinds = _check(n_modes, level, power_, kinds, model)
+    kinds = _check(n_modes, level, power, kinds, model)
     nz = Noise(*(float(v) for v in noise), model=noise_model) if len(tuple(noise)) == 2 else None
     if nz is None:
         raise InputError(f"plan: noise must be two relative std values (frequency, shape), got {noise!r}")
@@ -194,7 +194,7 @@ def plan(model, n_modes: int, noise: tuple = (0.005, 0.03), sensors=None, candid
     modes = pm.modes(min(n_modes + EXTRA_MODES, _n_mass(pm)))
     sens = sensitivities(pm, modes, n_modes, pool, hyps)
     trans = [i for i, lab in enumerate(pm.dof_labels) if lab[1] in TRANSLATIONS]
-    ctx = {"sens": sens, "noise": nz, "pm": pm, "hyps": hyps, "level": level, "power": power_, "seed": seed,
+    ctx = {"sens": sens, "noise": nz, "pm": pm, "hyps": hyps, "level": level, "power": power, "seed": seed,
            "batch": _batches(pm, modes, n_modes, pool, len(hyps)), "pool_labels": pool_labels,
            "phi_translations": modes.phi[trans, :n_modes] if trans else modes.phi[:, :n_modes]}
     t_sens = time.perf_counter() - t0
@@ -212,6 +212,6 @@ def plan(model, n_modes: int, noise: tuple = (0.005, 0.03), sensors=None, candid
         bound = pl.worst(user or list(range(n_place))) / pl.worst(list(range(len(pool))))
     else:
         named = _named(pm, hyps, hypotheses)
-    return Plan(model_name=model.name, n_modes=n_modes, freq=sens.freq, noise=nz, level=level, power=power_,
+    return Plan(model_name=model.name, n_modes=n_modes, freq=sens.freq, noise=nz, level=level, power=power,
                 kinds=kinds, planned=mine, proposed=chosen, named=tuple(named),
                 seconds=time.perf_counter() - t0, seconds_sensitivities=t_sens, gain_bound=bound)
