@@ -168,9 +168,16 @@ def _one(structure, name, point, seed, placement):
         size = at_point(case[0], size, point)
     eff = effect_at(structure, name, size, case)
     model = build()
+    from cre_nlp import InputError
+
     test = simulate_test(eff.real(model), sensors=[tuple(s) for s in sensors], n_modes=n_modes, noise=NOISE,
                          seed=seed, noise_model="channel")
-    dg = diagnose(model, test, level=LEVEL)
+    try:  # diagnose refuses a test whose modes look alike at the sensors: a set that cannot be used
+        dg = diagnose(model, test, level=LEVEL)
+    except InputError as exc:
+        return {"structure": structure, "effect": name, "point": point, "seed": seed, "size": f"{size:.6g}",
+                "unit": unit, "verdict": "refused: " + str(exc).split(": ", 1)[-1][:60], "detected": 0, "found": 0,
+                "draws": 0, "seconds": f"{time.perf_counter() - t0:.2f}"}
     (ex,) = eff.expected()
     return {"structure": structure, "effect": name, "point": point, "seed": seed, "size": f"{size:.6g}",
             "unit": unit, "verdict": dg.verdict, "detected": int(dg.verdict != "adequate"),
@@ -283,8 +290,8 @@ def main(argv=None):
                       f"every candidate at once, first order: {pc.gain_bound:.3g} x)", file=sys.stderr)
             for st in PLACED:
                 pl = planned(st, True)
-                print(f"{st}: worst detectable change planned {pl.planned.worst(pl.named):.4g}, proposed "
-                      f"{pl.proposed.worst(pl.named):.4g} ({pl.gain:.3g} x); proposed sensors "
+                print(f"{st}: worst detectable change planned {pl.planned.worst(pl.compared):.4g}, proposed "
+                      f"{pl.proposed.worst(pl.compared):.4g} ({pl.gain:.3g} x); proposed sensors "
                       f"{list(pl.proposed.sensors)}", file=sys.stderr)
         resumable.run(jobs(a.seeds, a.placement, a.first), _one, out, FIELDS, ["structure", "effect", "point", "seed"],
                       a.workers, extra=(a.placement,))

@@ -107,7 +107,7 @@ class Assessment:
             names = ", ".join(f"mode {i + 1} ({freq[i]:.4g} Hz)" for i in g)
             fix = (f"a sensor at node {sep[0]} {sep[1]} lowers their MAC to {m:.2f}" if sep is not None
                    else "no single candidate sensor separates them")
-            L.append(f"  cannot be told apart: {names}; {fix}")
+            L.append(f"  cannot be told apart: {names}; {fix}; diagnose refuses a test of them at these sensors")
         det = [r for r in self.hypotheses if r.detectable_change is not None]
         L.append(f"  detectable: {len(det)} of {len(self.hypotheses)} hypotheses; per kind, the median "
                  f"detectable change (best, worst):")
