@@ -116,8 +116,8 @@ def assess(ctx, S, label) -> Assessment:
     obs = observability(m0, ctx["phi_translations"])
     seps = []
     for g in groups(mac):
-        c, m = separator(sens.phi, S, g)
-        seps.append((g, None if c is None else ctx["pool_labels"][c], m))
+        c, m = separator(ctx["sep_phi"], S, g)
+        seps.append((g, None if c is None else ctx["sep_labels"][c], m))
     tw = twins(D, [r.label for r in rows], visible & np.array([r.p is not None for r in rows]))
     return Assessment(label=label, sensors=tuple(ctx["pool_labels"][s] for s in S), dof=N, chi2_threshold=t_c,
                       lr_threshold=t_l, noncentrality=lam_star, hypotheses=tuple(rows), mac=mac,
@@ -194,9 +194,14 @@ def plan(model, n_modes: int, noise: tuple = (0.005, 0.03), sensors=None, candid
     modes = pm.modes(min(n_modes + EXTRA_MODES, _n_mass(pm)))
     sens = sensitivities(pm, modes, n_modes, pool, hyps)
     trans = [i for i, lab in enumerate(pm.dof_labels) if lab[1] in TRANSLATIONS]
+    # where an extra sensor could separate modes that look alike: the candidates, or without
+    # them every free translation of the user's model
+    sep_labels = list(pool_labels) if has_cands else list(dict.fromkeys(
+        list(pool_labels) + [lab for lab in user_pm.dof_labels if lab[1] in TRANSLATIONS]))
     ctx = {"sens": sens, "noise": nz, "pm": pm, "hyps": hyps, "level": level, "power": power, "seed": seed,
            "batch": _batches(pm, modes, n_modes, pool, len(hyps)), "pool_labels": pool_labels,
-           "phi_translations": modes.phi[trans, :n_modes] if trans else modes.phi[:, :n_modes]}
+           "phi_translations": modes.phi[trans, :n_modes] if trans else modes.phi[:, :n_modes],
+           "sep_labels": sep_labels, "sep_phi": modes.phi[np.ix_(pm.sensor_index(sep_labels), range(n_modes))]}
     t_sens = time.perf_counter() - t0
     mine = assess(ctx, user, "planned") if user else None
     chosen, bound = None, None
