@@ -196,26 +196,22 @@ def placement_cases(structure):
 
 def placement_case(structure, label):
     """((kind, place), size, unit) of the hypothesis ``label`` at the proposed set's worst
-    detectable change (``detect.relative``: a spring's DOF stiffness over k, a factor's
-    decrease, a mass in structure masses)."""
-    from cre_nlp.hypotheses import extension
-    from cre_nlp.hypotheses.frame import RIGID
+    detectable change, on ``detect.relative``'s scale: a spring's DOF stiffness over k, a mass in
+    structure masses, a factor's change (from the hypothesis' own row: k = k_h r_h / r, m = m_h
+    r / r_h)."""
     from cre_nlp.lab import STRUCTURES
-    from cre_nlp.planning import HypothesisRow
 
     pl = planned(structure, True)
     r_p = pl.proposed.worst(pl.compared)
     row = next(r for r in pl.proposed.hypotheses if r.label == label)
     w = {k: v for k, v in row.where.items() if k != "kind"}
     kind = row.where["kind"]
-    pm = extension(STRUCTURES[structure][0]()).pm
-    par = next(p for p in pm.parameters if HypothesisRow.label_of(p) == label)
     if kind in ("support_spring", "hinge_spring"):
         if kind == "hinge_spring" and getattr(STRUCTURES[structure][0](), "dim", 2) != 3:
             w.pop("dof", None)
-        return (kind, w), par.scale / RIGID / r_p, row.unit
+        return (kind, w), row.detectable_change * row.relative / r_p, row.unit
     if kind == "point_mass":
-        return (kind, w), r_p * par.scale / 0.05, "kg"
+        return (kind, w), row.detectable_change * r_p / row.relative, "kg"
     return (kind, w), r_p, "loss"
 
 
