@@ -39,7 +39,7 @@ class Sensitivities:
         return np.sqrt(np.maximum(self.lam, 0.0)) / (2.0 * np.pi)
 
 
-def columns(trip, x, n, select=None):
+def columns(trip, x, n):
     """The sparse (n, n_owners) matrix whose column j is dK_j x for the triplets ``trip``."""
     v = trip.vals * x[trip.cols]
     return sp.csc_matrix((v, (trip.rows, trip.owner)), shape=(n, trip.n_owners))
