@@ -73,16 +73,3 @@ def directions(sens, S, noise: Noise) -> np.ndarray:
             W = W - np.outer(u, u @ W)
         rows.append(W)
     return np.vstack(rows)
-
-
-def residual(f0, m0, f, y, noise: Noise) -> np.ndarray:
-    """The whitened residual of nominal frequencies ``f0`` and sensor shapes ``m0`` against the
-    exact data (``f``, ``y``) of a changed structure, each shape's scale fitted."""
-    out = [(f - f0) / (noise.freq * f)]
-    w = 1.0 / noise.shape_std(y)
-    for i in range(len(f0)):
-        wm, wy = w[:, i] * m0[:, i], w[:, i] * y[:, i]
-        den = wm @ wm
-        a = (wm @ wy) / den if den > 0 else 0.0
-        out.append(wy - a * wm)
-    return np.concatenate(out)
