@@ -1,3 +1,4 @@
+import os
 import pathlib
 import sys
 
@@ -15,6 +16,40 @@ def pytest_configure(config):
     """The suite's models are small: one BLAS thread (on a shared 2-core machine the
     multi-threaded dense LAPACK calls were many times slower, studies/results/README.md)."""
     threadpool_limits(limits=1, user_api="blas")
+
+
+# The tests that read the shared data (../shared/data beside the checkout, or $CRE_NLP_SMU_DATA)
+# skip without it, with a reason naming one of these.  With CRE_NLP_REQUIRE_DATA=1 (.ci/run) such a
+# skip fails the run: the tests still run, and the summary names the ones that had no data.
+REQUIRE_DATA = "CRE_NLP_REQUIRE_DATA"
+DATA_REASONS = ("../shared/data", "CRE_NLP_SMU_DATA")
+_data_skips = []
+
+
+def _note_data_skip(report):
+    if report.skipped and any(word in str(report.longrepr) for word in DATA_REASONS):
+        _data_skips.append(report.nodeid)
+
+
+def pytest_runtest_logreport(report):
+    _note_data_skip(report)
+
+
+def pytest_collectreport(report):
+    _note_data_skip(report)
+
+
+def pytest_sessionfinish(session, exitstatus):
+    passed = exitstatus in (pytest.ExitCode.OK, pytest.ExitCode.NO_TESTS_COLLECTED)
+    if os.environ.get(REQUIRE_DATA) == "1" and _data_skips and passed:
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED
+
+
+def pytest_terminal_summary(terminalreporter):
+    if os.environ.get(REQUIRE_DATA) == "1" and _data_skips:
+        terminalreporter.write_line(f"error: {REQUIRE_DATA}=1 and {len(_data_skips)} tests skipped for want of the "
+                                    f"shared data (../shared/data or $CRE_NLP_SMU_DATA): {', '.join(_data_skips)}",
+                                    red=True)
 
 
 # The paper's Fig. 1 cantilever (Ladeveze, Nedjar & Reynier 1994)

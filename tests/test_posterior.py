@@ -24,7 +24,8 @@ from cre_nlp.io.models import save_model
 from cre_nlp.io.testfiles import save_test
 from cre_nlp.lab.structures import EFFECTS, simulated
 
-needs_emcee = pytest.mark.skipif(importlib.util.find_spec("emcee") is None, reason="needs emcee")
+needs_emcee = pytest.mark.skipif(importlib.util.find_spec("emcee") is None,
+                                 reason="needs emcee: pip install 'cre_nlp[posterior]'")
 FIELDS = {"unit", "value", "std_fisher", "mean", "std", "median", "q05", "q95", "tau"}
 OVERALL = {"parameters", "n_samples", "walkers", "steps", "burn", "thin", "acceptance", "tau", "n_effective",
            "seconds", "seed", "warning"}

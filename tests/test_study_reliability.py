@@ -369,7 +369,7 @@ def test_duplicate_rows_of_a_key_count_once_and_the_last_is_used(tmp_path):
 
 def test_rows_are_appended_whole_by_one_write_on_an_append_only_file(tmp_path, monkeypatch):
     if not sys.platform.startswith("linux"):
-        pytest.skip("reads /proc/self/fd")
+        pytest.skip("reads /proc/self/fd, which only Linux has")
     import fcntl
 
     real_write, writes = os.write, []
