@@ -6,9 +6,10 @@ Each prints the readable report; ``--json OUT`` also writes the JSON report,
 ``--updated-model OUT`` the updated model, ``--report DIR`` the report (``report.html``, ``report.md``).
 Every output path is checked before the run (not an input file, not another
 output, in a writable folder); each output is replaced whole or not at all
-(``outputs.atomic_write``), the JSON report first.  Errors in the input or the
-outputs are one line on stderr (exit status 2); a failed solve exits with
-status 3.
+(``outputs.atomic_write``; a device or named pipe is written in place), the JSON
+report first.  Errors in the input or the outputs (a write, flush or close that
+fails, e.g. on a full disk, the standard output included) are one line on stderr
+(exit status 2); a failed solve exits with status 3.
 
 This module dispatches; the parser is ``cli.parser``, each subcommand its own
 module (``cli.run``, ``cli.update``, ``cli.diagnose``, ``cli.identify``,

@@ -12,7 +12,7 @@ import sys
 import warnings
 from collections.abc import Callable
 
-from cre_nlp.cli.outputs import report_written
+from cre_nlp.cli.outputs import print_summary, report_written
 from cre_nlp.errors import InputError, require
 
 #: ranges of the options (checked before any work)
@@ -112,6 +112,4 @@ def run_identify(args: argparse.Namespace, progress: Callable[[str], None] | Non
         raise InputError(f"{exc.filename or args.out}: {exc.strerror or exc}") from None
     for w in caught:
         print(f"warning: {w.message}", file=sys.stderr)
-    print(ident.summary())
-    for line in written:
-        print(line)
+    print_summary([ident.summary(), *written])

@@ -19,7 +19,8 @@ def run_and_report(args: argparse.Namespace, compute: Callable[[], tuple]) -> in
     print the warnings, the result's summary and what was written; the exit status.
 
     An output that could not be written is an InputError after the printing
-    (naming what was written); a broken stdout ends the printing quietly."""
+    (naming what was written); a broken stdout ends the printing quietly, a
+    stdout that cannot be written (a full disk) is one more error line, exit status 2."""
     check_outputs(args)  # before any work: a bad output path must not cost a run
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -35,11 +36,15 @@ def run_and_report(args: argparse.Namespace, compute: Callable[[], tuple]) -> in
         print(result.summary())
         for _, line in written:
             print(line)
+        sys.stdout.flush()
     except BrokenPipeError:  # output piped into head & co.
         if failed:
             print(f"error: {failed}", file=sys.stderr)
         sys.stderr.close()
         return 2 if failed else 0
+    except OSError as exc:  # a full disk or device behind stdout
+        print(f"error: {'; '.join(filter(None, (failed, stdout_lost(exc))))}", file=sys.stderr)
+        return 2
     if failed:
         raise InputError(failed)
     return 0
@@ -98,3 +103,30 @@ def report_written(directory: str) -> str:
     """The line saying where the report of ``--report DIR`` was written."""
     return (f"Report written to {os.path.join(directory, 'report.md')} and "
             f"{os.path.join(directory, 'report.html')} (the page to open or send)")
+
+
+def stdout_lost(exc: OSError) -> str:
+    """The one-line problem of a standard output that could not be written (``exc``); the
+    standard output is sent to the null device, so that the exit does not try it again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(devnull, sys.stdout.fileno())
+        finally:
+            os.close(devnull)
+    except (OSError, ValueError, AttributeError):  # no file descriptor (a captured stdout)
+        pass
+    return f"the standard output: cannot write the summary: {exc.strerror or exc}"
+
+
+def print_summary(lines: list[str]) -> None:
+    """Print ``lines`` on the standard output and flush it; a write that fails (a full disk,
+    not a closed pipe) is the one-line InputError of ``stdout_lost``."""
+    try:
+        for line in lines:
+            print(line)
+        sys.stdout.flush()
+    except BrokenPipeError:  # output piped into head & co.: cli.main ends quietly
+        raise
+    except OSError as exc:
+        raise InputError(stdout_lost(exc)) from None

@@ -38,7 +38,10 @@ def _output_arguments(p):
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``cre-nlp`` and its subcommands."""
     parser = _Parser(prog="cre-nlp", description="FE model updating from modal tests by the "
-                                     "error in constitutive relation (joint CasADi/IPOPT NLP).")
+                                     "error in constitutive relation (joint CasADi/IPOPT NLP).",
+                     epilog="exit status: 0 done; 2 bad input, or an output (a file or the standard output) "
+                            "that cannot be written, one line on stderr; 3 a failed solve; study: 1 a system "
+                            "error, 130 interrupted")
     sub = parser.add_subparsers(dest="command", required=True)
     for add in (_run_arguments, _update_arguments, _diagnose_arguments):
         _output_arguments(add(sub))

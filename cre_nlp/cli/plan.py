@@ -6,9 +6,9 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
 from collections.abc import Callable
 
+from cre_nlp.cli.outputs import print_summary
 from cre_nlp.errors import InputError, require
 
 
@@ -69,7 +69,4 @@ def run_plan(args: argparse.Namespace, progress: Callable[[str], None] | None = 
 
         write_plan_report(pl, model, args.report)
         written.append(f"Report written to {args.report}/report.html and report.md")
-    print(pl.summary())
-    for line in written:
-        print(line)
-    sys.stdout.flush()
+    print_summary([pl.summary(), *written])

@@ -9,6 +9,10 @@ a one-line ``InputError`` naming the option and the path.
 the target with ``os.replace`` (atomic within a file system).  A failed write
 (full disk, unserialisable data, an interrupted run) removes the temporary
 file and leaves the target as it was: there is never a partial output.
+A target that exists and is no regular file (a device such as ``/dev/null``,
+a named pipe, ``/dev/stdout``) is written in place, as ``open`` would: it
+cannot be replaced, and a failed write, flush or close is the same one-line
+``InputError``.
 """
 from __future__ import annotations
 
@@ -66,13 +70,36 @@ def _sync_folder(folder):
         os.close(fd)
 
 
+def special_file(path):
+    """True if ``path`` exists and is neither a regular file nor a folder (a device, a named
+    pipe, a socket), after symbolic links: written in place, never replaced."""
+    try:
+        mode = os.stat(path).st_mode
+    except (OSError, ValueError):
+        return False
+    return not (stat.S_ISREG(mode) or stat.S_ISDIR(mode))
+
+
+def _write_in_place(path, write):
+    with open(path, "wb") as fh:  # a failed write, flush or close raises here
+        write(fh)
+        fh.flush()
+
+
 def atomic_write(path, write, what):
     """Write ``path`` through ``write(fh)`` (``fh`` a binary file), all or nothing; returns ``path``.
 
     ``what`` names the content in the error: ``PATH: cannot write WHAT: PROBLEM``
     (an ``InputError``).  A symbolic link is written through, as ``open`` would.
     On any failure the temporary file is removed and the target is untouched.
+    A device or named pipe (``special_file``) is written in place.
     """
+    if special_file(path):
+        try:
+            _write_in_place(path, write)
+        except OSError as exc:
+            raise InputError(f"{os.fspath(path)}: cannot write {what}: {exc.strerror or exc}") from None
+        return path
     target = os.path.realpath(os.fspath(path))
     folder, name = os.path.split(target)
     tmp = None
@@ -132,7 +159,12 @@ def _folder_of(path):
 
 
 def check_output_file(option, path):
-    """``path`` can be written as a file: not a folder, in an existing writable folder."""
+    """``path`` can be written as a file: not a folder, in an existing writable folder;
+    or a device or named pipe (``special_file``) open for writing."""
+    if special_file(path):
+        if not os.access(path, os.W_OK):
+            raise InputError(f"{option} {path}: is not writable")
+        return
     target = os.path.realpath(path)
     if os.path.isdir(target):
         raise InputError(f"{option} {path}: is a folder; give a file path")
