@@ -1,6 +1,7 @@
 """Edges of the command line: an output on a full device (a file option or the standard
 output) is one error line and exit status 2, a device or named pipe is written in place and
-never replaced."""
+never replaced; a case script whose run() returns no result and a study grid value that is
+not JSON are one error line naming the script and the item, exit status 2."""
 import json
 import os
 import stat
@@ -12,8 +13,10 @@ import pytest
 
 from cre_nlp.cli.app import main
 from cre_nlp.data.simulate import simulate_test
+from cre_nlp.errors import InputError
 from cre_nlp.io import models as io
 from cre_nlp.io import outputs, testfiles
+from cre_nlp.lab.study import Study, execute
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 NO_SPACE = os.strerror(28)  # ENOSPC: "No space left on device"
@@ -114,3 +117,43 @@ def test_a_named_pipe_is_written_in_place(files, tmp_path, capsys):
     assert json.loads(got[0])["findings"][0]["element"] == 11
     assert stat.S_ISFIFO(os.stat(pipe).st_mode)
     assert f"JSON report written to {pipe}" in capsys.readouterr().out
+
+
+# --------------------------------------------------------------------------- case scripts
+@pytest.mark.parametrize("body,words", [
+    ("def run(progress=None):\n    pass\n", "run() returned None; it must return the result of update() or diagnose()"),
+    ("def run(progress=None):\n    return {'hit': True}\n", "run() returned a dict; it must return the result of"),
+    ("run = 3\n", "run must be a function run(progress=None), got a int"),
+], ids=["none", "dict", "not-callable"])
+def test_a_case_script_whose_run_returns_no_result_is_one_error_line(tmp_path, capsys, body, words):
+    script = tmp_path / "case.py"
+    script.write_text('"""A case script."""\n' + body)
+    assert main(["run", str(script), "--quiet"]) == 2
+    line = _one_error_line(capsys)
+    assert line.startswith(f"error: {script}: ") and words in line
+
+
+# --------------------------------------------------------------------------- study grids
+@pytest.mark.parametrize("grid,words", [
+    ('{"shape": [object()], "seed": [0]}', "grid shape=<object object at"),
+    ('{"shape": [np.array([1.0, 2.0])], "seed": [0]}', "grid shape=array([1., 2.]): not a JSON value"),
+    ('{"shape": [[np.int64(1)]], "seed": [0]}', "not a JSON value (Object of type int64 is not JSON serializable)"),
+    ('{"seed": 5}', "grid axis 'seed': give a list of values, got 5"),
+    ('{("a", "b"): [1]}', "grid axis ('a', 'b'): an axis name must be a string"),
+], ids=["object", "array", "numpy-in-list", "not-a-list", "axis-name"])
+def test_a_study_grid_value_that_is_not_json_is_one_error_line(tmp_path, capsys, grid, words):
+    script = tmp_path / "grid_study.py"
+    script.write_text("import numpy as np\nfrom cre_nlp.lab.study import Study\n\n"
+                      f"study = Study(name='grid', grid={grid}, run=lambda **point: {{'hit': True}})\n")
+    out = tmp_path / "out"
+    assert main(["study", str(script), "--out", str(out), "--executor", "serial", "--quiet"]) == 2
+    line = _one_error_line(capsys)
+    assert line.startswith(f"error: {script}: ") and words in line, line
+    assert not out.exists()  # refused before any run
+
+
+def test_execute_refuses_a_grid_value_that_is_not_json(tmp_path):
+    st = Study(name="grid", grid={"shape": [object()]}, run=lambda shape: {"hit": True})
+    with pytest.raises(InputError, match=r"^study grid: grid shape=<object object at .*: not a JSON value"):
+        execute(st, str(tmp_path / "out"), executor="serial", progress=False)
+    assert not (tmp_path / "out").exists()

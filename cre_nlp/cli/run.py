@@ -16,14 +16,27 @@ def load_case(path: str) -> ModuleType:
     return load_script(path, "case script", "cre_case_")
 
 
+def _describe(value: Any) -> str:
+    """What a case's ``run()`` returned, in words: None, or the type's name."""
+    return "None" if value is None else f"a {type(value).__name__}"
+
+
 def run_case(path: str, progress: Callable[[str], None] | None = None) -> Any:
-    """The UpdateResult of the case script ``path``: its ``run(progress)``, or
-    ``update(model, test, strategy)`` of the names it defines."""
+    """The UpdateResult (or Diagnosis) of the case script ``path``: its ``run(progress)``, or
+    ``update(model, test, strategy)`` of the names it defines.  A ``run()`` that returns
+    anything else is a one-line InputError naming the script."""
+    from cre_nlp.pipeline.results import Diagnosis, UpdateResult
     from cre_nlp.pipeline.update import update
 
     module = load_case(path)
     if hasattr(module, "run"):
-        return module.run(progress=progress)
+        if not callable(module.run):
+            raise InputError(f"{path}: run must be a function run(progress=None), got {_describe(module.run)}")
+        result = module.run(progress=progress)
+        if not isinstance(result, (UpdateResult, Diagnosis)):
+            raise InputError(f"{path}: run() returned {_describe(result)}; it must return the result of "
+                             f"update() or diagnose() (is a return statement missing?)")
+        return result
     if hasattr(module, "model") and hasattr(module, "test"):
         return update(module.model, module.test, getattr(module, "strategy", None), progress=progress)
     raise InputError(f"{path}: a case script must define run(progress=None), or model and test")

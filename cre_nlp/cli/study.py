@@ -12,15 +12,17 @@ from types import ModuleType
 
 from cre_nlp.cli.scripts import load_script
 from cre_nlp.errors import InputError
-from cre_nlp.lab.study import Study, execute, restrict
+from cre_nlp.lab.study import Study, check_grid, execute, restrict
 
 
 def load_study(path: str) -> tuple[ModuleType, Study]:
-    """Import a study script; it must define ``study`` (a Study)."""
+    """Import a study script; it must define ``study`` (a Study) whose grid holds JSON values
+    (``lab.study.check_grid``: a one-line InputError naming the script and the grid item)."""
     module = load_script(path, "study script", "cre_study_", register=True)
     st = getattr(module, "study", None)
     if not isinstance(st, Study):
         raise InputError(f"{path}: a study script must define study = Study(...)")
+    check_grid(st, path)
     return module, st
 
 

@@ -44,6 +44,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import glob
 import itertools
+import json
 import os
 import time
 from collections.abc import Iterable
@@ -96,6 +97,36 @@ class Study:
         return [p for p in pts if self.keep is None or self.keep(p)]
 
 
+def _shown(value) -> str:
+    """A grid value as the errors show it: its repr on one line, at most 60 characters."""
+    text = " ".join(repr(value).split())
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def check_grid(study: Study, where: str | None = None) -> None:
+    """The grid is axis name (a string) -> values (a list), each value one JSON holds (a number,
+    string, boolean, None, or a list or dict of them: a run's key is the JSON of its point).
+    Otherwise a one-line InputError naming the axis and the value, after ``where`` (default
+    "study NAME")."""
+    where = where or f"study {study.name}"
+    if not isinstance(study.grid, dict):
+        raise InputError(f"{where}: grid must be a dict of axis name -> list of values, "
+                         f"got a {type(study.grid).__name__}")
+    for axis, values in study.grid.items():
+        if not isinstance(axis, str):
+            raise InputError(f"{where}: grid axis {_shown(axis)}: an axis name must be a string")
+        if isinstance(values, (str, bytes, dict)) or not isinstance(values, Iterable):
+            raise InputError(f"{where}: grid axis {axis!r}: give a list of values, got {_shown(values)}")
+        if iter(values) is values:  # a one-shot iterator (a generator): not consumed here, so not checked
+            continue
+        for v in values:
+            try:
+                json.dumps(plain(v), sort_keys=True)
+            except (TypeError, ValueError) as exc:
+                raise InputError(f"{where}: grid {axis}={_shown(v)}: not a JSON value ({exc}); give numbers, "
+                                 f"strings, booleans, None, or lists and dicts of them") from None
+
+
 def execute(study: Study, out_dir: str, executor: str | cf.Executor | None = None, scheduler: str | None = None,
             workers: int = 1, max_runs: int | None = None, progress: bool = True, retry_errors: bool = False,
             module: ModuleType | None = None, summarize: bool = True, stream: TextIO | None = None) -> list[dict]:
@@ -108,6 +139,7 @@ def execute(study: Study, out_dir: str, executor: str | cf.Executor | None = Non
     (``OutputLock``) from its start to its end: a second study on the same
     folder is an InputError at once."""
     check_executor(executor, scheduler, workers)
+    check_grid(study)
     if max_runs is not None and (isinstance(max_runs, bool) or not isinstance(max_runs, int) or max_runs < 0):
         raise InputError(f"--max-runs {max_runs!r}: must be 0 or more")
     points = study.points()
