@@ -22,7 +22,7 @@ formulation that needs it computes it when not given.  It returns a
 * ``cre_eliminated``: the paper's route, u and v eliminated in closed form
   (eq. 15) and p updated by a gradient method (adjoint gradient).
 * ``eigensensitivity``: classical inverse eigensensitivity (frequencies and
-  paired mode shapes, Tikhonov regularization, MAC re-pairing each iteration).
+  paired mode shapes, Tikhonov regularization, re-pairing each iteration).
 
 ``resolve`` is the one door: None (the default, ``cre_joint``), a name or a
 formulation object gives the object that corrects every stage of

@@ -1,8 +1,8 @@
 """Classical inverse eigensensitivity (Friswell & Mottershead, "Finite Element
 Model Updating in Structural Dynamics", 1995, ch. 7-8), for comparison with CRE.
 
-Residuals, measured minus model, for every test mode i paired by MAC with FE
-mode k(i) (re-paired at every iteration):
+Residuals, measured minus model, for every test mode i paired with FE mode k(i)
+on frequency and shape (``testdata.pair_test``, re-paired at every iteration):
 
     frequencies   (lam_i - Lam_k) / lam_i
     shapes        s_i psi_i/|psi_i| - phi_k/|phi_k|   at the sensors (s_i = +-1 aligns the signs)
@@ -26,7 +26,7 @@ import time
 
 import numpy as np
 
-from cre_nlp.data.testdata import covering_modes, pair_modes
+from cre_nlp.data.testdata import covering_modes, pair_test
 from cre_nlp.model.sensitivity import nelson
 
 from . import Base, Correction, Stats, with_values
@@ -64,7 +64,7 @@ class Formulation(Base):
     def residuals(self, pm, test, pf, idx, n_fe, want_jacobian=True, active=()):
         """(res, S or None, pairing) at full parameters pf."""
         modes = pm.modes(n_fe, p=pf)
-        pr = pair_modes(test.shapes, modes.phi[idx, :], warn=False)
+        pr = pair_test(test, modes, idx)
         lam_m = test.lam
         Lam = modes.lam[pr.fe]
         Phi = modes.phi[:, pr.fe]

@@ -1,19 +1,26 @@
-"""The false-finding rate of ``diagnose``'s noise test, against its stated level.
+"""The false-finding rate of ``diagnose``'s and ``update``'s noise test, against its stated level.
 
-For each structure (the paper's cantilever, the portal frame, and a plane
+For each structure (the paper's cantilever, the portal frame, a plane
 building of 2 bays x 3 storeys, every member in 2 elements, 12 sensors, 6
-modes) and each noise level, ``--runs`` tests of the *exact* model are
+modes; the space frame of ``cre_nlp.lab`` (32 sensors, 4 modes); and the
+portal frame given as FE matrices, "portal matrices": its element factors
+written out as substructures by ``io.export_matrix_model`` and read back) and
+each noise level, ``--runs`` tests of the *exact* model are
 simulated -- its modes plus noise as a test produces it: frequencies times
 1 + z f_std, shapes plus additive noise of one std per channel and mode (the
 mode's largest component times the shape std; ``simulate.simulate_test``
 noise model "channel"), the std stated as generated -- and diagnosed with the
-defaults (level 1 %, all hypothesis kinds).  A run is a *false alarm* when
-the verdict is anything but "adequate".  The table gives the count, the rate
+defaults (level 1 %, all hypothesis kinds) -- or, with ``--command update``,
+updated with ``update``'s defaults (the same noise test at 1 %; its candidates
+the model's element factors).  A run is a *false alarm* when the verdict is
+anything but "adequate" (``update``: when any parameter is corrected).  The
+noise draws are seeded per run from the model and the test.  The table gives the count, the rate
 and its Clopper-Pearson 95 % interval, and the range of counts a binomial at
 the stated level gives 95 % of the time: the level is met when the count is
 inside it.
 
     python studies/calibration.py --runs 200 --workers 2 --out calibration.csv
+    python studies/calibration.py --command update --runs 200 --workers 2 --out calibration_update.csv
 
 Rows are appended to ``--out`` as runs finish; a rerun skips the runs already
 there (resume).  The table is printed (Markdown) at the end.
@@ -29,7 +36,8 @@ import warnings
 import numpy as np
 import resumable
 
-FIELDS = ["structure", "noise", "seed", "verdict", "accepted", "model_p", "lr_p", "draws", "noise_scale", "seconds"]
+FIELDS = ["structure", "noise", "seed", "verdict", "accepted", "model_p", "lr_p", "draws", "noise_scale", "seconds",
+          "command"]
 NOISES = {"0.5%/3%": (0.005, 0.03), "1%/5%": (0.01, 0.05)}
 
 
@@ -37,12 +45,29 @@ def structures():
     from cre_nlp.lab import STRUCTURES, building, building_sensors
 
     out = dict(STRUCTURES)
-    out.pop("space frame", None)
     out["building 2x3"] = (lambda: building(2, 3), building_sensors(2, 3), 6)
+    _, sensors, n_modes = STRUCTURES["portal"]
+    out["portal matrices"] = (_portal_matrices, sensors, n_modes)
     return out
 
 
-def _one(structure, noise_name, seed, level, noise_model):
+_MATRICES = {}
+
+
+def _portal_matrices():
+    """The portal frame as FE matrices (its element factors as substructures), once per process."""
+    if "portal" not in _MATRICES:
+        import tempfile
+
+        from cre_nlp.io import export_matrix_model, load_matrix_model
+        from cre_nlp.lab import portal
+
+        folder = tempfile.mkdtemp(prefix="portal_matrices_")
+        _MATRICES["portal"] = load_matrix_model(export_matrix_model(portal().parametric(), folder))
+    return _MATRICES["portal"]
+
+
+def _one(structure, noise_name, seed, level, noise_model, command="diagnose"):
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     os.environ.setdefault("CRE_NLP_WORKERS", "1")
     warnings.simplefilter("ignore")
@@ -54,13 +79,31 @@ def _one(structure, noise_name, seed, level, noise_model):
     model = build()
     test = simulate_test(model, list(sensors), n_modes, noise=NOISES[noise_name], seed=10_000 + seed,
                          noise_model=noise_model)
+    if command == "update":
+        return _one_update(model, test, structure, noise_name, seed, level, t0)
     dg = diagnose(model, test, level=level)
     nf = dg.noise_floor
     lr_p = nf.p_lr(nf.data[1]) if nf is not None and nf.data else float("nan")
     return {"structure": structure, "noise": noise_name, "seed": seed, "verdict": dg.verdict,
             "accepted": "; ".join(h["text"] for h in dg.findings()), "model_p": f"{dg.p_model:.4g}",
             "lr_p": f"{lr_p:.4g}", "draws": len(nf.eps_draws) if nf is not None else 0,
-            "noise_scale": f"{dg.noise_scale:.4g}", "seconds": f"{time.perf_counter() - t0:.2f}"}
+            "noise_scale": f"{dg.noise_scale:.4g}", "seconds": f"{time.perf_counter() - t0:.2f}",
+            "command": "diagnose"}
+
+
+def _one_update(model, test, structure, noise_name, seed, level, t0):
+    from cre_nlp import Staged, update
+
+    res = update(model, test, Staged(level=level))
+    nf = res.noise_floor
+    changed = [f"{k}: {f:.4g}" for _, k, f in res.corrections()]
+    p_model = nf.p_model if nf is not None and nf.data else float("nan")
+    lr_p = nf.p_lr(nf.data[1]) if nf is not None and nf.data else float("nan")
+    return {"structure": structure, "noise": noise_name, "seed": seed,
+            "verdict": "corrected" if changed else "adequate", "accepted": "; ".join(changed),
+            "model_p": f"{p_model:.4g}", "lr_p": f"{lr_p:.4g}", "draws": len(nf.eps_draws) if nf is not None else 0,
+            "noise_scale": f"{res.noise_scale:.4g}", "seconds": f"{time.perf_counter() - t0:.2f}",
+            "command": "update"}
 
 
 def clopper_pearson(k, n, conf=0.95):
@@ -100,7 +143,9 @@ def main(argv=None):
     ap.add_argument("--runs", type=int, default=200)
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--level", type=float, default=0.01)
-    ap.add_argument("--structures", nargs="+", default=None, help="default: cantilever, portal, building 2x3")
+    ap.add_argument("--structures", nargs="+", default=None,
+                    help="default: cantilever, portal, space frame, building 2x3, portal matrices")
+    ap.add_argument("--command", choices=["diagnose", "update"], default="diagnose")
     ap.add_argument("--noise", nargs="+", choices=sorted(NOISES), default=sorted(NOISES))
     ap.add_argument("--noise-model", choices=["channel", "multiplicative"], default="channel")
     ap.add_argument("--out", default="calibration.csv")
@@ -108,7 +153,7 @@ def main(argv=None):
     names = args.structures or list(structures())
     jobs = [(s, nz, seed) for s in names for nz in args.noise for seed in range(args.runs)]
     resumable.run(jobs, _one, args.out, FIELDS, ("structure", "noise", "seed"), args.workers,
-             (args.level, args.noise_model))
+                  (args.level, args.noise_model, args.command))
     print(table(args.out, args.level))
 
 

@@ -69,9 +69,15 @@ def _update_arguments(sub):
     p_upd.add_argument("--node-tol", type=float, metavar="METRES", help="UFF test: map test nodes to the nearest "
                        "model node within this distance (default: by id, else 1%% of the model's size)")
     p_upd.add_argument("--level", type=float, default=None, metavar="P",
-                       help="decide with the noise test at level P, as diagnose does (the modal data's chi2 in "
-                            "their stated std and the candidates' likelihood ratio; up to 199 noise draws at "
-                            "P = 0.01); default: the CRE share rule against 8 draws")
+                       help="the noise test's level, as diagnose's (the modal data's chi2 in their stated std "
+                            "and the candidates' likelihood ratio; up to 199 noise draws at P = 0.01; "
+                            "default 0.01)")
+    p_upd.add_argument("--noise", type=float, nargs=2, metavar=("FREQ", "SHAPE"), default=None,
+                       help="relative std assumed when the test states none (default 0.005 0.03, as diagnose; "
+                            "0 0 treats the data as exact)")
+    p_upd.add_argument("--rule", choices=("level", "max"), default="level",
+                       help="level: the calibrated noise test (default); max: a candidate must remove more of "
+                            "the CRE than the best one removes from the largest of 8 noise draws (not calibrated)")
     p_upd.add_argument("--min-gain", type=float, default=None, metavar="SHARE",
                        help="the smallest share of a stage's CRE a candidate must remove to be tried "
                             "(default 0.05)")
@@ -97,9 +103,10 @@ def _diagnose_arguments(sub):
                        "(default 0: the std given is the linearized std of the CRE estimate, with its Cramer-Rao bound)")
     p_dia.add_argument("--level", type=float, default=0.01, help="level of the noise test: the chance that an exact "
                        "model with its noise as stated is judged anything but adequate (default 0.01)")
-    p_dia.add_argument("--noise-scale", default=None, metavar="FACTOR|auto",
-                       help="a factor on the stated (or assumed) std, or 'auto': estimated from the corrected "
-                            "model's residuals and applied when above 1")
+    p_dia.add_argument("--noise-scale", default="auto", metavar="FACTOR|auto",
+                       help="a factor on the stated (or assumed) std (1: as stated), or 'auto' (default): when "
+                            "the corrected model's residuals reject the std at the level, the std times their "
+                            "estimate of it (1 to 3), diagnosed again")
     p_dia.add_argument("--posterior", default="0", metavar="N",
                        help="N MCMC samples of the accepted parameters' posterior (e.g. 1000; needs emcee: "
                             "pip install 'cre_nlp[posterior]'); default 0: none")

@@ -16,12 +16,16 @@ if TYPE_CHECKING:
 
 
 def _update_rule(args):
-    """``update``'s decision settings from --level and --min-gain."""
+    """``update``'s decision settings from --rule, --level and --min-gain."""
     from cre_nlp.decide.rules import check_level, level_settings
 
     kw = {}
-    if args.level is not None:
-        kw.update(level_settings(check_level(args.level, "--level")))
+    if getattr(args, "rule", "level") == "max":
+        if args.level is not None:
+            raise InputError("--level: the 'max' rule has no level; use --rule level (the default) with --level")
+        kw.update(floor_rule="max", noise_floor_draws=8)
+    else:
+        kw.update(level_settings(check_level(0.01 if args.level is None else args.level, "--level")))
     if args.min_gain is not None:
         if not (math.isfinite(args.min_gain) and 0.0 <= args.min_gain < 1.0):
             raise InputError(f"--min-gain: a share of the CRE between 0 and 1 (e.g. 0.05), got {args.min_gain!r}")
@@ -38,7 +42,8 @@ def update_from_args(args: argparse.Namespace, progress: Callable[[str], None] |
     frame, candidates = io.load_model(args.model)
     test = testfiles.load_test(args.test, model=frame, tol=args.node_tol)
     result = update(frame, test, _staged_from_args(args, **_update_rule(args)), candidates=candidates, progress=progress,
-                    formulation=_formulation_from_args(args), ipopt_options=ipopt_options(args.ipopt))
+                    formulation=_formulation_from_args(args), ipopt_options=ipopt_options(args.ipopt),
+                    noise=getattr(args, "noise", None))
     if not frame.is_frame:  # FE matrices: the model file with the substructures' factors
         from cre_nlp.io.matrices import updated_model_dict
 

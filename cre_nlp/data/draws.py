@@ -9,9 +9,11 @@
 * ``resampled``: draws around the measured data (multiplicative relative
   noise), for the resampling std of ``diagnose``.
 * ``with_relative_std``: a test given a relative std.
+* ``data_seed``: the seed of a run's draws, from its model and its test.
 """
 from __future__ import annotations
 
+import hashlib
 import math
 
 import numpy as np
@@ -103,3 +105,21 @@ def with_relative_std(test, freq_rel, shape_rel):
     """``test`` with stated std: ``freq_rel`` x frequency, ``shape_rel`` x |shape component|."""
     return TestData(test.sensors, test.freq, test.shapes, freq_std=freq_rel * np.abs(test.freq),
                     shape_std=shape_rel * np.abs(test.shapes), source=test.source)
+
+
+def data_seed(pm, test: TestData) -> int:
+    """The seed of a run's noise draws: a hash of the model's matrices and parameters and of
+    the test's frequencies, shapes, std and sensors.  The same run gives the same answer,
+    and two tests of a structure are compared with independent draws (a study's runs are
+    then independent, as a level's claim needs)."""
+    h = hashlib.sha256()
+    for mat in (pm.K0, pm.M0):
+        mat = mat.tocsc()
+        for a in (mat.data, mat.indices, mat.indptr):
+            h.update(np.ascontiguousarray(a).tobytes())
+    h.update(repr([p.key for p in pm.parameters]).encode())
+    for a in (test.freq, test.shapes, test.freq_std, test.shape_std):
+        if a is not None:
+            h.update(np.ascontiguousarray(np.asarray(a, float)).tobytes())
+    h.update(repr(list(test.sensors)).encode())
+    return int.from_bytes(h.digest()[:4], "little")

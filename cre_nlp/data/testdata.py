@@ -207,6 +207,10 @@ class Pairing:
     mac: np.ndarray
     mac_matrix: np.ndarray
     messages: tuple
+    #: test modes (0-based) with no model mode in their frequency band (``pair_modes``)
+    unmatched: tuple = ()
+    #: (test mode, its model mode, the look-alike model modes in its band), 0-based
+    alike: tuple = ()
 
     @property
     def swapped(self):
@@ -252,40 +256,102 @@ def paired_model_modes(pm, test, p=None, n=None):
     pairing of a model's modes that every comparison with the test uses."""
     modes = covering_modes(pm, test, p=p, n=n)
     idx = pm.sensor_index(test.sensors, test.source)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", PairingWarning)
-        pr = pair_modes(test.shapes, modes.phi[idx, :], warn=False)
-    return modes, idx, pr
+    return modes, idx, pair_test(test, modes, idx)
 
 
-def pair_modes(test_shapes, fe_shapes, ambiguous_gap=0.1, low_mac=0.5, warn=True):
-    """Pair test modes to FE modes by maximum total MAC (Hungarian assignment).
+#: The pairing's frequency band: a model mode within this relative distance of a test mode's
+#: frequency (or within 3 of its stated std, if wider) is a plausible partner.  A model error
+#: moves frequencies by a few % (the footbridge's largest, 20 %, is a model-form error and
+#: is named as such); beyond the band the MAC alone must carry the pairing.
+PAIR_BAND = 0.10
+#: In the pairing's cost, a MAC shortfall of this much weighs as one band in frequency:
+#: a model mode 1 - DISTINCT_MAC lower in MAC is worth one band nearer in frequency.  Shapes
+#: that look alike at the sensors (MAC 0.9-0.9998 between model modes 25-80 % apart) are then
+#: told apart by frequency, and distinct shapes (a MAC gap of 0.5 or more) by shape even 20 %
+#: off in frequency (5 bands of MAC against 2 of frequency).
+MAC_PER_BAND = 0.1
 
-    Warns (``PairingWarning``) when a pair's MAC is below ``low_mac``, when
-    the best and second-best FE candidate of a test mode differ by less than
-    ``ambiguous_gap``, or when the pairing is out of order (swapped modes).
+
+def pair_modes(test_shapes, fe_shapes, ambiguous_gap=0.1, low_mac=0.5, warn=True, test_freq=None, fe_freq=None,
+               freq_std=None):
+    """Pair test modes to FE modes (Hungarian assignment): by maximum total MAC when no
+    frequencies are given; with ``test_freq`` and ``fe_freq`` (Hz) on a cost from both, in
+    each test mode's band (``PAIR_BAND`` relative, or 3 ``freq_std`` if wider):
+
+        cost_ij = (1 - MAC_ij) / MAC_PER_BAND + |ln(f_j / f_i)| / band_i
+
+    so that model modes the sensors cannot tell apart (MAC above ``DISTINCT_MAC`` between
+    them) pair by frequency, and distinct shapes by shape.
+
+    Messages (a ``PairingWarning`` each when ``warn``): a pair's MAC below ``low_mac``; a
+    test mode with no model mode in its band ("test mode 3 at 9.30 Hz has no model mode
+    within 10 %"); two model modes in a test mode's band that look alike at the sensors
+    (the cost chose; ``Pairing.alike`` lists them); without frequencies, the best and
+    second-best MAC less than ``ambiguous_gap`` apart; and a pairing out of order.
     """
     m = mac(test_shapes, fe_shapes)
-    rows, cols = linear_sum_assignment(-m)
-    fe = np.empty(m.shape[0], dtype=int)
+    n_t = m.shape[0]
+    use_f = test_freq is not None and fe_freq is not None
+    if use_f:
+        ft = np.asarray(test_freq, float)
+        ff = np.asarray(fe_freq, float)
+        band = np.full(n_t, PAIR_BAND)
+        if freq_std is not None:
+            band = np.maximum(band, 3.0 * np.asarray(freq_std, float) / np.abs(ft))
+        dist = np.abs(np.log(np.maximum(ff[None, :], 1e-300) / np.maximum(ft[:, None], 1e-300)))
+        cost = (1.0 - m) / MAC_PER_BAND + dist / band[:, None]
+    else:
+        cost = -m
+    rows, cols = linear_sum_assignment(cost)
+    fe = np.empty(n_t, dtype=int)
     fe[rows] = cols
-    paired = m[np.arange(m.shape[0]), fe]
-    msgs = []
-    for i in range(m.shape[0]):
-        others = np.delete(m[i], fe[i])
+    paired = m[np.arange(n_t), fe]
+    msgs, alike, unmatched = [], [], []
+    among = mac(fe_shapes, fe_shapes) if use_f else None
+    for i in range(n_t):
+        j = fe[i]
+        if use_f:
+            near = np.flatnonzero(dist[i] <= band[i])
+            if dist[i, j] > band[i]:
+                unmatched.append(i)
+                msgs.append(f"test mode {i + 1} at {ft[i]:.4g} Hz has no model mode within {100 * band[i]:.3g} %: "
+                            f"paired with model mode {j + 1} at {ff[j]:.4g} Hz ({100 * (ff[j] / ft[i] - 1):+.1f} %, "
+                            f"MAC {paired[i]:.2f})")
+            twins = [int(k) for k in near if k != j and among[j, k] > DISTINCT_MAC]
+            if twins:
+                alike.append((i, j, *twins))
+                msgs.append(f"test mode {i + 1} ({ft[i]:.4g} Hz): model modes "
+                            + ", ".join(f"{k + 1} ({ff[k]:.4g} Hz)" for k in [j, *twins])
+                            + f" look alike at the sensors (MAC {max(among[j, k] for k in twins):.3f}) within "
+                              f"{100 * band[i]:.3g} %: paired with model mode {j + 1} on frequency and shape together")
         if paired[i] < low_mac:
-            msgs.append(f"test mode {i + 1} pairs with FE mode {fe[i] + 1} at a low MAC of {paired[i]:.2f}")
-        elif others.size and paired[i] - others.max() < ambiguous_gap:
-            j = int(np.argsort(-m[i])[1] if np.argmax(m[i]) == fe[i] else np.argmax(m[i]))
-            msgs.append(f"test mode {i + 1}: pairing is ambiguous (MAC {paired[i]:.2f} with FE mode "
-                        f"{fe[i] + 1}, {m[i, j]:.2f} with FE mode {j + 1})")
+            msgs.append(f"test mode {i + 1} pairs with FE mode {j + 1} at a low MAC of {paired[i]:.2f}")
+        elif not use_f:
+            others = np.delete(m[i], j)
+            if others.size and paired[i] - others.max() < ambiguous_gap:
+                k = int(np.argsort(-m[i])[1] if np.argmax(m[i]) == j else np.argmax(m[i]))
+                msgs.append(f"test mode {i + 1}: pairing is ambiguous (MAC {paired[i]:.2f} with FE mode "
+                            f"{j + 1}, {m[i, k]:.2f} with FE mode {k + 1})")
     if np.any(fe != np.arange(len(fe))) and np.any(fe != np.sort(fe)):
         swaps = [f"test {i + 1} <-> FE {fe[i] + 1}" for i in range(len(fe)) if fe[i] != i]
         msgs.append("test and FE modes are out of order: " + ", ".join(swaps))
     if warn:
         for s in msgs:
             warnings.warn(s, PairingWarning, stacklevel=2)
-    return Pairing(fe=fe, mac=paired, mac_matrix=m, messages=tuple(msgs))
+    return Pairing(fe=fe, mac=paired, mac_matrix=m, messages=tuple(msgs), unmatched=tuple(unmatched),
+                   alike=tuple(alike))
+
+
+def pair_test(test, modes, idx, warn=False):
+    """The pairing of ``test``'s modes with ``modes`` (a ``Modes`` of the model) at the sensor
+    rows ``idx``, on frequency and shape (``pair_modes``): the one pairing every comparison
+    of a model with the test uses -- the data's, the likelihood's, the noise draws', the
+    uncertainties' and the eigensensitivities'."""
+    with warnings.catch_warnings():
+        if not warn:
+            warnings.simplefilter("ignore", PairingWarning)
+        return pair_modes(test.shapes, modes.phi[idx, :], warn=warn, test_freq=test.freq, fe_freq=modes.freq,
+                          freq_std=test.freq_std)
 
 
 def _pairs(n):

@@ -15,12 +15,11 @@ measures (``no_gain``), or none of it is a finding.
 """
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
-from cre_nlp.data.testdata import PairingWarning, TestData, mac, pair_modes
+from cre_nlp.data.testdata import TestData, mac, pair_test
 from cre_nlp.errors import SolverError
 
 #: A stage's correction is kept only if the share of the stage objective E^2 it removes (at
@@ -66,9 +65,7 @@ class Fit:
 
             raise SolverError(f"{what}: non-finite frequencies or shapes: {failure_hint('Invalid_Number_Detected')}",
                               "non-finite modes")
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", PairingWarning)
-            pr = pair_modes(test.shapes, phi, warn=False)
+        pr = pair_test(test, modes, sensor_idx)
         err = 100.0 * (f[pr.fe] - test.freq) / test.freq
         return cls(float(np.max(np.abs(err))), float(np.min(np.diag(mac(test.shapes, phi[:, pr.fe])))))
 

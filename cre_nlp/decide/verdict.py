@@ -7,9 +7,11 @@ and the corrected model's per-mode residuals:
 * ``"adequate"``: within the noise (``NoiseTest.within``), nothing accepted;
 * ``"noise statement optimistic"``: the error is in the shapes alone, every
   frequency within its std (``shapes_only``);
-* ``"parameter error"``: only element parameters accepted;
-* ``"model-form error"``: an extension accepted, or an error above the noise
-  that no candidate explains.
+* ``"parameter error"``: only element parameters accepted, and they bring every
+  mode within its std (``mode_consistency``: no mode beyond it at the level);
+* ``"model-form error"``: an extension accepted, an error above the noise that
+  no candidate explains, or modes still beyond their std after the accepted
+  corrections (named: nothing among the hypotheses explains them).
 """
 from __future__ import annotations
 
@@ -29,6 +31,18 @@ def statistic(floor, s) -> tuple:
     if floor is None:
         return stat, float("nan")
     return stat, floor.test.p_candidate(floor, stat)
+
+
+def chi2_of(rows, n_params: int = 0) -> dict:
+    """The model's chi2 in the std, summed over ``mode_consistency``'s ``rows``: {chi2, dof (the
+    data's count less ``n_params``), p (chi-square law)}, or None without rows."""
+    if not rows:
+        return None
+    stat = sum((r["freq_z"] ** 2 if math.isfinite(r["freq_z"]) else 0.0)
+               + (r["shape_chi2"] if math.isfinite(r["shape_chi2"]) else 0.0) for r in rows)
+    dof = sum((1 if math.isfinite(r["freq_z"]) else 0) + r["dof"] for r in rows) - int(n_params)
+    p = float(special.chdtrc(dof, stat)) if dof > 0 else float("nan")
+    return {"chi2": float(stat), "dof": int(dof), "p": p}
 
 
 def shapes_only(rows, level: float) -> bool:
@@ -51,12 +65,23 @@ def verdict(accepted: list, floor, source: str, gain: dict, res, why: str | None
     kind = "parameter error" if all(h.kind_type.is_factor for h in accepted) else "model-form error"
     what = "; ".join(h.text for h in accepted)
     left = beyond_text(rows)
+    if left and kind == "parameter error":
+        beyond = [str(row["mode"]) for row in rows if row["beyond"]]
+        return "model-form error", (
+            f"Model-form error: the accepted correction ({what}) leaves mode{'s' if len(beyond) > 1 else ''} "
+            f"{', '.join(beyond)} beyond {'their' if len(beyond) > 1 else 'its'} std ({left}): nothing among the "
+            f"hypotheses explains {'them' if len(beyond) > 1 else 'it'} (check geometry, boundary conditions, "
+            f"mass distribution). eps^q {eps_before:.3g} -> {eps_after:.3g}"
+            + (f" (noise alone: {floor.eps:.3g})" if floor is not None else "")
+            + f"; largest frequency error {gain['max_abs_frequency_error_pct'][0]:.2f}% -> "
+              f"{gain['max_abs_frequency_error_pct'][1]:.2f}%.")
     return kind, (f"{'Parameter' if kind == 'parameter error' else 'Model-form'} error: {what}. "
                   f"eps^q {eps_before:.3g} -> {eps_after:.3g}"
                   + (f" (noise alone: {floor.eps:.3g})" if floor is not None else "")
                   + f"; largest frequency error {gain['max_abs_frequency_error_pct'][0]:.2f}% -> "
                     f"{gain['max_abs_frequency_error_pct'][1]:.2f}%."
-                  + (f" Still beyond the stated std after the correction: {left}." if left else ""))
+                  + (f" Still beyond the std after the correction, which no hypothesis explains: {left}." if left
+                     else ""))
 
 
 def _unexplained(floor, source, eps_before, res, why, rows, level):

@@ -30,11 +30,13 @@ from cre_nlp.lab.structures import (
                                     CANTILEVER_MODES,
                                     CANTILEVER_SENSORS,
                                     EFFECTS,
+                                    HEB260,
                                     PORTAL,
                                     PORTAL_MODES,
                                     PORTAL_SENSORS,
                                     SPACE_MODES,
                                     SPACE_SENSORS,
+                                    STEEL_3D,
                                     STRUCTURES,
                                     Effect,
                                     building,
@@ -44,10 +46,11 @@ from cre_nlp.lab.structures import (
                                     simulated,
                                     space_building,
                                     space_frame,
+                                    space_joint,
 )
 from cre_nlp.lab.study import Study, execute, restrict
 
-__all__ = ["CANTILEVER_MODES", "CANTILEVER_SENSORS", "EFFECTS", "PORTAL", "PORTAL_MODES", "PORTAL_SENSORS",
-           "SPACE_MODES", "SPACE_SENSORS", "STRUCTURES", "Effect", "Study", "building", "building_sensors",
+__all__ = ["CANTILEVER_MODES", "CANTILEVER_SENSORS", "EFFECTS", "HEB260", "PORTAL", "PORTAL_MODES", "PORTAL_SENSORS",
+           "SPACE_MODES", "SPACE_SENSORS", "STEEL_3D", "STRUCTURES", "Effect", "Study", "building", "building_sensors",
            "cantilever", "execute", "portal", "read_rows", "restrict", "run_key", "simulated", "space_building",
-           "space_frame"]
+           "space_frame", "space_joint"]

@@ -56,22 +56,26 @@ from cre_nlp.decide.posterior import sample as sample_posterior
 from cre_nlp.decide.resampling import resample_std
 from cre_nlp.decide.rules import check_level, level_settings
 from cre_nlp.decide.uncertainty import result_uncertainties, stds, with_scaled_std
-from cre_nlp.decide.verdict import verdict
+from cre_nlp.decide.verdict import chi2_of, verdict
 from cre_nlp.errors import InputError
 from cre_nlp.hypotheses.frame import extension
 from cre_nlp.hypotheses.kinds import KINDS, kind
 from cre_nlp.pipeline.findings import consistency, hypotheses
 from cre_nlp.pipeline.gain import gain
 from cre_nlp.pipeline.results import Diagnosis
-from cre_nlp.pipeline.settings import Staged
+from cre_nlp.pipeline.settings import DEFAULT_NOISE, Staged
 from cre_nlp.pipeline.update import update
 
-#: relative (frequency, shape) std assumed when the test states none: 0.5 % and 3 %
-DEFAULT_NOISE = (0.005, 0.03)
-#: ``noise_scale="auto"``: diagnoses with the std rescaled at most this many times (the scale is
-#: estimated at the corrected model; parameters taken up by a too optimistic std lower it, so
-#: it is estimated again on the model corrected with the wider std)
+#: ``noise_scale="auto"`` (the default): when the corrected model's residuals reject the std
+#: (their chi2 in the std has p below the level), the std is scaled by the residuals' estimate
+#: of it, never below 1 (a stated std is never shrunk) and at most ``SCALE_CAP`` in all, and the
+#: diagnosis is run again, at most ``AUTO_ROUNDS`` times: an effect must then beat the noise at
+#: the scaled std.  Parameters taken up by a too optimistic std lower the estimate, so it is
+#: estimated again on the model corrected with the wider std.
 AUTO_ROUNDS = 3
+#: a stated std is taken as optimistic by at most this factor (identification bias, a std from
+#: the scatter of record parts): residuals beyond it are the model's, and stay beyond the std
+SCALE_CAP = 3.0
 
 
 def _noise_used(test, noise):
@@ -102,7 +106,7 @@ def _checked_test(test, n_modes):
 def diagnose(model, test: TestData, kinds: tuple | None = None, strategy: Staged | None = None,
              noise: tuple | None = None, held_out="auto", draws: int = 0, n_modes: int | None = None,
              progress=None, formulation=None, ipopt_options: dict | None = None, element_types: tuple | None = None,
-             level: float = LEVEL, noise_scale: float | str | None = None, posterior: int = 0) -> Diagnosis:
+             level: float = LEVEL, noise_scale: float | str | None = "auto", posterior: int = 0) -> Diagnosis:
     """Diagnose ``model`` (a frame, or FE matrices as a ParametricModel) against ``test``.
 
     ``kinds``: hypothesis kinds (default all: element, point_mass,
@@ -121,10 +125,11 @@ def diagnose(model, test: TestData, kinds: tuple | None = None, strategy: Staged
     noise is as stated is judged anything but adequate (default 1 %; the
     Monte Carlo test then draws up to ``noise.draws_for(level / 2)`` noise
     samples; ignored when ``strategy`` is given).  ``noise_scale``: a factor
-    on the stated (or assumed) std, or "auto": the factor estimated from the
-    corrected model's residuals (``Diagnosis.noise_scale``), applied and the
-    diagnosis run again when it is above 1 (for an assumed noise, whatever
-    its value), up to ``AUTO_ROUNDS`` times.  ``posterior``: the number of
+    on the stated (or assumed) std, None (1), or "auto" (the default): when the
+    corrected model's residuals reject the std at ``level``, the factor they
+    estimate (``Diagnosis.noise_scale``), at least 1 and at most ``SCALE_CAP``
+    in all, applied and the diagnosis run again, up to ``AUTO_ROUNDS`` times;
+    the verdict's text says so.  ``posterior``: the number of
     MCMC samples of the accepted parameters' posterior (``posterior.sample``;
     ``Diagnosis.posterior``), 0 for none; it needs emcee.
     Returns a ``Diagnosis``.
@@ -148,15 +153,23 @@ def diagnose(model, test: TestData, kinds: tuple | None = None, strategy: Staged
     scale = 1.0 if noise_scale in (None, "auto") else float(noise_scale)
     dg = _diagnose_scaled(model, test, noise, scale, args)
     for _ in range(AUTO_ROUNDS if noise_scale == "auto" else 0):
-        if dg.noise_source == "none" or not math.isfinite(dg.noise_scale):
+        after = (dg.chi2 or {}).get("after")
+        if dg.noise_source == "none" or not math.isfinite(dg.noise_scale) or after is None or not (
+                after["p"] < level):
             break
-        s_hat = dg.noise_scale if dg.noise_source == "assumed" else max(1.0, dg.noise_scale)
-        if abs(s_hat - 1.0) <= 0.05:
+        s_hat = min(max(1.0, dg.noise_scale), SCALE_CAP / scale)
+        if s_hat <= 1.05:
             break
         scale *= s_hat
-        say(f"noise scale {dg.noise_scale:.3g} estimated from the corrected model's residuals: the "
-            f"{dg.noise_source} std times {scale:.3g} in all, diagnosed again")
+        say(f"the corrected model's residuals reject the {dg.noise_source} std (chi2 {after['chi2']:.4g} for "
+            f"{after['dof']} dof, p = {after['p']:.2g}): noise scale {dg.noise_scale:.3g} estimated, the std times "
+            f"{scale:.3g} in all (at most {SCALE_CAP:g}), diagnosed again")
         dg = _diagnose_scaled(model, test, noise, scale, args)
+    if dg.noise_scale_used != 1.0:
+        dg = replace(dg, verdict_text=(
+            f"The {dg.noise_source} std was scaled by {dg.noise_scale_used:.3g}: the residuals of the best fit "
+            f"rejected it at level {level:g} (a std is taken as at most {SCALE_CAP:g}x optimistic). "
+            + dg.verdict_text))
     if posterior and dg.accepted:
         dg = replace(dg, posterior=sample_posterior(dg, int(posterior), progress=say))
     return replace(dg, seconds=time.perf_counter() - t0)
@@ -181,7 +194,7 @@ def _diagnose_once(model, test, noise, kinds, strategy, held_out, draws, say, fo
     settings = strategy or Staged(max_stages=4, **level_settings(level))
     if not isinstance(settings, Staged):
         raise InputError(f"strategy must be a Staged(...) object, got {type(settings).__name__}")
-    if source == "assumed":
+    if source in ("assumed", "none"):  # (0, 0): the data treated as exact
         settings = replace(settings, assumed_noise=noise_used)
     ext = extension(model, kinds=kinds, element_types=element_types)  # the hypotheses: the extended model
     say(f"hypotheses: {len(ext.candidates)} candidates ({', '.join(kinds)}) on {model.name}")
@@ -203,13 +216,15 @@ def _diagnose_once(model, test, noise, kinds, strategy, held_out, draws, say, fo
         keep = []
         gained, updated = gain(ext, res, [], accepted, held_out, r)
     rows, scale = consistency(res, keep if accepted else [], sd)
+    chi2 = {"before": chi2_of(consistency(res, [], sd)[0]) if accepted else chi2_of(rows),
+            "after": chi2_of(rows, len(keep) if accepted else 0)}
     vd, text = verdict(accepted, floor, source, gained, res, why, rows, settings.level)
     say(f"verdict: {vd}")
     return Diagnosis(model=model, test=test, result=res, noise=noise_used, noise_source=source, noise_floor=floor,
                      verdict=vd, verdict_text=text, hypotheses=tuple(hyps), gain=gained, updated_model=updated,
                      seconds=time.perf_counter() - t0, level=floor.test.level if floor is not None else None,
                      p_model=floor.test.p_model(floor) if floor is not None else float("nan"),
-                     mode_consistency=tuple(rows), noise_scale=scale)
+                     mode_consistency=tuple(rows), noise_scale=scale, chi2=chi2)
 
 
 def _kinds_for(model, kinds, say):

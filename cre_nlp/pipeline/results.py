@@ -213,6 +213,7 @@ class Diagnosis:
     mode_consistency: tuple = ()  # per mode, at the corrected model (uncertainty.mode_consistency)
     noise_scale: float = float("nan")  # estimated from the corrected model's residuals
     noise_scale_used: float = 1.0  # the factor applied to the stated (or assumed) std
+    chi2: dict | None = None  # {"before", "after"}: the model's chi2 in the std, its dof and p (``verdict.chi2_of``)
     posterior: object = None  # posterior.Posterior of the accepted parameters (diagnose(posterior=N)), or None
 
     @property
@@ -239,6 +240,10 @@ class Diagnosis:
             "findings": self.findings(),
             "level": self.level,
             "model_p_value": json_number(self.p_model),
+            "chi2": None if self.chi2 is None else {
+                k: None if v is None else {q: json_number(x) if isinstance(x, float) else x for q, x in v.items()}
+                for k, v in self.chi2.items()},
+            "seed": getattr(self.result.settings, "seed", None),
             "mode_consistency": [{k: (json_number(v) if isinstance(v, float) else v) for k, v in row.items()}
                                  for row in self.mode_consistency],
             "noise_scale": json_number(self.noise_scale),

@@ -16,11 +16,13 @@ Blocks (``BLOCKS``), as a stage uses them:
   stage's objective), ``screen`` (how many candidates get the exact 1-D
   removal score; the others are ranked by the map and the gradient);
 * **correction** -- ``bounds``: factor bounds (1 + p) of every parameter;
-* **noise test** -- ``floor_rule`` (``decide.rules.noise_test``: "max", the
-  largest of the draws, ``update``'s default; "z99", their mean + 2.33 std;
-  "level", the exact Monte Carlo tests at ``level`` of the model's chi2 and of
-  its best candidates' likelihood ratio, ``noise_floor_draws`` then the most
-  drawn), ``level``, ``noise_floor_draws``, ``seed``, ``floor_test`` (a share
+* **noise test** -- ``floor_rule`` (``decide.rules.noise_test``: "level", the
+  default of ``update`` and ``diagnose``, the exact Monte Carlo tests at
+  ``level`` of the model's chi2 and of its best candidates' likelihood ratio,
+  ``noise_floor_draws`` then the most drawn; "max", a candidate must beat the
+  largest of the draws, and "z99", their mean + 2.33 std: uncalibrated rules
+  kept by name), ``level``, ``noise_floor_draws``, ``seed`` (of the noise
+  draws; None: from the model and the test, ``data_seed``), ``floor_test`` (a share
   rule's test of a stage: "share", the share of the stage's CRE removed must
   beat the noise's, or "size", the size of the CRE removed must:
   ``NoiseFloor.need``), ``assumed_noise`` ((frequency, shape) relative std of
@@ -32,11 +34,13 @@ import dataclasses
 from dataclasses import dataclass
 
 from cre_nlp.data.testdata import TestData
-from cre_nlp.decide.noise import LEVEL
+from cre_nlp.decide.noise import LEVEL, draws_for
 from cre_nlp.decide.rules import NoiseTest, check_level, noise_test
 from cre_nlp.errors import InputError
 from cre_nlp.localize.error_map import check_r
 
+#: relative (frequency, shape) std assumed when the test states none: 0.5 % and 3 %
+DEFAULT_NOISE = (0.005, 0.03)
 #: the selection methods: "auto" resolves to one of the others (``pipeline.stage.resolve_selection``)
 SELECTIONS = ("auto", "greedy", "sparse")
 #: the norms on the measured DOFs
@@ -111,11 +115,11 @@ class Staged:
     eps_tol: float | None = None
     bounds: tuple = (0.05, 10.0)
     screen: int = 80
-    noise_floor_draws: int = 8
-    seed: int = 0
+    noise_floor_draws: int = draws_for(LEVEL / 2)
+    seed: int | None = None
     weighting: str = "auto"
     assumed_noise: tuple | None = None
-    floor_rule: str = "max"
+    floor_rule: str = "level"
     level: float = LEVEL
     floor_test: str = "share"
     selection: str = "auto"

@@ -26,21 +26,21 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 import time
-import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from cre_nlp.data.draws import with_relative_std
+from cre_nlp.data.draws import data_seed, with_relative_std
 from cre_nlp.data.testdata import (
-    PairingWarning,
     TestData,
     check_modes,
     check_order,
     covering_modes,
+    has_std,
     mismatch,
-    pair_modes,
+    pair_test,
 )
 from cre_nlp.decide.acceptance import Fit, frequency_std, judge
 from cre_nlp.decide.gate import LikelihoodGate
@@ -49,7 +49,7 @@ from cre_nlp.decide.likelihood import weights
 from cre_nlp.decide.uncertainty import beyond_text, mode_consistency, stds
 from cre_nlp.errors import InputError, SolverError
 from cre_nlp.pipeline.results import Stage, UpdateResult
-from cre_nlp.pipeline.settings import Staged
+from cre_nlp.pipeline.settings import DEFAULT_NOISE, Staged
 from cre_nlp.pipeline.stage import Localizer
 
 
@@ -71,6 +71,28 @@ def _settings(strategy, test, noise_floor_draws):
     if noise_floor_draws is not None:
         settings = dataclasses.replace(settings, noise_floor_draws=int(noise_floor_draws))
     return settings
+
+
+def _noise_settings(settings, pm, test, noise, say):
+    """``settings`` with the draws' seed from the data (``data_seed``) unless given, and the
+    noise assumed for a test without std under a calibrated rule (``noise``, default
+    ``DEFAULT_NOISE``; said in the progress)."""
+    if settings.seed is None:
+        settings = dataclasses.replace(settings, seed=data_seed(pm, test))
+    if noise is not None:
+        noise = tuple(noise)
+        if len(noise) != 2 or not all(isinstance(v, (int, float)) and math.isfinite(v) and v >= 0 for v in noise):
+            raise InputError(f"noise must be two relative std values >= 0 (frequency, shape), got {noise!r}")
+    if has_std(test) or settings.assumed_noise is not None or not settings.noise_test.tests_data:
+        return settings
+    used = DEFAULT_NOISE if noise is None else tuple(float(v) for v in noise)
+    if any(used):
+        say(f"the test states no std: {100 * used[0]:.2g} % on frequencies and {100 * used[1]:.2g} % on shapes "
+            f"assumed{' (as diagnose does)' if noise is None else ''}; state frequency_std and shape_std in the "
+            f"test, or give noise (0, 0) to treat the data as exact")
+    else:
+        say("the data are treated as exact (noise (0, 0)): no noise test")
+    return dataclasses.replace(settings, assumed_noise=used)
 
 
 def _check_mass(pm, test):
@@ -248,8 +270,17 @@ def _stages(loc, form, run, need, ipopt_options, n_fe, say, floor=None):
 
 
 def update(model, test: TestData, strategy: Staged | None = None, candidates=None, progress=None,
-           ipopt_options: dict | None = None, formulation=None, noise_floor_draws: int | None = None) -> UpdateResult:
+           ipopt_options: dict | None = None, formulation=None, noise_floor_draws: int | None = None,
+           noise: tuple | None = None) -> UpdateResult:
     """Update ``model`` (Frame2D or ParametricModel) from ``test`` (TestData).
+
+    Every correction must beat the noise test at ``strategy.level`` (default 1 %, the rule
+    of ``diagnose``) in the test's stated std; when the test states none, ``noise`` =
+    (frequency, shape) relative std is assumed (default ``settings.DEFAULT_NOISE``, 0.5 % and
+    3 %, and the progress says so; (0, 0) treats the data as exact: every stage is kept
+    that removes ``min_gain`` of the CRE).  The noise draws are seeded from the model and the
+    test (``data.draws.data_seed``) unless ``strategy.seed`` is given; the seed is in the
+    result's settings.
 
     Returns an ``UpdateResult``; ``result.summary()`` is the readable report
     and ``result.to_dict()`` the JSON report.  ``progress``: a callable
@@ -271,6 +302,7 @@ def update(model, test: TestData, strategy: Staged | None = None, candidates=Non
     pm = _as_parametric(model, candidates)
     form = resolve(formulation)
     say = progress or (lambda s: None)
+    settings = _noise_settings(settings, pm, test, noise, say)
     loc = Localizer(pm, test, settings, form)
     _check_mass(pm, test)
     check_modes(test)
@@ -279,7 +311,7 @@ def update(model, test: TestData, strategy: Staged | None = None, candidates=Non
     initial_modes = covering_modes(w0.model, test)
     n_fe = len(initial_modes.lam)  # the model modes the pairing looks at, from here on
     fit = Fit.of(test, initial_modes, idx_w0, "the initial model")
-    initial_pairing = pair_modes(test.shapes, initial_modes.phi[idx_w0, :])
+    initial_pairing = pair_test(test, initial_modes, idx_w0, warn=True)
     check_order(test, initial_pairing)
     run = _Loop(p=np.zeros(pm.n_params), fit=fit)
     why = mismatch(test, initial_modes.freq[initial_pairing.fe], initial_pairing)
@@ -316,9 +348,7 @@ def _result(loc, form, run, floor, stop, n_fe, initial_modes, initial_pairing, i
     final = loc.localize(p, active, refs, stages[-1].r if stages else settings.r_at(0))
     wf = loc.working(active, refs)
     updated_modes = wf.model.modes(n_fe, p=wf.p(p))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", PairingWarning)
-        updated_pairing = pair_modes(test.shapes, updated_modes.phi[final.sensor_idx, :], warn=False)
+    updated_pairing = pair_test(test, updated_modes, final.sensor_idx)
     say(f"final eps^q = {final.eps:.4g} ({stop})")
     rows, scale = (), float("nan")
     sd_test = loc.gate.test if loc.gate is not None else test
