@@ -13,10 +13,12 @@ findings, per effect whether it was *found* (accepted with the right kind and
 place) and whether it is *in the set* (found, or named among the
 alternatives an accepted finding cannot be told from, ``Hypothesis.alternatives``),
 the *wrong* findings (matching no hidden effect) and the *false* ones (wrong,
-and no hidden effect among their alternatives either), the model's chi2 in the
-stated std before (``noise_floor.data``, its Monte Carlo p ``p_model``) and at
-the corrected model (the per-mode residuals ``mode_consistency``, p against
-chi-square), and the seconds.  A test ``diagnose`` refuses (``InputError``:
+and no hidden effect among their alternatives either), the chi2 of the user's
+model and of the corrected one in the std the test states, computed here
+whatever std ``diagnose`` ends up using (``stated_chi2``, p against
+chi-square), the library's own p of the model's chi2 (``Diagnosis.p_model``)
+and the factor it applied to the stated std (``noise_scale_used``), and the
+seconds.  A test ``diagnose`` refuses (``InputError``:
 modes alike at the sensors, ...) is a row with the verdict "refused: ..."; any
 other exception a row "crash: ..." naming where it was raised.
 
@@ -32,7 +34,8 @@ Rows are appended as runs finish; a rerun skips the cases already there
 exact models, findings at most at the noise test's level (1 %; the binomial
 95 % range of the count at that rate is shown); effects of at least 2 x their
 detectable change in the set in >= 90 % of runs; no run judged "adequate" while
-the model's chi2 has p < 0.01.  Also per structure, noise and effect kind.
+the user's model's chi2 in the stated std has p < 0.01.  Also per structure,
+noise and effect kind, and the verdicts.
 """
 from __future__ import annotations
 
@@ -55,7 +58,7 @@ OUT = {"development": RESULTS / "heldout_development.csv", "held-out": RESULTS /
 FIELDS = ["set", "index", "seed", "structure", "base", "dofs", "n_sensors", "n_modes", "test_modes", "noise",
           "noise_freq", "noise_shape", "optimism", "n_effects", "effects", "kinds", "multiples", "effect_found",
           "effect_in_set", "values_found", "verdict", "findings", "n_findings", "wrong", "false", "alternatives",
-          "chi2_before", "p_before", "chi2_after", "dof_after", "p_after", "noise_scale", "case_seconds",
+          "chi2_before", "dof", "p_before", "chi2_after", "p_after", "p_model", "noise_scale_used", "case_seconds",
           "diagnose_seconds", "seconds", "error"]
 #: the targets of ``--table``
 LEVEL = 0.01
@@ -89,21 +92,47 @@ def _where(exc):
     return f"{'/'.join(parts[start:])}:{f.lineno}"
 
 
-def _chi2(dg):
-    """(chi2 before, its p, chi2 after, degrees of freedom, p after) of the diagnosis."""
+def stated_chi2(model, test):
+    """(chi2, degrees of freedom, p) of ``model``'s own modes against ``test`` in the std the test
+    states, whatever ``diagnose`` does with it: the frequency residuals over their std and each
+    mode's shape residual over its std (the model's shape scaled to the measured one by weighted
+    least squares), the modes paired on frequency and shape (``pair_modes``), p against
+    chi-square.  Record parts (``TestData.segments``) are not used: their correlations left out."""
+    import numpy as np
     from scipy import special
 
-    floor = dg.noise_floor
-    before = float(floor.data[0]) if floor is not None and floor.data else math.nan
-    chi2, dof = 0.0, 0
-    for r in dg.mode_consistency:
-        if math.isfinite(r["freq_z"]):
-            chi2, dof = chi2 + r["freq_z"] ** 2, dof + 1
-        if math.isfinite(r["shape_chi2"]):
-            chi2, dof = chi2 + r["shape_chi2"], dof + r["dof"]
-    left = dof - len(dg.accepted)
-    after_p = float(special.chdtrc(left, chi2)) if dg.mode_consistency and left > 0 else math.nan
-    return before, float(dg.p_model), chi2 if dof else math.nan, dof, after_p
+    from cre_nlp.data import exact_modes, pair_modes
+
+    pm = model.parametric()
+    n_mass = int(np.count_nonzero(abs(pm.M0).sum(axis=0)))
+    f, phi = exact_modes(model, test.sensors, min(test.n_modes + 4, n_mass))
+    fe = pair_modes(test.shapes, phi, warn=False, test_freq=test.freq, fe_freq=f, freq_std=test.freq_std).fe
+    fs = np.maximum(test.freq_std, 1e-6 * test.freq)
+    ss = np.maximum(test.shape_std, 1e-6 * np.abs(test.shapes).max(axis=0)[None, :])
+    chi2 = float(np.sum(((f[fe] - test.freq) / fs) ** 2))
+    for i, j in enumerate(fe):
+        w, m, t = 1.0 / ss[:, i] ** 2, phi[:, j], test.shapes[:, i]
+        chi2 += float(np.sum(w * (t - np.sum(w * m * t) / np.sum(w * m * m) * m) ** 2))
+    dof = test.n_modes * len(test.sensors)
+    return chi2, dof, float(special.chdtrc(dof, chi2))
+
+
+def _chi2(model, test, dg):
+    """The stated-std chi2 before (the user's model) and after (the corrected model) and the
+    library's own p of the model's chi2 (at the std it used)."""
+    before, dof, p_before = stated_chi2(model, test)
+    after, p_after = before, p_before
+    if dg.accepted and dg.updated_model is not None:
+        try:
+            from scipy import special
+
+            after = stated_chi2(dg.updated_model, test)[0]
+            p_after = float(special.chdtrc(dof - len(dg.accepted), after))
+        except Exception:  # noqa: BLE001 -- an updated model that cannot be compared: no value
+            after = p_after = math.nan
+    return {"chi2_before": f"{before:.6g}", "dof": dof, "p_before": f"{p_before:.4g}", "chi2_after": f"{after:.6g}",
+            "p_after": f"{p_after:.4g}", "p_model": f"{dg.p_model:.4g}",
+            "noise_scale_used": f"{getattr(dg, 'noise_scale_used', 1.0):.4g}"}
 
 
 def _row(desc):
@@ -152,15 +181,12 @@ def _one(set_name, index):
     found = [[h for h in acc if matches(e, h)] for e in effs]
     wrong = [h for h in acc if not any(matches(e, h) for e in effs)]
     false = [h for h in wrong if not any(matches(e, a) for e in effs for a in h["alternatives"])]
-    before, p_before, after, dof, p_after = _chi2(dg)
     row.update({"effect_found": ";".join(str(int(bool(f))) for f in found),
                 "effect_in_set": ";".join(str(int(any(matches(e, h) for h in named))) for e in effs),
                 "values_found": ";".join(f"{f[0]['value']:.4g}" if f else "" for f in found),
                 "verdict": dg.verdict, "findings": "; ".join(h["text"] for h in acc), "n_findings": len(acc),
                 "wrong": len(wrong), "false": len(false), "alternatives": sum(len(h["alternatives"]) for h in acc),
-                "chi2_before": f"{before:.6g}", "p_before": f"{p_before:.4g}", "chi2_after": f"{after:.6g}",
-                "dof_after": dof, "p_after": f"{p_after:.4g}", "noise_scale": f"{dg.noise_scale:.4g}",
-                "seconds": f"{time.perf_counter() - t0:.2f}"})
+                **_chi2(model, test, dg), "seconds": f"{time.perf_counter() - t0:.2f}"})
     return row
 
 
@@ -206,11 +232,11 @@ def _metrics(rows, kind=None):
             if m >= STRONG and (kind is None or kd == kind):
                 n, hits, strict = n + 1, hits + int(s), strict + int(f)
     strong = f"{hits}/{n} ({100 * hits / n:.0f} %; found {100 * strict / n:.0f} %)" if n else "-"
-    bad = sum(r["verdict"] == "adequate" and r["p_after"] not in ("", "nan") and float(r["p_after"]) < LEVEL
+    bad = sum(r["verdict"] == "adequate" and r["p_before"] not in ("", "nan") and float(r["p_before"]) < LEVEL
               for r in ran)
     refused = sum(r["verdict"].startswith("refused") for r in rows)
     crashed = sum(r["verdict"].startswith("crash") for r in rows)
-    return null_cell, strong, str(bad) if kind is None else "-", f"{refused} / {crashed}"
+    return null_cell, strong, str(bad) if kind is None and ran else "-", f"{refused} / {crashed}"
 
 
 def table(paths):
@@ -222,7 +248,7 @@ def table(paths):
         values = sorted({r[field] for rs in sets.values() for r in rs})
         groups += [(f"{label}: {v}", (lambda r, f=field, v=v: r[f] == v), None) for v in values]
     kinds = sorted({k for rs in sets.values() for r in rs for k in (r["kinds"].split(";") if r["kinds"] else [])})
-    groups += [(f"effect: {k}", lambda r: True, k) for k in kinds]
+    groups += [(f"effect: {k}", (lambda r, k=k: k in r["kinds"].split(";")), k) for k in kinds]
     cols = ["runs", f"exact model: runs with findings (target <= {100 * LEVEL:g} %)",
             f"effects >= {STRONG:g} x detectable in the set (target >= {100 * FOUND_TARGET:.0f} %)",
             f"adequate with chi2 p < {LEVEL:g} (target 0)", "refused / crashed"]
