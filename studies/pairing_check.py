@@ -1,10 +1,11 @@
 """Pairing where the model's modes look alike at the sensors: a space frame test of our own.
 
 The steel space frame of ``cre_nlp.lab`` (1 x 1 bay, 3 storeys, every member in 2
-elements, lumped mass) with horizontal accelerometers at two opposite corners of every
-floor (ux, uy: 12 channels).  At those sensors groups of the nominal model's modes look
-alike: the local beam modes at 17-19 Hz have MAC up to 0.997 with global modes 8-15 %
-away, 0.99 between themselves; pairing by MAC alone can take one for another.  The test
+elements, lumped mass) with horizontal accelerometers at three corners of every floor
+(ux, uy: 18 channels; no symmetry of the frame maps the set onto itself).  At those
+sensors groups of the nominal model's modes look alike: mode 11 (18.6 Hz) has MAC 0.997
+with mode 5, 8 % below it, and 0.94 with mode 26, 61 % above; mode 23 MAC 0.997 with
+mode 16, 12 % below; pairing by MAC alone can take one for another.  The test
 gives the real structure's first 6 modes that the sensors see (at least 20 % of the best
 seen mode's amplitude there) and that no two of which look alike (MAC < 0.5 between them),
 as a test engineer would report them.
@@ -44,8 +45,9 @@ FIELDS = ["effect", "data", "seed", "verdict", "found", "p_model", "chi2_before"
           "findings", "seconds"]
 NOISE = (0.005, 0.03)
 LEVEL = 0.01
+BAYS = (1, 1)
 STOREYS = 3
-CORNERS = ((0, 0), (1, 1))
+CORNERS = ((0, 0), (1, 0), (0, 1))
 N_MODES = 6
 EFFECTS = ("null", "corner mass", "column Iy down", "flexible base")
 
@@ -54,8 +56,8 @@ def _setup(effect_name):
     """(nominal frame, real frame, sensors, expected causes)."""
     from cre_nlp.lab import HEB260, STEEL_3D, Effect, space_building, space_joint
 
-    bays = (1, 1)
-    model = space_building(storeys=STOREYS)
+    bays = BAYS
+    model = space_building(bays=bays, storeys=STOREYS)
     sensors = [(space_joint(bays, ix, iy, j), d) for j in range(1, STOREYS + 1) for ix, iy in CORNERS
                for d in ("ux", "uy")]
     top = space_joint(bays, 1, 1, STOREYS)

@@ -103,12 +103,13 @@ def _unexplained(floor, source, eps_before, res, why, rows, level):
             f"mode{'s' if len(beyond) > 1 else ''} {', '.join(map(str, beyond))} is likely optimistic (e.g. an "
             f"identification bias) rather than the model's form wrong. Check "
             f"{'these modes' if len(beyond) > 1 else 'this mode'}' identification, or try --noise-scale auto.")
+    left = f" Beyond their std: {beyond_text(rows)}." if beyond else ""
     if why or rejected:
         reason = f"the fitted hypotheses were dropped: {why}" if why else res.stop_reason
         return "model-form error", (
             f"No hypothesis is accepted: {reason}. The error (eps^q = {eps_before:.3g}{noise}) is not explained "
-            f"by the candidates (check geometry, boundary conditions, mass distribution).")
+            f"by the candidates (check geometry, boundary conditions, mass distribution).{left}")
     return "model-form error", (
         f"The error (eps^q = {eps_before:.3g}{noise}) is above the noise, but no candidate hypothesis explains it: "
         f"the model's form is wrong in a way not among the candidates (check geometry, boundary conditions, "
-        f"mass distribution).")
+        f"mass distribution).{left}")
