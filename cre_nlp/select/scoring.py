@@ -153,6 +153,9 @@ def shortlist(pm, L, lam, cands, limit, zones=None):
 
 #: the 1-D search's resolution on log(factor) (about 2e-5 relative in the factor)
 SEARCH_XTOL = 2e-5
+#: a lower bound of 0 (a member that may vanish): the log grid starts at this fraction of the
+#: current factor, and the bound itself is one more trial
+ZERO_FLOOR = 1e-3
 
 
 def search_1d(objective, base, f0, bounds, points=13, xtol=SEARCH_XTOL):
@@ -160,9 +163,15 @@ def search_1d(objective, base, f0, bounds, points=13, xtol=SEARCH_XTOL):
     a grid of ``points`` on log(factor) (one batched call), then Brent's bounded minimization
     between the best grid point's neighbours to ``xtol`` on log(factor).  Trials that are
     not finite or negative (a Woodbury breakdown: a near-singular update, not a fit) are
-    skipped.  (It replaced five nested 13-point grids: the same shares to 2e-5 relative on
-    the footbridge, in 0.65 of the time.)"""
-    lo, hi = math.log(bounds[0] / f0), math.log(bounds[1] / f0)
+    skipped.  A lower bound of 0 cannot be on a log grid: the grid starts at ``ZERO_FLOOR``
+    times the current factor ``f0``, and the factor 0 itself is tried too (taken if it
+    removes more).  (It replaced five nested 13-point grids: the same shares to 2e-5
+    relative on the footbridge, in 0.65 of the time.)"""
+    if not f0 > 0:
+        raise ValueError(f"search_1d: the current factor must be positive, got {f0!r}")
+    zero = not bounds[0] > 0
+    lo = math.log(ZERO_FLOOR if zero else bounds[0] / f0)
+    hi = math.log(bounds[1] / f0)
     floor = -1e-9 * max(base, 1e-300)
 
     def valid(vals):
@@ -187,8 +196,13 @@ def search_1d(objective, base, f0, bounds, points=13, xtol=SEARCH_XTOL):
                               options={"xatol": xtol})
         if res.fun < best_val:
             best_val, best_x = float(res.fun), float(res.x)
+    best_f = f0 * math.exp(best_x)
+    if zero:  # the member gone: the bound itself
+        v0 = float(valid(objective(np.array([-f0])))[0])
+        if v0 < best_val:
+            best_val, best_f = v0, 0.0
     removal = max(0.0, (base - best_val) / base) if base > 0 else 0.0
-    return removal, f0 * math.exp(best_x)
+    return removal, best_f
 
 
 def stage_system(pm, test, L, p):

@@ -123,7 +123,10 @@ def penalized_fit(E, p0, subset, scale, alpha=0.0, weights=None, bounds=None, de
             pn[subset] = np.clip(p[subset] - V @ (gv / (lam + mu)), lo, hi)
             d = pn[subset] - p[subset]
             pred = -(gt @ d + 0.5 * d @ (Ht @ d))
-            fn = E.value(pn)
+            try:
+                fn = E.value(pn)
+            except np.linalg.LinAlgError:  # K(p) singular there (members at factor 0 that held others up)
+                fn = np.inf
             Fn = fn / scale + pen(pn[subset])[0]
             if Fn < F:
                 accepted = True
