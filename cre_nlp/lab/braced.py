@@ -2,10 +2,13 @@
 
 The frame: ``space_building`` with 2 x 2 bays of 4 m x 3 m and 4 storeys of
 3 m, HEB 260 columns and IPE 300 beams, every member one element (bases
-clamped), a floor mass of ``FLOOR_MASS`` kg at every floor joint, and one
-diagonal brace (a steel tube, CHS 139.7 x 8, one frame element) in every bay
-of the four facades: 8 braces per storey, 32 in all.  36 free joints, 216
-DOFs.
+clamped), a floor mass of ``FLOOR_MASS`` kg at every floor joint, plan
+bracing in every floor bay (both diagonals, as a slab's in-plane stiffness:
+the floors move as diaphragms, the low modes are the building's sway and
+torsion), and one diagonal brace (a steel tube, CHS 139.7 x 8, one frame
+element) in every bay of the four facades: 8 braces per storey, 32 in all.
+36 free joints, 216 DOFs; 6.1, 6.8, 8.5 Hz (sway y, sway x, torsion), then
+their second modes at 17.7, 19.8, 24.3 Hz.
 
 Its matrix model (``braced_model``) is what a user with an FE code's matrices
 has: a ``ParametricModel`` of 40 stiffness substructures, each a factor on
@@ -15,7 +18,8 @@ its matrix,
   storey the facade y = 0 (its bays along x), y = 6 m, x = 0 (its bays along
   y), x = 8 m (``brace_members``: brace -> (start joint, end joint));
 * ``columns_1`` ... ``columns_4``: the nine columns of a storey;
-* ``beams_1`` ... ``beams_4``: the twelve beams of a floor (above its storey),
+* ``beams_1`` ... ``beams_4``: the twelve beams of a floor (above its storey) and its
+  plan bracing,
 
 and a DOF map of (node, dof) rows, so that diagnose may also put point masses
 and springs to ground at its nodes.  ``BRACED_SENSORS``: ux and uy at two
@@ -71,9 +75,10 @@ def brace_members(bays=BRACED["bays"], storeys=BRACED["storeys"]) -> dict:
 def braced_frame(bays=BRACED["bays"], storeys=BRACED["storeys"], bay=BRACED["bay"], storey=BRACED["storey"],
                  brace=CHS140, floor_mass=FLOOR_MASS):
     """The braced frame as a ``Frame3D`` with its substructures as groups: ``brace_k`` (one
-    element each), ``columns_j`` and ``beams_j`` (storey / floor j).  Elements: the members
-    of ``space_building(split=1)`` (columns storey by storey, then the beams floor by floor),
-    then the braces in brace order."""
+    element each), ``columns_j`` and ``beams_j`` (storey / floor j, the floor's plan bracing
+    with its beams).  Elements: the members of ``space_building(split=1)`` (columns storey by
+    storey, then the beams floor by floor), the plan bracing floor by floor, then the braces
+    in brace order."""
     base = space_building(bays=tuple(bays), storeys=storeys, split=1, bay=tuple(bay), storey=storey,
                           name=f"braced steel space frame, {bays[0]} x {bays[1]} bays x {storeys} storeys")
     members = _space_members(tuple(bays), storeys)
