@@ -1,11 +1,11 @@
 """Pairing where the model's modes look alike at the sensors: a space frame test of our own.
 
 The steel space frame of ``cre_nlp.lab`` (1 x 1 bay, 3 storeys, every member in 2
-elements, lumped mass) with horizontal accelerometers at three corners of every floor
-(ux, uy: 18 channels; no symmetry of the frame maps the set onto itself).  At those
-sensors groups of the nominal model's modes look alike: mode 11 (18.6 Hz) has MAC 0.997
-with mode 5, 8 % below it, and 0.94 with mode 26, 61 % above; mode 23 MAC 0.997 with
-mode 16, 12 % below; pairing by MAC alone can take one for another.  The test
+elements, lumped mass) with the lab's horizontal accelerometers (``space_sensors``: ux, uy
+at the four corners of every floor and at mid-height of the corner columns, 48 channels).
+At those sensors groups of the nominal model's modes look alike: mode 11 (18.6 Hz) has
+MAC 0.996 with mode 5, 8 % below it, and 0.93 with mode 26, 61 % above; mode 23 MAC 0.995
+with mode 16, 12 % below; pairing by MAC alone can take one for another.  The test
 gives the real structure's first 6 modes that the sensors see (at least 20 % of the best
 seen mode's amplitude there) and that no two of which look alike (MAC < 0.5 between them),
 as a test engineer would report them.
@@ -47,19 +47,17 @@ NOISE = (0.005, 0.03)
 LEVEL = 0.01
 BAYS = (1, 1)
 STOREYS = 3
-CORNERS = ((0, 0), (1, 0), (0, 1))
 N_MODES = 6
 EFFECTS = ("null", "corner mass", "column Iy down", "flexible base")
 
 
 def _setup(effect_name):
     """(nominal frame, real frame, sensors, expected causes)."""
-    from cre_nlp.lab import HEB260, STEEL_3D, Effect, space_building, space_joint
+    from cre_nlp.lab import HEB260, STEEL_3D, Effect, space_building, space_joint, space_sensors
 
     bays = BAYS
     model = space_building(bays=bays, storeys=STOREYS)
-    sensors = [(space_joint(bays, ix, iy, j), d) for j in range(1, STOREYS + 1) for ix, iy in CORNERS
-               for d in ("ux", "uy")]
+    sensors = list(space_sensors(bays, STOREYS, 2))
     top = space_joint(bays, 1, 1, STOREYS)
     eff = {"null": Effect("null", "pairing"),
            "corner mass": Effect("corner mass", "pairing", masses=((top, 400.0),)),

@@ -66,6 +66,7 @@ from cre_nlp.lab.structures import (
                                     space_building,
                                     space_frame,
                                     space_joint,
+                                    space_sensors,
 )
 from cre_nlp.lab.study import Study, execute, restrict
 
@@ -73,4 +74,4 @@ __all__ = ["BRACED_MODES", "BRACED_SENSORS", "CANTILEVER_MODES", "CANTILEVER_SEN
            "PORTAL_MODES", "PORTAL_SENSORS", "SPACE_MODES", "SPACE_SENSORS", "STEEL_3D", "STRUCTURES", "Effect", "Study",
            "brace_members", "braced_frame", "braced_joint", "braced_model", "braced_real", "braced_sensors",
            "braced_test", "building", "building_sensors", "cantilever", "execute", "portal", "read_rows", "restrict",
-           "run_key", "simulated", "space_building", "space_frame", "space_joint"]
+           "run_key", "simulated", "space_building", "space_frame", "space_joint", "space_sensors"]
