@@ -41,8 +41,11 @@ from cre_nlp.select.base import Picks
 from cre_nlp.select.scoring import Screener, SpringScorer, ZoneMap, shortlist
 from cre_nlp.select.symmetric import SymmetricScreener
 
-#: the best-ranked candidates among which the maximum-likelihood fits choose (rule "level")
-CHOICE = 6
+#: the best-ranked candidates among which the maximum-likelihood fits choose (rule "level"), and
+#: whose fits name the alternatives: 12 -- with 6, the truth was left out of the named set in 3 of
+#: 40 noisy runs of the pairing study (a column and its mirror twin; studies/pairing_check.py),
+#: with 12 in none of them
+CHOICE = 12
 #: a released spring is screened around this factor of its rigid nominal (1e-3 to 1e6 times it)
 SPRING_SCREEN_REF = 1e-6
 
