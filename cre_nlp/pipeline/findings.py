@@ -1,25 +1,163 @@
 """The findings of a diagnosis: its hypotheses, accepted or not, in numbers and words.
 
-The accepted hypotheses are what the update changed (with their std, bound
-and the candidates the data cannot tell them from); then the first stage's
-best-ranked runners-up, each with why it was not accepted (its refit was
-rejected, its likelihood ratio is within the noise, it removes less than the
-noise test's share, the data cannot tell it from an accepted one, ...).
+The accepted hypotheses are what the update changed and the final fit needs
+(with their std, bound and the candidates the data cannot tell them from);
+then those the final fit does not need, and the first stage's best-ranked
+runners-up, each with why it was not accepted (the final fit does not need
+it, its refit was rejected, its likelihood ratio is within the noise, it
+removes less than the noise test's share, the data cannot tell it from an
+accepted one, ...).
+
+Parsimony (``parsimony``): a parameter the update changed stays accepted only
+if the final fit needs it, at the noise test's level (``Staged.level``):
+the backward test of ``decide.gate.LikelihoodGate.backward`` -- (a) the
+maximum-likelihood refit without it raises the chi2 (stated or assumed std)
+by more than the chi-square(1) quantile at level / k over the k parameters
+changed (or the noise test's Monte Carlo threshold of a candidate's
+likelihood ratio, if larger), and (b) its deviation from the model's value
+exceeds its Laplace std times the normal (1 - level / 2) quantile; the least
+needed is dropped and the rest refitted until every one left passes.  Greedy
+and sparse selections alike; nothing is dropped without a std (exact data,
+noise (0, 0)).
+
+A factor at one of its bounds is said so ("at its lower bound 0.05: the data
+ask for less"), and its JSON entry has ``at_bound`` "lower" or "upper" (None
+inside its bounds).
 """
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from cre_nlp.decide.uncertainty import mode_consistency
+from cre_nlp.data.testdata import paired_model_modes
+from cre_nlp.decide.gate import LikelihoodGate
+from cre_nlp.decide.uncertainty import mode_consistency, result_uncertainties, stds
 from cre_nlp.decide.verdict import statistic
 from cre_nlp.pipeline.results import Hypothesis, json_number
 
+#: a factor within this of one of its bounds is at it
+AT_BOUND = 1e-6
 
-def hypotheses(res, keep: list, std: dict, threshold: float, unc: dict | None = None) -> list:
-    """The accepted hypotheses (what the update changed), then the stage-1 runners-up rejected.
-    ``unc``: {parameter: (std_fisher, crb)} of the accepted ones."""
+
+@dataclass(frozen=True)
+class Needed:
+    """What the final fit needs (``parsimony``): the update's ``result`` with the parameters
+    it does not need back at their model values and the others refitted (the result itself
+    when none is dropped), the parameters kept (``keep``), and per dropped one
+    (value at the fit it was tested in, the reason in words)."""
+
+    result: object  # UpdateResult
+    keep: list
+    dropped: dict = field(default_factory=dict)  # {parameter: (value, reason)}
+
+
+def parsimony(res, keep=None, level=None) -> Needed:
+    """The parameters ``keep`` (default those the update ``res`` changed) that the final fit
+    needs at ``level`` (default the update's, ``Staged.level``): the backward test of the
+    module's text (``LikelihoodGate.backward``) under the test's stated std, or the assumed
+    one.  The kept parameters' values are then their maximum-likelihood refit; without a std,
+    or when every one is needed, the result is returned as it is."""
+    keep = [int(j) for j in (res.changed() if keep is None else keep)]
+    gate = LikelihoodGate.of(res) if keep else None
+    if gate is None:
+        return Needed(res, keep)
+    level = res.settings.level if level is None else level
+    refs = {j: float(res.refs[j]) for j in keep if j in res.refs}
+    p_fit, _, _ = gate.ml_fit(res.p, keep, refs)
+    bk = gate.backward(p_fit, keep, refs, level)
+    if not bk.dropped:
+        return Needed(res, keep)
+    pars = res.model.parameters
+    dropped = {}
+    for d in bk.dropped:
+        par = pars[d.index]
+        if d.rule == "std":
+            why = (f"not needed by the final fit: its deviation from the model's, {_deviation_text(par, d)}, is "
+                   f"within {bk.z:.2f} times its std {_std_text(par, d)} (chi2 +{d.chi2_up:.2g} without it)")
+        else:
+            why = (f"not needed by the final fit: chi2 +{d.chi2_up:.2g} without it, within the backward "
+                   f"test's {bk.threshold:.3g} at level {level:g}")
+        dropped[d.index] = (float(par.value(d.p)), why)
+    kept = [j for j in keep if j in bk.active]
+    p = np.zeros(res.model.n_params)
+    p[kept] = bk.p[kept]
+    return Needed(_refitted(res, gate, p, tuple(kept), bk.refs), kept, dropped)
+
+
+def _unit_text(par):
+    return "" if par.unit == "x" else f" {par.unit}"
+
+
+def _deviation_text(par, d):
+    """A dropped parameter's value less the model's, in its units (a factor's as is)."""
+    return f"{par.value(d.p) - par.value(0.0):+.2g}{_unit_text(par)}"
+
+
+def _std_text(par, d):
+    """The std of a dropped parameter in its units (kg, N/m, ...; a factor's as is)."""
+    h = 1e-6 * (abs(1.0 + d.p) or 1.0)
+    unit = abs(par.value(d.p + h) - par.value(d.p - h)) / (2 * h)
+    return f"{d.std * unit:.2g}{_unit_text(par)}"
+
+
+def _refitted(res, gate, p, active, refs):
+    """The update's result ``res`` at the parameters ``p`` (free ``active``, spring nominals
+    ``refs``): its final localization, updated modes, pairing and per-mode residuals again."""
+    from cre_nlp.pipeline.stage import Localizer
+    from formulations import resolve
+
+    loc = Localizer(res.model, res.test, res.settings, resolve(res.formulation))
+    r = res.stages[-1].r if res.stages else res.settings.r_at(0)
+    final = loc.localize(p, active, refs, r)
+    w = loc.working(active, refs)
+    modes, _, pairing = paired_model_modes(w.model, res.test, w.p(p), len(res.updated_modes.lam))
+    sd = stds(gate.test)
+    rows, scale = mode_consistency(w.model, gate.test, w.p(p), sd, n_params=len(active), level=res.settings.level)
+    return replace(res, p=p, active=tuple(active), refs=dict(refs), final=final, updated_modes=modes,
+                   updated_pairing=pairing, mode_consistency=tuple(rows), noise_scale=scale)
+
+
+def at_bound(res, j, p=None) -> str | None:
+    """"lower" or "upper" if factor parameter ``j`` of ``res``'s model is at that bound (its own,
+    else the update's ``Staged.bounds``) at ``p`` (default ``res.p[j]``), else None."""
+    par = res.model.parameters[j]
+    if not par.hyp.is_factor:
+        return None
+    f = 1.0 + float(res.p[j] if p is None else p)
+    lo, hi = res.model.factor_bounds(res.settings.bounds)[j]
+    if f <= lo + AT_BOUND * max(1.0, abs(lo)):
+        return "lower"
+    if f >= hi - AT_BOUND * max(1.0, abs(hi)):
+        return "upper"
+    return None
+
+
+def _bound_text(res, j, where):
+    if where is None:
+        return ""
+    lo, hi = res.model.factor_bounds(res.settings.bounds)[j]
+    if where == "lower":
+        return f"; at its lower bound {lo:g}: the data ask for less"
+    return f"; at its upper bound {hi:g}: the data ask for more"
+
+
+def hypotheses(res, keep: list, std: dict, threshold: float, unc: dict | None = None,
+               dropped: dict | None = None) -> list:
+    """The accepted hypotheses (what the update changed and the final fit needs), then those it
+    does not need and the stage-1 runners-up rejected.  ``unc``: {parameter: (std_fisher,
+    crb)} of the accepted ones.  ``dropped``: {parameter: (value, reason)} of those the final
+    fit does not need, when ``res`` and ``keep`` are ``parsimony``'s already; None: the
+    backward test is made here (``parsimony``), the accepted ones' values and std then those
+    of the refit without the dropped ones."""
+    if dropped is None:
+        needed = parsimony(res, keep)
+        if needed.dropped:
+            res, keep = needed.result, needed.keep
+            sd = stds(res.test, res.settings.assumed_noise)
+            unc = result_uncertainties(res, keep, sd) if sd is not None else {}
+        dropped = needed.dropped
     unc = unc or {}
     floor = res.noise_floor
     picked_at = {}
@@ -38,10 +176,21 @@ def hypotheses(res, keep: list, std: dict, threshold: float, unc: dict | None = 
         sf, cb = unc.get(j, (float("nan"), float("nan")))
         shown = sf if math.isfinite(sf) else std.get(j)
         alts = _alternatives(res.model, picked, keep)
+        where = at_bound(res, j)
         hyps.append(Hypothesis(kind=par.kind, key=par.key, value=v, unit=par.unit, std=std.get(j, float("nan")),
                                error_removed=float(removal), accepted=True,
-                               text=par.sentence(res.p[j], shown) + _alternatives_text(alts), location=_location(par),
-                               test_statistic=stat, p_value=pv, std_fisher=sf, crb=cb, alternatives=alts))
+                               text=par.sentence(res.p[j], shown) + _bound_text(res, j, where) + _alternatives_text(alts),
+                               location=_location(par, where), test_statistic=stat, p_value=pv, std_fisher=sf,
+                               crb=cb, alternatives=alts))
+    for j, (v, why) in dropped.items():
+        par = res.model.parameters[j]
+        picked = picked_at.get(j)
+        stat, pv = statistic(floor, picked)
+        hyps.append(Hypothesis(kind=par.kind, key=par.key, value=float(v), unit=par.unit, std=float("nan"),
+                               error_removed=float(picked.removal if picked is not None else float("nan")),
+                               accepted=False, text=f"{_candidate_text(par, v)}; not accepted: {why}",
+                               location=_location(par, _bound_of_value(res, j, v)), test_statistic=stat,
+                               p_value=pv))
     taken = {h.key for h in hyps}
     tried = {s.index: st.rejected for st in res.stages if st.rejected for s in st.selected}
     first = res.stages[0].selected[0] if res.stages and res.stages[0].selected else None
@@ -68,11 +217,12 @@ def hypotheses(res, keep: list, std: dict, threshold: float, unc: dict | None = 
             why = ", but is not needed once the accepted ones are fitted"
         else:
             why = ", but was not tried: the stage's refit was rejected"
+        where = _bound_of_value(res, s.index, s.factor_alone) if par.hyp.is_factor else None
         hyps.append(Hypothesis(kind=par.kind, key=par.key, value=float(s.value_alone), unit=par.unit,
                                std=float("nan"), error_removed=float(s.removal), accepted=False,
-                               text=_rejected_text(par, s) + f"; not accepted (removes {100 * s.removal:.1f}% "
-                               f"of the CRE alone{why})", location=_location(par),
-                               test_statistic=stat, p_value=pv))
+                               text=_rejected_text(par, s) + _bound_text(res, s.index, where)
+                               + f"; not accepted (removes {100 * s.removal:.1f}% of the CRE alone{why})",
+                               location=_location(par, where), test_statistic=stat, p_value=pv))
     return hyps
 
 
@@ -96,10 +246,19 @@ def _alternatives_text(alts):
             + " (their maximum-likelihood fits are within the noise of this one's)")
 
 
-def _location(par):
+def _location(par, where=None):
+    """The parameter's place (``describe``) and, for a factor, ``at_bound`` ("lower", "upper" or None)."""
     d = par.describe()
     d.pop("kind", None)
+    if par.hyp.is_factor:
+        d["at_bound"] = where
     return d
+
+
+def _bound_of_value(res, j, value):
+    """``at_bound`` of factor parameter ``j`` at the factor ``value`` (None for other kinds)."""
+    par = res.model.parameters[j]
+    return at_bound(res, j, float(value) - 1.0) if par.hyp.is_factor else None
 
 
 def _candidate_text(par, value):
