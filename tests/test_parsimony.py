@@ -80,6 +80,29 @@ def test_at_the_default_bound_the_words_say_the_data_ask_for_less(frame):
     assert at_bound(res, other, p=9.0) == "upper" and at_bound(res, other, p=0.5) is None
 
 
+def test_a_model_file_with_bounds_zero_runs_diagnose_and_update_level(frame, tmp_path, capsys):
+    """The matrix model written with bounds [0, 10] on every substructure (the model file's
+    check admits them): ``cre-nlp diagnose`` and ``cre-nlp update --level`` exit 0 with no
+    traceback, and the removed brace's factor is 0 to the JSON's precision."""
+    import json
+
+    from cre_nlp.cli.app import main
+    from cre_nlp.io.matrix_export import export_matrix_model
+    from cre_nlp.io.testfiles import save_test
+
+    path = export_matrix_model(braced_model(frame, bounds=(0.0, 10.0)), tmp_path / "m")
+    assert json.loads(path.read_text())["matrices"]["substructures"][0]["bounds"] == [0.0, 10.0]
+    save_test(tmp_path / "t.json", _test(frame))
+    for cmd in (["diagnose"], ["update", "--level", "0.01"]):
+        code = main([cmd[0], str(path), str(tmp_path / "t.json"), "--quiet", *cmd[1:], "--json",
+                     str(tmp_path / "out.json")])
+        err = capsys.readouterr().err
+        assert code == 0 and "Traceback" not in err, err
+        found = {f["name"]: f for f in json.loads((tmp_path / "out.json").read_text())["findings"]}
+        assert list(found) == [f"brace_{REMOVED}"]
+        assert found[f"brace_{REMOVED}"]["factor" if cmd[0] == "update" else "value"] == pytest.approx(0.0, abs=1e-6)
+
+
 @pytest.fixture(scope="module")
 def fitted(frame):
     """The update of a noisy test of the removed brace (stated std), bounds (0, 10)."""
