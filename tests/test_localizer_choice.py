@@ -41,16 +41,17 @@ def _fit(chi2):
 
 
 def test_the_least_chi2_among_those_that_pass_is_taken():
-    more = _cands(8)
-    passing = {0, 2, 3, 5, 7}  # 7 is beyond CHOICE = 6
+    more = _cands(CHOICE + 2)
+    beyond = CHOICE + 1  # passes, but is beyond the CHOICE best-ranked: never tried
+    passing = {0, 2, 3, 5, beyond}
     gate = lambda s, p, a, r: (100.0 if s.index in passing else 1.0, s.index in passing)
-    chi2 = {0: 220.0, 1: 10.0, 2: 107.0, 3: 111.0, 4: 0.0, 5: 300.0, 6: 0.0, 7: 0.0}
+    chi2 = {0: 220.0, 1: 10.0, 2: 107.0, 3: 111.0, 4: 0.0, 5: 300.0} | {k: 0.0 for k in range(6, CHOICE + 2)}
     s = choose(more, 0, 0.5, gate, _fit(chi2), None, (), {})
-    assert CHOICE == 6
+    assert CHOICE == 12
     assert s.index == 2 and s.chi2 == 107.0 and s.chosen == "fit"
     assert s.alternatives == ((3, pytest.approx(1.3), pytest.approx(4.0)),)
     assert more[1].chi2 != more[1].chi2  # failing the test: not fitted (nan)
-    assert more[0].chi2 == 220.0 and math.isnan(more[7].test_statistic)
+    assert more[0].chi2 == 220.0 and math.isnan(more[beyond].test_statistic)
 
 
 def test_candidates_below_the_need_are_not_chosen():

@@ -130,7 +130,7 @@ def test_a_correction_that_does_not_lower_the_error_is_reverted(wrong_correction
 
 def test_diagnose_accepts_no_hypothesis_whose_refit_is_rejected(wrong_correction, model, test):
     dg = diagnose(model, test, kinds=("element", "point_mass"), draws=0, held_out=None,
-                  strategy=Staged(max_stages=2, selection="greedy", noise_floor_draws=4))
+                  strategy=Staged(max_stages=2, selection="greedy", floor_rule="max", noise_floor_draws=4))
     assert dg.findings() == [] and dg.verdict == "model-form error"
     assert "was rejected and reverted" in dg.verdict_text
     assert any("its refit was rejected" in h.text for h in dg.hypotheses)
@@ -264,7 +264,7 @@ def test_a_failed_solve_raises_with_its_hint(monkeypatch, model, test, status, h
         update(model, test)
     assert err.value.status == status
     with pytest.raises(SolverError, match=status):
-        diagnose(model, test, kinds=("element",), draws=0, strategy=Staged(selection="greedy", noise_floor_draws=2))
+        diagnose(model, test, kinds=("element",), draws=0, strategy=Staged(selection="greedy", floor_rule="max", noise_floor_draws=2))
 
 
 def test_non_finite_parameters_from_the_solver_are_a_solver_error(monkeypatch, model, test):

@@ -40,6 +40,7 @@ from cre_nlp.data.testdata import (
     covering_modes,
     has_std,
     mismatch,
+    pair_modes,
     pair_test,
 )
 from cre_nlp.decide.acceptance import Fit, frequency_std, judge
@@ -312,9 +313,12 @@ def update(model, test: TestData, strategy: Staged | None = None, candidates=Non
     n_fe = len(initial_modes.lam)  # the model modes the pairing looks at, from here on
     fit = Fit.of(test, initial_modes, idx_w0, "the initial model")
     initial_pairing = pair_test(test, initial_modes, idx_w0, warn=True)
-    check_order(test, initial_pairing)
+    # the shapes' own order, by MAC alone: frequencies given to the wrong shapes, or a test of
+    # another structure (frequencies far from the model's), are told by the shapes
+    by_shape = pair_modes(test.shapes, initial_modes.phi[idx_w0, :], warn=False)
+    check_order(test, by_shape)
     run = _Loop(p=np.zeros(pm.n_params), fit=fit)
-    why = mismatch(test, initial_modes.freq[initial_pairing.fe], initial_pairing)
+    why = mismatch(test, initial_modes.freq[by_shape.fe], by_shape)
     if why is not None:
         say(why)
         run.halt(0, settings.r_at(0), loc.localize(run.p, (), {}, settings.r_at(0)))
