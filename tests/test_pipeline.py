@@ -206,11 +206,16 @@ def test_auto_selection_is_sparse_for_exact_data_and_greedy_otherwise():
     noisy = simulate_test(model, list(CANTILEVER_SENSORS), 5, noise=MODERATE_NOISE, seed=0)
     joint = formulations.get("cre_joint")
     assert resolve_selection("auto", model.parametric(), joint, test) == "sparse"
+    assert resolve_selection("auto", model.parametric(), joint, test, (0.005, 0.03)) == "greedy"  # assumed std
+    assert resolve_selection("auto", model.parametric(), joint, test, (0.0, 0.0)) == "sparse"  # exact
     assert resolve_selection("auto", model.parametric(), joint, noisy) == "greedy"
     assert resolve_selection("auto", hypothesis_model(model), joint, test) == "greedy"
     assert resolve_selection("auto", model.parametric(), formulations.get("cre_reduced"), test) == "greedy"
     assert resolve_selection("greedy", model.parametric(), joint, test) == "greedy"
-    assert update(model, test).selection == "sparse" and update(model, noisy).selection == "greedy"
+    # update assumes 0.5 % / 3 % for a test without std: greedy, each pick through the noise test;
+    # data stated exact (noise (0, 0)): sparse
+    assert update(model, test).selection == "greedy" and update(model, noisy).selection == "greedy"
+    assert update(model, test, noise=(0.0, 0.0)).selection == "sparse"
 
 
 @pytest.mark.parametrize("module,blocked,call", [

@@ -74,8 +74,9 @@ def test_sparse_selection_frees_nothing_from_noise_alone(cantilever, sensors, se
     assert "noise alone" in res.stop_reason
 
 
-def test_table_1_is_recovered_from_the_command_line_with_defaults(case, tmp_path, capsys):
-    """``cre-nlp update MODEL TEST`` with no option: the default selection ("auto" -> sparse)
+def test_table_1_is_recovered_from_the_command_line_as_exact_data(case, tmp_path, capsys):
+    """``cre-nlp update MODEL TEST --noise 0 0`` (a test without std, stated exact; without it
+    update assumes 0.5 % / 3 %): the default selection ("auto" -> sparse for exact data)
     recovers Table 1 (HYPOTHETICAL geometry): every factor within 1 %, nothing else beyond 2 %."""
     import json
 
@@ -86,7 +87,7 @@ def test_table_1_is_recovered_from_the_command_line_with_defaults(case, tmp_path
     model, test, out = tmp_path / "truss.json", tmp_path / "truss_test.json", tmp_path / "report.json"
     io.save_model(model, case.model)
     testfiles.save_test(test, simulate_test(case.model.with_factors(case.TABLE_1), sensors=case.SENSORS, n_modes=10))
-    assert main(["update", str(model), str(test), "--json", str(out), "--quiet"]) == 0
+    assert main(["update", str(model), str(test), "--noise", "0", "0", "--json", str(out), "--quiet"]) == 0
     capsys.readouterr()
     found = {(f["element"], f["type"]): f["factor"] for f in json.loads(out.read_text())["findings"]}
     assert set(found) >= set(case.TABLE_1)

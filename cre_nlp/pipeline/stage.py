@@ -35,9 +35,10 @@ from cre_nlp.pipeline.settings import SELECTIONS
 from cre_nlp.select import score_candidates, score_in_basis, selector
 
 
-def resolve_selection(selection, pm, formulation, test):
-    """"auto": the sparse joint fit for data that state no std (taken as exact), the greedy
-    selection otherwise, and for models with spring extensions (their factors span decades:
+def resolve_selection(selection, pm, formulation, test, assumed_noise=None):
+    """"auto": the sparse joint fit for data taken as exact (no std stated, none assumed: noise
+    (0, 0)), the greedy selection otherwise -- each pick then passes the noise test's likelihood
+    ratio --, and for models with spring extensions (their factors span decades:
     an L1 weight on them means nothing) or formulations that localize in their own basis.
 
     Measured (studies/selection_auto.py, studies/results/README.md): on exact data the
@@ -49,7 +50,8 @@ def resolve_selection(selection, pm, formulation, test):
     if selection != "auto":
         return selection
     has_springs = any(par.hyp.spans_decades for par in pm.parameters)
-    return "greedy" if has_springs or formulation.own_localization or has_std(test) else "sparse"
+    noisy = has_std(test) or bool(assumed_noise and any(assumed_noise))
+    return "greedy" if has_springs or formulation.own_localization or noisy else "sparse"
 
 
 @dataclass(frozen=True)
@@ -75,7 +77,7 @@ class Localizer:
         #: test that tests the data's own statistics has drawn, else None
         self.gate = None
         self._last_scores = None  # (L, key, scores) of the last ``score``
-        self.selection = resolve_selection(settings.selection, pm, formulation, test)
+        self.selection = resolve_selection(settings.selection, pm, formulation, test, settings.assumed_noise)
         self.selector = selector(self.selection)
         if formulation.own_localization and (self.selection != "greedy" or any(p.hyp.is_spring for p in pm.parameters)):
             raise InputError(f"formulation {formulation.name!r} localizes in its own basis: it runs with the greedy "
