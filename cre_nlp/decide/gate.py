@@ -18,7 +18,8 @@ its ``gate`` and ``fit`` functions (the pipeline passes them on).
 Once the update has stopped, ``LikelihoodGate.backward`` asks of every
 parameter of the final fit whether that fit needs it (the forward steps
 took each one in a context of fewer parameters, and a later one may have
-taken over its part): at the test's level,
+taken over its part): at the noise test's level (``Staged.level``, 1 % by
+default),
 
 * (b) its deviation from the model's value must exceed ``z`` times its
   Laplace std at the fit (the inverse Gauss-Newton Hessian of the chi2: the

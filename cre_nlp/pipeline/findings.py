@@ -9,7 +9,7 @@ removes less than the noise test's share, the data cannot tell it from an
 accepted one, ...).
 
 Parsimony (``parsimony``): a parameter the update changed stays accepted only
-if the final fit needs it, at the noise test's level (``Staged.level``):
+if the final fit needs it, at the noise test's level (``Staged.level``, 1 % by default):
 the backward test of ``decide.gate.LikelihoodGate.backward`` -- (a) the
 maximum-likelihood refit without it raises the chi2 (stated or assumed std)
 by more than the chi-square(1) quantile at level / k over the k parameters
