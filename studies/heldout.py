@@ -234,9 +234,12 @@ def _metrics(rows, kind=None):
     strong = f"{hits}/{n} ({100 * hits / n:.0f} %; found {100 * strict / n:.0f} %)" if n else "-"
     bad = sum(r["verdict"] == "adequate" and r["p_before"] not in ("", "nan") and float(r["p_before"]) < LEVEL
               for r in ran)
+    # the same at the std the verdict used (the stated one scaled, when diagnose scaled it): its p_model
+    bad_used = sum(r["verdict"] == "adequate" and r["p_model"] not in ("", "nan") and float(r["p_model"]) < LEVEL
+                   for r in ran)
     refused = sum(r["verdict"].startswith("refused") for r in rows)
     crashed = sum(r["verdict"].startswith("crash") for r in rows)
-    return null_cell, strong, str(bad) if kind is None and ran else "-", f"{refused} / {crashed}"
+    return null_cell, strong, f"{bad} / {bad_used}" if kind is None and ran else "-", f"{refused} / {crashed}"
 
 
 def table(paths):
@@ -251,7 +254,7 @@ def table(paths):
     groups += [(f"effect: {k}", (lambda r, k=k: k in r["kinds"].split(";")), k) for k in kinds]
     cols = ["runs", f"exact model: runs with findings (target <= {100 * LEVEL:g} %)",
             f"effects >= {STRONG:g} x detectable in the set (target >= {100 * FOUND_TARGET:.0f} %)",
-            f"adequate with chi2 p < {LEVEL:g} (target 0)", "refused / crashed"]
+            f"adequate with chi2 p < {LEVEL:g}, stated std / std used (target 0)", "refused / crashed"]
     head = "| group | " + " | ".join(f"{c}: {n}" for c in cols for n in names) + " |"
     out = [head, "|---|" + "---|" * (len(cols) * len(names))]
     for label, keep, kind in groups:
