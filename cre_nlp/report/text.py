@@ -66,7 +66,8 @@ def summary_text(res):
         src = ("assumed" if res.test.freq_std is None and res.test.shape_std is None else "stated")
         if nf.test.tests_data and nf.data:
             out.append(f"noise test at level {nf.level:g} ({len(nf.eps_draws)} of at most {nf.planned} draws of the "
-                       f"{src} noise on the nominal model): the model's chi2 = {nf.data[0]:.4g}, p = "
+                       f"{src} noise on the nominal model, seed {res.settings.seed}): the model's chi2 = "
+                       f"{nf.data[0]:.4g}, p = "
                        f"{nf.p_model:.3g}; the best candidates' likelihood ratio {nf.data[1]:.4g}, "
                        f"p = {nf.p_lr(nf.data[1]):.3g}")
         else:
@@ -303,7 +304,8 @@ def diagnosis_text(dg) -> str:
             out.append(f"  global CRE error eps^q = {e0:.4g}; noise alone gives {nf.eps:.4g} (median of "
                        f"{len(nf.eps_draws)} draws; noise {src})")
             out.append(f"  noise test at level {dg.level:g} (two Monte Carlo tests at {nf.alpha:g}, {len(nf.eps_draws)} "
-                       f"of at most {nf.planned} draws): the model's chi2 in stated std = {nf.data[0]:.4g}, "
+                       f"of at most {nf.planned} draws, seed {dg.result.settings.seed}): the model's chi2 in the "
+                       f"std = {nf.data[0]:.4g}, "
                        f"p = {dg.p_model:.3g}; the best candidates' likelihood ratio = {nf.data[1]:.4g}, "
                        f"p = {nf.p_lr(nf.data[1]):.3g}")
         else:
@@ -351,6 +353,11 @@ def diagnosis_text(dg) -> str:
             out.append(f"  {row['mode']:>4} {row['freq_z']:>7.2f} {row['shape_chi2']:>9.1f}/{row['dof']:<5d} "
                        f"{row['p_value']:>8.2g}" + ("  beyond its stated std" if row["beyond"] else ""))
         out.append(f"  noise scale (residuals / stated std): {dg.noise_scale:.3g}")
+        c = dg.chi2 or {}
+        if c.get("before") and c.get("after"):
+            b, a = c["before"], c["after"]
+            out.append(f"  the model's chi2 in the std: {b['chi2']:.4g} for {b['dof']} dof (p = {b['p']:.2g}) before, "
+                       f"{a['chi2']:.4g} for {a['dof']} dof (p = {a['p']:.2g}) after the correction")
     out.append("")
     out.append(f"Stages: {len(res.stages)}; stopped: {res.stop_reason}; total {dg.seconds:.2f} s")
     return "\n".join(out)
