@@ -9,7 +9,7 @@ bending axis (``lab.braced_joint()``): a hinge the matrices cannot represent,
 so its part of the data is a model-form residual no substructure factor
 should take up.  ``diagnose`` runs on the substructure hypotheses alone (an
 FE code's matrices without a node map), with its defaults otherwise
-(selection "auto": sparse for data without std, greedy with one), on
+(selection "auto"), and with the sparse selection on exact data, on
 
 * exact data and data with 0.5 % frequency / 3 % shape noise (additive, one
   std per channel and mode: ``simulate_test``'s "channel" noise),
@@ -33,15 +33,19 @@ import warnings
 
 REMOVED = (3, 12)
 NOISE = (0.005, 0.03)
-#: name -> (noise, std stated, bounds)
+#: name -> (noise, std stated, bounds, selection)
 RUNS = {
-    "exact-assumed": ((0.0, 0.0), False, None),
-    "exact-assumed-0": ((0.0, 0.0), False, (0.0, 10.0)),
-    "noisy-stated": (NOISE, True, None),
-    "noisy-stated-0": (NOISE, True, (0.0, 10.0)),
-    "noisy-assumed": (NOISE, False, None),
-    "noisy-assumed-0": (NOISE, False, (0.0, 10.0)),
+    "exact-assumed": ((0.0, 0.0), False, None, "auto"),
+    "exact-assumed-0": ((0.0, 0.0), False, (0.0, 10.0), "auto"),
+    "noisy-stated": (NOISE, True, None, "auto"),
+    "noisy-stated-0": (NOISE, True, (0.0, 10.0), "auto"),
+    "noisy-assumed": (NOISE, False, None, "auto"),
+    "noisy-assumed-0": (NOISE, False, (0.0, 10.0), "auto"),
+    "exact-assumed-sparse": ((0.0, 0.0), False, None, "sparse"),
+    "exact-assumed-0-sparse": ((0.0, 0.0), False, (0.0, 10.0), "sparse"),
 }
+#: diagnose's default settings at level 1 % (``decide.rules.level_settings``), the selection chosen
+LEVEL = {"max_stages": 4, "floor_rule": "level", "level": 0.01, "noise_floor_draws": 199}
 
 
 def _number(v):
@@ -51,14 +55,15 @@ def _number(v):
 def one(name, seed):
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     warnings.simplefilter("ignore")
-    from cre_nlp import diagnose
+    from cre_nlp import Staged, diagnose
     from cre_nlp.lab import braced_joint, braced_model, braced_test
 
-    noise, stated, bounds = RUNS[name]
+    noise, stated, bounds, selection = RUNS[name]
     model = braced_model(bounds=bounds)
     test = braced_test(REMOVED, (braced_joint(),), noise=noise, seed=seed, stated=stated)
     t0 = time.perf_counter()
-    dg = diagnose(model, test, kinds=("element",))
+    strategy = None if selection == "auto" else Staged(selection=selection, **LEVEL)
+    dg = diagnose(model, test, kinds=("element",), strategy=strategy)
     seconds = time.perf_counter() - t0
     acc = {h.key[0]: h.to_dict() for h in dg.accepted}
     removed = {f"brace_{k}" for k in REMOVED}
