@@ -60,7 +60,7 @@ from cre_nlp.decide.verdict import chi2_of, verdict
 from cre_nlp.errors import InputError
 from cre_nlp.hypotheses.frame import extension
 from cre_nlp.hypotheses.kinds import KINDS, kind
-from cre_nlp.pipeline.findings import consistency, hypotheses
+from cre_nlp.pipeline.findings import consistency, hypotheses, parsimony
 from cre_nlp.pipeline.gain import gain
 from cre_nlp.pipeline.results import Diagnosis
 from cre_nlp.pipeline.settings import DEFAULT_NOISE, Staged
@@ -199,13 +199,15 @@ def _diagnose_once(model, test, noise, kinds, strategy, held_out, draws, say, fo
     ext = extension(model, kinds=kinds, element_types=element_types)  # the hypotheses: the extended model
     say(f"hypotheses: {len(ext.candidates)} candidates ({', '.join(kinds)}) on {model.name}")
     res = update(ext.pm, test, settings, progress=say, formulation=formulation, ipopt_options=ipopt_options)
-    floor, keep = res.noise_floor, res.changed()
+    needed = parsimony(res, res.changed())  # what the final fit needs: the backward test at the level
+    res, keep, floor = needed.result, needed.keep, res.noise_floor
     r = res.stages[-1].r if res.stages else res.settings.r_at(0)
     std = resample_std(res, noise_used if source != "none" else (0.0, 0.0), draws=draws) if keep else {}
     sd = stds(test, noise_used if source == "assumed" else None)
     threshold = settings.min_gain if floor is None else floor.test.threshold(
         floor, res.stages[0].localization.eps if res.stages else None, settings.min_gain)
-    hyps = hypotheses(res, keep, std, threshold, result_uncertainties(res, keep, sd) if res.mismatch is None else {})
+    hyps = hypotheses(res, keep, std, threshold, result_uncertainties(res, keep, sd) if res.mismatch is None else {},
+                      dropped=needed.dropped)
     accepted = [h for h in hyps if h.accepted]
     gained, updated = gain(ext, res, keep, accepted, held_out, r)
     why = no_gain(gained, noise_used[0]) if accepted else None

@@ -68,8 +68,9 @@ def _r(s):
 
 def _bounds(s):
     lo, hi = s.bounds
-    if not (0 < lo < 1 < hi):
-        raise InputError(f"Staged: factor bounds must satisfy 0 < low < 1 < high, got {s.bounds}")
+    if not (0 <= lo < 1 < hi):
+        raise InputError(f"Staged: factor bounds must satisfy 0 <= low < 1 < high (0: a member that may vanish), "
+                         f"got {s.bounds}")
 
 
 def _counts(s):

@@ -341,6 +341,11 @@ def update(model, test: TestData, strategy: Staged | None = None, candidates=Non
             say(f"maximum-likelihood refinement under the stated noise: chi2 {c0:.4g} -> {c1:.4g}; "
                 + ", ".join(f"{pm.parameters[j].key}: {_value_text(pm.parameters[j], 1 + run.p[j])}"
                             for j in run.active))
+            bk = loc.gate.backward(run.p, run.active, run.refs, settings.level)  # what the final fit needs
+            if bk.dropped:
+                say(f"not needed by the final fit (backward test at level {settings.level:g}): "
+                    + ", ".join(pm.parameters[d.index].text for d in bk.dropped) + "; set back to the model's")
+                run.p, run.active, run.refs = np.array(bk.p, float), tuple(bk.active), dict(bk.refs)
     return _result(loc, form, run, floor, stop, n_fe, initial_modes, initial_pairing, idx_w0, t_start, say,
                    mismatch=why)
 
