@@ -54,7 +54,7 @@ def test_a_test_mode_with_no_model_mode_in_its_band_is_said():
 
 
 def test_look_alike_model_modes_in_one_band_are_said():
-    fe, f_fe = _alike()
+    fe, _ = _alike()
     f_close = np.array([10.0, 13.0, 10.5])  # modes 1 and 3 alike and 5 % apart
     test = np.column_stack([fe[:, 0]])
     pr = pair_modes(test, fe, warn=False, test_freq=np.array([10.2]), fe_freq=f_close)

@@ -191,7 +191,12 @@ def hypotheses(res, keep: list, std: dict, threshold: float, unc: dict | None = 
                                accepted=False, text=f"{_candidate_text(par, v)}; not accepted: {why}",
                                location=_location(par, _bound_of_value(res, j, v)), test_statistic=stat,
                                p_value=pv))
-    taken = {h.key for h in hyps}
+    return hyps + _runners_up(res, keep, {h.key for h in hyps}, threshold)
+
+
+def _runners_up(res, keep, taken, threshold):
+    """The first stage's best-ranked candidates not taken, each with why it is not accepted."""
+    floor, hyps = res.noise_floor, []
     tried = {s.index: st.rejected for st in res.stages if st.rejected for s in st.selected}
     first = res.stages[0].selected[0] if res.stages and res.stages[0].selected else None
     c_first = first.chi2 if first is not None and first.chosen == "fit" else float("nan")

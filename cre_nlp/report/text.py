@@ -353,11 +353,17 @@ def diagnosis_text(dg) -> str:
             out.append(f"  {row['mode']:>4} {row['freq_z']:>7.2f} {row['shape_chi2']:>9.1f}/{row['dof']:<5d} "
                        f"{row['p_value']:>8.2g}" + ("  beyond its stated std" if row["beyond"] else ""))
         out.append(f"  noise scale (residuals / stated std): {dg.noise_scale:.3g}")
-        c = dg.chi2 or {}
-        if c.get("before") and c.get("after"):
-            b, a = c["before"], c["after"]
-            out.append(f"  the model's chi2 in the std: {b['chi2']:.4g} for {b['dof']} dof (p = {b['p']:.2g}) before, "
-                       f"{a['chi2']:.4g} for {a['dof']} dof (p = {a['p']:.2g}) after the correction")
+        out += _chi2_lines(dg)
     out.append("")
     out.append(f"Stages: {len(res.stages)}; stopped: {res.stop_reason}; total {dg.seconds:.2f} s")
     return "\n".join(out)
+
+
+def _chi2_lines(dg):
+    """The model's chi2 in the std before and after the correction, with its dof and p (a line)."""
+    c = dg.chi2 or {}
+    if not (c.get("before") and c.get("after")):
+        return []
+    b, a = c["before"], c["after"]
+    return [(f"  the model's chi2 in the std: {b['chi2']:.4g} for {b['dof']} dof (p = {b['p']:.2g}) before, "
+             f"{a['chi2']:.4g} for {a['dof']} dof (p = {a['p']:.2g}) after the correction")]
