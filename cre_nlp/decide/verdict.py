@@ -6,7 +6,9 @@ and the corrected model's per-mode residuals:
 * ``"no match"``: the test does not belong to the model (nothing fitted);
 * ``"adequate"``: within the noise (``NoiseTest.within``), nothing accepted;
 * ``"noise statement optimistic"``: the error is in the shapes alone, every
-  frequency within its std (``shapes_only``);
+  frequency within its std (``shapes_only``); or (``pipeline.diagnose``, its
+  std scaling) the model is adequate only at a scaled std, the stated one
+  rejected;
 * ``"parameter error"``: only element parameters accepted, and they bring every
   mode within its std (``mode_consistency``: no mode beyond it at the level);
 * ``"model-form error"``: an extension accepted, an error above the noise that

@@ -67,7 +67,7 @@ from cre_nlp.pipeline.settings import DEFAULT_NOISE, Staged
 from cre_nlp.pipeline.update import update
 
 #: ``noise_scale="auto"`` (the default): when the corrected model's residuals reject the std
-#: (their chi2 in the std has p below the level), the std is scaled by the residuals' estimate
+#: (their chi2 in the std has p below level / 2, the noise test's chi2 half), the std is scaled by the residuals' estimate
 #: of it, never below 1 (a stated std is never shrunk) and at most ``SCALE_CAP`` in all, and the
 #: diagnosis is run again, at most ``AUTO_ROUNDS`` times: an effect must then beat the noise at
 #: the scaled std.  Parameters taken up by a too optimistic std lower the estimate, so it is
@@ -126,10 +126,11 @@ def diagnose(model, test: TestData, kinds: tuple | None = None, strategy: Staged
     Monte Carlo test then draws up to ``noise.draws_for(level / 2)`` noise
     samples; ignored when ``strategy`` is given).  ``noise_scale``: a factor
     on the stated (or assumed) std, None (1), or "auto" (the default): when the
-    corrected model's residuals reject the std at ``level``, the factor they
+    corrected model's residuals reject the std at ``level`` / 2, the factor they
     estimate (``Diagnosis.noise_scale``), at least 1 and at most ``SCALE_CAP``
     in all, applied and the diagnosis run again, up to ``AUTO_ROUNDS`` times;
-    the verdict's text says so.  ``posterior``: the number of
+    the verdict's text says so, and a model adequate only at the scaled std is
+    "noise statement optimistic" (the stated std rejected), never "adequate".  ``posterior``: the number of
     MCMC samples of the accepted parameters' posterior (``posterior.sample``;
     ``Diagnosis.posterior``), 0 for none; it needs emcee.
     Returns a ``Diagnosis``.
@@ -152,10 +153,11 @@ def diagnose(model, test: TestData, kinds: tuple | None = None, strategy: Staged
             "formulation": formulation, "ipopt_options": ipopt_options, "element_types": element_types, "level": level}
     scale = 1.0 if noise_scale in (None, "auto") else float(noise_scale)
     dg = _diagnose_scaled(model, test, noise, scale, args)
+    first = (dg.chi2 or {}).get("before")  # the user's model in the std as stated (or assumed)
     for _ in range(AUTO_ROUNDS if noise_scale == "auto" else 0):
         after = (dg.chi2 or {}).get("after")
         if dg.noise_source == "none" or not math.isfinite(dg.noise_scale) or after is None or not (
-                after["p"] < level):
+                after["p"] < level / 2):  # the level of the noise test's own chi2 half
             break
         s_hat = min(max(1.0, dg.noise_scale), SCALE_CAP / scale)
         if s_hat <= 1.05:
@@ -165,7 +167,17 @@ def diagnose(model, test: TestData, kinds: tuple | None = None, strategy: Staged
             f"{after['dof']} dof, p = {after['p']:.2g}): noise scale {dg.noise_scale:.3g} estimated, the std times "
             f"{scale:.3g} in all (at most {SCALE_CAP:g}), diagnosed again")
         dg = _diagnose_scaled(model, test, noise, scale, args)
-    if dg.noise_scale_used != 1.0:
+    if dg.noise_scale_used != 1.0 and noise_scale == "auto" and dg.verdict == "adequate" and first is not None:
+        # adequate only at a wider std than the test's: the stated std is optimistic, or the model has an
+        # error no hypothesis describes -- never "adequate" beside the stated std's rejection
+        dg = replace(dg, verdict="noise statement optimistic", verdict_text=(
+            f"At the {dg.noise_source} std the model is rejected (chi2 {first['chi2']:.4g} for {first['dof']} dof, "
+            f"p = {first['p']:.2g}) and no hypothesis explains the residuals; within {dg.noise_scale_used:.3g} times "
+            f"that std the model is adequate. Either the std is optimistic (an identification bias, a std from "
+            f"too few records) or the model has an error none of the hypotheses describes (check the std's "
+            f"source, then geometry, boundary conditions, mass distribution). At the scaled std: "
+            + dg.verdict_text))
+    elif dg.noise_scale_used != 1.0:
         dg = replace(dg, verdict_text=(
             f"The {dg.noise_source} std was scaled by {dg.noise_scale_used:.3g}: the residuals of the best fit "
             f"rejected it at level {level:g} (a std is taken as at most {SCALE_CAP:g}x optimistic). "
