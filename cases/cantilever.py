@@ -34,7 +34,8 @@ strategy = Staged()
 
 
 def run(progress=None):
-    return update(model, test, strategy=strategy, progress=progress)
+    # noise-free data are stated exact (update would otherwise assume 0.5 % / 3 %)
+    return update(model, test, strategy=strategy, progress=progress, noise=(0.0, 0.0) if NOISE is None else None)
 
 
 if __name__ == "__main__":

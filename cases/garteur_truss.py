@@ -68,7 +68,8 @@ strategy = Staged(max_stages=3, selection="sparse")
 
 
 def run(progress=None):
-    return update(model, test, strategy=strategy, progress=progress)
+    # noise-free data are stated exact (update would otherwise assume 0.5 % / 3 %)
+    return update(model, test, strategy=strategy, progress=progress, noise=(0.0, 0.0) if NOISE is None else None)
 
 
 # %% The paper's tables, for comparison (its geometry, not ours: frequencies differ)
