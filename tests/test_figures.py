@@ -39,10 +39,10 @@ def test_files_exist_and_figures_are_png(report):
     assert pathlib.Path(paths["markdown"]) == out / "report.md"
     assert pathlib.Path(paths["json"]) == out / "report.json"
     assert pathlib.Path(paths["html"]) == out / "report.html"
-    # no stated std: update assumes diagnose's 0.5 % / 3 %, so the noise test and the residuals in
-    # that std are drawn too
+    # no stated std and the data stated exact (the case passes noise (0, 0)): no residuals in std and
+    # no noise test to draw
     assert set(paths["figures"]) == {"error_map_stage1", "error_map_stage2", "structure", "frequencies",
-                                     "mode_shapes", "mac", "noise_test", "residuals"}
+                                     "mode_shapes", "mac"}
     md = (out / "report.md").read_text(encoding="utf-8")
     for name, p in paths["figures"].items():
         p = pathlib.Path(p)

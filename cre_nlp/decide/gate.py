@@ -66,14 +66,14 @@ from cre_nlp.localize.working import working
 class Dropped:
     """A parameter the final fit does not need (``LikelihoodGate.backward``): its index, its
     p at the fit it was tested in, the chi2 its refit without it added (``chi2_up``), its
-    deviation over its std (``ratio``) and which rule it failed, "chi2" (a) or "std" (b)."""
+    deviation over its std (``ratio``) and which condition it ``failed``, "chi2" (a) or "std" (b)."""
 
     index: int
     p: float
     chi2_up: float
     ratio: float
     std: float
-    rule: str
+    failed: str
 
 
 @dataclass(frozen=True)

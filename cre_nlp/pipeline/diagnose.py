@@ -153,8 +153,18 @@ def diagnose(model, test: TestData, kinds: tuple | None = None, strategy: Staged
             "formulation": formulation, "ipopt_options": ipopt_options, "element_types": element_types, "level": level}
     scale = 1.0 if noise_scale in (None, "auto") else float(noise_scale)
     dg = _diagnose_scaled(model, test, noise, scale, args)
+    if noise_scale == "auto":
+        dg = _auto_scaled(dg, model, test, noise, scale, args, level, say)
+    if posterior and dg.accepted:
+        dg = replace(dg, posterior=sample_posterior(dg, int(posterior), progress=say))
+    return replace(dg, seconds=time.perf_counter() - t0)
+
+
+def _auto_scaled(dg, model, test, noise, scale, args, level, say):
+    """``noise_scale="auto"``: the diagnosis ``dg`` again with the std scaled while the corrected
+    model's residuals reject it (``AUTO_ROUNDS``, ``SCALE_CAP``), and its verdict's words."""
     first = (dg.chi2 or {}).get("before")  # the user's model in the std as stated (or assumed)
-    for _ in range(AUTO_ROUNDS if noise_scale == "auto" else 0):
+    for _ in range(AUTO_ROUNDS):
         after = (dg.chi2 or {}).get("after")
         if dg.noise_source == "none" or not math.isfinite(dg.noise_scale) or after is None or not (
                 after["p"] < level / 2):  # the level of the noise test's own chi2 half
@@ -167,7 +177,7 @@ def diagnose(model, test: TestData, kinds: tuple | None = None, strategy: Staged
             f"{after['dof']} dof, p = {after['p']:.2g}): noise scale {dg.noise_scale:.3g} estimated, the std times "
             f"{scale:.3g} in all (at most {SCALE_CAP:g}), diagnosed again")
         dg = _diagnose_scaled(model, test, noise, scale, args)
-    if dg.noise_scale_used != 1.0 and noise_scale == "auto" and dg.verdict == "adequate" and first is not None:
+    if dg.noise_scale_used != 1.0 and dg.verdict == "adequate" and first is not None:
         # adequate only at a wider std than the test's: the stated std is optimistic, or the model has an
         # error no hypothesis describes -- never "adequate" beside the stated std's rejection
         dg = replace(dg, verdict="noise statement optimistic", verdict_text=(
@@ -180,11 +190,9 @@ def diagnose(model, test: TestData, kinds: tuple | None = None, strategy: Staged
     elif dg.noise_scale_used != 1.0:
         dg = replace(dg, verdict_text=(
             f"The {dg.noise_source} std was scaled by {dg.noise_scale_used:.3g}: the residuals of the best fit "
-            f"rejected it at level {level:g} (a std is taken as at most {SCALE_CAP:g}x optimistic). "
+            f"rejected it at level {level / 2:g} (a std is taken as at most {SCALE_CAP:g}x optimistic). "
             + dg.verdict_text))
-    if posterior and dg.accepted:
-        dg = replace(dg, posterior=sample_posterior(dg, int(posterior), progress=say))
-    return replace(dg, seconds=time.perf_counter() - t0)
+    return dg
 
 
 def _diagnose_scaled(model, test, noise, scale, args):

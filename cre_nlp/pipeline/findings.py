@@ -73,7 +73,7 @@ def parsimony(res, keep=None, level=None) -> Needed:
     dropped = {}
     for d in bk.dropped:
         par = pars[d.index]
-        if d.rule == "std":
+        if d.failed == "std":
             why = (f"not needed by the final fit: its deviation from the model's, {_deviation_text(par, d)}, is "
                    f"within {bk.z:.2f} times its std {_std_text(par, d)} (chi2 +{d.chi2_up:.2g} without it)")
         else:
@@ -180,7 +180,7 @@ def hypotheses(res, keep: list, std: dict, threshold: float, unc: dict | None = 
         hyps.append(Hypothesis(kind=par.kind, key=par.key, value=v, unit=par.unit, std=std.get(j, float("nan")),
                                error_removed=float(removal), accepted=True,
                                text=par.sentence(res.p[j], shown) + _bound_text(res, j, where) + _alternatives_text(alts),
-                               location=_location(par, where), test_statistic=stat, p_value=pv, std_fisher=sf,
+                               location=_location(par), at_bound=where, test_statistic=stat, p_value=pv, std_fisher=sf,
                                crb=cb, alternatives=alts))
     for j, (v, why) in dropped.items():
         par = res.model.parameters[j]
@@ -189,7 +189,7 @@ def hypotheses(res, keep: list, std: dict, threshold: float, unc: dict | None = 
         hyps.append(Hypothesis(kind=par.kind, key=par.key, value=float(v), unit=par.unit, std=float("nan"),
                                error_removed=float(picked.removal if picked is not None else float("nan")),
                                accepted=False, text=f"{_candidate_text(par, v)}; not accepted: {why}",
-                               location=_location(par, _bound_of_value(res, j, v)), test_statistic=stat,
+                               location=_location(par), at_bound=_bound_of_value(res, j, v), test_statistic=stat,
                                p_value=pv))
     return hyps + _runners_up(res, keep, {h.key for h in hyps}, threshold)
 
@@ -227,7 +227,7 @@ def _runners_up(res, keep, taken, threshold):
                                std=float("nan"), error_removed=float(s.removal), accepted=False,
                                text=_rejected_text(par, s) + _bound_text(res, s.index, where)
                                + f"; not accepted (removes {100 * s.removal:.1f}% of the CRE alone{why})",
-                               location=_location(par, where), test_statistic=stat, p_value=pv))
+                               location=_location(par), at_bound=where, test_statistic=stat, p_value=pv))
     return hyps
 
 
@@ -251,12 +251,10 @@ def _alternatives_text(alts):
             + " (their maximum-likelihood fits are within the noise of this one's)")
 
 
-def _location(par, where=None):
-    """The parameter's place (``describe``) and, for a factor, ``at_bound`` ("lower", "upper" or None)."""
+def _location(par):
+    """The parameter's place (``describe``, its kind left out)."""
     d = par.describe()
     d.pop("kind", None)
-    if par.hyp.is_factor:
-        d["at_bound"] = where
     return d
 
 

@@ -171,6 +171,8 @@ class Hypothesis:
     #: the candidates the data cannot tell from it (``select.greedy.choose``): dicts with their
     #: location, kind, value, unit, the chi2 of their fit above this one's and a sentence
     alternatives: tuple = ()
+    #: a factor at one of its bounds: "lower" or "upper" (None inside them, or not a factor)
+    at_bound: str | None = None
 
     @property
     def kind_type(self):
@@ -183,7 +185,7 @@ class Hypothesis:
              "std": json_number(self.std), "std_fisher": json_number(self.std_fisher), "crb": json_number(self.crb),
              "error_removed": json_number(self.error_removed), "test_statistic": json_number(self.test_statistic),
              "p_value": json_number(self.p_value), "accepted": self.accepted, "text": self.text,
-             "alternatives": [dict(a) for a in self.alternatives]}
+             "alternatives": [dict(a) for a in self.alternatives], "at_bound": self.at_bound}
         return d
 
 
