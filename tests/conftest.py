@@ -20,7 +20,7 @@ def pytest_configure(config):
 
 # The tests that read the shared data (../shared/data beside the checkout, or $CRE_NLP_SMU_DATA)
 # skip without it, with a reason naming one of these.  With CRE_NLP_REQUIRE_DATA=1 (.ci/run) such a
-# skip fails the run: the tests still run, and the summary names the ones that had no data.
+# skip is reported as a failure instead: the run fails, and the summary names the tests that had no data.
 REQUIRE_DATA = "CRE_NLP_REQUIRE_DATA"
 DATA_REASONS = ("../shared/data", "CRE_NLP_SMU_DATA")
 _data_skips = []
@@ -29,6 +29,9 @@ _data_skips = []
 def _note_data_skip(report):
     if report.skipped and any(word in str(report.longrepr) for word in DATA_REASONS):
         _data_skips.append(report.nodeid)
+        if os.environ.get(REQUIRE_DATA) == "1":
+            report.outcome = "failed"
+            report.longrepr = f"{REQUIRE_DATA}=1: skipped for want of the shared data: {report.longrepr}"
 
 
 def pytest_runtest_logreport(report):
@@ -37,12 +40,6 @@ def pytest_runtest_logreport(report):
 
 def pytest_collectreport(report):
     _note_data_skip(report)
-
-
-def pytest_sessionfinish(session, exitstatus):
-    passed = exitstatus in (pytest.ExitCode.OK, pytest.ExitCode.NO_TESTS_COLLECTED)
-    if os.environ.get(REQUIRE_DATA) == "1" and _data_skips and passed:
-        session.exitstatus = pytest.ExitCode.TESTS_FAILED
 
 
 def pytest_terminal_summary(terminalreporter):
