@@ -62,3 +62,15 @@ def cantilever():
 @pytest.fixture
 def sensors():
     return list(SENSORS)
+
+
+def cantilever_files(tmp_path, cantilever, sensors):
+    """(model file, test file) of the cantilever and a test of it with element 11's I at 0.6 (exact)."""
+    from cre_nlp.data.simulate import simulate_test
+    from cre_nlp.io import models as io
+    from cre_nlp.io import testfiles
+
+    model, test = tmp_path / "model.json", tmp_path / "test.json"
+    io.save_model(model, cantilever)
+    testfiles.save_test(test, simulate_test(cantilever.with_factors({(11, "I"): 0.6}), sensors, 5))
+    return model, test

@@ -10,12 +10,11 @@ import sys
 import threading
 
 import pytest
+from conftest import cantilever_files
 
 from cre_nlp.cli.app import main
-from cre_nlp.data.simulate import simulate_test
 from cre_nlp.errors import InputError
-from cre_nlp.io import models as io
-from cre_nlp.io import outputs, testfiles
+from cre_nlp.io import outputs
 from cre_nlp.lab.study import Study, execute
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -24,10 +23,7 @@ NO_SPACE = os.strerror(28)  # ENOSPC: "No space left on device"
 
 @pytest.fixture
 def files(tmp_path, cantilever, sensors):
-    model, test = tmp_path / "model.json", tmp_path / "test.json"
-    io.save_model(model, cantilever)
-    testfiles.save_test(test, simulate_test(cantilever.with_factors({(11, "I"): 0.6}), sensors, 5))
-    return model, test
+    return cantilever_files(tmp_path, cantilever, sensors)
 
 
 def _device(folder, name, minor):

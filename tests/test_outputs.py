@@ -6,21 +6,17 @@ import json
 import os
 
 import pytest
+from conftest import cantilever_files
 
 from cre_nlp.cli import run as cli_run
 from cre_nlp.cli.app import main
-from cre_nlp.data.simulate import simulate_test
 from cre_nlp.errors import InputError
-from cre_nlp.io import models as io
-from cre_nlp.io import outputs, testfiles
+from cre_nlp.io import outputs
 
 
 @pytest.fixture
 def files(tmp_path, cantilever, sensors):
-    model, test = tmp_path / "model.json", tmp_path / "test.json"
-    io.save_model(model, cantilever)
-    testfiles.save_test(test, simulate_test(cantilever.with_factors({(11, "I"): 0.6}), sensors, 5))
-    return model, test
+    return cantilever_files(tmp_path, cantilever, sensors)
 
 
 @pytest.fixture

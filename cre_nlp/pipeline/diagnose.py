@@ -63,7 +63,7 @@ from cre_nlp.hypotheses.kinds import KINDS, kind
 from cre_nlp.pipeline.findings import consistency, hypotheses, parsimony
 from cre_nlp.pipeline.gain import gain
 from cre_nlp.pipeline.results import Diagnosis
-from cre_nlp.pipeline.settings import DEFAULT_NOISE, Staged
+from cre_nlp.pipeline.settings import DEFAULT_NOISE, Staged, check_noise
 from cre_nlp.pipeline.update import update
 
 #: ``noise_scale="auto"`` (the default): when the corrected model's residuals reject the std
@@ -85,9 +85,7 @@ def _noise_used(test, noise):
         ss = (float(np.median(test.shape_std / np.maximum(np.abs(test.shapes), 1e-300)))
               if test.shape_std is not None else 0.0)
         return (fs, ss), "stated"
-    used = tuple(DEFAULT_NOISE if noise is None else noise)
-    if len(used) != 2 or any(not (math.isfinite(v) and v >= 0) for v in used):
-        raise InputError(f"noise must be two relative std values >= 0 (frequency, shape), got {noise!r}")
+    used = DEFAULT_NOISE if noise is None else check_noise(noise)
     return used, ("assumed" if any(used) else "none")
 
 

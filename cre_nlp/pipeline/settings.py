@@ -31,6 +31,8 @@ Blocks (``BLOCKS``), as a stage uses them:
 from __future__ import annotations
 
 import dataclasses
+import math
+import numbers
 from dataclasses import dataclass
 
 from cre_nlp.data.testdata import TestData
@@ -41,6 +43,15 @@ from cre_nlp.localize.error_map import check_r
 
 #: relative (frequency, shape) std assumed when the test states none: 0.5 % and 3 %
 DEFAULT_NOISE = (0.005, 0.03)
+def check_noise(noise) -> tuple:
+    """``noise`` as two relative std values >= 0 (frequency, shape), or an ``InputError``."""
+    used = tuple(noise)
+    if len(used) != 2 or not all(isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v)
+                                 and v >= 0 for v in used):
+        raise InputError(f"noise must be two relative std values >= 0 (frequency, shape), got {noise!r}")
+    return tuple(float(v) for v in used)
+
+
 #: the selection methods: "auto" resolves to one of the others (``pipeline.stage.resolve_selection``)
 SELECTIONS = ("auto", "greedy", "sparse")
 #: the norms on the measured DOFs

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import math
 import time
 from dataclasses import dataclass, field
 
@@ -50,7 +49,7 @@ from cre_nlp.decide.likelihood import weights
 from cre_nlp.decide.uncertainty import beyond_text, mode_consistency, stds
 from cre_nlp.errors import InputError, SolverError
 from cre_nlp.pipeline.results import Stage, UpdateResult
-from cre_nlp.pipeline.settings import DEFAULT_NOISE, Staged
+from cre_nlp.pipeline.settings import DEFAULT_NOISE, Staged, check_noise
 from cre_nlp.pipeline.stage import Localizer
 
 
@@ -81,12 +80,10 @@ def _noise_settings(settings, pm, test, noise, say):
     if settings.seed is None:
         settings = dataclasses.replace(settings, seed=data_seed(pm, test))
     if noise is not None:
-        noise = tuple(noise)
-        if len(noise) != 2 or not all(isinstance(v, (int, float)) and math.isfinite(v) and v >= 0 for v in noise):
-            raise InputError(f"noise must be two relative std values >= 0 (frequency, shape), got {noise!r}")
+        noise = check_noise(noise)
     if has_std(test) or settings.assumed_noise is not None or not settings.noise_test.tests_data:
         return settings
-    used = DEFAULT_NOISE if noise is None else tuple(float(v) for v in noise)
+    used = DEFAULT_NOISE if noise is None else noise
     if any(used):
         say(f"the test states no std: {100 * used[0]:.2g} % on frequencies and {100 * used[1]:.2g} % on shapes "
             f"assumed{' (as diagnose does)' if noise is None else ''}; state frequency_std and shape_std in the "
