@@ -36,8 +36,13 @@ from cre_nlp.data.testdata import paired_model_modes
 from cre_nlp.localize.working import working
 from cre_nlp.model.sensitivity import derivative_matrices, mode_derivatives
 
-#: the best-ranked candidates (by the CRE they remove) whose likelihood ratio is computed
-TOP = 3
+#: the best-ranked candidates (by the CRE they remove) whose likelihood ratio is computed: as
+#: many as the greedy selection chooses among (``select.greedy.CHOICE``).  With 3, effects the
+#: CRE ranks 4th-12th (an element's stiffness among the point masses and joints that absorb
+#: the same modes' errors) were never tested, and the test's power fell far below what the
+#: data allow (``cre-nlp plan``'s prediction); the larger multiplicity costs little in the
+#: threshold (the candidates' ratios are correlated), and the draws account for it
+TOP = 12
 #: a spring's working nominal is rounded to this many steps per decade (bounded cache of models)
 STEPS_PER_DECADE = 8
 #: the smallest std relative to the mode's largest |value| (a zero std is not exactness)

@@ -193,8 +193,11 @@ class LevelRule(NoiseTest):
         return sequential_draws(one, draws, n, data, self.alpha, meanwhile)
 
     def need(self, floor: NoiseFloor, eps: float, min_gain: float) -> float:
-        """``min_gain``: a candidate's likelihood ratio must exceed ``floor.lr_threshold``."""
-        return min_gain
+        """None of the CRE: the likelihood ratio decides (it must exceed ``floor.lr_threshold``),
+        the CRE only ranks the candidates.  A share of the CRE on top (``min_gain``) blocked
+        effects the test accepts: an error the CRE spreads over the zones of several look-alike
+        candidates leaves each of them a small share.  ``min_gain`` remains the bar of rule "max"."""
+        return 0.0
 
     def stage_need(self, floor: NoiseFloor, eps: float, need: float, min_gain: float, floor_test: str) -> float:
         return min(self.need(floor, eps, min_gain), 1.0)

@@ -10,11 +10,12 @@
    mass at a node, a support spring replacing a rigid support, a flexible
    joint -- are all candidates of one staged CRE update (localize, screen,
    joint CasADi/IPOPT NLP, relocalize; ``cre_nlp.pipeline.update``).  Each is scored
-   by the share of the CRE it removes if freed alone; a hypothesis is
-   *accepted* only if it beats the noise-floor test: it must remove more than
-   the best single candidate removes from noise alone (and at least
-   ``min_gain``).  One parameter is added per test, so the penalty is per
-   added parameter.  Uncertainties come from noise resampling: the accepted
+   by the share of the CRE it removes if freed alone, which ranks them; a
+   hypothesis is *accepted* only if it beats the noise test at the stated
+   level: of the ``likelihood.TOP`` best-ranked, its likelihood ratio in the
+   stated std must exceed what the best of as many candidates gives on noise
+   alone (Monte Carlo draws).  One parameter is added per test, so the
+   penalty is per added parameter.  Uncertainties come from noise resampling: the accepted
    set is refitted by the joint NLP on draws of the (stated or assumed) noise
    around the measured data.
 3. *Extend the model.*  Accepted point masses, support springs and hinge

@@ -12,8 +12,8 @@ Blocks (``BLOCKS``), as a stage uses them:
   stiffness --, "guyan" or "std");
 * **selection** -- ``selection`` ("auto", "greedy" or "sparse";
   ``pipeline.stage.resolve_selection``), ``max_per_stage`` (parameters added
-  per stage), ``min_gain`` (a candidate must remove at least this share of the
-  stage's objective), ``screen`` (how many candidates get the exact 1-D
+  per stage), ``min_gain`` (under the share rules "max"/"z99", a candidate must remove at
+  least this share of the stage's objective; under rule "level" its likelihood ratio decides), ``screen`` (how many candidates get the exact 1-D
   removal score; the others are ranked by the map and the gradient);
 * **correction** -- ``bounds``: factor bounds (1 + p) of every parameter;
 * **noise test** -- ``floor_rule`` (``decide.rules.noise_test``: "level", the
