@@ -29,7 +29,7 @@ change is simulated with both sets.
 
 Rows are appended as runs finish, seeds round-robin over the cases (a stopped
 study is balanced, and resumes when run again; ``--first cantilever`` runs one
-structure's seeds first); the table is printed at the end
+structures' seeds first, in order); the table is printed at the end
 (``--table`` prints it alone).  Seeds start at 1000.
 """
 from __future__ import annotations
@@ -216,7 +216,7 @@ def placement_case(structure, label):
 
 
 def jobs(seeds, placement, first=None):
-    """The runs, seeds round-robin over the cases; ``first``: that structure's runs first."""
+    """The runs, seeds round-robin over the cases; ``first``: those structures' runs first, in order."""
     out = []
     for s in range(SEED0, SEED0 + seeds):
         if placement:
@@ -225,7 +225,10 @@ def jobs(seeds, placement, first=None):
         else:
             for st, effs in CASES.items():
                 out += [(st, name, pt, s) for name in effs for pt in ("predicted", "half")]
-    return sorted(out, key=lambda j: j[0] != first) if first else out
+    if not first:
+        return out
+    first = [first] if isinstance(first, str) else list(first)
+    return sorted(out, key=lambda j: first.index(j[0]) if j[0] in first else len(first))
 
 
 def table(path):
@@ -266,7 +269,8 @@ def main(argv=None):
     ap.add_argument("--placement", action="store_true")
     ap.add_argument("--out", default=None)
     ap.add_argument("--table", action="store_true")
-    ap.add_argument("--first", choices=sorted(CASES), help="run this structure's seeds before the others'")
+    ap.add_argument("--first", choices=sorted(CASES), nargs="+",
+                    help="run these structures' seeds before the others', in this order")
     a = ap.parse_args(argv)
     out = a.out or os.path.join(os.path.dirname(__file__), "results",
                                 "plan_placement.csv" if a.placement else "plan_check.csv")
