@@ -22,7 +22,8 @@ DOFs, candidates (hypotheses), noise, the ``diagnose`` call's wall time (median 
 ``--repeat`` runs), the child's whole wall time and CPU time (user + system; the
 figure to compare when the machine is loaded), peak memory, the verdict, whether the
 hidden joint was accepted, its recovered stiffness over the true one, what else was accepted,
-and the growth exponent d log t / d log n between consecutive sizes.  Timings are printed,
+the time of scipy's ``eigsh`` (6 modes, shift-invert) of the same model in the same process
+and the ratio of the two, and the growth exponent d log t / d log n between consecutive sizes.  Timings are printed,
 never checked: the machine may be shared (the load average is printed with each run).
 
 Targets: 350 DOFs in under 10 s; 10^4 DOFs in under 120 s and under 4 GB; time growing at
@@ -80,6 +81,19 @@ def _report(**kw):
     print(MARK + json.dumps(kw), flush=True)
 
 
+def _eigsh_seconds(pm, n_modes, repeat=3):
+    """Median seconds of scipy's eigsh (``n_modes``, shift-invert at 0) of the model, in the same process."""
+    import scipy.sparse.linalg as spla
+
+    K, M = pm.K().tocsc(), pm.M().tocsc()
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        spla.eigsh(K, k=n_modes, M=M, sigma=0.0, which="LM")
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
 def run_case(bays, storeys, noise):
     """Build, simulate and diagnose one case; results go to stdout as marked JSON lines."""
     import resource
@@ -113,10 +127,11 @@ def run_case(bays, storeys, noise):
         t0 = time.perf_counter()
         dg = diagnose(model, test, draws=0)
         seconds = time.perf_counter() - t0
+    eig = _eigsh_seconds(model.parametric(parameters=[]), BUILDING_MODES)
     (expected,) = effect.expected()
     found = [h for h in dg.findings() if expected.matches(h)]
     others = [_short(h) for h in dg.findings() if not expected.matches(h)]
-    _report(stage="done", seconds=seconds, verdict=dg.verdict, found=bool(found),
+    _report(stage="done", seconds=seconds, eigsh_s=eig, verdict=dg.verdict, found=bool(found),
             ratio=(found[0]["value"] / expected.value if found else None), others=others,
             stages=len(dg.result.stages), stop=str(dg.result.stop_reason),
             peak_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)
@@ -217,8 +232,11 @@ def main(argv=None):
             for k in range(args.repeat):
                 r = run_child(bays, storeys, noise, args.timeout)
                 runs.append(r)
+                eig = r.get("eigsh_s")
+                times_eig = r["seconds"] / eig if r.get("seconds") and eig else None
                 print(f"  [{building_dofs(bays, storeys)} DOFs, noise {noise}, run {k + 1}] {r['status']}: "
-                      f"diagnose {_fmt(r.get('seconds'), '.2f')} s, process {r['process_s']:.2f} s "
+                      f"diagnose {_fmt(r.get('seconds'), '.2f')} s = {_fmt(times_eig, '.0f')} x eigsh "
+                      f"({_fmt(eig, '.3f')} s, 6 modes, same process), process {r['process_s']:.2f} s "
                       f"(CPU {r['cpu_s']:.2f} s), peak {r['child_peak_mb']:.0f} MB, load {r['load']:.2f}", flush=True)
                 if r["status"] == "failed":
                     print("    " + r.get("error", "").strip().replace("\n", "\n    "))
@@ -231,6 +249,7 @@ def main(argv=None):
                 "dofs": last.get("dofs", building_dofs(bays, storeys)), "candidates": last.get("candidates"),
                 "sensors": last.get("sensors"), "status": last["status"],
                 "seconds": statistics.median(r["seconds"] for r in done) if done else None,
+                "eigsh_s": statistics.median(r["eigsh_s"] for r in done) if done else None,
                 "process_s": statistics.median(r["process_s"] for r in runs),
                 "cpu_s": statistics.median(r["cpu_s"] for r in runs),
                 "peak_mb": max(r["child_peak_mb"] for r in runs),
@@ -240,7 +259,7 @@ def main(argv=None):
             })
 
     print()
-    head = (f"{'DOFs':>6} {'cands':>6} {'noise':>8} {'time s':>8} {'proc s':>8} {'CPU s':>8} {'peak MB':>8} "
+    head = (f"{'DOFs':>6} {'cands':>6} {'noise':>8} {'time s':>8} {'x eigsh':>8} {'proc s':>8} {'CPU s':>8} {'peak MB':>8} "
             f"{'verdict':<17} {'joint':>5} {'k/k_true':>8}  also accepted")
     print(head)
     print("-" * len(head))
@@ -248,7 +267,9 @@ def main(argv=None):
         verdict = r["verdict"] if r["status"] == "ok" else r["status"]
         found = "-" if r["found"] is None else ("yes" if r["found"] else "no")
         others = "-" if r["others"] is None else (", ".join(r["others"]) or "nothing")
+        times_eig = r["seconds"] / r["eigsh_s"] if r["seconds"] and r["eigsh_s"] else None
         print(f"{r['dofs']:>6} {_fmt(r['candidates'], 'd'):>6} {r['noise']:>8} {_fmt(r['seconds'], '.2f'):>8} "
+              f"{_fmt(times_eig, '.0f'):>8} "
               f"{r['process_s']:>8.2f} {r['cpu_s']:>8.2f} {r['peak_mb']:>8.0f} {verdict:<17} {found:>5} "
               f"{_fmt(r['ratio'], '.4f'):>8}  {others}")
     for noise in noises:
