@@ -38,10 +38,10 @@ from cre_nlp.model.sensitivity import derivative_matrices, mode_derivatives
 
 #: the best-ranked candidates (by the CRE they remove) whose likelihood ratio is computed: as
 #: many as the greedy selection chooses among (``select.greedy.CHOICE``).  With 3, effects the
-#: CRE ranks 4th-12th (an element's stiffness among the point masses and joints that absorb
-#: the same modes' errors) were never tested, and the test's power fell far below what the
-#: data allow (``cre-nlp plan``'s prediction); the larger multiplicity costs little in the
-#: threshold (the candidates' ratios are correlated), and the draws account for it
+#: CRE ranks 4th-12th were never tested, and on the portal and space frame the test detected
+#: 12-41 % of the changes ``cre-nlp plan`` predicts it detects in 80 % (77-82 % with 12:
+#: studies/plan_check.py); the draws' statistic is the largest of as many, so the level
+#: accounts for the multiplicity
 TOP = 12
 #: a spring's working nominal is rounded to this many steps per decade (bounded cache of models)
 STEPS_PER_DECADE = 8

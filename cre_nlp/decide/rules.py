@@ -195,8 +195,8 @@ class LevelRule(NoiseTest):
     def need(self, floor: NoiseFloor, eps: float, min_gain: float) -> float:
         """None of the CRE: the likelihood ratio decides (it must exceed ``floor.lr_threshold``),
         the CRE only ranks the candidates.  A share of the CRE on top (``min_gain``) blocked
-        effects the test accepts: an error the CRE spreads over the zones of several look-alike
-        candidates leaves each of them a small share.  ``min_gain`` remains the bar of rule "max"."""
+        effects whose ratio passed the test (near the detectable change a right candidate may
+        remove only a few % of a noisy CRE).  ``min_gain`` remains the bar of rule "max"."""
         return 0.0
 
     def stage_need(self, floor: NoiseFloor, eps: float, need: float, min_gain: float, floor_test: str) -> float:
