@@ -81,7 +81,7 @@ def _report(**kw):
     print(MARK + json.dumps(kw), flush=True)
 
 
-def _eigsh_seconds(pm, n_modes, repeat=3):
+def eigsh_seconds(pm, n_modes=6, repeat=3):
     """Median seconds of scipy's eigsh (``n_modes``, shift-invert at 0) of the model, in the same process."""
     import scipy.sparse.linalg as spla
 
@@ -127,7 +127,7 @@ def run_case(bays, storeys, noise):
         t0 = time.perf_counter()
         dg = diagnose(model, test, draws=0)
         seconds = time.perf_counter() - t0
-    eig = _eigsh_seconds(model.parametric(parameters=[]), BUILDING_MODES)
+    eig = eigsh_seconds(model.parametric(parameters=[]), BUILDING_MODES)
     (expected,) = effect.expected()
     found = [h for h in dg.findings() if expected.matches(h)]
     others = [_short(h) for h in dg.findings() if not expected.matches(h)]

@@ -36,6 +36,8 @@ import pathlib
 import statistics
 import time
 
+from bench_diagnose import eigsh_seconds  # the same eigsh timing beside every benchmark
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 CASES = ("braced-12", "braced-40", "braced-200", "truss-noisy", "truss-noisy-sparse")
 #: (bays, storeys) of the braced frames
@@ -108,17 +110,6 @@ def localization_seconds(pm, test, repeat=3):
     for _ in range(repeat):
         t0 = time.perf_counter()
         localize(pm, test, r=0.5, sensor_idx=idx)
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
-
-
-def eigsh_seconds(pm, n_modes=6, repeat=3):
-    import scipy.sparse.linalg as spla
-
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        spla.eigsh(pm.K().tocsc(), k=n_modes, M=pm.M().tocsc(), sigma=0.0, which="LM")
         times.append(time.perf_counter() - t0)
     return statistics.median(times)
 
